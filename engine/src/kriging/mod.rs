@@ -1,0 +1,1 @@
+//! DACE-style kriging (Lophaven, Nielsen & Søndergaard, DACE 2.5, 2002).

@@ -1,0 +1,6 @@
+//! krigopt: an ask/tell surrogate optimization engine with DACE-style kriging.
+//!
+//! The core (space, design, kriging, strategy, optimizer) does no I/O; only `run`, `serve` and
+//! `cli` touch the outside world.
+
+pub mod kriging;

@@ -1,0 +1,1 @@
+//! Microgrid FOPID frequency-control simulator (MICROGRID.md).

@@ -1,0 +1,1 @@
+//! Rust mirror of `plugins/include/krigopt_plugin.h`.
