@@ -1,0 +1,126 @@
+//! Helpers for a plugin's config text (a JSON object; "" means defaults).
+//!
+//! PLUGIN_ABI.md requires an unknown key to be an error that names the key and lists the known
+//! ones; [`reject_unknown`] produces exactly that, so every plugin words it the same way.
+
+use serde_json::{Map, Value};
+
+/// Parses config text into a JSON object. `""` (or only whitespace) and `"{}"` give an empty
+/// object; anything that is not a JSON object is an error saying what was found.
+pub fn parse_object(text: &str) -> Result<Map<String, Value>, String> {
+    if text.trim().is_empty() {
+        return Ok(Map::new());
+    }
+    match serde_json::from_str::<Value>(text) {
+        Ok(Value::Object(m)) => Ok(m),
+        Ok(other) => Err(format!(
+            "config must be a JSON object, found {}",
+            kind(&other)
+        )),
+        Err(e) => Err(format!("config is not valid JSON: {e}")),
+    }
+}
+
+/// Errors on the first key of `config` not in `known`, naming it and listing the known keys.
+pub fn reject_unknown(config: &Map<String, Value>, known: &[&str]) -> Result<(), String> {
+    let mut unknown: Vec<&str> = config
+        .keys()
+        .map(String::as_str)
+        .filter(|k| !known.contains(k))
+        .collect();
+    if unknown.is_empty() {
+        return Ok(());
+    }
+    unknown.sort_unstable();
+    let plural = if unknown.len() == 1 { "key" } else { "keys" };
+    Err(format!(
+        "unknown config {plural} {}; known keys: {}",
+        unknown
+            .iter()
+            .map(|k| format!("`{k}`"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        known.join(", ")
+    ))
+}
+
+/// `config[key]` as a number, `None` if absent; an error naming the key if it is not a number.
+pub fn get_f64(config: &Map<String, Value>, key: &str) -> Result<Option<f64>, String> {
+    match config.get(key) {
+        None => Ok(None),
+        Some(v) => v
+            .as_f64()
+            .map(Some)
+            .ok_or_else(|| format!("config key `{key}` must be a number, found {}", kind(v))),
+    }
+}
+
+/// `config[key]` as a non-negative integer, `None` if absent.
+pub fn get_usize(config: &Map<String, Value>, key: &str) -> Result<Option<usize>, String> {
+    match config.get(key) {
+        None => Ok(None),
+        Some(v) => v
+            .as_u64()
+            .and_then(|n| usize::try_from(n).ok())
+            .map(Some)
+            .ok_or_else(|| format!("config key `{key}` must be a non-negative integer, found {v}")),
+    }
+}
+
+/// `config[key]` as a string, `None` if absent.
+pub fn get_str<'a>(config: &'a Map<String, Value>, key: &str) -> Result<Option<&'a str>, String> {
+    match config.get(key) {
+        None => Ok(None),
+        Some(v) => v
+            .as_str()
+            .map(Some)
+            .ok_or_else(|| format!("config key `{key}` must be a string, found {}", kind(v))),
+    }
+}
+
+/// `config[key]` as a boolean, `None` if absent.
+pub fn get_bool(config: &Map<String, Value>, key: &str) -> Result<Option<bool>, String> {
+    match config.get(key) {
+        None => Ok(None),
+        Some(v) => v.as_bool().map(Some).ok_or_else(|| {
+            format!(
+                "config key `{key}` must be true or false, found {}",
+                kind(v)
+            )
+        }),
+    }
+}
+
+fn kind(v: &Value) -> String {
+    match v {
+        Value::Null => "null".into(),
+        Value::Bool(b) => format!("the boolean {b}"),
+        Value::Number(n) => format!("the number {n}"),
+        Value::String(s) => format!("the string {s:?}"),
+        Value::Array(_) => "an array".into(),
+        Value::Object(_) => "an object".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_text_is_defaults() {
+        assert!(parse_object("").unwrap().is_empty());
+        assert!(parse_object("  {} ").unwrap().is_empty());
+        assert!(parse_object("[1]").unwrap_err().contains("an array"));
+        assert!(parse_object("{").unwrap_err().contains("not valid JSON"));
+    }
+
+    #[test]
+    fn unknown_keys_are_named_with_the_known_ones() {
+        let cfg = parse_object(r#"{"dim":2,"dimm":3}"#).unwrap();
+        let e = reject_unknown(&cfg, &["function", "dim"]).unwrap_err();
+        assert_eq!(e, "unknown config key `dimm`; known keys: function, dim");
+        assert!(get_usize(&cfg, "dim").unwrap() == Some(2));
+        let cfg = parse_object(r#"{"dim":-1}"#).unwrap();
+        assert!(get_usize(&cfg, "dim").unwrap_err().contains("`dim`"));
+    }
+}
