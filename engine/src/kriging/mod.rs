@@ -1,1 +1,54 @@
-//! DACE-style kriging (Lophaven, Nielsen & Søndergaard, DACE 2.5, 2002).
+//! DACE-style kriging (Lophaven, Nielsen & Søndergaard, *DACE — a Matlab kriging toolbox*,
+//! version 2.0, IMM-TR-2002-12; the paper's eqs. 10–21).
+//!
+//! - [`regression`]: the polynomial trends `f(x)` of degree 0, 1, 2;
+//! - [`correlation`]: the product correlation families;
+//! - [`fit`]: normalisation, generalised least squares, the likelihood objective ψ(θ);
+//! - [`boxmin`]: DACE's pattern search for θ;
+//! - [`model`]: the fitted predictor, its MSE and their gradients.
+
+pub mod boxmin;
+pub mod correlation;
+pub mod fit;
+pub mod model;
+pub mod regression;
+
+pub use correlation::Correlation;
+pub use fit::{fit, FitReport, KrigingSpec, Nugget, ThetaChoice, ThetaSearch, TrainingSet};
+pub use model::{KrigingModel, PointPrediction, PredictWorkspace};
+pub use regression::Regression;
+
+/// Everything that can go wrong while fitting a kriging model. Messages name the offending
+/// quantity; row and column indices are 0-based (callers that read files add their own
+/// line numbers).
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum KrigingError {
+    #[error("{0}")]
+    Input(String),
+    #[error("value at row {row}{} is not a finite number", match column { Some(c) => format!(", column {c}"), None => " (y)".to_string() })]
+    NonFinite { row: usize, column: Option<usize> },
+    #[error("{n} training sites, but the regression needs at least {needed}")]
+    TooFewSites { n: usize, needed: usize },
+    #[error("training sites {first} and {second} are identical (duplicate sites are not allowed)")]
+    DuplicateSites { first: usize, second: usize },
+    #[error("{name} has {found} values, expected {expected}")]
+    ThetaLength {
+        name: String,
+        found: usize,
+        expected: usize,
+    },
+    #[error(
+        "the correlation matrix is not positive definite at theta {theta:?} (Cholesky failed at \
+         pivot {pivot}); try a larger theta or a nugget"
+    )]
+    NotPositiveDefinite { theta: Vec<f64>, pivot: usize },
+    #[error("C⁻¹F is too ill-conditioned at theta {theta:?}; try a larger theta")]
+    IllConditionedFt { theta: Vec<f64> },
+    #[error(
+        "the regression matrix F is too ill-conditioned: poor combination of regression model \
+         and design sites"
+    )]
+    IllConditionedRegression,
+    #[error("bad parameter region: the likelihood is undefined everywhere the search went (last theta {theta:?}); try increasing the upper bound")]
+    BadParameterRegion { theta: Vec<f64> },
+}

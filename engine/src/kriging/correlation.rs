@@ -1,0 +1,570 @@
+//! Stationary correlation families of the kriging model.
+//!
+//! All families are *products* of one-dimensional factors, `R(d) = Π_k φ(θ_k, d_k)`, where `d` is
+//! the difference of two normalised sites (DACE's convention: theta acts on normalised inputs).
+//! The formulas are those of the DACE 2.5 toolbox (Lophaven, Nielsen & Søndergaard, 2002,
+//! section 2.4) and, for the Matérn family, Rasmussen & Williams (2006), eq. 4.17:
+//!
+//! | name        | φ(θ, d) with ξ = θ·|d|                                           |
+//! |-------------|------------------------------------------------------------------|
+//! | `exp`       | exp(−ξ)                                                          |
+//! | `expg`      | exp(−θ_k·|d|^θ_{d+1}), 0 < θ_{d+1} ≤ 2 (one extra parameter)     |
+//! | `gauss`     | exp(−θ·d²)                                                       |
+//! | `lin`       | max(0, 1 − ξ)                                                    |
+//! | `spherical` | 1 − 1.5ζ + 0.5ζ³, ζ = min(1, ξ)                                  |
+//! | `cubic`     | 1 − 3ζ² + 2ζ³, ζ = min(1, ξ)                                     |
+//! | `spline`    | 1 − 15ξ² + 30ξ³ (ξ ≤ 0.2); 1.25(1 − ξ)³ (0.2 < ξ < 1); 0 (ξ ≥ 1) |
+//! | `matern32`  | (1 + √3ξ)·exp(−√3ξ)                                              |
+//! | `matern52`  | (1 + √5ξ + 5ξ²/3)·exp(−√5ξ)                                      |
+//!
+//! The exponential-type families (`exp`, `expg`, `gauss`) are evaluated as the exponential of a
+//! sum, as DACE does, which is both faster and the exact arithmetic of the reference values.
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::str::FromStr;
+
+/// A correlation family. See the module documentation for the formulas.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Correlation {
+    Exp,
+    ExpG,
+    Gauss,
+    Lin,
+    Spherical,
+    Cubic,
+    Spline,
+    Matern32,
+    Matern52,
+}
+
+/// Where the spline family changes from its cubic-polynomial to its `(1 − ξ)³` branch (DACE).
+pub const SPLINE_BREAK: f64 = 0.2;
+
+const SQRT3: f64 = 1.732_050_807_568_877_2;
+const SQRT5: f64 = 2.236_067_977_499_79;
+
+impl Correlation {
+    /// Every family, in the order the command line lists them.
+    pub const ALL: [Correlation; 9] = [
+        Correlation::Exp,
+        Correlation::ExpG,
+        Correlation::Gauss,
+        Correlation::Lin,
+        Correlation::Spherical,
+        Correlation::Cubic,
+        Correlation::Spline,
+        Correlation::Matern32,
+        Correlation::Matern52,
+    ];
+
+    /// The short name used on the command line and in files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Correlation::Exp => "exp",
+            Correlation::ExpG => "expg",
+            Correlation::Gauss => "gauss",
+            Correlation::Lin => "lin",
+            Correlation::Spherical => "spherical",
+            Correlation::Cubic => "cubic",
+            Correlation::Spline => "spline",
+            Correlation::Matern32 => "matern32",
+            Correlation::Matern52 => "matern52",
+        }
+    }
+
+    /// Number of correlation parameters for `dim` inputs: one per input, plus the shared exponent
+    /// of `expg`.
+    pub fn n_params(self, dim: usize) -> usize {
+        match self {
+            Correlation::ExpG => dim + 1,
+            _ => dim,
+        }
+    }
+
+    /// Whether the family has compact support (correlation exactly 0 beyond θ|d| ≥ 1). Such
+    /// families can make R singular for small theta; they need no special treatment here but it
+    /// explains why their fits sometimes end at a bound.
+    pub fn is_compact(self) -> bool {
+        matches!(
+            self,
+            Correlation::Lin | Correlation::Spherical | Correlation::Cubic | Correlation::Spline
+        )
+    }
+
+    /// The correlation between two sites whose normalised difference is `d`.
+    ///
+    /// `theta` has [`Correlation::n_params`] entries; a single value is broadcast to every
+    /// input (isotropic model), as in DACE.
+    #[inline]
+    pub fn value(self, theta: &[f64], d: &[f64]) -> f64 {
+        let th = |k: usize| if theta.len() == 1 { theta[0] } else { theta[k] };
+        match self {
+            Correlation::Exp => (-(0..d.len()).map(|k| th(k) * d[k].abs()).sum::<f64>()).exp(),
+            Correlation::Gauss => (-(0..d.len()).map(|k| th(k) * d[k] * d[k]).sum::<f64>()).exp(),
+            Correlation::ExpG => {
+                let p = theta[theta.len() - 1];
+                let theta_k = |k: usize| if theta.len() == 2 { theta[0] } else { theta[k] };
+                (-(0..d.len())
+                    .map(|k| theta_k(k) * d[k].abs().powf(p))
+                    .sum::<f64>())
+                .exp()
+            }
+            _ => {
+                let mut r = 1.0;
+                for k in 0..d.len() {
+                    r *= self.factor(th(k) * d[k].abs());
+                    if r == 0.0 {
+                        break;
+                    }
+                }
+                r
+            }
+        }
+    }
+
+    /// The one-dimensional factor φ as a function of ξ = θ|d| ≥ 0, for the product-form families
+    /// (all but `exp`, `expg` and `gauss`, which are not functions of θ|d| alone or are evaluated
+    /// as an exponential of a sum).
+    #[inline]
+    pub fn factor(self, xi: f64) -> f64 {
+        match self {
+            Correlation::Exp => (-xi).exp(),
+            Correlation::Lin => (1.0 - xi).max(0.0),
+            Correlation::Spherical => {
+                let z = xi.min(1.0);
+                1.0 - z * (1.5 - 0.5 * z * z)
+            }
+            Correlation::Cubic => {
+                let z = xi.min(1.0);
+                1.0 - z * z * (3.0 - 2.0 * z)
+            }
+            Correlation::Spline => {
+                if xi <= SPLINE_BREAK {
+                    1.0 - xi * xi * (15.0 - 30.0 * xi)
+                } else if xi < 1.0 {
+                    let u = 1.0 - xi;
+                    1.25 * u * u * u
+                } else {
+                    0.0
+                }
+            }
+            Correlation::Matern32 => {
+                let a = SQRT3 * xi;
+                (1.0 + a) * (-a).exp()
+            }
+            Correlation::Matern52 => {
+                let a = SQRT5 * xi;
+                (1.0 + a + a * a / 3.0) * (-a).exp()
+            }
+            // Not product-of-ξ families; callers use `value` for these.
+            Correlation::Gauss | Correlation::ExpG => f64::NAN,
+        }
+    }
+
+    /// dφ/dξ for the product-form families (see [`Correlation::factor`]).
+    #[inline]
+    pub fn factor_derivative(self, xi: f64) -> f64 {
+        match self {
+            Correlation::Exp => -(-xi).exp(),
+            // DACE's `corrlin` returns −θ·sign(d) here even where the factor is clipped at 0,
+            // which is not the derivative of max(0, 1 − ξ); we return the true derivative.
+            Correlation::Lin => {
+                if xi < 1.0 {
+                    -1.0
+                } else {
+                    0.0
+                }
+            }
+            Correlation::Spherical => {
+                if xi < 1.0 {
+                    -1.5 + 1.5 * xi * xi
+                } else {
+                    0.0
+                }
+            }
+            Correlation::Cubic => {
+                if xi < 1.0 {
+                    -6.0 * xi + 6.0 * xi * xi
+                } else {
+                    0.0
+                }
+            }
+            Correlation::Spline => {
+                if xi <= SPLINE_BREAK {
+                    -30.0 * xi + 90.0 * xi * xi
+                } else if xi < 1.0 {
+                    let u = 1.0 - xi;
+                    -3.75 * u * u
+                } else {
+                    0.0
+                }
+            }
+            Correlation::Matern32 => {
+                // d/dξ (1 + a) e^{−a}, a = √3 ξ: −3 ξ e^{−a}
+                -3.0 * xi * (-SQRT3 * xi).exp()
+            }
+            Correlation::Matern52 => {
+                // d/dξ (1 + a + a²/3) e^{−a}, a = √5 ξ: −(5/3) ξ (1 + a) e^{−a}
+                let a = SQRT5 * xi;
+                -(5.0 / 3.0) * xi * (1.0 + a) * (-a).exp()
+            }
+            Correlation::Gauss | Correlation::ExpG => f64::NAN,
+        }
+    }
+
+    /// The correlation and its gradient with respect to the first site, ∂R/∂d_k (d = x − s, in
+    /// normalised units). `grad` has `d.len()` entries. At d_k = 0 the non-differentiable
+    /// families (`exp`, `lin`, ...) use the one-sided convention of DACE (sign(0) = 0).
+    pub fn value_and_gradient(self, theta: &[f64], d: &[f64], grad: &mut [f64]) -> f64 {
+        let n = d.len();
+        let th = |k: usize| if theta.len() == 1 { theta[0] } else { theta[k] };
+        match self {
+            Correlation::Gauss => {
+                let r = self.value(theta, d);
+                for k in 0..n {
+                    grad[k] = -2.0 * th(k) * d[k] * r;
+                }
+                r
+            }
+            Correlation::Exp => {
+                let r = self.value(theta, d);
+                for k in 0..n {
+                    grad[k] = -th(k) * sign(d[k]) * r;
+                }
+                r
+            }
+            Correlation::ExpG => {
+                let r = self.value(theta, d);
+                let p = theta[theta.len() - 1];
+                let theta_k = |k: usize| if theta.len() == 2 { theta[0] } else { theta[k] };
+                for k in 0..n {
+                    let a = d[k].abs();
+                    grad[k] = if a == 0.0 {
+                        0.0
+                    } else {
+                        -theta_k(k) * p * a.powf(p - 1.0) * sign(d[k]) * r
+                    };
+                }
+                r
+            }
+            _ => {
+                // Product rule over the one-dimensional factors, without dividing by a factor
+                // (which may be exactly zero for compact families).
+                let mut r = 1.0;
+                for k in 0..n {
+                    let t = th(k);
+                    let xi = t * d[k].abs();
+                    let phi = self.factor(xi);
+                    let dphi = self.factor_derivative(xi) * t * sign(d[k]);
+                    for (j, g) in grad.iter_mut().enumerate().take(n) {
+                        if k == 0 {
+                            *g = 1.0;
+                        }
+                        *g *= if j == k { dphi } else { phi };
+                    }
+                    r *= phi;
+                }
+                r
+            }
+        }
+    }
+
+    /// The full parameter vector for `dim` inputs: a single value is broadcast to every input
+    /// (isotropic model, as DACE allows); for `expg` a `[θ, p]` pair becomes `[θ, .., θ, p]`.
+    pub fn expand_theta(self, theta: &[f64], dim: usize) -> Vec<f64> {
+        let n = self.n_params(dim);
+        if theta.len() == n {
+            return theta.to_vec();
+        }
+        match self {
+            Correlation::ExpG if theta.len() == 2 => {
+                let mut v = vec![theta[0]; dim];
+                v.push(theta[1]);
+                v
+            }
+            _ if theta.len() == 1 => vec![theta[0]; n],
+            _ => theta.to_vec(),
+        }
+    }
+
+    /// Fills `out[q]` with the correlation of the pair whose normalised differences are
+    /// `diffs[q·dim .. (q+1)·dim]`. This is the inner loop of the likelihood: one dispatch for
+    /// the whole batch instead of one per pair, and no allocation.
+    ///
+    /// `th` must be the full parameter vector ([`Correlation::n_params`] entries; see
+    /// [`Correlation::expand_theta`] for the isotropic case).
+    pub fn fill(self, th: &[f64], dim: usize, diffs: &[f64], out: &mut [f64]) {
+        debug_assert_eq!(diffs.len(), dim * out.len());
+        debug_assert_eq!(th.len(), self.n_params(dim));
+        let theta = th;
+        match self {
+            Correlation::Gauss => {
+                for (o, d) in out.iter_mut().zip(diffs.chunks_exact(dim)) {
+                    let mut s = 0.0;
+                    for k in 0..dim {
+                        s += th[k] * (d[k] * d[k]);
+                    }
+                    *o = (-s).exp();
+                }
+            }
+            Correlation::Exp => {
+                for (o, d) in out.iter_mut().zip(diffs.chunks_exact(dim)) {
+                    let mut s = 0.0;
+                    for k in 0..dim {
+                        s += th[k] * d[k].abs();
+                    }
+                    *o = (-s).exp();
+                }
+            }
+            Correlation::ExpG => {
+                for (o, d) in out.iter_mut().zip(diffs.chunks_exact(dim)) {
+                    *o = self.value(theta, d);
+                }
+            }
+            _ => {
+                for (o, d) in out.iter_mut().zip(diffs.chunks_exact(dim)) {
+                    let mut r = 1.0;
+                    for k in 0..dim {
+                        r *= self.factor(th[k] * d[k].abs());
+                    }
+                    *o = r;
+                }
+            }
+        }
+    }
+}
+
+#[inline]
+fn sign(v: f64) -> f64 {
+    if v > 0.0 {
+        1.0
+    } else if v < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+impl fmt::Display for Correlation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Correlation {
+    type Err = String;
+
+    /// Accepts the short names and DACE's function names (`corrgauss`, `corrspline`, ...).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        let key = s.trim().to_ascii_lowercase();
+        let key = key.strip_prefix("corr").unwrap_or(&key);
+        let found = match key {
+            "exp" | "exponential" => Correlation::Exp,
+            "expg" => Correlation::ExpG,
+            "gauss" | "gaussian" => Correlation::Gauss,
+            "lin" | "linear" => Correlation::Lin,
+            "spherical" => Correlation::Spherical,
+            "cubic" => Correlation::Cubic,
+            "spline" => Correlation::Spline,
+            "matern32" => Correlation::Matern32,
+            "matern52" => Correlation::Matern52,
+            _ => {
+                let names: Vec<&str> = Correlation::ALL.iter().map(|c| c.name()).collect();
+                return Err(format!(
+                    "unknown correlation '{s}', expected one of {}",
+                    names.join(", ")
+                ));
+            }
+        };
+        Ok(found)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PRODUCT: [Correlation; 6] = [
+        Correlation::Lin,
+        Correlation::Spherical,
+        Correlation::Cubic,
+        Correlation::Spline,
+        Correlation::Matern32,
+        Correlation::Matern52,
+    ];
+
+    #[test]
+    fn closed_forms_in_one_dimension() {
+        let (t, d) = (1.7, 0.3);
+        let xi: f64 = t * d;
+        let cases = [
+            (Correlation::Exp, (-xi).exp()),
+            (Correlation::Gauss, (-t * d * d).exp()),
+            (Correlation::Lin, 1.0 - xi),
+            (Correlation::Spherical, 1.0 - 1.5 * xi + 0.5 * xi.powi(3)),
+            (
+                Correlation::Cubic,
+                1.0 - 3.0 * xi.powi(2) + 2.0 * xi.powi(3),
+            ),
+            (Correlation::Spline, 1.25 * (1.0 - xi).powi(3)),
+            (
+                Correlation::Matern32,
+                (1.0 + 3f64.sqrt() * xi) * (-(3f64.sqrt()) * xi).exp(),
+            ),
+            (
+                Correlation::Matern52,
+                (1.0 + 5f64.sqrt() * xi + 5.0 * xi * xi / 3.0) * (-(5f64.sqrt()) * xi).exp(),
+            ),
+        ];
+        for (c, expected) in cases {
+            let got = c.value(&[t], &[d]);
+            assert!((got - expected).abs() < 1e-15, "{c}: {got} vs {expected}");
+            let got_neg = c.value(&[t], &[-d]);
+            assert_eq!(got, got_neg, "{c} must be symmetric");
+        }
+        // expg with exponent 2 is gauss, with exponent 1 it is exp.
+        let g = Correlation::ExpG.value(&[t, 2.0], &[d]);
+        assert!((g - (-t * d * d).exp()).abs() < 1e-15);
+        let e = Correlation::ExpG.value(&[t, 1.0], &[d]);
+        assert!((e - (-xi).exp()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn spline_branches_at_the_dace_breakpoints() {
+        let s = Correlation::Spline;
+        // ξ = 0.2 lies on the polynomial branch: 1 − 15·0.04 + 30·0.008 = 0.64 = 1.25·0.8³.
+        assert!((s.factor(0.2) - 0.64).abs() < 1e-15);
+        assert!((s.factor(0.2 + 1e-12) - 0.64).abs() < 1e-10);
+        // Derivative is continuous there too: −30·0.2 + 90·0.04 = −2.4 = −3.75·0.8².
+        assert!((s.factor_derivative(0.2) + 2.4).abs() < 1e-14);
+        assert!((s.factor_derivative(0.2 + 1e-12) + 2.4).abs() < 1e-9);
+        // At and beyond ξ = 1 the correlation is exactly zero, and continuous from below.
+        assert_eq!(s.factor(1.0), 0.0);
+        assert_eq!(s.factor(3.0), 0.0);
+        assert!(s.factor(1.0 - 1e-6) < 1e-17);
+        assert_eq!(s.factor(0.0), 1.0);
+        // Interior values of the second branch.
+        assert!((s.factor(0.5) - 1.25 * 0.125).abs() < 1e-15);
+        assert!((s.factor(0.1) - (1.0 - 0.15 + 0.03)).abs() < 1e-15);
+    }
+
+    #[test]
+    fn families_are_continuous_and_bounded() {
+        for c in PRODUCT {
+            let mut prev = c.factor(0.0);
+            assert_eq!(prev, 1.0, "{c} at 0");
+            for i in 1..=3000 {
+                let xi = i as f64 * 1e-3;
+                let v = c.factor(xi);
+                assert!((0.0..=1.0).contains(&v), "{c} out of [0,1] at {xi}: {v}");
+                assert!(v <= prev + 1e-15, "{c} not non-increasing at {xi}");
+                assert!((prev - v).abs() < 5e-3, "{c} jumps at {xi}");
+                prev = v;
+            }
+        }
+    }
+
+    #[test]
+    fn compact_families_vanish_beyond_support() {
+        for c in [
+            Correlation::Lin,
+            Correlation::Spherical,
+            Correlation::Cubic,
+            Correlation::Spline,
+        ] {
+            assert!(c.is_compact());
+            assert_eq!(c.factor(1.0), 0.0, "{c}");
+            assert_eq!(c.factor(1.5), 0.0, "{c}");
+        }
+    }
+
+    #[test]
+    fn factor_derivatives_match_finite_differences() {
+        for c in PRODUCT {
+            for &xi in &[0.05, 0.15, 0.35, 0.6, 0.9, 1.4, 2.5] {
+                let h = 1e-6;
+                let fd = (c.factor(xi + h) - c.factor(xi - h)) / (2.0 * h);
+                let an = c.factor_derivative(xi);
+                assert!((fd - an).abs() < 1e-7, "{c} at {xi}: fd {fd} vs {an}");
+            }
+        }
+    }
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        let theta = [0.8, 1.9, 0.4];
+        let d = [0.31, -0.12, 0.57];
+        for c in Correlation::ALL {
+            let th: Vec<f64> = if c == Correlation::ExpG {
+                vec![0.8, 1.9, 0.4, 1.6]
+            } else {
+                theta.to_vec()
+            };
+            let mut g = [0.0; 3];
+            let r = c.value_and_gradient(&th, &d, &mut g);
+            assert!((r - c.value(&th, &d)).abs() < 1e-15, "{c}");
+            for k in 0..3 {
+                let h = 1e-6;
+                let mut dp = d;
+                let mut dm = d;
+                dp[k] += h;
+                dm[k] -= h;
+                let fd = (c.value(&th, &dp) - c.value(&th, &dm)) / (2.0 * h);
+                assert!((fd - g[k]).abs() < 1e-7, "{c} dim {k}: fd {fd} vs {}", g[k]);
+            }
+        }
+    }
+
+    #[test]
+    fn batch_fill_equals_pointwise_value() {
+        let theta = [0.7, 1.3];
+        let diffs = [0.1, -0.4, 0.9, 0.2, -0.05, 0.0, 1.2, 1.1];
+        for c in Correlation::ALL {
+            let th: Vec<f64> = if c == Correlation::ExpG {
+                vec![0.7, 1.3, 1.5]
+            } else {
+                theta.to_vec()
+            };
+            let mut out = [0.0; 4];
+            c.fill(&th, 2, &diffs, &mut out);
+            for q in 0..4 {
+                let v = c.value(&th, &diffs[2 * q..2 * q + 2]);
+                assert!(
+                    (out[q] - v).abs() <= 1e-15 * v.abs().max(1e-300),
+                    "{c} pair {q}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn product_over_dimensions() {
+        let theta = [0.5, 2.0];
+        let d = [0.3, 0.2];
+        for c in PRODUCT {
+            let expected = c.factor(0.5 * 0.3) * c.factor(2.0 * 0.2);
+            assert!((c.value(&theta, &d) - expected).abs() < 1e-15, "{c}");
+        }
+        let g = Correlation::Gauss.value(&theta, &d);
+        assert!((g - (-(0.5 * 0.09 + 2.0 * 0.04f64)).exp()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn names_round_trip_and_dace_names_parse() {
+        for c in Correlation::ALL {
+            assert_eq!(c.name().parse::<Correlation>().unwrap(), c);
+        }
+        assert_eq!(
+            "corrgauss".parse::<Correlation>().unwrap(),
+            Correlation::Gauss
+        );
+        assert_eq!(
+            "corrspline".parse::<Correlation>().unwrap(),
+            Correlation::Spline
+        );
+        let err = "gaus".parse::<Correlation>().unwrap_err();
+        assert!(err.contains("gaus") && err.contains("gauss"), "{err}");
+    }
+}

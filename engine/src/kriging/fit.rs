@@ -1,0 +1,762 @@
+//! Fitting a DACE kriging model: normalisation, generalised least squares, the likelihood
+//! objective ψ(θ) and its minimisation.
+//!
+//! Notation follows the DACE report (Lophaven, Nielsen & Søndergaard 2002, eqs. 3.9–3.11 and
+//! section 5): with the correlation matrix `R = C Cᵀ` (Cholesky, C lower), `F̃ = C⁻¹F = QG`
+//! (economy QR), `β = G⁻¹Qᵀ C⁻¹Y`, `ρ = C⁻¹Y − F̃β`, `σ² = ‖ρ‖²/m`, and the objective
+//! `ψ(θ) = σ²·det(R)^(1/m)`, which is a monotone transform of the profile likelihood.
+//!
+//! The [`Likelihood`] workspace holds every buffer the objective needs, allocated once per
+//! training set, so the ~50 evaluations of a theta search allocate nothing.
+
+use super::boxmin::{boxmin, Step};
+use super::correlation::Correlation;
+use super::model::KrigingModel;
+use super::regression::Regression;
+use super::KrigingError;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
+use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
+use faer::{MatMut, MatRef, Par};
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+/// The diagonal regularisation of DACE: `R + (10 + m)·eps·I`.
+pub fn dace_nugget(m: usize) -> f64 {
+    (10.0 + m as f64) * f64::EPSILON
+}
+
+/// How the diagonal of R is regularised beyond DACE's `(10+m)·eps`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "lowercase")]
+pub enum Nugget {
+    /// Exactly DACE: interpolation, `(10+m)·eps` only.
+    Dace,
+    /// A fixed extra nugget (in units of the normalised process variance), for noisy data.
+    Fixed { value: f64 },
+    /// The nugget is a parameter of the likelihood, searched with theta within the bounds.
+    Fitted {
+        initial: f64,
+        lower: f64,
+        upper: f64,
+    },
+}
+
+/// Which model to fit: trend, correlation family and nugget.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct KrigingSpec {
+    pub regression: Regression,
+    pub correlation: Correlation,
+    pub nugget: Nugget,
+}
+
+impl Default for KrigingSpec {
+    fn default() -> Self {
+        KrigingSpec {
+            regression: Regression::Constant,
+            correlation: Correlation::Gauss,
+            nugget: Nugget::Dace,
+        }
+    }
+}
+
+/// How theta is chosen: fixed, or searched by boxmin inside bounds.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum ThetaChoice {
+    Fixed(Vec<f64>),
+    Search(ThetaSearch),
+}
+
+/// The settings of the likelihood maximisation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ThetaSearch {
+    pub theta0: Vec<f64>,
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+    /// Extra boxmin runs from log-uniform random starts (0 = DACE exactly). The best ψ wins.
+    pub extra_starts: usize,
+    /// Seed of the random starts (deterministic).
+    pub seed: u64,
+}
+
+impl ThetaSearch {
+    /// DACE's usual setting: θ0 = 1 in [1e-3, 1e2] for every parameter, no extra starts.
+    pub fn dace_default(n_params: usize) -> Self {
+        ThetaSearch {
+            theta0: vec![1.0; n_params],
+            lower: vec![1e-3; n_params],
+            upper: vec![1e2; n_params],
+            extra_starts: 0,
+            seed: 0,
+        }
+    }
+}
+
+/// What the fit found, beside the model: the objective and the search history.
+#[derive(Clone, Debug)]
+pub struct FitReport {
+    pub theta: Vec<f64>,
+    pub nugget: f64,
+    pub psi: f64,
+    /// Number of objective evaluations.
+    pub evaluations: usize,
+    /// The boxmin history of the start that won (DACE's `perf`).
+    pub history: Vec<Step>,
+}
+
+/// Training data after DACE's normalisation (zero mean, unit n−1 standard deviation; a zero
+/// spread is replaced by 1), with the validation DACE performs.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct TrainingSet {
+    pub n: usize,
+    pub dim: usize,
+    /// Normalised sites, row-major n×dim.
+    pub s: Vec<f64>,
+    /// Normalised responses.
+    pub y: Vec<f64>,
+    pub mean_x: Vec<f64>,
+    pub std_x: Vec<f64>,
+    pub mean_y: f64,
+    pub std_y: f64,
+}
+
+impl TrainingSet {
+    /// `x` is row-major n×dim in user units, `y` has n values.
+    pub fn new(x: &[f64], y: &[f64], dim: usize) -> Result<Self, KrigingError> {
+        let n = y.len();
+        if dim == 0 {
+            return Err(KrigingError::Input("the sites have no coordinates".into()));
+        }
+        if x.len() != n * dim {
+            return Err(KrigingError::Input(format!(
+                "{} coordinates given for {n} sites of dimension {dim}",
+                x.len()
+            )));
+        }
+        if n < 2 {
+            return Err(KrigingError::TooFewSites { n, needed: 2 });
+        }
+        for (i, v) in x.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(KrigingError::NonFinite {
+                    row: i / dim,
+                    column: Some(i % dim),
+                });
+            }
+        }
+        if let Some(i) = y.iter().position(|v| !v.is_finite()) {
+            return Err(KrigingError::NonFinite {
+                row: i,
+                column: None,
+            });
+        }
+        let (mean_x, std_x): (Vec<f64>, Vec<f64>) = (0..dim)
+            .map(|k| mean_std((0..n).map(|i| x[i * dim + k])))
+            .unzip();
+        let (mean_y, std_y) = mean_std(y.iter().copied());
+        let mut s = vec![0.0; n * dim];
+        for i in 0..n {
+            for k in 0..dim {
+                s[i * dim + k] = (x[i * dim + k] - mean_x[k]) / std_x[k];
+            }
+        }
+        let yn = y.iter().map(|v| (v - mean_y) / std_y).collect();
+        Ok(TrainingSet {
+            n,
+            dim,
+            s,
+            y: yn,
+            mean_x,
+            std_x,
+            mean_y,
+            std_y,
+        })
+    }
+
+    pub fn site(&self, i: usize) -> &[f64] {
+        &self.s[i * self.dim..(i + 1) * self.dim]
+    }
+}
+
+/// Mean and n−1 standard deviation; a zero (or non-finite) spread becomes 1, as in DACE.
+fn mean_std(values: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
+    let n = values.clone().count() as f64;
+    let mean = values.clone().sum::<f64>() / n;
+    let var = values.map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1.0);
+    let sd = var.sqrt();
+    (mean, if sd > 0.0 && sd.is_finite() { sd } else { 1.0 })
+}
+
+/// The pieces of a GLS fit at one theta: everything the predictor needs.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct GlsFit {
+    /// Cholesky factor of R, column-major n×n (lower triangle meaningful).
+    pub c: Vec<f64>,
+    /// `F̃ = C⁻¹F`, column-major n×p.
+    pub ft: Vec<f64>,
+    /// Upper-triangular G of `F̃ = QG`, column-major p×p.
+    pub g: Vec<f64>,
+    pub beta: Vec<f64>,
+    /// `γ = R⁻¹(Y − Fβ)` (normalised units).
+    pub gamma: Vec<f64>,
+    /// `σ²` in normalised units.
+    pub sigma2: f64,
+    pub psi: f64,
+    pub log_det_r: f64,
+}
+
+/// Why the objective has no value at some theta (DACE returns `+inf` there).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum ObjectiveFailure {
+    /// R is not positive definite (its Cholesky failed at this pivot).
+    NotPositiveDefinite { pivot: usize },
+    /// `F̃` is too ill-conditioned (rcond(G) < 1e-10) although F itself is fine.
+    IllConditionedFt,
+}
+
+/// Workspace for evaluating ψ at many thetas on one training set without allocating.
+pub struct Likelihood<'a> {
+    data: &'a TrainingSet,
+    spec: KrigingSpec,
+    n_pairs: usize,
+    /// Normalised differences of every pair (k < l), pair-major: n_pairs × dim.
+    diffs: Vec<f64>,
+    /// F, column-major n×p.
+    f: Vec<f64>,
+    p: usize,
+    corr: Vec<f64>,
+    r: Vec<f64>,
+    ft: Vec<f64>,
+    yt: Vec<f64>,
+    qr: Vec<f64>,
+    qty: Vec<f64>,
+    g: Vec<f64>,
+    beta: Vec<f64>,
+    rho: Vec<f64>,
+    chol_mem: MemBuffer,
+    /// Condition of F (1-norm estimate from its QR), computed only if needed.
+    f_rcond: Option<f64>,
+    pub evaluations: usize,
+}
+
+impl<'a> Likelihood<'a> {
+    pub fn new(data: &'a TrainingSet, spec: &KrigingSpec) -> Result<Self, KrigingError> {
+        let (n, dim) = (data.n, data.dim);
+        let p = spec.regression.n_terms(dim);
+        if p > n {
+            return Err(KrigingError::TooFewSites { n, needed: p });
+        }
+        let n_pairs = n * (n - 1) / 2;
+        let mut diffs = Vec::with_capacity(n_pairs * dim);
+        for k in 0..n {
+            for l in k + 1..n {
+                let (a, b) = (data.site(k), data.site(l));
+                let mut l1 = 0.0;
+                for j in 0..dim {
+                    diffs.push(a[j] - b[j]);
+                    l1 += (a[j] - b[j]).abs();
+                }
+                if l1 == 0.0 {
+                    return Err(KrigingError::DuplicateSites {
+                        first: k,
+                        second: l,
+                    });
+                }
+            }
+        }
+        let mut f = vec![0.0; n * p];
+        let mut row = vec![0.0; p];
+        for i in 0..n {
+            spec.regression.eval(data.site(i), &mut row);
+            for q in 0..p {
+                f[q * n + i] = row[q];
+            }
+        }
+        let chol_mem = MemBuffer::new(cholesky_in_place_scratch::<f64>(
+            n,
+            Par::Seq,
+            Default::default(),
+        ));
+        Ok(Likelihood {
+            data,
+            spec: spec.clone(),
+            n_pairs,
+            diffs,
+            f,
+            p,
+            corr: vec![0.0; n_pairs],
+            r: vec![0.0; n * n],
+            ft: vec![0.0; n * p],
+            yt: vec![0.0; n],
+            qr: vec![0.0; n * p],
+            qty: vec![0.0; n],
+            g: vec![0.0; p * p],
+            beta: vec![0.0; p],
+            rho: vec![0.0; n],
+            chol_mem,
+            f_rcond: None,
+            evaluations: 0,
+        })
+    }
+
+    pub fn n_terms(&self) -> usize {
+        self.p
+    }
+
+    /// The number of searched parameters: the correlation's, plus one for a fitted nugget.
+    pub fn n_search_params(&self) -> usize {
+        self.spec.correlation.n_params(self.data.dim)
+            + usize::from(matches!(self.spec.nugget, Nugget::Fitted { .. }))
+    }
+
+    /// Splits a search vector into (theta, extra nugget).
+    fn split<'b>(&self, params: &'b [f64]) -> (&'b [f64], f64) {
+        match self.spec.nugget {
+            Nugget::Dace => (params, 0.0),
+            Nugget::Fixed { value } => (params, value),
+            Nugget::Fitted { .. } => {
+                let (t, nu) = params.split_at(params.len() - 1);
+                (t, nu[0])
+            }
+        }
+    }
+
+    /// ψ at `params` (theta, then the nugget when it is fitted), or `+inf` where undefined.
+    pub fn psi(&mut self, params: &[f64]) -> Result<f64, KrigingError> {
+        match self.evaluate(params)? {
+            Ok(psi) => Ok(psi),
+            Err(_) => Ok(f64::INFINITY),
+        }
+    }
+
+    /// Evaluates the GLS solution at `params`, leaving C, F̃, G, β and ρ in the workspace.
+    /// The outer error is fatal (a badly conditioned F, which no theta fixes); the inner one is
+    /// DACE's "objective is infinite here".
+    fn evaluate(&mut self, params: &[f64]) -> Result<Result<f64, ObjectiveFailure>, KrigingError> {
+        self.evaluations += 1;
+        let (n, p, dim) = (self.data.n, self.p, self.data.dim);
+        let (theta, extra) = self.split(params);
+        let corr_model = self.spec.correlation;
+
+        // R: pair correlations into the strict lower triangle, 1 + nugget on the diagonal.
+        corr_model.fill(theta, dim, &self.diffs, &mut self.corr);
+        let mu = dace_nugget(n) + extra;
+        let mut q = 0;
+        for k in 0..n {
+            self.r[k * n + k] = 1.0 + mu;
+            for l in k + 1..n {
+                self.r[k * n + l] = self.corr[q];
+                q += 1;
+            }
+        }
+        debug_assert_eq!(q, self.n_pairs);
+
+        let stack = MemStack::new(&mut self.chol_mem);
+        let r_mat = MatMut::from_column_major_slice_mut(&mut self.r, n, n);
+        if let Err(faer::linalg::cholesky::llt::factor::LltError::NonPositivePivot { index }) =
+            cholesky_in_place(
+                r_mat,
+                Default::default(),
+                Par::Seq,
+                stack,
+                Default::default(),
+            )
+        {
+            return Ok(Err(ObjectiveFailure::NotPositiveDefinite { pivot: index }));
+        }
+        let c = MatRef::from_column_major_slice(&self.r, n, n);
+
+        // F̃ = C⁻¹F and Ỹ = C⁻¹Y.
+        self.ft.copy_from_slice(&self.f);
+        solve_lower_triangular_in_place(
+            c,
+            MatMut::from_column_major_slice_mut(&mut self.ft, n, p),
+            Par::Seq,
+        );
+        self.yt.copy_from_slice(&self.data.y);
+        solve_lower_triangular_in_place(
+            c,
+            MatMut::from_column_major_slice_mut(&mut self.yt, n, 1),
+            Par::Seq,
+        );
+
+        // Economy QR of F̃ (Householder), applied to Ỹ at the same time.
+        self.qr.copy_from_slice(&self.ft);
+        self.qty.copy_from_slice(&self.yt);
+        householder_qr(&mut self.qr, n, p, &mut self.qty);
+        for j in 0..p {
+            for i in 0..p {
+                self.g[j * p + i] = if i <= j { self.qr[j * n + i] } else { 0.0 };
+            }
+        }
+        if rcond_upper(&self.g, p) < 1e-10 {
+            if self.f_rcond_value() < 1e-15 {
+                return Err(KrigingError::IllConditionedRegression);
+            }
+            return Ok(Err(ObjectiveFailure::IllConditionedFt));
+        }
+        // β = G⁻¹ (QᵀỸ)[0..p]
+        for i in (0..p).rev() {
+            let mut s = self.qty[i];
+            for j in i + 1..p {
+                s -= self.g[j * p + i] * self.beta[j];
+            }
+            self.beta[i] = s / self.g[i * p + i];
+        }
+        // ρ = Ỹ − F̃β, σ² = ‖ρ‖²/m, ψ = σ²·Π diag(C)^(2/m) (DACE's own arithmetic).
+        let mut ss = 0.0;
+        for i in 0..n {
+            let mut v = self.yt[i];
+            for j in 0..p {
+                v -= self.ft[j * n + i] * self.beta[j];
+            }
+            self.rho[i] = v;
+            ss += v * v;
+        }
+        let sigma2 = ss / n as f64;
+        let e = 2.0 / n as f64;
+        let mut det_root = 1.0;
+        for i in 0..n {
+            det_root *= self.r[i * n + i].powf(e);
+        }
+        Ok(Ok(sigma2 * det_root))
+    }
+
+    fn f_rcond_value(&mut self) -> f64 {
+        if let Some(v) = self.f_rcond {
+            return v;
+        }
+        let (n, p) = (self.data.n, self.p);
+        let mut qr = self.f.clone();
+        let mut dummy = vec![0.0; n];
+        householder_qr(&mut qr, n, p, &mut dummy);
+        let mut g = vec![0.0; p * p];
+        for j in 0..p {
+            for i in 0..=j {
+                g[j * p + i] = qr[j * n + i];
+            }
+        }
+        let v = rcond_upper(&g, p);
+        self.f_rcond = Some(v);
+        v
+    }
+
+    /// The full GLS fit at `params`, for the predictor.
+    pub fn gls(&mut self, params: &[f64]) -> Result<GlsFit, KrigingError> {
+        let psi = match self.evaluate(params)? {
+            Ok(psi) => psi,
+            Err(ObjectiveFailure::NotPositiveDefinite { pivot }) => {
+                return Err(KrigingError::NotPositiveDefinite {
+                    theta: params.to_vec(),
+                    pivot,
+                })
+            }
+            Err(ObjectiveFailure::IllConditionedFt) => {
+                return Err(KrigingError::IllConditionedFt {
+                    theta: params.to_vec(),
+                })
+            }
+        };
+        let n = self.data.n;
+        // γ = ρᵀC⁻¹, i.e. solve Cᵀγ = ρ.
+        let mut gamma = self.rho.clone();
+        let c = MatRef::from_column_major_slice(&self.r, n, n);
+        faer::linalg::triangular_solve::solve_upper_triangular_in_place(
+            c.transpose(),
+            MatMut::from_column_major_slice_mut(&mut gamma, n, 1),
+            Par::Seq,
+        );
+        let log_det_r = 2.0 * (0..n).map(|i| self.r[i * n + i].ln()).sum::<f64>();
+        let mut cmat = self.r.clone();
+        // Keep only the lower triangle so the stored factor is unambiguous.
+        for j in 0..n {
+            for i in 0..j {
+                cmat[j * n + i] = 0.0;
+            }
+        }
+        Ok(GlsFit {
+            c: cmat,
+            ft: self.ft.clone(),
+            g: self.g.clone(),
+            beta: self.beta.clone(),
+            gamma,
+            sigma2: psi_sigma2(&self.rho),
+            psi,
+            log_det_r,
+        })
+    }
+}
+
+fn psi_sigma2(rho: &[f64]) -> f64 {
+    rho.iter().map(|v| v * v).sum::<f64>() / rho.len() as f64
+}
+
+/// In-place Householder QR of the column-major n×p matrix `a` (n ≥ p). On return the upper
+/// triangle holds G (up to the signs of its rows, which no quantity of the model depends on);
+/// `b` is overwritten by Qᵀb.
+fn householder_qr(a: &mut [f64], n: usize, p: usize, b: &mut [f64]) {
+    for k in 0..p {
+        let col = &a[k * n..(k + 1) * n];
+        let norm = col[k..].iter().map(|v| v * v).sum::<f64>().sqrt();
+        if norm == 0.0 {
+            continue;
+        }
+        let alpha = if col[k] > 0.0 { -norm } else { norm };
+        // v = x − αe₁, stored in place below the diagonal; vᵀv = 2(norm² − α x_k).
+        let vk = col[k] - alpha;
+        let vtv = 2.0 * (norm * norm - alpha * col[k]);
+        a[k * n + k] = vk;
+        let apply = |target: &mut [f64], v: &[f64]| {
+            let s: f64 = v[k..].iter().zip(&target[k..]).map(|(x, y)| x * y).sum();
+            let scale = 2.0 * s / vtv;
+            for i in k..n {
+                target[i] -= scale * v[i];
+            }
+        };
+        let (head, tail) = a.split_at_mut((k + 1) * n);
+        let v = &head[k * n..];
+        for j in 0..p - k - 1 {
+            apply(&mut tail[j * n..(j + 1) * n], v);
+        }
+        apply(b, v);
+        a[k * n + k] = alpha;
+        for i in k + 1..n {
+            a[k * n + i] = 0.0;
+        }
+    }
+}
+
+/// Reciprocal 1-norm condition number of an upper-triangular p×p matrix (column-major),
+/// computed exactly (p is small). Stands in for Matlab's `rcond` estimate in DACE's test.
+fn rcond_upper(g: &[f64], p: usize) -> f64 {
+    let norm1 = |m: &[f64]| {
+        (0..p)
+            .map(|j| (0..p).map(|i| m[j * p + i].abs()).sum::<f64>())
+            .fold(0.0, f64::max)
+    };
+    if (0..p).any(|i| g[i * p + i] == 0.0) {
+        return 0.0;
+    }
+    // Inverse by back substitution, column by column.
+    let mut inv = vec![0.0; p * p];
+    for c in 0..p {
+        for i in (0..=c).rev() {
+            let mut s = if i == c { 1.0 } else { 0.0 };
+            for j in i + 1..=c {
+                s -= g[j * p + i] * inv[c * p + j];
+            }
+            inv[c * p + i] = s / g[i * p + i];
+        }
+    }
+    let v = 1.0 / (norm1(g) * norm1(&inv));
+    if v.is_finite() {
+        v
+    } else {
+        0.0
+    }
+}
+
+/// Validates theta (or search bounds) for `n_params` parameters.
+fn check_positive(name: &str, values: &[f64], n_params: usize) -> Result<(), KrigingError> {
+    if values.len() != n_params {
+        return Err(KrigingError::ThetaLength {
+            name: name.to_string(),
+            found: values.len(),
+            expected: n_params,
+        });
+    }
+    if let Some((k, v)) = values
+        .iter()
+        .enumerate()
+        .find(|(_, v)| !(v.is_finite() && **v > 0.0))
+    {
+        return Err(KrigingError::Input(format!(
+            "{name}[{k}] = {v}: every value must be finite and > 0"
+        )));
+    }
+    Ok(())
+}
+
+/// Fits the model to `data`: GLS at a fixed theta, or boxmin (plus optional random starts)
+/// on ψ.
+pub fn fit(
+    data: &TrainingSet,
+    spec: &KrigingSpec,
+    theta: &ThetaChoice,
+) -> Result<(KrigingModel, FitReport), KrigingError> {
+    let mut lik = Likelihood::new(data, spec)?;
+    let n_theta = spec.correlation.n_params(data.dim);
+    let (params, history) = match theta {
+        ThetaChoice::Fixed(t) => {
+            let t = spec.correlation.expand_theta(t, data.dim);
+            check_positive("theta", &t, n_theta)?;
+            let mut params = t;
+            if let Nugget::Fitted { initial, .. } = spec.nugget {
+                params.push(initial);
+            }
+            (params, Vec::new())
+        }
+        ThetaChoice::Search(search) => {
+            let expand = |v: &[f64]| spec.correlation.expand_theta(v, data.dim);
+            let (mut t0, mut lo, mut up) = (
+                expand(&search.theta0),
+                expand(&search.lower),
+                expand(&search.upper),
+            );
+            check_positive("theta0", &t0, n_theta)?;
+            check_positive("lower", &lo, n_theta)?;
+            check_positive("upper", &up, n_theta)?;
+            if let Some(k) = (0..n_theta).find(|&k| lo[k] > up[k]) {
+                return Err(KrigingError::Input(format!(
+                    "lower[{k}] = {} is greater than upper[{k}] = {}",
+                    lo[k], up[k]
+                )));
+            }
+            if let Nugget::Fitted {
+                initial,
+                lower,
+                upper,
+            } = spec.nugget
+            {
+                if !(lower > 0.0 && lower <= upper && initial > 0.0) {
+                    return Err(KrigingError::Input(format!(
+                        "fitted nugget needs 0 < lower ≤ upper and initial > 0, found \
+                         initial {initial}, lower {lower}, upper {upper}"
+                    )));
+                }
+                t0.push(initial);
+                lo.push(lower);
+                up.push(upper);
+            }
+            let (params, history) = search_params(&mut lik, &t0, &lo, &up, search)?;
+            (params, history)
+        }
+    };
+    let gls = lik.gls(&params)?;
+    let (theta, nugget) = {
+        let (t, nu) = lik.split(&params);
+        (t.to_vec(), nu)
+    };
+    let report = FitReport {
+        theta: theta.clone(),
+        nugget,
+        psi: gls.psi,
+        evaluations: lik.evaluations,
+        history,
+    };
+    let model = KrigingModel::new(data, spec, theta, nugget, gls);
+    Ok((model, report))
+}
+
+/// boxmin from `t0`, then from `extra_starts` log-uniform random points; the lowest ψ wins
+/// (ties go to the earlier start, so `extra_starts = 0` is DACE exactly).
+fn search_params(
+    lik: &mut Likelihood<'_>,
+    t0: &[f64],
+    lo: &[f64],
+    up: &[f64],
+    search: &ThetaSearch,
+) -> Result<(Vec<f64>, Vec<Step>), KrigingError> {
+    let mut fatal = None;
+    let mut run = |lik: &mut Likelihood<'_>, start: &[f64]| {
+        boxmin(start, lo, up, |t| match lik.psi(t) {
+            Ok(v) => v,
+            Err(e) => {
+                fatal.get_or_insert(e);
+                f64::INFINITY
+            }
+        })
+    };
+    let mut best = run(lik, t0);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(search.seed);
+    for _ in 0..search.extra_starts {
+        let start: Vec<f64> = lo
+            .iter()
+            .zip(up)
+            .map(|(&l, &u)| (l.ln() + rng.random::<f64>() * (u.ln() - l.ln())).exp())
+            .collect();
+        let res = run(lik, &start);
+        if res.value < best.value {
+            best = res;
+        }
+    }
+    if let Some(e) = fatal {
+        return Err(e);
+    }
+    if !best.value.is_finite() {
+        return Err(KrigingError::BadParameterRegion { theta: best.params });
+    }
+    Ok((best.params, best.history))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn householder_qr_reproduces_the_matrix() {
+        let (n, p) = (5, 3);
+        let a: Vec<f64> = (0..n * p)
+            .map(|i| ((i * 7 + 3) % 11) as f64 - 4.5)
+            .collect();
+        let mut qr = a.clone();
+        let mut b: Vec<f64> = (0..n).map(|i| i as f64).collect();
+        let b0 = b.clone();
+        householder_qr(&mut qr, n, p, &mut b);
+        // GᵀG = AᵀA (Q orthogonal), and ‖Qᵀb‖ = ‖b‖.
+        for i in 0..p {
+            for j in 0..p {
+                let ata: f64 = (0..n).map(|k| a[i * n + k] * a[j * n + k]).sum();
+                let gtg: f64 = (0..=i.min(j)).map(|k| qr[i * n + k] * qr[j * n + k]).sum();
+                assert!((ata - gtg).abs() < 1e-12, "{i},{j}: {ata} vs {gtg}");
+            }
+        }
+        let nb: f64 = b.iter().map(|v| v * v).sum();
+        let nb0: f64 = b0.iter().map(|v| v * v).sum();
+        assert!((nb - nb0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rcond_of_identity_and_singular() {
+        assert_eq!(rcond_upper(&[1.0, 0.0, 0.0, 1.0], 2), 1.0);
+        assert_eq!(rcond_upper(&[1.0, 0.0, 1.0, 0.0], 2), 0.0);
+        let v = rcond_upper(&[1.0, 0.0, 0.0, 1e-12], 2);
+        assert!(v < 1e-10);
+    }
+
+    #[test]
+    fn normalisation_uses_n_minus_one_and_unit_spread_for_constants() {
+        let x = [1.0, 5.0, 2.0, 5.0, 3.0, 5.0];
+        let y = [1.0, 2.0, 4.0];
+        let t = TrainingSet::new(&x, &y, 2).unwrap();
+        assert_eq!(t.mean_x, vec![2.0, 5.0]);
+        assert_eq!(t.std_x, vec![1.0, 1.0]);
+        let sd = ((1.0f64 + 0.0 + 4.0) / 2.0 - 0.0).sqrt(); // deviations −1, 0, 2 ... mean 7/3
+        let mean = 7.0 / 3.0;
+        let var = ((1.0 - mean).powi(2) + (2.0 - mean).powi(2) + (4.0 - mean).powi(2)) / 2.0;
+        assert!((t.std_y - var.sqrt()).abs() < 1e-15, "{sd}");
+        assert!((t.mean_y - mean).abs() < 1e-15);
+    }
+
+    #[test]
+    fn duplicate_sites_and_too_few_rows_are_errors() {
+        let x = [0.0, 0.0, 1.0, 1.0, 0.0, 0.0];
+        let t = TrainingSet::new(&x, &[1.0, 2.0, 3.0], 2).unwrap();
+        let e = Likelihood::new(&t, &KrigingSpec::default()).err().unwrap();
+        assert!(matches!(
+            e,
+            KrigingError::DuplicateSites {
+                first: 0,
+                second: 2
+            }
+        ));
+        let x = [0.0, 0.0, 1.0, 1.0, 0.5, 0.2];
+        let t = TrainingSet::new(&x, &[1.0, 2.0, 3.0], 2).unwrap();
+        let spec = KrigingSpec {
+            regression: Regression::Quadratic,
+            ..Default::default()
+        };
+        let e = Likelihood::new(&t, &spec).err().unwrap();
+        assert!(matches!(e, KrigingError::TooFewSites { n: 3, needed: 6 }));
+    }
+}

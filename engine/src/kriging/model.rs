@@ -1,0 +1,291 @@
+//! A fitted kriging model: the DACE predictor (eq. 3.14 of the DACE report / eq. 19 of Pan &
+//! Das), its mean squared error (eq. 3.16 / eq. 20) and the gradients of both.
+//!
+//! For a normalised site x with correlations r to the m training sites and regressors f:
+//! `ŷ = μ_Y + σ_Y·(fᵀβ + γᵀr)`, and with `r̃ = C⁻¹r`, `u = G⁻ᵀ(F̃ᵀr̃ − f)`:
+//! `mse = σ²(1 + uᵀu − r̃ᵀr̃)` (original units; not clipped at 0, as in DACE).
+//!
+//! Batch prediction processes sites in blocks with one triangular solve per block and reusable
+//! buffers ([`PredictWorkspace`]), so predicting many points allocates nothing per point.
+
+use super::correlation::Correlation;
+use super::fit::{GlsFit, KrigingSpec, TrainingSet};
+use super::regression::Regression;
+use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
+use faer::{MatMut, MatRef, Par};
+use serde::{Deserialize, Serialize};
+
+/// Sites per block in batch prediction: large enough for a level-3 triangular solve, small
+/// enough that the block stays in cache at m = a few hundred.
+const BLOCK: usize = 64;
+
+/// A fitted DACE kriging model (serialisable, so it can go into checkpoints).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct KrigingModel {
+    pub regression: Regression,
+    pub correlation: Correlation,
+    /// Correlation parameters (full length, see [`Correlation::n_params`]).
+    pub theta: Vec<f64>,
+    /// Nugget beyond DACE's `(10+m)·eps`, in normalised variance units.
+    pub nugget: f64,
+    pub n: usize,
+    pub dim: usize,
+    /// Normalised training sites, row-major n×dim.
+    pub sites: Vec<f64>,
+    pub mean_x: Vec<f64>,
+    pub std_x: Vec<f64>,
+    pub mean_y: f64,
+    pub std_y: f64,
+    pub gls: GlsFit,
+}
+
+/// Reusable buffers for [`KrigingModel::predict_batch`].
+#[derive(Default)]
+pub struct PredictWorkspace {
+    xn: Vec<f64>,
+    r: Vec<f64>,
+    f: Vec<f64>,
+    diff: Vec<f64>,
+}
+
+impl KrigingModel {
+    pub(crate) fn new(
+        data: &TrainingSet,
+        spec: &KrigingSpec,
+        theta: Vec<f64>,
+        nugget: f64,
+        gls: GlsFit,
+    ) -> Self {
+        KrigingModel {
+            regression: spec.regression,
+            correlation: spec.correlation,
+            theta,
+            nugget,
+            n: data.n,
+            dim: data.dim,
+            sites: data.s.clone(),
+            mean_x: data.mean_x.clone(),
+            std_x: data.std_x.clone(),
+            mean_y: data.mean_y,
+            std_y: data.std_y,
+            gls,
+        }
+    }
+
+    /// Number of regression terms p.
+    pub fn n_terms(&self) -> usize {
+        self.gls.beta.len()
+    }
+
+    /// σ² in original units (DACE's `dmodel.sigma2`).
+    pub fn sigma2(&self) -> f64 {
+        self.std_y * self.std_y * self.gls.sigma2
+    }
+
+    pub fn psi(&self) -> f64 {
+        self.gls.psi
+    }
+
+    /// Predictions (and, if `mse` is given, mean squared errors) at the rows of `x` (row-major,
+    /// user units). `y` and `mse` have one slot per row.
+    pub fn predict_batch(
+        &self,
+        x: &[f64],
+        y: &mut [f64],
+        mut mse: Option<&mut [f64]>,
+        ws: &mut PredictWorkspace,
+    ) {
+        let (n, d, p) = (self.n, self.dim, self.n_terms());
+        let rows = y.len();
+        assert_eq!(x.len(), rows * d, "x must hold {rows} rows of {d} values");
+        if let Some(m) = mse.as_deref() {
+            assert_eq!(m.len(), rows);
+        }
+        ws.xn.resize(BLOCK * d, 0.0);
+        ws.r.resize(n * BLOCK, 0.0);
+        ws.f.resize(p * BLOCK, 0.0);
+        ws.diff.resize(d, 0.0);
+        let c = MatRef::from_column_major_slice(&self.gls.c, n, self.n);
+        let sigma2 = self.sigma2();
+
+        let mut start = 0;
+        while start < rows {
+            let b = BLOCK.min(rows - start);
+            // Normalise the block, correlations to every site (column j of r), regressors.
+            for j in 0..b {
+                let xi = &x[(start + j) * d..(start + j + 1) * d];
+                let xn = &mut ws.xn[j * d..(j + 1) * d];
+                for k in 0..d {
+                    xn[k] = (xi[k] - self.mean_x[k]) / self.std_x[k];
+                }
+                let rcol = &mut ws.r[j * n..(j + 1) * n];
+                for (i, rv) in rcol.iter_mut().enumerate() {
+                    let s = &self.sites[i * d..(i + 1) * d];
+                    for k in 0..d {
+                        ws.diff[k] = xn[k] - s[k];
+                    }
+                    *rv = self.correlation.value(&self.theta, &ws.diff);
+                }
+                self.regression.eval(xn, &mut ws.f[j * p..(j + 1) * p]);
+                let trend: f64 = (0..p).map(|q| ws.f[j * p + q] * self.gls.beta[q]).sum();
+                let corr: f64 = rcol.iter().zip(&self.gls.gamma).map(|(a, g)| a * g).sum();
+                y[start + j] = self.mean_y + self.std_y * (trend + corr);
+            }
+            if let Some(m) = mse.as_deref_mut() {
+                // r̃ = C⁻¹r for the whole block, then u = G⁻ᵀ(F̃ᵀr̃ − f) per site.
+                solve_lower_triangular_in_place(
+                    c,
+                    MatMut::from_column_major_slice_mut(&mut ws.r[..n * b], n, b),
+                    Par::Seq,
+                );
+                for j in 0..b {
+                    let rt = &ws.r[j * n..(j + 1) * n];
+                    let f = &mut ws.f[j * p..(j + 1) * p];
+                    self.solve_u(rt, f);
+                    let uu: f64 = f.iter().map(|v| v * v).sum();
+                    let rr: f64 = rt.iter().map(|v| v * v).sum();
+                    m[start + j] = sigma2 * (1.0 + uu - rr);
+                }
+            }
+            start += b;
+        }
+    }
+
+    /// Overwrites `f` with `u = G⁻ᵀ(F̃ᵀr̃ − f)`.
+    fn solve_u(&self, rt: &[f64], f: &mut [f64]) {
+        let (n, p) = (self.n, self.n_terms());
+        let ft = &self.gls.ft;
+        let g = &self.gls.g;
+        for q in 0..p {
+            let s: f64 = ft[q * n..(q + 1) * n]
+                .iter()
+                .zip(rt)
+                .map(|(a, b)| a * b)
+                .sum();
+            f[q] = s - f[q];
+        }
+        // Forward substitution with Gᵀ (lower): (Gᵀ)_{qj} = G_{jq}.
+        for q in 0..p {
+            let mut s = f[q];
+            for j in 0..q {
+                s -= g[q * p + j] * f[j];
+            }
+            f[q] = s / g[q * p + q];
+        }
+    }
+
+    /// Prediction at one site (user units).
+    pub fn predict(&self, x: &[f64]) -> f64 {
+        let mut y = [0.0];
+        self.predict_batch(x, &mut y, None, &mut PredictWorkspace::default());
+        y[0]
+    }
+
+    /// Prediction and MSE at one site.
+    pub fn predict_with_mse(&self, x: &[f64]) -> (f64, f64) {
+        let (mut y, mut m) = ([0.0], [0.0]);
+        self.predict_batch(x, &mut y, Some(&mut m), &mut PredictWorkspace::default());
+        (y[0], m[0])
+    }
+
+    /// Prediction, its gradient, the MSE and its gradient at one site, all with respect to the
+    /// original (user-unit) coordinates — DACE's four-output `predictor` for a single site.
+    pub fn predict_with_gradients(&self, x: &[f64]) -> PointPrediction {
+        let (n, d, p) = (self.n, self.dim, self.n_terms());
+        assert_eq!(x.len(), d);
+        let xn: Vec<f64> = (0..d)
+            .map(|k| (x[k] - self.mean_x[k]) / self.std_x[k])
+            .collect();
+        let mut r = vec![0.0; n];
+        // dr: n×d, row-major (∂r_i/∂xn_k).
+        let mut dr = vec![0.0; n * d];
+        let mut diff = vec![0.0; d];
+        for i in 0..n {
+            let s = &self.sites[i * d..(i + 1) * d];
+            for k in 0..d {
+                diff[k] = xn[k] - s[k];
+            }
+            r[i] = self.correlation.value_and_gradient(
+                &self.theta,
+                &diff,
+                &mut dr[i * d..(i + 1) * d],
+            );
+        }
+        let mut f = vec![0.0; p];
+        self.regression.eval(&xn, &mut f);
+        let mut df = vec![0.0; p * d];
+        self.regression.jacobian(&xn, &mut df);
+        let beta = &self.gls.beta;
+        let gamma = &self.gls.gamma;
+
+        let sy = (0..p).map(|q| f[q] * beta[q]).sum::<f64>()
+            + r.iter().zip(gamma).map(|(a, b)| a * b).sum::<f64>();
+        let y = self.mean_y + self.std_y * sy;
+        // Scaled gradient (dfᵀβ + drᵀγ), then unscaled by σ_Y / σ_x.
+        let dy: Vec<f64> = (0..d)
+            .map(|k| {
+                let t: f64 = (0..p).map(|q| df[q * d + k] * beta[q]).sum();
+                let c: f64 = (0..n).map(|i| dr[i * d + k] * gamma[i]).sum();
+                (t + c) * self.std_y / self.std_x[k]
+            })
+            .collect();
+
+        // MSE.
+        let c = MatRef::from_column_major_slice(&self.gls.c, n, n);
+        let mut rt = r.clone();
+        solve_lower_triangular_in_place(
+            c,
+            MatMut::from_column_major_slice_mut(&mut rt, n, 1),
+            Par::Seq,
+        );
+        let mut v = f.clone();
+        self.solve_u(&rt, &mut v);
+        let sigma2 = self.sigma2();
+        let mse = sigma2
+            * (1.0 + v.iter().map(|a| a * a).sum::<f64>() - rt.iter().map(|a| a * a).sum::<f64>());
+        // Gradient of the MSE: with Gv = G⁻¹v,
+        // g = (F̃·Gv − r̃)ᵀ(C⁻¹ dr) − (df·Gv)ᵀ, dmse = 2σ² g / σ_x.
+        let g = &self.gls.g;
+        let mut gv = v.clone();
+        for q in (0..p).rev() {
+            let mut s = gv[q];
+            for j in q + 1..p {
+                s -= g[j * p + q] * gv[j];
+            }
+            gv[q] = s / g[q * p + q];
+        }
+        let ft = &self.gls.ft;
+        let w: Vec<f64> = (0..n)
+            .map(|i| (0..p).map(|q| ft[q * n + i] * gv[q]).sum::<f64>() - rt[i])
+            .collect();
+        // C⁻¹ dr (dr as a column-major n×d matrix).
+        let mut cdr = vec![0.0; n * d];
+        for i in 0..n {
+            for k in 0..d {
+                cdr[k * n + i] = dr[i * d + k];
+            }
+        }
+        solve_lower_triangular_in_place(
+            c,
+            MatMut::from_column_major_slice_mut(&mut cdr, n, d),
+            Par::Seq,
+        );
+        let dmse: Vec<f64> = (0..d)
+            .map(|k| {
+                let a: f64 = (0..n).map(|i| w[i] * cdr[k * n + i]).sum();
+                let b: f64 = (0..p).map(|q| df[q * d + k] * gv[q]).sum();
+                2.0 * sigma2 * (a - b) / self.std_x[k]
+            })
+            .collect();
+        PointPrediction { y, dy, mse, dmse }
+    }
+}
+
+/// Everything DACE's `predictor` returns for one site.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PointPrediction {
+    pub y: f64,
+    pub dy: Vec<f64>,
+    pub mse: f64,
+    pub dmse: Vec<f64>,
+}
