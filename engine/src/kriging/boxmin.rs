@@ -277,7 +277,7 @@ mod tests {
     #[test]
     fn finds_the_minimum_of_a_log_quadratic_inside_the_box() {
         // psi(t) = Σ (ln t_j − ln c_j)²: minimum at c, inside [1e-3, 1e2].
-        let c = [0.3, 4.0, 1.7];
+        let c = [0.3f64, 4.0, 1.7];
         let res = boxmin(&[1.0; 3], &[1e-3; 3], &[1e2; 3], |t| {
             t.iter()
                 .zip(&c)

@@ -731,10 +731,9 @@ mod tests {
         let t = TrainingSet::new(&x, &y, 2).unwrap();
         assert_eq!(t.mean_x, vec![2.0, 5.0]);
         assert_eq!(t.std_x, vec![1.0, 1.0]);
-        let sd = ((1.0f64 + 0.0 + 4.0) / 2.0 - 0.0).sqrt(); // deviations −1, 0, 2 ... mean 7/3
-        let mean = 7.0 / 3.0;
+        let mean: f64 = 7.0 / 3.0;
         let var = ((1.0 - mean).powi(2) + (2.0 - mean).powi(2) + (4.0 - mean).powi(2)) / 2.0;
-        assert!((t.std_y - var.sqrt()).abs() < 1e-15, "{sd}");
+        assert!((t.std_y - var.sqrt()).abs() < 1e-15);
         assert!((t.mean_y - mean).abs() < 1e-15);
     }
 
