@@ -7,6 +7,10 @@
 
 use serde::{Deserialize, Serialize};
 
+pub mod oneshot;
+pub mod process;
+pub mod protocol;
+
 /// One bounded, named input of a problem (user units).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Input {
@@ -60,6 +64,15 @@ pub enum EvalError {
     Fatal(String),
 }
 
+/// Which trial and replicate an evaluation belongs to. Out-of-process evaluators pass it on
+/// (PROTOCOL.md `evaluate` params) so a simulator can name its files or logs after the trial;
+/// in-process evaluators have no use for it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub struct EvalContext {
+    pub trial: u64,
+    pub replicate: u32,
+}
+
 /// One evaluator instance. Instances are used from one thread at a time; parallel workers each
 /// get their own from an [`EvaluatorFactory`].
 pub trait Evaluator: Send {
@@ -67,6 +80,18 @@ pub trait Evaluator: Send {
     /// Evaluates `x` (user units, `problem().dim()` values). Returns one value per output;
     /// `y[0]` is the objective. Every random draw must come from `seed`.
     fn evaluate(&mut self, x: &[f64], seed: u64) -> Result<Vec<f64>, EvalError>;
+    /// [`Evaluator::evaluate`] with the trial and replicate it belongs to. The default ignores
+    /// the context, so implementors that have no use for it need not change; the engine calls
+    /// this one.
+    fn evaluate_ctx(
+        &mut self,
+        x: &[f64],
+        seed: u64,
+        ctx: &EvalContext,
+    ) -> Result<Vec<f64>, EvalError> {
+        let _ = ctx;
+        self.evaluate(x, seed)
+    }
 }
 
 /// Builds independent evaluator instances, one per worker.
