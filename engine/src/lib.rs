@@ -3,4 +3,7 @@
 //! The core (space, design, kriging, strategy, optimizer) does no I/O; only `run`, `serve` and
 //! `cli` touch the outside world.
 
+pub mod cli;
 pub mod kriging;
+pub mod table;
+pub mod testdata;

@@ -344,3 +344,16 @@ fn multi_start_never_does_worse_than_dace() {
         }
     }
 }
+
+#[test]
+fn test_data_generator_reproduces_the_reference_designs() {
+    // The README's LCG recipe, implemented independently in `krigopt::testdata`, must give the
+    // stored sites of set b (seed 2 train, 102 test) and the stored Y.
+    let set = load("dace_b_sinquad5_d5_n50.json");
+    let data = krigopt::testdata::sinquad5_dataset(50, 30, 2);
+    assert_eq!(data.x, set.x);
+    assert_eq!(data.x_test, set.x_test);
+    for (a, b) in data.y.iter().zip(&set.y) {
+        assert!((a - b).abs() <= 1e-14 * b.abs().max(1.0), "{a} vs {b}");
+    }
+}

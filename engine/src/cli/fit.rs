@@ -1,0 +1,312 @@
+//! `krigopt fit`: a DACE-style surrogate on CSV files (CLI.md).
+
+use super::values::float_list;
+use super::Failure;
+use crate::kriging::{
+    fit, Correlation, KrigingError, KrigingSpec, Nugget, PredictWorkspace, Regression,
+    ThetaChoice, ThetaSearch, TrainingSet,
+};
+use crate::table::{write_csv, Table};
+use clap::Args;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Args, Debug)]
+pub struct FitArgs {
+    /// Training data: CSV with a header row; the last column is y.
+    #[arg(long, value_name = "FILE.csv")]
+    pub train: PathBuf,
+    /// Sites to predict: CSV with a header row and the training file's input columns (an extra
+    /// last column named like the training y is taken as the true value and gives an RMSE).
+    #[arg(long, value_name = "FILE.csv")]
+    pub predict: PathBuf,
+    /// Trend: constant | linear | quadratic (DACE regpoly0/1/2).
+    #[arg(long, default_value = "constant", value_parser = parse_regression)]
+    pub regression: Regression,
+    /// Correlation family.
+    #[arg(long, default_value = "gauss", value_parser = parse_correlation)]
+    pub correlation: Correlation,
+    /// Fixed theta (one value per input, or one for all): no likelihood search.
+    #[arg(long, value_name = "T1,...", value_parser = float_list, conflicts_with_all = ["theta0", "lower", "upper"])]
+    pub theta: Option<Vec<f64>>,
+    /// Start of the theta search (default 1 for every input).
+    #[arg(long, value_name = "T1,...", value_parser = float_list)]
+    pub theta0: Option<Vec<f64>>,
+    /// Lower bounds of the theta search (default 1e-3).
+    #[arg(long, value_name = "L1,...", value_parser = float_list)]
+    pub lower: Option<Vec<f64>>,
+    /// Upper bounds of the theta search (default 1e2).
+    #[arg(long, value_name = "U1,...", value_parser = float_list)]
+    pub upper: Option<Vec<f64>>,
+    /// Extra boxmin runs from random starts (0 = DACE exactly); the lowest psi wins.
+    #[arg(long, default_value_t = 0)]
+    pub starts: usize,
+    /// Seed of the random starts.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Extra nugget on the diagonal of R (normalised units), for noisy data; `fit` searches it
+    /// with theta in [1e-10, 1].
+    #[arg(long, value_name = "VALUE|fit")]
+    pub nugget: Option<String>,
+    /// Write the prediction CSV here instead of stdout.
+    #[arg(long, value_name = "FILE.csv")]
+    pub out: Option<PathBuf>,
+}
+
+fn parse_regression(s: &str) -> Result<Regression, String> {
+    s.parse()
+}
+
+fn parse_correlation(s: &str) -> Result<Correlation, String> {
+    s.parse()
+}
+
+pub fn run(args: &FitArgs) -> Result<(), Failure> {
+    let started = Instant::now();
+    let train = Table::read(&args.train, false).map_err(|e| Failure::Usage(e.to_string()))?;
+    if train.cols() < 2 {
+        return Err(Failure::Usage(format!(
+            "{}: {} column(s); expected at least one input column and y last",
+            args.train.display(),
+            train.cols()
+        )));
+    }
+    let dim = train.cols() - 1;
+    let mut x = Vec::with_capacity(train.rows * dim);
+    let mut y = Vec::with_capacity(train.rows);
+    for i in 0..train.rows {
+        let row = train.row(i);
+        x.extend_from_slice(&row[..dim]);
+        y.push(row[dim]);
+    }
+    let predict = Table::read(&args.predict, false).map_err(|e| Failure::Usage(e.to_string()))?;
+    let truth = check_predict_columns(&train, &predict, &args.predict)?;
+
+    let spec = KrigingSpec {
+        regression: args.regression,
+        correlation: args.correlation,
+        nugget: parse_nugget(args.nugget.as_deref())?,
+    };
+    let n_params = spec.correlation.n_params(dim);
+    let choice = match &args.theta {
+        Some(t) => ThetaChoice::Fixed(t.clone()),
+        None => {
+            let d = ThetaSearch::dace_default(n_params);
+            ThetaChoice::Search(ThetaSearch {
+                theta0: args.theta0.clone().unwrap_or(d.theta0),
+                lower: args.lower.clone().unwrap_or(d.lower),
+                upper: args.upper.clone().unwrap_or(d.upper),
+                extra_starts: args.starts,
+                seed: args.seed,
+            })
+        }
+    };
+    check_lengths(&choice, n_params, spec.correlation, dim)?;
+
+    let data = TrainingSet::new(&x, &y, dim).map_err(|e| locate(e, &train, &args.train))?;
+    let (model, report) =
+        fit(&data, &spec, &choice).map_err(|e| locate(e, &train, &args.train))?;
+    let fitted_at = started.elapsed();
+
+    let m = predict.rows;
+    let px: Vec<f64> = (0..m)
+        .flat_map(|i| predict.row(i)[..dim].to_vec())
+        .collect();
+    let mut yp = vec![0.0; m];
+    let mut mse = vec![0.0; m];
+    model.predict_batch(&px, &mut yp, Some(&mut mse), &mut PredictWorkspace::default());
+
+    let mut header: Vec<&str> = predict.header[..dim].iter().map(String::as_str).collect();
+    header.extend(["y", "mse"]);
+    let csv = write_csv(&header, m, |i, j| match j {
+        j if j < dim => px[i * dim + j],
+        j if j == dim => yp[i],
+        _ => mse[i],
+    });
+    match &args.out {
+        Some(path) => std::fs::write(path, csv)
+            .map_err(|e| Failure::Run(format!("{}: cannot write: {e}", path.display())))?,
+        None => print!("{csv}"),
+    }
+
+    eprintln!(
+        "kriging fit: {} sites, {} inputs, regression {}, correlation {}",
+        train.rows, dim, spec.regression, spec.correlation
+    );
+    eprintln!("theta  = {}", join(&report.theta));
+    if report.nugget > 0.0 {
+        eprintln!("nugget = {}", report.nugget);
+    }
+    eprintln!("beta   = {}", join(&model.gls.beta));
+    eprintln!("sigma2 = {}", model.sigma2());
+    eprintln!("psi    = {}", report.psi);
+    eprintln!(
+        "likelihood evaluations: {}; fit {:.2} ms, total {:.2} ms",
+        report.evaluations,
+        fitted_at.as_secs_f64() * 1e3,
+        started.elapsed().as_secs_f64() * 1e3
+    );
+    if let Some(col) = truth {
+        let t = predict.column(col);
+        let rmse = (t.iter().zip(&yp).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / m as f64).sqrt();
+        eprintln!("rmse against column '{}' = {rmse}", predict.header[col]);
+    }
+    Ok(())
+}
+
+/// The predict file must have the training inputs' columns, in order; an extra last column
+/// named like the training y holds true values. Returns that column's index.
+fn check_predict_columns(
+    train: &Table,
+    predict: &Table,
+    path: &Path,
+) -> Result<Option<usize>, Failure> {
+    let dim = train.cols() - 1;
+    let inputs = &train.header[..dim];
+    let truth = if predict.cols() == dim {
+        None
+    } else if predict.cols() == dim + 1 && predict.header[dim] == train.header[dim] {
+        Some(dim)
+    } else {
+        return Err(Failure::Usage(format!(
+            "{}: {} columns ({}); expected the {dim} input columns of the training file ({})",
+            path.display(),
+            predict.cols(),
+            predict.header.join(","),
+            inputs.join(",")
+        )));
+    };
+    if let Some(j) = (0..dim).find(|&j| predict.header[j] != inputs[j]) {
+        return Err(Failure::Usage(format!(
+            "{}: column {} is '{}', the training file has '{}' there",
+            path.display(),
+            j + 1,
+            predict.header[j],
+            inputs[j]
+        )));
+    }
+    Ok(truth)
+}
+
+fn check_lengths(
+    choice: &ThetaChoice,
+    n_params: usize,
+    corr: Correlation,
+    dim: usize,
+) -> Result<(), Failure> {
+    let ok = |v: &[f64]| v.len() == 1 || v.len() == n_params || (corr == Correlation::ExpG && v.len() == 2);
+    let expected = if n_params == dim {
+        format!("1 or {dim} values (one per input)")
+    } else {
+        format!("2 or {n_params} values (one per input, then the exponent)")
+    };
+    let check = |flag: &str, v: &[f64]| {
+        if ok(v) {
+            Ok(())
+        } else {
+            Err(Failure::Usage(format!(
+                "--{flag} has {} values, expected {expected}",
+                v.len()
+            )))
+        }
+    };
+    match choice {
+        ThetaChoice::Fixed(t) => {
+            check("theta", t)?;
+            if let Some(k) = t.iter().position(|v| *v <= 0.0) {
+                return Err(Failure::Usage(format!(
+                    "--theta value {} is {}; theta must be > 0",
+                    k + 1,
+                    t[k]
+                )));
+            }
+        }
+        ThetaChoice::Search(s) => {
+            check("theta0", &s.theta0)?;
+            check("lower", &s.lower)?;
+            check("upper", &s.upper)?;
+            let full = |v: &[f64]| corr.expand_theta(v, dim);
+            let (lo, up, t0) = (full(&s.lower), full(&s.upper), full(&s.theta0));
+            for k in 0..n_params {
+                if lo[k] <= 0.0 {
+                    return Err(Failure::Usage(format!(
+                        "--lower value {} is {}; the bounds must satisfy 0 < lower ≤ upper",
+                        k + 1,
+                        lo[k]
+                    )));
+                }
+                if lo[k] > up[k] {
+                    return Err(Failure::Usage(format!(
+                        "--lower value {} ({}) is greater than --upper value {} ({})",
+                        k + 1,
+                        lo[k],
+                        k + 1,
+                        up[k]
+                    )));
+                }
+                if t0[k] <= 0.0 {
+                    return Err(Failure::Usage(format!(
+                        "--theta0 value {} is {}; theta0 must be > 0",
+                        k + 1,
+                        t0[k]
+                    )));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+fn parse_nugget(text: Option<&str>) -> Result<Nugget, Failure> {
+    match text {
+        None => Ok(Nugget::Dace),
+        Some("fit") => Ok(Nugget::Fitted {
+            initial: 1e-6,
+            lower: 1e-10,
+            upper: 1.0,
+        }),
+        Some(v) => match v.parse::<f64>() {
+            Ok(x) if x.is_finite() && x >= 0.0 => Ok(Nugget::Fixed { value: x }),
+            _ => Err(Failure::Usage(format!(
+                "--nugget '{v}': expected a number ≥ 0 or 'fit'"
+            ))),
+        },
+    }
+}
+
+/// Turns a kriging error on the training data into a message with the file's line numbers.
+fn locate(e: KrigingError, table: &Table, path: &Path) -> Failure {
+    let file = path.display();
+    let msg = match &e {
+        KrigingError::NonFinite { row, column } => {
+            let col = column.unwrap_or(table.cols() - 1);
+            format!(
+                "{file}:{}: column {} ('{}') is not a finite number",
+                table.lines[*row],
+                col + 1,
+                table.header[col]
+            )
+        }
+        KrigingError::DuplicateSites { first, second } => format!(
+            "{file}: lines {} and {} have the same inputs; duplicate sites are not allowed",
+            table.lines[*first], table.lines[*second]
+        ),
+        KrigingError::TooFewSites { n, needed } => format!(
+            "{file}: {n} data rows, but the regression needs at least {needed} (use a lower \
+             --regression degree or more data)"
+        ),
+        KrigingError::NotPositiveDefinite { .. }
+        | KrigingError::IllConditionedFt { .. }
+        | KrigingError::IllConditionedRegression
+        | KrigingError::BadParameterRegion { .. } => format!("{file}: {e}"),
+        _ => e.to_string(),
+    };
+    Failure::Usage(msg)
+}
+
+fn join(v: &[f64]) -> String {
+    v.iter()
+        .map(|x| x.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}

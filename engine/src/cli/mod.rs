@@ -1,0 +1,61 @@
+//! The `krigopt` command line: thin wrappers that parse flags, call the library and print.
+//!
+//! Exit status (CLI.md): 0 success, 2 usage or configuration error (the message names the flag,
+//! key or file), 1 failure during a run.
+
+pub mod bench;
+pub mod fit;
+mod values;
+
+use clap::{Parser, Subcommand};
+
+/// A command's failure, with the exit status it maps to.
+#[derive(Debug)]
+pub enum Failure {
+    /// Bad flags, files or configuration: exit 2.
+    Usage(String),
+    /// Something failed during the work itself: exit 1.
+    Run(String),
+}
+
+impl Failure {
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Failure::Usage(_) => 2,
+            Failure::Run(_) => 1,
+        }
+    }
+
+    pub fn message(&self) -> &str {
+        match self {
+            Failure::Usage(m) | Failure::Run(m) => m,
+        }
+    }
+}
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "krigopt",
+    version,
+    about = "Tune expensive simulations with kriging surrogates (ask/tell engine, plugin evaluators)"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Fit a DACE-style kriging surrogate to a CSV file and predict at the rows of another.
+    Fit(fit::FitArgs),
+    /// Run a built-in benchmark and print its table.
+    Bench(bench::BenchArgs),
+}
+
+/// Runs the parsed command.
+pub fn dispatch(cli: Cli) -> Result<(), Failure> {
+    match cli.command {
+        Command::Fit(args) => fit::run(&args),
+        Command::Bench(args) => bench::run(&args),
+    }
+}

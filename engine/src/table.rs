@@ -1,0 +1,202 @@
+//! Numeric CSV tables: a header row of names, then rows of numbers.
+//!
+//! Small on purpose: krigopt's files are plain numeric tables, and a parse error must name the
+//! file, the 1-based line and column, and what was found, which a tiny parser does best.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// A parsed numeric table.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Table {
+    pub header: Vec<String>,
+    /// Row-major values, `rows × header.len()`.
+    pub values: Vec<f64>,
+    pub rows: usize,
+    /// The 1-based file line of each data row, for error messages about a row's content.
+    pub lines: Vec<usize>,
+}
+
+/// A table that could not be read, with its location.
+#[derive(Debug, thiserror::Error)]
+pub enum TableError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: the file is empty (a header row is expected)", path.display())]
+    Empty { path: PathBuf },
+    #[error("{}:{line}: {message}", path.display())]
+    Line {
+        path: PathBuf,
+        line: usize,
+        message: String,
+    },
+}
+
+impl Table {
+    pub fn cols(&self) -> usize {
+        self.header.len()
+    }
+
+    pub fn row(&self, i: usize) -> &[f64] {
+        &self.values[i * self.cols()..(i + 1) * self.cols()]
+    }
+
+    /// Column `j` as a vector.
+    pub fn column(&self, j: usize) -> Vec<f64> {
+        (0..self.rows).map(|i| self.values[i * self.cols() + j]).collect()
+    }
+
+    /// Reads a table from a file. Blank lines and lines starting with `#` are skipped.
+    /// Non-finite cells (`nan`, `inf`) are parse errors unless `allow_non_finite`.
+    pub fn read(path: &Path, allow_non_finite: bool) -> Result<Table, TableError> {
+        let text = std::fs::read_to_string(path).map_err(|source| TableError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text, path, allow_non_finite)
+    }
+
+    /// Parses CSV text; `path` is used in error messages only.
+    pub fn parse(text: &str, path: &Path, allow_non_finite: bool) -> Result<Table, TableError> {
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .map(|(i, l)| (i + 1, l.trim_end_matches('\r')))
+            .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
+        let (hline, header_text) = lines.next().ok_or_else(|| TableError::Empty {
+            path: path.to_path_buf(),
+        })?;
+        let header: Vec<String> = header_text
+            .split(',')
+            .map(|h| h.trim().trim_matches('"').to_string())
+            .collect();
+        if let Some(j) = header.iter().position(|h| h.is_empty()) {
+            return Err(TableError::Line {
+                path: path.to_path_buf(),
+                line: hline,
+                message: format!("column {} of the header has no name", j + 1),
+            });
+        }
+        if header.iter().all(|h| h.parse::<f64>().is_ok()) {
+            return Err(TableError::Line {
+                path: path.to_path_buf(),
+                line: hline,
+                message: "the first row is numeric; a header row with column names is expected"
+                    .into(),
+            });
+        }
+        let cols = header.len();
+        let mut values = Vec::new();
+        let mut rows = 0;
+        let mut row_lines = Vec::new();
+        for (line, l) in lines {
+            let cells: Vec<&str> = l.split(',').collect();
+            if cells.len() != cols {
+                return Err(TableError::Line {
+                    path: path.to_path_buf(),
+                    line,
+                    message: format!(
+                        "{} cells, but the header has {cols} columns",
+                        cells.len()
+                    ),
+                });
+            }
+            for (j, cell) in cells.iter().enumerate() {
+                let cell = cell.trim();
+                let v: f64 = cell.parse().map_err(|_| TableError::Line {
+                    path: path.to_path_buf(),
+                    line,
+                    message: format!(
+                        "column {} ('{}'): '{cell}' is not a number",
+                        j + 1,
+                        header[j]
+                    ),
+                })?;
+                if !allow_non_finite && !v.is_finite() {
+                    return Err(TableError::Line {
+                        path: path.to_path_buf(),
+                        line,
+                        message: format!(
+                            "column {} ('{}'): {cell} is not a finite number",
+                            j + 1,
+                            header[j]
+                        ),
+                    });
+                }
+                values.push(v);
+            }
+            rows += 1;
+            row_lines.push(line);
+        }
+        Ok(Table {
+            header,
+            values,
+            rows,
+            lines: row_lines,
+        })
+    }
+
+}
+
+/// Writes a numeric table as CSV. Floats use Rust's shortest round-trip representation, so a
+/// value read back is bit-identical.
+pub fn write_csv(header: &[&str], rows: usize, value: impl Fn(usize, usize) -> f64) -> String {
+    let mut out = String::with_capacity(rows * header.len() * 20);
+    out.push_str(&header.join(","));
+    out.push('\n');
+    for i in 0..rows {
+        for j in 0..header.len() {
+            if j > 0 {
+                out.push(',');
+            }
+            let _ = write!(out, "{}", value(i, j));
+        }
+        out.push('\n');
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p() -> &'static Path {
+        Path::new("t.csv")
+    }
+
+    #[test]
+    fn parses_header_and_rows() {
+        let t = Table::parse("a, b,y\n1,2,3\n\n# note\n4,5e-1,6\n", p(), false).unwrap();
+        assert_eq!(t.header, vec!["a", "b", "y"]);
+        assert_eq!(t.rows, 2);
+        assert_eq!(t.row(1), &[4.0, 0.5, 6.0]);
+        assert_eq!(t.column(2), vec![3.0, 6.0]);
+        assert_eq!(t.lines, vec![2, 5]);
+    }
+
+    #[test]
+    fn errors_name_file_line_and_column() {
+        let e = Table::parse("a,b\n1,2\n3\n", p(), false).unwrap_err().to_string();
+        assert_eq!(e, "t.csv:3: 1 cells, but the header has 2 columns");
+        let e = Table::parse("a,b\n1,x\n", p(), false).unwrap_err().to_string();
+        assert_eq!(e, "t.csv:2: column 2 ('b'): 'x' is not a number");
+        let e = Table::parse("a,b\n1,nan\n", p(), false).unwrap_err().to_string();
+        assert_eq!(e, "t.csv:2: column 2 ('b'): nan is not a finite number");
+        let e = Table::parse("1,2\n", p(), false).unwrap_err().to_string();
+        assert!(e.contains("header row"), "{e}");
+        assert!(Table::parse("", p(), false).is_err());
+    }
+
+    #[test]
+    fn written_floats_round_trip_exactly() {
+        let vals = [0.1, 1.0 / 3.0, -2.5e-300, 123456789.123456789, f64::MIN_POSITIVE];
+        let text = write_csv(&["v"], vals.len(), |i, _| vals[i]);
+        let t = Table::parse(&text, p(), false).unwrap();
+        for (a, b) in t.column(0).iter().zip(&vals) {
+            assert_eq!(a.to_bits(), b.to_bits());
+        }
+    }
+}
