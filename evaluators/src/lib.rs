@@ -7,6 +7,9 @@
 
 use serde::{Deserialize, Serialize};
 
+pub mod builtin;
+pub mod plugin;
+
 pub mod oneshot;
 pub mod process;
 pub mod protocol;

@@ -1,0 +1,157 @@
+//! Per-call overhead of the in-process plugin path, against calling the same Rust function
+//! directly, in one run (so both see the same machine state).
+//!
+//! Run: `cargo bench -p krigopt-evaluators --bench plugin_overhead`
+//! (set KRIGOPT_TESTFNS_CDYLIB to use a prebuilt testfns cdylib; otherwise it is built with
+//! `cargo build --release`). The objective is trivial (2-D sphere) so the table shows the cost
+//! of the boundary, not of the function.
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use krigopt_evaluators::builtin::builtin;
+use krigopt_evaluators::plugin;
+use krigopt_evaluators::Evaluator;
+use krigopt_plugin::ffi::*;
+use std::hint::black_box;
+use std::time::Instant;
+
+const CALLS: u64 = 2_000_000;
+const ROUNDS: usize = 5;
+
+/// Best-of-ROUNDS nanoseconds per call of `f(i)`.
+fn measure(mut f: impl FnMut(u64) -> f64) -> f64 {
+    let mut best = f64::INFINITY;
+    for _ in 0..ROUNDS {
+        let t = Instant::now();
+        let mut acc = 0.0;
+        for i in 0..CALLS {
+            acc += f(i);
+        }
+        black_box(acc);
+        best = best.min(t.elapsed().as_nanos() as f64 / CALLS as f64);
+    }
+    best
+}
+
+fn point(i: u64) -> [f64; 2] {
+    black_box([i as f64 * 1e-9, 0.5])
+}
+
+fn main() {
+    let so = common::testfns_cdylib(true);
+    let lib = plugin::load(&so).expect("load testfns");
+    let config = r#"{"function":"sphere","dim":2}"#;
+    let factory = lib.factory(config).expect("testfns factory");
+    let mut plugin_eval = factory.new_evaluator().expect("instance");
+    let mut builtin_eval = builtin("sphere", Some(2)).expect("builtin").evaluator();
+
+    // The raw C table, to separate the boundary itself from the host's Vec result.
+    // SAFETY: the library is loaded for the process lifetime by `plugin::load` above; this
+    // second handle refers to the same mapping.
+    let raw = Box::leak(Box::new(
+        unsafe { libloading::Library::new(&so) }.expect("dlopen"),
+    ));
+    let entry: EntryFn = *unsafe { raw.get::<EntryFn>(KRIGOPT_ENTRY_SYMBOL) }.expect("entry");
+    let mut table: *const KrigoptPluginV1 = std::ptr::null();
+    assert_eq!(
+        unsafe { entry(&KrigoptHost::current(), &mut table) },
+        KRIGOPT_OK
+    );
+    let t = unsafe { *table };
+    let (create, evaluate) = (t.create.expect("create"), t.evaluate.expect("evaluate"));
+    let mut inst: *mut KrigoptInstance = std::ptr::null_mut();
+    let c_config = std::ffi::CString::new(config).expect("config");
+    let mut err = [0u8; 256];
+    let code = unsafe {
+        create(
+            c_config.as_ptr(),
+            0,
+            &mut inst,
+            err.as_mut_ptr().cast(),
+            256,
+        )
+    };
+    assert_eq!(code, KRIGOPT_OK);
+
+    let dir = common::scratch_dir("bench");
+    let c_lib = common::cquad(&dir).map(|p| plugin::load(&p).expect("load cquad"));
+    let mut c_eval = c_lib.map(|l| {
+        l.factory(r#"{"dim":2}"#)
+            .expect("cquad factory")
+            .new_evaluator()
+            .expect("cquad")
+    });
+
+    let mut rows: Vec<(&str, f64)> = Vec::new();
+    rows.push((
+        "direct Rust call  krigopt_testfns::functions::sphere(&x)",
+        measure(|i| krigopt_testfns::functions::sphere(&point(i))),
+    ));
+    rows.push((
+        "built-in Evaluator::evaluate (Vec result)",
+        measure(|i| {
+            builtin_eval
+                .evaluate(&point(i), i)
+                .map_or(f64::NAN, |y| y[0])
+        }),
+    ));
+    rows.push((
+        "raw C ABI: table->evaluate (Rust plugin, SDK shim)",
+        measure(|i| {
+            let x = point(i);
+            let mut y = [f64::NAN];
+            // SAFETY: live instance, sizes as described, buffers valid for the call.
+            let code = unsafe {
+                evaluate(
+                    inst,
+                    x.as_ptr(),
+                    2,
+                    i,
+                    y.as_mut_ptr(),
+                    1,
+                    err.as_mut_ptr().cast(),
+                    256,
+                )
+            };
+            if code == KRIGOPT_OK {
+                y[0]
+            } else {
+                f64::NAN
+            }
+        }),
+    ));
+    rows.push((
+        "plugin host: PluginEvaluator::evaluate (Rust testfns)",
+        measure(|i| {
+            plugin_eval
+                .evaluate(&point(i), i)
+                .map_or(f64::NAN, |y| y[0])
+        }),
+    ));
+    if let Some(c) = c_eval.as_mut() {
+        rows.push((
+            "plugin host: PluginEvaluator::evaluate (C cquad)",
+            measure(|i| c.evaluate(&point(i), i).map_or(f64::NAN, |y| y[0])),
+        ));
+    }
+
+    let direct = rows[0].1;
+    println!("\nplugin call overhead, 2-D sphere, best of {ROUNDS} x {CALLS} calls\n");
+    println!(
+        "| {:<58} | {:>9} | {:>12} | {:>9} |",
+        "path", "ns/call", "overhead ns", "ratio"
+    );
+    println!("|{:-<60}|{:->11}|{:->14}|{:->11}|", "", "", "", "");
+    for (name, ns) in &rows {
+        println!(
+            "| {name:<58} | {ns:>9.2} | {:>12.2} | {:>8.1}x |",
+            ns - direct,
+            ns / direct
+        );
+    }
+    println!();
+    // SAFETY: created above, not used afterwards.
+    unsafe { t.destroy.expect("destroy")(inst) };
+    let _ = std::fs::remove_dir_all(&dir);
+}

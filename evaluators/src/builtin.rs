@@ -1,0 +1,167 @@
+//! Built-in analytic evaluators (`--builtin NAME`): the functions of
+//! [`krigopt_testfns::functions`] behind the [`Evaluator`] traits, with no plugin in between.
+//!
+//! They are cheap, deterministic and have known minima, which makes them the yardstick for the
+//! engine itself (strategy comparisons, regression tests, `DESIGN.md` figures).
+
+use crate::{EvalError, Evaluator, EvaluatorFactory, Input, Problem, RunDefaults};
+use krigopt_testfns::functions::{Spec, TestFunction};
+use std::sync::Arc;
+
+/// Why a built-in could not be made.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum BuiltinError {
+    #[error("unknown built-in function `{name}`; known: {known}")]
+    UnknownName { name: String, known: String },
+    /// A dimension the function does not support (fixed-dimension functions, dim < 1, ...).
+    #[error("built-in `{name}`: {message}")]
+    BadDim { name: String, message: String },
+}
+
+/// The names accepted by [`builtin`], in documentation order.
+pub fn builtin_names() -> Vec<&'static str> {
+    TestFunction::ALL.iter().map(|f| f.name()).collect()
+}
+
+/// The built-in `name` in `dim` dimensions. `dim = None` means the function's own dimension
+/// (branin 2, hartmann6 6) or 5 for the dimension-free ones; branin and hartmann6 accept only
+/// their own dimension.
+pub fn builtin(name: &str, dim: Option<usize>) -> Result<BuiltinFactory, BuiltinError> {
+    let function = TestFunction::from_name(name).ok_or_else(|| BuiltinError::UnknownName {
+        name: name.to_owned(),
+        known: TestFunction::known_names(),
+    })?;
+    let spec = Spec::new(function.name(), dim).map_err(|message| BuiltinError::BadDim {
+        name: name.to_owned(),
+        message,
+    })?;
+    Ok(BuiltinFactory::new(spec))
+}
+
+/// Builds [`BuiltinEvaluator`]s; any number may run in parallel.
+#[derive(Clone, Debug)]
+pub struct BuiltinFactory {
+    spec: Spec,
+    problem: Arc<Problem>,
+}
+
+impl BuiltinFactory {
+    pub fn new(spec: Spec) -> Self {
+        let inputs = spec
+            .input_names()
+            .into_iter()
+            .zip(spec.bounds())
+            .map(|(name, (lower, upper))| Input { name, lower, upper })
+            .collect();
+        let problem = Problem {
+            inputs,
+            outputs: vec!["y".to_owned()],
+            stochastic: false,
+            run_defaults: RunDefaults::default(),
+            config: serde_json::json!({"function": spec.function.name(), "dim": spec.dim}),
+        };
+        BuiltinFactory {
+            spec,
+            problem: Arc::new(problem),
+        }
+    }
+
+    pub fn spec(&self) -> Spec {
+        self.spec
+    }
+
+    /// The known global minimum, for tests and reports.
+    pub fn known_minimum(&self) -> f64 {
+        self.spec.function.minimum()
+    }
+
+    /// A concrete (not boxed) evaluator, e.g. for benchmarks.
+    pub fn evaluator(&self) -> BuiltinEvaluator {
+        BuiltinEvaluator {
+            spec: self.spec,
+            problem: Arc::clone(&self.problem),
+        }
+    }
+}
+
+impl EvaluatorFactory for BuiltinFactory {
+    fn problem(&self) -> &Problem {
+        &self.problem
+    }
+
+    fn create(&self) -> Result<Box<dyn Evaluator>, EvalError> {
+        Ok(Box::new(self.evaluator()))
+    }
+}
+
+/// One built-in evaluator instance (stateless; cloning is free).
+#[derive(Clone, Debug)]
+pub struct BuiltinEvaluator {
+    spec: Spec,
+    problem: Arc<Problem>,
+}
+
+impl Evaluator for BuiltinEvaluator {
+    fn problem(&self) -> &Problem {
+        &self.problem
+    }
+
+    fn evaluate(&mut self, x: &[f64], _seed: u64) -> Result<Vec<f64>, EvalError> {
+        if x.len() != self.spec.dim {
+            return Err(EvalError::Failed(format!(
+                "built-in {} expects {} inputs, got {}",
+                self.spec.function.name(),
+                self.spec.dim,
+                x.len()
+            )));
+        }
+        Ok(vec![self.spec.eval(x)])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn known_names_and_errors() {
+        let e = builtin("brannin", None).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "unknown built-in function `brannin`; known: branin, hartmann6, ackley, rastrigin, \
+             rosenbrock, sphere"
+        );
+        let e = builtin("branin", Some(5)).unwrap_err();
+        assert!(e.to_string().contains("2-dimensional"), "{e}");
+        assert_eq!(builtin_names().len(), 6);
+    }
+
+    #[test]
+    fn boxes_and_values() {
+        let f = builtin("branin", None).unwrap();
+        let p = EvaluatorFactory::problem(&f);
+        assert_eq!(p.dim(), 2);
+        assert_eq!((p.inputs[0].lower, p.inputs[0].upper), (-5.0, 10.0));
+        assert_eq!((p.inputs[1].lower, p.inputs[1].upper), (0.0, 15.0));
+        let mut e = f.create().unwrap();
+        let y = e.evaluate(&[std::f64::consts::PI, 2.275], 0).unwrap();
+        assert!((y[0] - 0.397887).abs() < 1e-5);
+        assert!(matches!(e.evaluate(&[1.0], 0), Err(EvalError::Failed(_))));
+
+        let f = builtin("rastrigin", None).unwrap();
+        let p = EvaluatorFactory::problem(&f);
+        assert_eq!(p.dim(), 5);
+        assert_eq!(p.inputs[4].upper, 5.12);
+        assert_eq!(
+            builtin("sphere", Some(3))
+                .unwrap()
+                .evaluator()
+                .evaluate(&[1.0; 3], 0),
+            Ok(vec![3.0])
+        );
+        assert_eq!(
+            builtin("hartmann6", None).unwrap().known_minimum(),
+            -3.32237
+        );
+    }
+}
