@@ -1026,7 +1026,8 @@ impl Pool {
             Attempt::Died(first) => match self.attempt(&params)? {
                 Attempt::Done(r) => r,
                 Attempt::Died(second) => Err(EvalError::Failed(format!(
-                    "the evaluation killed its worker twice; first: {first}; then: {second}"
+                    "the worker died or misbehaved on this evaluation twice (it was retried once on a \
+                     fresh worker); first: {first}; then: {second}"
                 ))),
             },
         }
