@@ -133,9 +133,12 @@ fn search_dirs_tagged() -> Vec<(PathBuf, DirKind)> {
         .ok()
         .and_then(|e| e.parent().map(Path::to_path_buf));
     if let Some(exe_dir) = exe_dir {
-        let lib = exe_dir.join("..").join("lib").join("krigopt");
+        // current_exe is canonical on Linux, so its parent is the real `..`.
+        let up = exe_dir
+            .parent()
+            .map_or_else(|| exe_dir.join(".."), Path::to_path_buf);
         dirs.push((exe_dir, DirKind::ExeDir));
-        dirs.push((lib, DirKind::PluginDir));
+        dirs.push((up.join("lib").join("krigopt"), DirKind::PluginDir));
     }
     dirs
 }
@@ -364,6 +367,12 @@ fn registry() -> &'static Mutex<HashMap<PathBuf, &'static PluginLibrary>> {
 /// Resolves `spec` (NAME or PATH) and loads it: [`resolve`] then [`load`].
 pub fn open(spec: &str) -> Result<&'static PluginLibrary, PluginError> {
     load(&resolve(spec)?)
+}
+
+/// Opens `spec` (NAME or PATH) and makes a factory for `config` (JSON object text, "" →
+/// defaults): what `--plugin SPEC` with an `[evaluator]` config needs.
+pub fn factory(spec: &str, config: &str) -> Result<PluginFactory, PluginError> {
+    open(spec)?.factory(config)
 }
 
 /// Loads and negotiates the plugin file at `path`; loading the same file again returns the
@@ -610,6 +619,23 @@ impl PluginLibrary {
             "describe asked for a larger buffer again after being given the {} bytes it asked for",
             buf.len()
         )))
+    }
+
+    /// Everything `krigopt plugin info` shows, as one JSON document: `path`, `abi`
+    /// ("1.0"), `flags` (names), `name`, `version`, `description` and `problem` (the
+    /// description JSON for `config`, as the plugin wrote it).
+    pub fn info_document(&self, config: &str) -> Result<Value, PluginError> {
+        let described = self.describe(config)?;
+        let i = &self.info;
+        Ok(serde_json::json!({
+            "path": i.path.display().to_string(),
+            "abi": format!("{}.{}", i.abi_major, i.abi_minor),
+            "flags": i.flag_names(),
+            "name": i.name,
+            "version": i.version,
+            "description": i.description,
+            "problem": described.json,
+        }))
     }
 
     /// A factory of evaluator instances for `config`. Describes the problem and creates a first

@@ -29,7 +29,7 @@ fn discovery_by_name_and_listing() {
         .unwrap()
         .to_path_buf();
     assert_eq!(dirs[2], exe_dir);
-    assert!(dirs[3].ends_with("../lib/krigopt"));
+    assert_eq!(dirs[3], exe_dir.parent().unwrap().join("lib/krigopt"));
 
     assert_eq!(
         plugin::find_plugin("tf").unwrap(),

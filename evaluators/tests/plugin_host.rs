@@ -78,6 +78,29 @@ fn rust_plugin_negotiates_and_matches_the_analytic_functions() {
 }
 
 #[test]
+fn info_document_for_plugin_info() {
+    let doc = testfns()
+        .info_document(r#"{"function":"hartmann6"}"#)
+        .unwrap();
+    assert_eq!(doc["abi"], "1.0");
+    assert_eq!(doc["name"], "testfns");
+    assert_eq!(
+        doc["flags"],
+        serde_json::json!(["INSTANCE_SEND", "INSTANCES_PARALLEL"])
+    );
+    assert_eq!(doc["problem"]["inputs"].as_array().unwrap().len(), 6);
+    assert_eq!(doc["problem"]["config"]["function"], "hartmann6");
+    let text = testfns().info().to_string();
+    assert!(
+        text.contains("abi:         1.0") && text.contains("name:        testfns"),
+        "{text}"
+    );
+    let spec = common::testfns_cdylib(false);
+    let f = plugin::factory(spec.to_str().unwrap(), r#"{"function":"ackley"}"#).unwrap();
+    assert_eq!(EvaluatorFactory::problem(&f).dim(), 5);
+}
+
+#[test]
 fn same_file_loads_once() {
     let a = testfns();
     let b = plugin::load(&common::testfns_cdylib(false)).unwrap();
