@@ -106,6 +106,33 @@
 //!   written to the run's record.
 //! - **Describe is a pure function of the config.** The shim calls it on every `describe` and
 //!   `create` to learn `n_in`/`n_out`, so keep it cheap and deterministic.
+//! - **Do not build the plugin with `panic = "abort"`.** The shims catch unwinding panics; an
+//!   aborting panic cannot be caught and takes the whole optimisation run down with it.
+//!
+//! # Testing a plugin
+//!
+//! Keep `rlib` in the crate types and test the trait impl directly (`MyPlugin::describe(..)`,
+//! `MyPlugin::create(..)` then `evaluate`): that covers the model without any FFI. To test the
+//! exported library as the engine sees it, load the cdylib with
+//! `krigopt_evaluators::plugin::load(path)` in an integration test; during `cargo test` the
+//! cdylib is only in `target/<profile>/deps`, so build it with
+//! `cargo build -p <crate> --lib --message-format=json` and take the path of the artifact whose
+//! kinds include `cdylib` (see `evaluators/tests/common/mod.rs`). From the shell,
+//! `krigopt plugin info ./libkrigopt_NAME.so` prints the negotiated ABI, flags and description.
+//!
+//! # What the shims do at the boundary
+//!
+//! | C call      | checks, in order                                    | maps to                        |
+//! |-------------|-----------------------------------------------------|--------------------------------|
+//! | entry       | NULL host/out; `abi_major == 1`                     | `BAD_ARGUMENT`, `INCOMPATIBLE` |
+//! | `describe`  | NULL / non-UTF-8 config; `Err(msg)`; panic          | `-(bytes for msg incl. NUL)`   |
+//! | `create`    | NULL out/config; describe `Err`; create `Err`; panic| `BAD_ARGUMENT`; panic `FATAL`  |
+//! | `evaluate`  | NULLs; poisoned; `n_in`/`n_out` ≠ description       | `BAD_ARGUMENT` / `FATAL`       |
+//! |             | `Failed` / `Fatal` / panic                          | `EVAL_FAILED` / `FATAL`        |
+//! | `destroy`   | NULL is a no-op; a panicking `Drop` is swallowed    | —                              |
+//!
+//! A negative `describe` answer is minus the bytes the whole message needs, so a host can
+//! retry with a buffer large enough to read it in full.
 
 use std::any::Any;
 use std::ffi::CStr;
