@@ -106,6 +106,13 @@
 //!   written to the run's record.
 //! - **Describe is a pure function of the config.** The shim calls it on every `describe` and
 //!   `create` to learn `n_in`/`n_out`, so keep it cheap and deterministic.
+//! - **Never link two plugin rlibs into one binary.** `export_plugin!` defines the unmangled
+//!   symbol `krigopt_plugin_entry_v1` in your crate, and it is there in the rlib too (one rustc
+//!   run makes both crate types). A binary that depends on two plugin crates' rlibs fails to
+//!   link with "duplicate symbol: krigopt_plugin_entry_v1". Depend on a plugin's rlib only from
+//!   its own tests and benches; code that needs a plugin's model elsewhere should load the
+//!   cdylib, or share the model's source (the engine's built-ins include
+//!   `plugins/testfns/src/functions.rs` by `#[path]` for this reason).
 //! - **Do not build the plugin with `panic = "abort"`.** The shims catch unwinding panics; an
 //!   aborting panic cannot be caught and takes the whole optimisation run down with it.
 //!
