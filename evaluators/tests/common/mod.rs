@@ -114,7 +114,15 @@ pub fn compile_c_plugin(dir: &Path, file_name: &str, src: &str) -> Option<PathBu
     let out_path = dir.join(file_name);
     let out = Command::new(&cc)
         .args([
-            "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-I",
+            "-shared",
+            "-fPIC",
+            "-O2",
+            "-std=c99",
+            "-pedantic",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-I",
         ])
         .arg(workspace_root().join("plugins/include"))
         .arg("-o")
