@@ -20,19 +20,58 @@ const CALLS: u64 = 2_000_000;
 const ROUNDS: usize = 5;
 
 /// Best-of-ROUNDS nanoseconds per call of `f(i)`.
-fn measure(mut f: impl FnMut(u64) -> f64) -> f64 {
+fn measure(f: impl FnMut(u64) -> f64) -> f64 {
+    measure_n(CALLS, f)
+}
+
+fn measure_n(calls: u64, mut f: impl FnMut(u64) -> f64) -> f64 {
     let mut best = f64::INFINITY;
     for _ in 0..ROUNDS {
         let t = Instant::now();
         let mut acc = 0.0;
-        for i in 0..CALLS {
+        for i in 0..calls {
             acc += f(i);
         }
         black_box(acc);
-        best = best.min(t.elapsed().as_nanos() as f64 / CALLS as f64);
+        best = best.min(t.elapsed().as_nanos() as f64 / calls as f64);
     }
     best
 }
+
+/// A 2-D sphere plugin in C with no flags (so the host confines each instance to a thread).
+const CONFINED_C: &str = r#"
+#include "krigopt_plugin.h"
+#include <stdlib.h>
+#include <string.h>
+struct krigopt_instance { int unused; };
+static const char DESC[] = "{\"inputs\":[{\"name\":\"a\",\"lower\":-5,\"upper\":5},"
+    "{\"name\":\"b\",\"lower\":-5,\"upper\":5}],\"outputs\":[{\"name\":\"y\"}]}";
+static int64_t d(const char *c, char *buf, int64_t cap) {
+    (void)c;
+    if (buf != NULL && cap >= (int64_t)sizeof DESC) memcpy(buf, DESC, sizeof DESC);
+    return (int64_t)sizeof DESC;
+}
+static int32_t cr(const char *c, uint64_t s, krigopt_instance **out, char *e, int64_t ec) {
+    (void)c; (void)s; (void)e; (void)ec;
+    *out = (krigopt_instance *)calloc(1, sizeof **out);
+    return *out ? KRIGOPT_OK : KRIGOPT_FATAL;
+}
+static void de(krigopt_instance *i) { free(i); }
+static int32_t ev(krigopt_instance *i, const double *x, int32_t n_in, uint64_t s, double *y,
+                  int32_t n_out, char *e, int64_t ec) {
+    (void)i; (void)n_in; (void)s; (void)n_out; (void)e; (void)ec;
+    y[0] = x[0] * x[0] + x[1] * x[1];
+    return KRIGOPT_OK;
+}
+static const krigopt_plugin_v1 T = {sizeof(krigopt_plugin_v1), 1, 0, 0u, "confined", "0", "x",
+                                    d, cr, de, ev};
+int32_t krigopt_plugin_entry_v1(const krigopt_host *h, const krigopt_plugin_v1 **out) {
+    if (h == NULL || out == NULL) return KRIGOPT_BAD_ARGUMENT;
+    if (h->abi_major != 1) return KRIGOPT_INCOMPATIBLE;
+    *out = &T;
+    return KRIGOPT_OK;
+}
+"#;
 
 fn point(i: u64) -> [f64; 2] {
     black_box([i as f64 * 1e-9, 0.5])
@@ -81,6 +120,17 @@ fn main() {
             .expect("cquad factory")
             .new_evaluator()
             .expect("cquad")
+    });
+
+    // The same objective from a C plugin with no flags: its instance is confined to a thread
+    // of its own, so each call is a channel round trip.
+    let confined = common::compile_c_plugin(&dir, "libconfined.so", CONFINED_C)
+        .map(|p| plugin::load(&p).expect("load confined"));
+    let mut confined_eval = confined.map(|l| {
+        l.factory("")
+            .expect("confined factory")
+            .new_evaluator()
+            .expect("inst")
     });
 
     let mut rows: Vec<(&str, f64)> = Vec::new();
@@ -133,6 +183,15 @@ fn main() {
         rows.push((
             "plugin host: PluginEvaluator::evaluate (C cquad)",
             measure(|i| c.evaluate(&point(i), i).map_or(f64::NAN, |y| y[0])),
+        ));
+    }
+
+    if let Some(c) = confined_eval.as_mut() {
+        rows.push((
+            "plugin host, no INSTANCE_SEND (thread-confined, C)",
+            measure_n(CALLS / 20, |i| {
+                c.evaluate(&point(i), i).map_or(f64::NAN, |y| y[0])
+            }),
         ));
     }
 
