@@ -46,7 +46,9 @@ impl Table {
 
     /// Column `j` as a vector.
     pub fn column(&self, j: usize) -> Vec<f64> {
-        (0..self.rows).map(|i| self.values[i * self.cols() + j]).collect()
+        (0..self.rows)
+            .map(|i| self.values[i * self.cols() + j])
+            .collect()
     }
 
     /// Reads a table from a file. Blank lines and lines starting with `#` are skipped.
@@ -98,10 +100,7 @@ impl Table {
                 return Err(TableError::Line {
                     path: path.to_path_buf(),
                     line,
-                    message: format!(
-                        "{} cells, but the header has {cols} columns",
-                        cells.len()
-                    ),
+                    message: format!("{} cells, but the header has {cols} columns", cells.len()),
                 });
             }
             for (j, cell) in cells.iter().enumerate() {
@@ -138,7 +137,6 @@ impl Table {
             lines: row_lines,
         })
     }
-
 }
 
 /// Writes a numeric table as CSV. Floats use Rust's shortest round-trip representation, so a
@@ -179,11 +177,17 @@ mod tests {
 
     #[test]
     fn errors_name_file_line_and_column() {
-        let e = Table::parse("a,b\n1,2\n3\n", p(), false).unwrap_err().to_string();
+        let e = Table::parse("a,b\n1,2\n3\n", p(), false)
+            .unwrap_err()
+            .to_string();
         assert_eq!(e, "t.csv:3: 1 cells, but the header has 2 columns");
-        let e = Table::parse("a,b\n1,x\n", p(), false).unwrap_err().to_string();
+        let e = Table::parse("a,b\n1,x\n", p(), false)
+            .unwrap_err()
+            .to_string();
         assert_eq!(e, "t.csv:2: column 2 ('b'): 'x' is not a number");
-        let e = Table::parse("a,b\n1,nan\n", p(), false).unwrap_err().to_string();
+        let e = Table::parse("a,b\n1,nan\n", p(), false)
+            .unwrap_err()
+            .to_string();
         assert_eq!(e, "t.csv:2: column 2 ('b'): nan is not a finite number");
         let e = Table::parse("1,2\n", p(), false).unwrap_err().to_string();
         assert!(e.contains("header row"), "{e}");
@@ -192,7 +196,13 @@ mod tests {
 
     #[test]
     fn written_floats_round_trip_exactly() {
-        let vals = [0.1, 1.0 / 3.0, -2.5e-300, 123456789.123456789, f64::MIN_POSITIVE];
+        let vals = [
+            0.1,
+            1.0 / 3.0,
+            -2.5e-300,
+            123456789.123456789,
+            f64::MIN_POSITIVE,
+        ];
         let text = write_csv(&["v"], vals.len(), |i, _| vals[i]);
         let t = Table::parse(&text, p(), false).unwrap();
         for (a, b) in t.column(0).iter().zip(&vals) {

@@ -50,7 +50,10 @@ fn median_ms(repeats: usize, mut f: impl FnMut()) -> f64 {
 fn kriging(args: &BenchArgs) -> Result<(), Failure> {
     const N_TEST: usize = 2000;
     println!("kriging on sinquad5, d = 5, gauss correlation, constant trend, theta by boxmin");
-    println!("from 1 in [1e-3, 1e2]; {N_TEST} predictions; median of {} runs.", args.repeats);
+    println!(
+        "from 1 in [1e-3, 1e2]; {N_TEST} predictions; median of {} runs.",
+        args.repeats
+    );
     println!(
         "baseline: one faer Cholesky (allocating, Par::Seq) of an n×n SPD matrix, same run.\n"
     );
@@ -65,8 +68,10 @@ fn kriging(args: &BenchArgs) -> Result<(), Failure> {
         }
         let spec = KrigingSpec::default();
         let choice = ThetaChoice::Search(ThetaSearch::dace_default(5));
-        let train = TrainingSet::new(&data.x, &data.y, 5).map_err(|e| Failure::Run(e.to_string()))?;
-        let (model, report) = fit(&train, &spec, &choice).map_err(|e| Failure::Run(e.to_string()))?;
+        let train =
+            TrainingSet::new(&data.x, &data.y, 5).map_err(|e| Failure::Run(e.to_string()))?;
+        let (model, report) =
+            fit(&train, &spec, &choice).map_err(|e| Failure::Run(e.to_string()))?;
         let fit_ms = median_ms(args.repeats, || {
             let t = TrainingSet::new(&data.x, &data.y, 5).expect("validated above");
             let _ = fit(&t, &spec, &choice);
@@ -139,7 +144,10 @@ fn write_data(
             data.y_test[i]
         }
     });
-    for (file, text) in [(format!("train_{n}.csv"), train), (format!("predict_{n}.csv"), predict)] {
+    for (file, text) in [
+        (format!("train_{n}.csv"), train),
+        (format!("predict_{n}.csv"), predict),
+    ] {
         let path = dir.join(file);
         std::fs::write(&path, text)
             .map_err(|e| Failure::Run(format!("{}: cannot write: {e}", path.display())))?;

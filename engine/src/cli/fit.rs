@@ -1,10 +1,10 @@
 //! `krigopt fit`: a DACE-style surrogate on CSV files (CLI.md).
 
-use super::values::float_list;
+use super::values::{float_list, FloatList};
 use super::Failure;
 use crate::kriging::{
-    fit, Correlation, KrigingError, KrigingSpec, Nugget, PredictWorkspace, Regression,
-    ThetaChoice, ThetaSearch, TrainingSet,
+    fit, Correlation, KrigingError, KrigingSpec, Nugget, PredictWorkspace, Regression, ThetaChoice,
+    ThetaSearch, TrainingSet,
 };
 use crate::table::{write_csv, Table};
 use clap::Args;
@@ -28,16 +28,16 @@ pub struct FitArgs {
     pub correlation: Correlation,
     /// Fixed theta (one value per input, or one for all): no likelihood search.
     #[arg(long, value_name = "T1,...", value_parser = float_list, conflicts_with_all = ["theta0", "lower", "upper"])]
-    pub theta: Option<Vec<f64>>,
+    pub theta: Option<FloatList>,
     /// Start of the theta search (default 1 for every input).
     #[arg(long, value_name = "T1,...", value_parser = float_list)]
-    pub theta0: Option<Vec<f64>>,
+    pub theta0: Option<FloatList>,
     /// Lower bounds of the theta search (default 1e-3).
     #[arg(long, value_name = "L1,...", value_parser = float_list)]
-    pub lower: Option<Vec<f64>>,
+    pub lower: Option<FloatList>,
     /// Upper bounds of the theta search (default 1e2).
     #[arg(long, value_name = "U1,...", value_parser = float_list)]
-    pub upper: Option<Vec<f64>>,
+    pub upper: Option<FloatList>,
     /// Extra boxmin runs from random starts (0 = DACE exactly); the lowest psi wins.
     #[arg(long, default_value_t = 0)]
     pub starts: usize,
@@ -89,13 +89,13 @@ pub fn run(args: &FitArgs) -> Result<(), Failure> {
     };
     let n_params = spec.correlation.n_params(dim);
     let choice = match &args.theta {
-        Some(t) => ThetaChoice::Fixed(t.clone()),
+        Some(t) => ThetaChoice::Fixed(t.0.clone()),
         None => {
             let d = ThetaSearch::dace_default(n_params);
             ThetaChoice::Search(ThetaSearch {
-                theta0: args.theta0.clone().unwrap_or(d.theta0),
-                lower: args.lower.clone().unwrap_or(d.lower),
-                upper: args.upper.clone().unwrap_or(d.upper),
+                theta0: args.theta0.as_ref().map_or(d.theta0, |v| v.0.clone()),
+                lower: args.lower.as_ref().map_or(d.lower, |v| v.0.clone()),
+                upper: args.upper.as_ref().map_or(d.upper, |v| v.0.clone()),
                 extra_starts: args.starts,
                 seed: args.seed,
             })
@@ -104,8 +104,7 @@ pub fn run(args: &FitArgs) -> Result<(), Failure> {
     check_lengths(&choice, n_params, spec.correlation, dim)?;
 
     let data = TrainingSet::new(&x, &y, dim).map_err(|e| locate(e, &train, &args.train))?;
-    let (model, report) =
-        fit(&data, &spec, &choice).map_err(|e| locate(e, &train, &args.train))?;
+    let (model, report) = fit(&data, &spec, &choice).map_err(|e| locate(e, &train, &args.train))?;
     let fitted_at = started.elapsed();
 
     let m = predict.rows;
@@ -114,7 +113,12 @@ pub fn run(args: &FitArgs) -> Result<(), Failure> {
         .collect();
     let mut yp = vec![0.0; m];
     let mut mse = vec![0.0; m];
-    model.predict_batch(&px, &mut yp, Some(&mut mse), &mut PredictWorkspace::default());
+    model.predict_batch(
+        &px,
+        &mut yp,
+        Some(&mut mse),
+        &mut PredictWorkspace::default(),
+    );
 
     let mut header: Vec<&str> = predict.header[..dim].iter().map(String::as_str).collect();
     header.extend(["y", "mse"]);
@@ -194,7 +198,9 @@ fn check_lengths(
     corr: Correlation,
     dim: usize,
 ) -> Result<(), Failure> {
-    let ok = |v: &[f64]| v.len() == 1 || v.len() == n_params || (corr == Correlation::ExpG && v.len() == 2);
+    let ok = |v: &[f64]| {
+        v.len() == 1 || v.len() == n_params || (corr == Correlation::ExpG && v.len() == 2)
+    };
     let expected = if n_params == dim {
         format!("1 or {dim} values (one per input)")
     } else {

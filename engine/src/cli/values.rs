@@ -1,7 +1,11 @@
 //! Parsers for flag values that clap does not know.
 
-/// A comma-separated list of finite numbers, e.g. `--theta 0.7,1.3`.
-pub fn float_list(text: &str) -> Result<Vec<f64>, String> {
+/// A comma-separated list of finite numbers, e.g. `--theta 0.7,1.3` (a newtype, because clap
+/// treats a bare `Vec` as a repeated flag).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FloatList(pub Vec<f64>);
+
+pub fn float_list(text: &str) -> Result<FloatList, String> {
     text.split(',')
         .enumerate()
         .map(|(i, cell)| {
@@ -15,7 +19,8 @@ pub fn float_list(text: &str) -> Result<Vec<f64>, String> {
                 )),
             }
         })
-        .collect()
+        .collect::<Result<Vec<f64>, String>>()
+        .map(FloatList)
 }
 
 #[cfg(test)]
@@ -24,7 +29,7 @@ mod tests {
 
     #[test]
     fn lists() {
-        assert_eq!(float_list("0.7, 1.3").unwrap(), vec![0.7, 1.3]);
+        assert_eq!(float_list("0.7, 1.3").unwrap().0, vec![0.7, 1.3]);
         assert!(float_list("1,,2").unwrap_err().contains("value 2"));
         assert!(float_list("inf").is_err());
     }

@@ -20,6 +20,7 @@
 //! The exponential-type families (`exp`, `expg`, `gauss`) are evaluated as the exponential of a
 //! sum, as DACE does, which is both faster and the exact arithmetic of the reference values.
 
+use super::fastexp;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -101,23 +102,21 @@ impl Correlation {
     pub fn value(self, theta: &[f64], d: &[f64]) -> f64 {
         let th = |k: usize| if theta.len() == 1 { theta[0] } else { theta[k] };
         match self {
-            Correlation::Exp => (-(0..d.len()).map(|k| th(k) * d[k].abs()).sum::<f64>()).exp(),
-            Correlation::Gauss => (-(0..d.len()).map(|k| th(k) * d[k] * d[k]).sum::<f64>()).exp(),
+            Correlation::Exp => {
+                fastexp::exp(-(0..d.len()).fold(0.0, |s, k| s + th(k) * d[k].abs()))
+            }
+            Correlation::Gauss => {
+                fastexp::exp(-(0..d.len()).fold(0.0, |s, k| s + th(k) * (d[k] * d[k])))
+            }
             Correlation::ExpG => {
                 let p = theta[theta.len() - 1];
                 let theta_k = |k: usize| if theta.len() == 2 { theta[0] } else { theta[k] };
-                (-(0..d.len())
-                    .map(|k| theta_k(k) * d[k].abs().powf(p))
-                    .sum::<f64>())
-                .exp()
+                fastexp::exp(-(0..d.len()).fold(0.0, |s, k| s + theta_k(k) * d[k].abs().powf(p)))
             }
             _ => {
                 let mut r = 1.0;
                 for k in 0..d.len() {
                     r *= self.factor(th(k) * d[k].abs());
-                    if r == 0.0 {
-                        break;
-                    }
                 }
                 r
             }
@@ -127,10 +126,10 @@ impl Correlation {
     /// The one-dimensional factor φ as a function of ξ = θ|d| ≥ 0, for the product-form families
     /// (all but `exp`, `expg` and `gauss`, which are not functions of θ|d| alone or are evaluated
     /// as an exponential of a sum).
-    #[inline]
+    #[inline(always)]
     pub fn factor(self, xi: f64) -> f64 {
         match self {
-            Correlation::Exp => (-xi).exp(),
+            Correlation::Exp => fastexp::exp(-xi),
             Correlation::Lin => (1.0 - xi).max(0.0),
             Correlation::Spherical => {
                 let z = xi.min(1.0);
@@ -152,11 +151,11 @@ impl Correlation {
             }
             Correlation::Matern32 => {
                 let a = SQRT3 * xi;
-                (1.0 + a) * (-a).exp()
+                (1.0 + a) * fastexp::exp(-a)
             }
             Correlation::Matern52 => {
                 let a = SQRT5 * xi;
-                (1.0 + a + a * a / 3.0) * (-a).exp()
+                (1.0 + a + a * a / 3.0) * fastexp::exp(-a)
             }
             // Not product-of-ξ families; callers use `value` for these.
             Correlation::Gauss | Correlation::ExpG => f64::NAN,
@@ -167,7 +166,7 @@ impl Correlation {
     #[inline]
     pub fn factor_derivative(self, xi: f64) -> f64 {
         match self {
-            Correlation::Exp => -(-xi).exp(),
+            Correlation::Exp => -fastexp::exp(-xi),
             // DACE's `corrlin` returns −θ·sign(d) here even where the factor is clipped at 0,
             // which is not the derivative of max(0, 1 − ξ); we return the true derivative.
             Correlation::Lin => {
@@ -203,12 +202,12 @@ impl Correlation {
             }
             Correlation::Matern32 => {
                 // d/dξ (1 + a) e^{−a}, a = √3 ξ: −3 ξ e^{−a}
-                -3.0 * xi * (-SQRT3 * xi).exp()
+                -3.0 * xi * fastexp::exp(-SQRT3 * xi)
             }
             Correlation::Matern52 => {
                 // d/dξ (1 + a + a²/3) e^{−a}, a = √5 ξ: −(5/3) ξ (1 + a) e^{−a}
                 let a = SQRT5 * xi;
-                -(5.0 / 3.0) * xi * (1.0 + a) * (-a).exp()
+                -(5.0 / 3.0) * xi * (1.0 + a) * fastexp::exp(-a)
             }
             Correlation::Gauss | Correlation::ExpG => f64::NAN,
         }
@@ -289,47 +288,103 @@ impl Correlation {
         }
     }
 
-    /// Fills `out[q]` with the correlation of the pair whose normalised differences are
-    /// `diffs[q·dim .. (q+1)·dim]`. This is the inner loop of the likelihood: one dispatch for
-    /// the whole batch instead of one per pair, and no allocation.
+    /// Fills `out[q]` with the correlation of the pair whose normalised difference in input k
+    /// is `shift_k − col_k[q]`, where `column(k)` returns `(shift_k, col_k)`. This is the inner
+    /// loop of the likelihood (shift 0, the pair differences) and of batch prediction (the
+    /// site's coordinate, the training sites): the loops run over contiguous memory one input
+    /// at a time, so the compiler vectorises them, exp included. On x86-64 CPUs with AVX2 and
+    /// FMA a copy compiled for those features is chosen at run time (like faer does).
     ///
     /// `th` must be the full parameter vector ([`Correlation::n_params`] entries; see
-    /// [`Correlation::expand_theta`] for the isotropic case).
-    pub fn fill(self, th: &[f64], dim: usize, diffs: &[f64], out: &mut [f64]) {
-        debug_assert_eq!(diffs.len(), dim * out.len());
+    /// [`Correlation::expand_theta`]). The arithmetic is that of [`Correlation::value`], in the
+    /// same order, so both give identical results.
+    pub fn fill_columns<'c>(
+        self,
+        th: &[f64],
+        dim: usize,
+        out: &mut [f64],
+        column: impl Fn(usize) -> (f64, &'c [f64]),
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                // SAFETY: the CPU supports the features the copy is compiled for.
+                unsafe { self.fill_columns_avx2(th, dim, out, column) };
+                return;
+            }
+        }
+        self.fill_columns_generic(th, dim, out, column)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn fill_columns_avx2<'c>(
+        self,
+        th: &[f64],
+        dim: usize,
+        out: &mut [f64],
+        column: impl Fn(usize) -> (f64, &'c [f64]),
+    ) {
+        self.fill_columns_generic(th, dim, out, column)
+    }
+
+    #[inline(always)]
+    fn fill_columns_generic<'c>(
+        self,
+        th: &[f64],
+        dim: usize,
+        out: &mut [f64],
+        column: impl Fn(usize) -> (f64, &'c [f64]),
+    ) {
         debug_assert_eq!(th.len(), self.n_params(dim));
-        let theta = th;
         match self {
             Correlation::Gauss => {
-                for (o, d) in out.iter_mut().zip(diffs.chunks_exact(dim)) {
-                    let mut s = 0.0;
-                    for k in 0..dim {
-                        s += th[k] * (d[k] * d[k]);
+                out.fill(0.0);
+                for k in 0..dim {
+                    let (t, (shift, col)) = (th[k], column(k));
+                    for (o, &c) in out.iter_mut().zip(col) {
+                        let d = shift - c;
+                        *o += t * (d * d);
                     }
-                    *o = (-s).exp();
+                }
+                for o in out.iter_mut() {
+                    *o = fastexp::exp(-*o);
                 }
             }
             Correlation::Exp => {
-                for (o, d) in out.iter_mut().zip(diffs.chunks_exact(dim)) {
-                    let mut s = 0.0;
-                    for k in 0..dim {
-                        s += th[k] * d[k].abs();
+                out.fill(0.0);
+                for k in 0..dim {
+                    let (t, (shift, col)) = (th[k], column(k));
+                    for (o, &c) in out.iter_mut().zip(col) {
+                        *o += t * (shift - c).abs();
                     }
-                    *o = (-s).exp();
+                }
+                for o in out.iter_mut() {
+                    *o = fastexp::exp(-*o);
                 }
             }
             Correlation::ExpG => {
-                for (o, d) in out.iter_mut().zip(diffs.chunks_exact(dim)) {
-                    *o = self.value(theta, d);
+                let p = th[dim];
+                out.fill(0.0);
+                for k in 0..dim {
+                    let (t, (shift, col)) = (th[k], column(k));
+                    for (o, &c) in out.iter_mut().zip(col) {
+                        *o += t * (shift - c).abs().powf(p);
+                    }
+                }
+                for o in out.iter_mut() {
+                    *o = fastexp::exp(-*o);
                 }
             }
             _ => {
-                for (o, d) in out.iter_mut().zip(diffs.chunks_exact(dim)) {
-                    let mut r = 1.0;
-                    for k in 0..dim {
-                        r *= self.factor(th[k] * d[k].abs());
+                out.fill(1.0);
+                for k in 0..dim {
+                    let (t, (shift, col)) = (th[k], column(k));
+                    for (o, &c) in out.iter_mut().zip(col) {
+                        *o *= self.factor(t * (shift - c).abs());
                     }
-                    *o = r;
                 }
             }
         }
@@ -528,13 +583,13 @@ mod tests {
                 theta.to_vec()
             };
             let mut out = [0.0; 4];
-            c.fill(&th, 2, &diffs, &mut out);
+            let cols: Vec<Vec<f64>> = (0..2)
+                .map(|k| (0..4).map(|q| diffs[2 * q + k]).collect())
+                .collect();
+            c.fill_columns(&th, 2, &mut out, |k| (0.0, &cols[k]));
             for q in 0..4 {
                 let v = c.value(&th, &diffs[2 * q..2 * q + 2]);
-                assert!(
-                    (out[q] - v).abs() <= 1e-15 * v.abs().max(1e-300),
-                    "{c} pair {q}"
-                );
+                assert_eq!(out[q].to_bits(), v.to_bits(), "{c} pair {q}");
             }
         }
     }

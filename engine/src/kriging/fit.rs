@@ -219,7 +219,8 @@ pub struct Likelihood<'a> {
     data: &'a TrainingSet,
     spec: KrigingSpec,
     n_pairs: usize,
-    /// Normalised differences of every pair (k < l), pair-major: n_pairs × dim.
+    /// Normalised differences of every pair (k < l), input-major: `diffs[j·n_pairs + q]` is
+    /// input j of pair q, so the correlation loops run over contiguous memory.
     diffs: Vec<f64>,
     /// F, column-major n×p.
     f: Vec<f64>,
@@ -247,13 +248,14 @@ impl<'a> Likelihood<'a> {
             return Err(KrigingError::TooFewSites { n, needed: p });
         }
         let n_pairs = n * (n - 1) / 2;
-        let mut diffs = Vec::with_capacity(n_pairs * dim);
+        let mut diffs = vec![0.0; n_pairs * dim];
+        let mut q = 0;
         for k in 0..n {
             for l in k + 1..n {
                 let (a, b) = (data.site(k), data.site(l));
                 let mut l1 = 0.0;
                 for j in 0..dim {
-                    diffs.push(a[j] - b[j]);
+                    diffs[j * n_pairs + q] = a[j] - b[j];
                     l1 += (a[j] - b[j]).abs();
                 }
                 if l1 == 0.0 {
@@ -262,6 +264,7 @@ impl<'a> Likelihood<'a> {
                         second: l,
                     });
                 }
+                q += 1;
             }
         }
         let mut f = vec![0.0; n * p];
@@ -339,15 +342,19 @@ impl<'a> Likelihood<'a> {
         let corr_model = self.spec.correlation;
 
         // R: pair correlations into the strict lower triangle, 1 + nugget on the diagonal.
-        corr_model.fill(theta, dim, &self.diffs, &mut self.corr);
+        let (diffs, n_pairs) = (&self.diffs, self.n_pairs);
+        corr_model.fill_columns(theta, dim, &mut self.corr, |j| {
+            (0.0, &diffs[j * n_pairs..(j + 1) * n_pairs])
+        });
+        // Pairs (k, l > k) are consecutive for each k: column k below the diagonal.
         let mu = dace_nugget(n) + extra;
         let mut q = 0;
         for k in 0..n {
-            self.r[k * n + k] = 1.0 + mu;
-            for l in k + 1..n {
-                self.r[k * n + l] = self.corr[q];
-                q += 1;
-            }
+            let len = n - k - 1;
+            let col = &mut self.r[k * n + k..(k + 1) * n];
+            col[0] = 1.0 + mu;
+            col[1..].copy_from_slice(&self.corr[q..q + len]);
+            q += len;
         }
         debug_assert_eq!(q, self.n_pairs);
 

@@ -9,6 +9,7 @@
 
 pub mod boxmin;
 pub mod correlation;
+pub mod fastexp;
 pub mod fit;
 pub mod model;
 pub mod regression;

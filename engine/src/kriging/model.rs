@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 
 /// Sites per block in batch prediction: large enough for a level-3 triangular solve, small
 /// enough that the block stays in cache at m = a few hundred.
-const BLOCK: usize = 64;
+const BLOCK: usize = 256;
 
 /// A fitted DACE kriging model (serialisable, so it can go into checkpoints).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -32,6 +32,8 @@ pub struct KrigingModel {
     pub dim: usize,
     /// Normalised training sites, row-major n×dim.
     pub sites: Vec<f64>,
+    /// The same sites input-major (`sites_t[k·n + i]`), for the vectorised correlation loop.
+    pub sites_t: Vec<f64>,
     pub mean_x: Vec<f64>,
     pub std_x: Vec<f64>,
     pub mean_y: f64,
@@ -45,7 +47,6 @@ pub struct PredictWorkspace {
     xn: Vec<f64>,
     r: Vec<f64>,
     f: Vec<f64>,
-    diff: Vec<f64>,
 }
 
 impl KrigingModel {
@@ -64,6 +65,9 @@ impl KrigingModel {
             n: data.n,
             dim: data.dim,
             sites: data.s.clone(),
+            sites_t: (0..data.dim)
+                .flat_map(|k| (0..data.n).map(move |i| data.s[i * data.dim + k]))
+                .collect(),
             mean_x: data.mean_x.clone(),
             std_x: data.std_x.clone(),
             mean_y: data.mean_y,
@@ -104,7 +108,6 @@ impl KrigingModel {
         ws.xn.resize(BLOCK * d, 0.0);
         ws.r.resize(n * BLOCK, 0.0);
         ws.f.resize(p * BLOCK, 0.0);
-        ws.diff.resize(d, 0.0);
         let c = MatRef::from_column_major_slice(&self.gls.c, n, self.n);
         let sigma2 = self.sigma2();
 
@@ -119,13 +122,9 @@ impl KrigingModel {
                     xn[k] = (xi[k] - self.mean_x[k]) / self.std_x[k];
                 }
                 let rcol = &mut ws.r[j * n..(j + 1) * n];
-                for (i, rv) in rcol.iter_mut().enumerate() {
-                    let s = &self.sites[i * d..(i + 1) * d];
-                    for k in 0..d {
-                        ws.diff[k] = xn[k] - s[k];
-                    }
-                    *rv = self.correlation.value(&self.theta, &ws.diff);
-                }
+                let st = &self.sites_t;
+                self.correlation
+                    .fill_columns(&self.theta, d, rcol, |k| (xn[k], &st[k * n..(k + 1) * n]));
                 self.regression.eval(xn, &mut ws.f[j * p..(j + 1) * p]);
                 let trend: f64 = (0..p).map(|q| ws.f[j * p + q] * self.gls.beta[q]).sum();
                 let corr: f64 = rcol.iter().zip(&self.gls.gamma).map(|(a, g)| a * g).sum();

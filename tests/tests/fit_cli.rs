@@ -1,0 +1,262 @@
+//! `krigopt fit` end to end: the real binary against the DACE reference values, and every kind
+//! of bad input named in the issue (exit status 2 with a message that locates the problem).
+
+use krigopt_tests::{describe, krigopt, scratch_dir, workspace_root};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+
+fn reference(name: &str) -> Value {
+    let path = workspace_root().join("engine/tests/data/dace").join(name);
+    serde_json::from_str(&std::fs::read_to_string(path).expect("reference file")).unwrap()
+}
+
+fn rows(v: &Value) -> Vec<Vec<f64>> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            r.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        })
+        .collect()
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+/// Writes the reference set's training and test sites as CSV files; returns their paths.
+fn write_set(dir: &Path, set: &Value) -> (PathBuf, PathBuf) {
+    let s = rows(&set["S"]);
+    let y = floats(&set["Y"]);
+    let d = s[0].len();
+    let names: Vec<String> = (1..=d).map(|k| format!("x{k}")).collect();
+    let mut train = format!("{},y\n", names.join(","));
+    for (row, yi) in s.iter().zip(&y) {
+        let cells: Vec<String> = row.iter().map(|v| v.to_string()).collect();
+        train.push_str(&format!("{},{yi}\n", cells.join(",")));
+    }
+    let mut predict = format!("{}\n", names.join(","));
+    for row in rows(&set["X_test"]) {
+        let cells: Vec<String> = row.iter().map(|v| v.to_string()).collect();
+        predict.push_str(&format!("{}\n", cells.join(",")));
+    }
+    let (tp, pp) = (dir.join("train.csv"), dir.join("predict.csv"));
+    std::fs::write(&tp, train).unwrap();
+    std::fs::write(&pp, predict).unwrap();
+    (tp, pp)
+}
+
+fn case<'a>(set: &'a Value, regr: &str, corr: &str) -> &'a Value {
+    set["cases"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["regr"] == regr && c["corr"] == corr)
+        .expect("case")
+}
+
+fn parse_prediction(out: &str) -> (Vec<String>, Vec<Vec<f64>>) {
+    let mut lines = out.lines();
+    let header = lines.next().unwrap().split(',').map(String::from).collect();
+    let data = lines
+        .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
+        .collect();
+    (header, data)
+}
+
+#[test]
+fn fixed_theta_prediction_matches_dace() {
+    let dir = scratch_dir("fit-fixed");
+    let set = reference("dace_b_sinquad5_d5_n50.json");
+    let (train, predict) = write_set(&dir, &set);
+    let c = case(&set, "regpoly2", "corrspline");
+    let out = krigopt(&[
+        "fit",
+        "--train",
+        train.to_str().unwrap(),
+        "--predict",
+        predict.to_str().unwrap(),
+        "--regression",
+        "quadratic",
+        "--correlation",
+        "spline",
+        "--theta",
+        "0.3,0.5,0.7,0.9,1.1",
+    ]);
+    assert!(out.status.success(), "{}", describe(&out));
+    let (header, data) = parse_prediction(&String::from_utf8_lossy(&out.stdout));
+    assert_eq!(header, ["x1", "x2", "x3", "x4", "x5", "y", "mse"]);
+    let y_ref = floats(&c["fixed"]["y_pred"]);
+    let mse_ref = floats(&c["fixed"]["mse"]);
+    let ys = floats(&set["Y"]);
+    let spread =
+        ys.iter().cloned().fold(f64::MIN, f64::max) - ys.iter().cloned().fold(f64::MAX, f64::min);
+    let mse_scale = mse_ref.iter().cloned().fold(0.0, f64::max);
+    assert_eq!(data.len(), y_ref.len());
+    for (i, row) in data.iter().enumerate() {
+        assert!(
+            (row[5] - y_ref[i]).abs() < 1e-10 * spread,
+            "y[{i}] {} vs {}",
+            row[5],
+            y_ref[i]
+        );
+        assert!((row[6] - mse_ref[i]).abs() < 1e-10 * mse_scale, "mse[{i}]");
+    }
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("psi"), "{stderr}");
+}
+
+#[test]
+fn fitted_theta_matches_dace_and_out_file_is_written() {
+    let dir = scratch_dir("fit-fitted");
+    let set = reference("dace_a_branin_d2_n20.json");
+    let (train, predict) = write_set(&dir, &set);
+    let out_csv = dir.join("pred.csv");
+    let out = krigopt(&[
+        "fit",
+        "--train",
+        train.to_str().unwrap(),
+        "--predict",
+        predict.to_str().unwrap(),
+        "--correlation",
+        "gauss",
+        "--theta0",
+        "1",
+        "--lower",
+        "1e-3",
+        "--upper",
+        "1e2",
+        "--out",
+        out_csv.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", describe(&out));
+    assert!(
+        out.stdout.is_empty(),
+        "prediction goes to --out, not stdout"
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let theta_line = stderr
+        .lines()
+        .find(|l| l.starts_with("theta"))
+        .expect("theta line");
+    let theta: Vec<f64> = theta_line
+        .split('=')
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .map(|v| v.trim().parse().unwrap())
+        .collect();
+    let theta_ref = floats(&case(&set, "regpoly0", "corrgauss")["fitted"]["theta"]);
+    for (a, b) in theta.iter().zip(&theta_ref) {
+        assert!((a - b).abs() < 1e-8 * b, "theta {theta:?} vs {theta_ref:?}");
+    }
+    let (_, data) = parse_prediction(&std::fs::read_to_string(&out_csv).unwrap());
+    assert_eq!(data.len(), 30);
+}
+
+/// Runs `fit` on the given training text and extra flags; expects exit 2 and returns stderr.
+fn fit_error(tag: &str, train: &str, predict: &str, flags: &[&str]) -> String {
+    let dir = scratch_dir(tag);
+    let (tp, pp) = (dir.join("train.csv"), dir.join("predict.csv"));
+    std::fs::write(&tp, train).unwrap();
+    std::fs::write(&pp, predict).unwrap();
+    let mut args = vec![
+        "fit",
+        "--train",
+        tp.to_str().unwrap(),
+        "--predict",
+        pp.to_str().unwrap(),
+    ];
+    args.extend_from_slice(flags);
+    let out = krigopt(&args);
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+const GOOD: &str = "a,b,y\n0,0,1\n1,0,2\n0,1,3\n1,1,5\n0.5,0.2,2\n";
+const PRED: &str = "a,b\n0.3,0.3\n";
+
+#[test]
+fn ragged_csv_names_file_and_line() {
+    let e = fit_error("ragged", "a,b,y\n0,0,1\n1,0\n0,1,3\n", PRED, &[]);
+    assert!(
+        e.contains("train.csv:3:") && e.contains("2 cells") && e.contains("3 columns"),
+        "{e}"
+    );
+}
+
+#[test]
+fn nan_and_non_numeric_cells_name_line_and_column() {
+    let e = fit_error("nan", "a,b,y\n0,0,1\n1,nan,2\n0,1,3\n", PRED, &[]);
+    assert!(
+        e.contains("train.csv:3:") && e.contains("column 2 ('b')"),
+        "{e}"
+    );
+    let e = fit_error("text", "a,b,y\n0,0,1\n1,0,2\n0,1,abc\n", PRED, &[]);
+    assert!(
+        e.contains("train.csv:4:") && e.contains("'abc' is not a number"),
+        "{e}"
+    );
+    let e = fit_error("pred-bad", GOOD, "a,b\n0.3,x\n", &[]);
+    assert!(e.contains("predict.csv:2:"), "{e}");
+}
+
+#[test]
+fn too_few_rows_for_the_regression() {
+    let e = fit_error("few", GOOD, PRED, &["--regression", "quadratic"]);
+    assert!(e.contains("5 data rows") && e.contains("at least 6"), "{e}");
+}
+
+#[test]
+fn duplicate_sites_name_both_lines() {
+    let e = fit_error("dup", "a,b,y\n0,0,1\n1,0,2\n0,0,3\n1,1,5\n", PRED, &[]);
+    assert!(
+        e.contains("lines 2 and 4") && e.contains("duplicate"),
+        "{e}"
+    );
+}
+
+#[test]
+fn theta_of_wrong_length_and_reversed_bounds_name_the_flag() {
+    let e = fit_error("theta-len", GOOD, PRED, &["--theta", "1,2,3"]);
+    assert!(e.contains("--theta has 3 values"), "{e}");
+    let e = fit_error("bounds", GOOD, PRED, &["--lower", "1,5", "--upper", "2,3"]);
+    assert!(
+        e.contains("--lower value 2") && e.contains("--upper value 2"),
+        "{e}"
+    );
+    let e = fit_error("theta-text", GOOD, PRED, &["--theta", "1,x"]);
+    assert!(e.contains("--theta"), "{e}");
+    let e = fit_error("pred-cols", GOOD, "a,c\n0.3,0.3\n", &[]);
+    assert!(e.contains("column 2 is 'c'"), "{e}");
+}
+
+#[test]
+fn non_positive_definite_correlation_is_reported_not_a_panic() {
+    // DACE's generalised exponential does not restrict its exponent; above 2 the correlation
+    // is not positive definite, and on 80 scattered sites the Cholesky factorisation fails.
+    let mut train = String::from("a,b,y\n");
+    for i in 0..80 {
+        let (a, b) = ((i as f64 * 0.618034) % 1.0, (i as f64 * 0.414214) % 1.0);
+        train.push_str(&format!("{a},{b},{}\n", (6.0 * a).sin() + b));
+    }
+    let e = fit_error(
+        "npd",
+        &train,
+        PRED,
+        &["--correlation", "expg", "--theta", "1,3"],
+    );
+    assert!(
+        e.contains("not positive definite") && e.contains("train.csv"),
+        "{e}"
+    );
+    assert!(!e.contains("panicked"), "{e}");
+}
