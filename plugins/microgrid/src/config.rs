@@ -491,7 +491,10 @@ impl Config {
         ];
         for (k, lo, hi, rate) in limits {
             if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return bad(&format!("{k}_min"), &format!("need finite {k}_min <= {k}_max"));
+                return bad(
+                    &format!("{k}_min"),
+                    &format!("need finite {k}_min <= {k}_max"),
+                );
             }
             if !(rate.is_finite() && rate >= 0.0) {
                 return bad(&format!("{k}_rate"), "must be finite and >= 0");
@@ -524,7 +527,10 @@ impl Config {
             ("solar_steps", &self.solar_steps),
             ("load_steps", &self.load_steps),
         ] {
-            if steps.iter().any(|s| !(s[0].is_finite() && s[1].is_finite())) {
+            if steps
+                .iter()
+                .any(|s| !(s[0].is_finite() && s[1].is_finite()))
+            {
                 return bad(k, "times and amplitudes must be finite");
             }
         }

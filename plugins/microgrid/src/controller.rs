@@ -48,7 +48,9 @@ impl Branch {
 
     /// DC gain of gain·∏sections (only without integrators).
     pub fn dc_gain(&self) -> f64 {
-        self.sections().iter().fold(self.gain, |g, s| g * s.dc_gain())
+        self.sections()
+            .iter()
+            .fold(self.gain, |g, s| g * s.dc_gain())
     }
 }
 
@@ -160,7 +162,11 @@ impl Controller {
                 }
             }
         }
-        Ok(Controller { direct, integral, derivative })
+        Ok(Controller {
+            direct,
+            integral,
+            derivative,
+        })
     }
 
     /// Number of controller states.
@@ -178,10 +184,8 @@ impl Controller {
             }
             b.sections()
                 .iter()
-                .fold(Complex::new(b.gain, 0.0), |h, sec| h.mul(sec.response(s)))
+                .fold(Complex::new(b.gain, 0.0), |h, sec| h * sec.response(s))
         };
-        Complex::new(self.direct, 0.0)
-            .add(branch(&self.integral))
-            .add(branch(&self.derivative))
+        Complex::new(self.direct, 0.0) + branch(&self.integral) + branch(&self.derivative)
     }
 }

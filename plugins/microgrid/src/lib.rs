@@ -11,6 +11,7 @@
 //!   description JSON.
 //! - [`ora`]: Oustaloup's approximation as first-order sections.
 //! - [`controller`]: the (FO)PID as two section cascades.
+//! - [`lanes`]: the SIMD lane vector type.
 //! - [`ode3`]: the fixed-step Bogacki–Shampine integrator, generic over lanes.
 //! - [`schedule`]: the step schedules Γ_w, Γ_s, S_L.
 //! - [`rng`]: SplitMix64-seeded xoshiro256++, three streams per seed.
@@ -23,6 +24,7 @@
 
 pub mod config;
 pub mod controller;
+pub mod lanes;
 pub mod ode3;
 pub mod ora;
 pub mod plugin;
@@ -31,7 +33,8 @@ pub mod schedule;
 pub mod sim;
 
 pub use config::Config;
-use sim::{Aux, Model, NoSink, Sink};
+pub use sim::Model;
+use sim::{Aux, NoSink, Sink};
 
 /// Names of the outputs, in order (the objective first).
 pub const OUTPUT_NAMES: [&str; 5] = ["J", "ise", "isu", "max_abs_df", "unstable"];
@@ -128,6 +131,19 @@ pub fn simulate_many_model(m: &Model, seeds: &[u64]) -> Vec<Outputs> {
     out
 }
 
+/// [`simulate_many_model`] with an explicit lane count (any L ≥ 1; the last batch is padded
+/// with copies of its first seed). For benchmarks: the results do not depend on L.
+pub fn simulate_many_lanes<const L: usize>(m: &Model, seeds: &[u64]) -> Vec<Outputs> {
+    let mut out = Vec::with_capacity(seeds.len());
+    for c in seeds.chunks(L) {
+        let mut s = [c[0]; L];
+        s[..c.len()].copy_from_slice(c);
+        let r = sim::run::<L, NoSink>(m, &s, &mut NoSink);
+        out.extend_from_slice(&r[..c.len()]);
+    }
+    out
+}
+
 /// Mean of the outputs of several realizations (what the host does with `repeats`; `unstable`
 /// becomes the fraction of unstable realizations).
 pub fn mean_outputs(outs: &[Outputs]) -> [f64; 5] {
@@ -200,7 +216,10 @@ impl Sink for TraceSink {
 /// every step). The outputs equal [`simulate`]'s. A run that blows up ends its trace there.
 pub fn simulate_traced(cfg: &Config, x: &[f64], seed: u64, every: usize) -> Result<Trace, Error> {
     let m = Model::new(cfg, x)?;
-    let mut sink = TraceSink { every: every.max(1), trace: Trace::default() };
+    let mut sink = TraceSink {
+        every: every.max(1),
+        trace: Trace::default(),
+    };
     let out = sim::run::<1, TraceSink>(&m, &[seed], &mut sink)[0];
     sink.trace.outputs = out;
     Ok(sink.trace)

@@ -16,6 +16,28 @@
 //! index and its node c (0, ½, ¾); it must compute everything it needs (limiters with h = c·dt,
 //! stage time t + c·dt) from those.
 
+/// A right-hand side f evaluated at stage `stage` with node c: writes dx = f(t + c·dt, x).
+///
+/// A trait rather than a closure so the simulation's right-hand side can be forced inline
+/// (`#[inline(always)]` on the impl) into the target-feature-specialised step loop; closures
+/// are separate functions that the inliner may leave out of line, compiled without AVX2.
+pub trait Rhs<const L: usize, const M: usize> {
+    fn eval(&mut self, stage: usize, c: f64, x: &[[f64; L]; M], dx: &mut [[f64; L]; M]);
+}
+
+/// Adapter for closures (tests, baselines).
+pub struct FnRhs<F>(pub F);
+
+impl<const L: usize, const M: usize, F> Rhs<L, M> for FnRhs<F>
+where
+    F: FnMut(usize, f64, &[[f64; L]; M], &mut [[f64; L]; M]),
+{
+    #[inline(always)]
+    fn eval(&mut self, stage: usize, c: f64, x: &[[f64; L]; M], dx: &mut [[f64; L]; M]) {
+        (self.0)(stage, c, x, dx)
+    }
+}
+
 /// Node c of each stage.
 pub const NODES: [f64; 3] = [0.0, 0.5, 0.75];
 
@@ -43,20 +65,14 @@ impl<const L: usize, const M: usize> Ode3Work<L, M> {
     /// Evaluates k1 = f(t, x) into `self.k1` (stage 0, c = 0). Split from [`Self::finish`] so
     /// the caller can read the outputs of the first stage (u at the accepted point t).
     #[inline(always)]
-    pub fn first_stage<F>(&mut self, x: &[[f64; L]; M], f: &mut F)
-    where
-        F: FnMut(usize, f64, &[[f64; L]; M], &mut [[f64; L]; M]),
-    {
-        f(0, NODES[0], x, &mut self.k1);
+    pub fn first_stage<F: Rhs<L, M>>(&mut self, x: &[[f64; L]; M], f: &mut F) {
+        f.eval(0, NODES[0], x, &mut self.k1);
     }
 
     /// Completes the step from k1 (already in `self.k1`): stages 2 and 3 and the update of the
     /// first `n` slots of `x`.
     #[inline(always)]
-    pub fn finish<F>(&mut self, x: &mut [[f64; L]; M], n: usize, dt: f64, f: &mut F)
-    where
-        F: FnMut(usize, f64, &[[f64; L]; M], &mut [[f64; L]; M]),
-    {
+    pub fn finish<F: Rhs<L, M>>(&mut self, x: &mut [[f64; L]; M], n: usize, dt: f64, f: &mut F) {
         let n = n.min(M);
         let a21 = 0.5 * dt;
         let a32 = 0.75 * dt;
@@ -65,13 +81,13 @@ impl<const L: usize, const M: usize> Ode3Work<L, M> {
                 self.xs[i][l] = x[i][l] + a21 * self.k1[i][l];
             }
         }
-        f(1, NODES[1], &self.xs, &mut self.k2);
+        f.eval(1, NODES[1], &self.xs, &mut self.k2);
         for i in 0..n {
             for l in 0..L {
                 self.xs[i][l] = x[i][l] + a32 * self.k2[i][l];
             }
         }
-        f(2, NODES[2], &self.xs, &mut self.k3);
+        f.eval(2, NODES[2], &self.xs, &mut self.k3);
         let b1 = dt * (2.0 / 9.0);
         let b2 = dt * (1.0 / 3.0);
         let b3 = dt * (4.0 / 9.0);
@@ -84,10 +100,7 @@ impl<const L: usize, const M: usize> Ode3Work<L, M> {
 
     /// One full step: [`Self::first_stage`] then [`Self::finish`].
     #[inline(always)]
-    pub fn step<F>(&mut self, x: &mut [[f64; L]; M], n: usize, dt: f64, f: &mut F)
-    where
-        F: FnMut(usize, f64, &[[f64; L]; M], &mut [[f64; L]; M]),
-    {
+    pub fn step<F: Rhs<L, M>>(&mut self, x: &mut [[f64; L]; M], n: usize, dt: f64, f: &mut F) {
         self.first_stage(x, f);
         self.finish(x, n, dt, f);
     }

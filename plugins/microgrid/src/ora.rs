@@ -13,15 +13,14 @@
 //! and a companion-form realisation loses most of its digits (MICROGRID_NOTES.md §E.3).
 
 /// A first-order section with state x and input v:
-/// x' = a·x + b·v, output = c·x + d·v.
+/// x' = a·x + v, output = c·x + d·v (transfer function d + c/(s − a)).
 ///
-/// - ORA factor (s+z)/(s+p): a = −p, b = 1, c = z − p, d = 1.
-/// - integrator 1/s: a = 0, b = 1, c = 1, d = 0.
-/// - filtered differentiator s·N/(s+N) = N − N²/(s+N): a = −N, b = 1, c = −N², d = N.
+/// - ORA factor (s+z)/(s+p): a = −p, c = z − p, d = 1.
+/// - integrator 1/s: a = 0, c = 1, d = 0.
+/// - filtered differentiator s·N/(s+N) = N − N²/(s+N): a = −N, c = −N², d = N.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Section {
     pub a: f64,
-    pub b: f64,
     pub c: f64,
     pub d: f64,
 }
@@ -29,17 +28,29 @@ pub struct Section {
 impl Section {
     /// The ORA factor (s + z)/(s + p).
     pub fn zero_pole(z: f64, p: f64) -> Self {
-        Section { a: -p, b: 1.0, c: z - p, d: 1.0 }
+        Section {
+            a: -p,
+            c: z - p,
+            d: 1.0,
+        }
     }
 
     /// A pure integrator 1/s.
     pub fn integrator() -> Self {
-        Section { a: 0.0, b: 1.0, c: 1.0, d: 0.0 }
+        Section {
+            a: 0.0,
+            c: 1.0,
+            d: 0.0,
+        }
     }
 
     /// The band-limited differentiator s·N/(s+N) (Simulink PID's filtered derivative form).
     pub fn filtered_derivative(n: f64) -> Self {
-        Section { a: -n, b: 1.0, c: -n * n, d: n }
+        Section {
+            a: -n,
+            c: -n * n,
+            d: n,
+        }
     }
 
     /// Whether this section is a pure integrator (infinite DC gain).
@@ -47,15 +58,15 @@ impl Section {
         self.a == 0.0
     }
 
-    /// DC gain c·(−b/a) + d (only for a ≠ 0).
+    /// DC gain d − c/a (only for a ≠ 0).
     pub fn dc_gain(&self) -> f64 {
-        self.c * (-self.b / self.a) + self.d
+        self.d - self.c / self.a
     }
 
-    /// The transfer function at complex frequency s = (re, im): d + c·b/(s − a).
+    /// The transfer function at complex frequency s = (re, im): d + c/(s − a).
     pub fn response(&self, s: Complex) -> Complex {
         let den = Complex::new(s.re - self.a, s.im);
-        Complex::new(self.d, 0.0).add(Complex::new(self.c * self.b, 0.0).div(den))
+        Complex::new(self.d, 0.0) + Complex::new(self.c, 0.0) / den
     }
 }
 
@@ -79,12 +90,19 @@ impl Oustaloup {
             zeros.push(omega_b * ratio.powf((base + 0.5 * (1.0 - alpha)) / m as f64));
             poles.push(omega_b * ratio.powf((base + 0.5 * (1.0 + alpha)) / m as f64));
         }
-        Oustaloup { gain: omega_h.powf(alpha), zeros, poles }
+        Oustaloup {
+            gain: omega_h.powf(alpha),
+            zeros,
+            poles,
+        }
     }
 
     /// The cascade of first-order sections (the gain is applied at the chain input).
     pub fn sections(&self) -> impl Iterator<Item = Section> + '_ {
-        self.zeros.iter().zip(&self.poles).map(|(&z, &p)| Section::zero_pole(z, p))
+        self.zeros
+            .iter()
+            .zip(&self.poles)
+            .map(|(&z, &p)| Section::zero_pole(z, p))
     }
 
     /// H(jω), evaluated factor by factor.
@@ -92,7 +110,7 @@ impl Oustaloup {
         let s = Complex::new(0.0, omega);
         let mut h = Complex::new(self.gain, 0.0);
         for sec in self.sections() {
-            h = h.mul(sec.response(s));
+            h = h * sec.response(s);
         }
         h
     }
@@ -109,23 +127,38 @@ impl Complex {
     pub fn new(re: f64, im: f64) -> Self {
         Complex { re, im }
     }
-    pub fn add(self, o: Complex) -> Complex {
-        Complex::new(self.re + o.re, self.im + o.im)
-    }
-    pub fn mul(self, o: Complex) -> Complex {
-        Complex::new(self.re * o.re - self.im * o.im, self.re * o.im + self.im * o.re)
-    }
-    pub fn div(self, o: Complex) -> Complex {
-        let den = o.re * o.re + o.im * o.im;
-        Complex::new(
-            (self.re * o.re + self.im * o.im) / den,
-            (self.im * o.re - self.re * o.im) / den,
-        )
-    }
     pub fn abs(self) -> f64 {
         self.re.hypot(self.im)
     }
     pub fn arg(self) -> f64 {
         self.im.atan2(self.re)
+    }
+}
+
+impl std::ops::Add for Complex {
+    type Output = Complex;
+    fn add(self, o: Complex) -> Complex {
+        Complex::new(self.re + o.re, self.im + o.im)
+    }
+}
+
+impl std::ops::Mul for Complex {
+    type Output = Complex;
+    fn mul(self, o: Complex) -> Complex {
+        Complex::new(
+            self.re * o.re - self.im * o.im,
+            self.re * o.im + self.im * o.re,
+        )
+    }
+}
+
+impl std::ops::Div for Complex {
+    type Output = Complex;
+    fn div(self, o: Complex) -> Complex {
+        let den = o.re * o.re + o.im * o.im;
+        Complex::new(
+            (self.re * o.re + self.im * o.im) / den,
+            (self.im * o.re - self.re * o.im) / den,
+        )
     }
 }

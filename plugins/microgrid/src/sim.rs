@@ -13,7 +13,8 @@
 
 use crate::config::{Config, Du, Initial, LimiterOrder, LoadG, Quadrature, SwitchGate, Switching};
 use crate::controller::{Controller, MAX_BRANCH};
-use crate::ode3::Ode3Work;
+use crate::lanes::V;
+use crate::ode3::{Ode3Work, Rhs};
 use crate::rng::NoiseStreams;
 use crate::schedule::Schedule;
 use crate::{Error, Outputs};
@@ -34,8 +35,11 @@ pub(crate) const BE: usize = 11;
 pub(crate) const DF: usize = 12;
 pub(crate) const PV1: usize = 13;
 pub(crate) const PV2: usize = 14;
-/// Number of plant states (the controller's follow).
+/// Number of plant slots (the controller's follow). The last two (PV1, PV2) exist only with
+/// `pv_lags = true`; otherwise the controller starts at slot [`NP_NO_PV`].
 pub const NP: usize = 15;
+/// Plant states without the PV lags.
+pub const NP_NO_PV: usize = 13;
 /// State slots: plant plus the largest controller.
 pub const NMAX: usize = NP + 2 * MAX_BRANCH;
 
@@ -60,13 +64,17 @@ pub struct Limit {
 /// bounds) and is the saturation stage of the other order.
 #[inline(always)]
 pub fn limiter(raw: f64, y_prev: f64, lim: &Limit, h: f64, sat_first: bool) -> f64 {
-    let pre = if sat_first { raw.max(lim.lo).min(lim.hi) } else { raw };
+    let pre = if sat_first {
+        fmin(fmax(raw, lim.lo), lim.hi)
+    } else {
+        raw
+    };
     let rh = lim.rate * h;
-    let y = y_prev + (pre - y_prev).max(-rh).min(rh);
+    let y = y_prev + fmin(fmax(pre - y_prev, -rh), rh);
     if sat_first {
         y
     } else {
-        y.max(lim.lo).min(lim.hi)
+        fmin(fmax(y, lim.lo), lim.hi)
     }
 }
 
@@ -74,15 +82,21 @@ pub fn limiter(raw: f64, y_prev: f64, lim: &Limit, h: f64, sat_first: bool) -> f
 /// sat→rate, the rate-limited but unsaturated signal for rate→sat.
 #[inline(always)]
 fn limiter_memory(raw: f64, y_prev: f64, lim: &Limit, dt: f64, sat_first: bool) -> f64 {
-    let pre = if sat_first { raw.max(lim.lo).min(lim.hi) } else { raw };
+    let pre = if sat_first {
+        fmin(fmax(raw, lim.lo), lim.hi)
+    } else {
+        raw
+    };
     let rh = lim.rate * dt;
-    y_prev + (pre - y_prev).max(-rh).min(rh)
+    y_prev + fmin(fmax(pre - y_prev, -rh), rh)
 }
 
 /// Everything one evaluation needs, precomputed from the config and x.
 #[derive(Clone, Debug)]
 pub struct Model {
     pub ctrl: Controller,
+    /// First controller slot (13, or 15 with the PV lags).
+    c0: usize,
     n_states: usize,
     // plant
     inv_t_wtg: f64,
@@ -165,7 +179,8 @@ impl Model {
         };
         let mut m = Model {
             ctrl,
-            n_states: NP + ctrl.n_states(),
+            c0: if cfg.pv_lags { NP } else { NP_NO_PV },
+            n_states: if cfg.pv_lags { NP } else { NP_NO_PV } + ctrl.n_states(),
             inv_t_wtg: 1.0 / cfg.t_wtg,
             k_wtg: cfg.k_wtg,
             inv_t_fc: 1.0 / cfg.t_fc,
@@ -295,8 +310,10 @@ impl Model {
         let x = &mut self.x0;
         *x = [0.0; NMAX];
         x[WTG] = self.k_wtg * gw;
-        x[PV1] = gs;
-        x[PV2] = gs;
+        if self.pv_lags {
+            x[PV1] = gs;
+            x[PV2] = gs;
+        }
         x[FC1] = self.a_fc * u;
         x[FC2] = x[FC1];
         x[FC3] = x[FC1];
@@ -306,7 +323,7 @@ impl Model {
         x[BE] = -self.k_bess * df;
         x[DF] = df;
         // Controller states, branch by branch.
-        let mut idx = NP;
+        let mut idx = self.c0;
         let out_d = branch_steady(&ctrl.derivative, e, None, &mut x[idx + ctrl.integral.len..]);
         let out_i_needed = u - ctrl.direct * e - out_d;
         branch_steady(&ctrl.integral, e, Some(out_i_needed), &mut x[idx..]);
@@ -357,7 +374,7 @@ fn branch_steady(
         _ => (0, b.gain * e),
     };
     for (j, s) in secs.iter().enumerate().skip(start) {
-        let xj = -s.b * v / s.a;
+        let xj = -v / s.a;
         xs[j] = xj;
         v = s.c * xj + s.d * v;
     }
@@ -407,7 +424,75 @@ struct StepInputs<'a, const L: usize> {
     gate_out: &'a [f64; L],
 }
 
-/// The right-hand side f(t + c·dt, x) for all lanes (MICROGRID_NOTES.md §A.2).
+/// The model's right-hand side as an [`Rhs`], forced inline into the step loop.
+struct StageRhs<'a, 'b, const L: usize> {
+    m: &'a Model,
+    inp: &'a StepInputs<'b, L>,
+    aux: &'a mut Aux<L>,
+}
+
+impl<const L: usize> Rhs<L, NMAX> for StageRhs<'_, '_, L> {
+    #[inline(always)]
+    fn eval(&mut self, stage: usize, c: f64, x: &[[f64; L]; NMAX], dx: &mut [[f64; L]; NMAX]) {
+        rhs(self.m, stage, c, self.inp, x, dx, self.aux)
+    }
+}
+
+/// max(a, b) as a plain compare-select (one `maxsd`/`vmaxpd`); NaN handling does not matter
+/// here because non-finite states stop the run.
+#[inline(always)]
+fn fmax(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// min(a, b) as a plain compare-select.
+#[inline(always)]
+fn fmin(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The limiter of all lanes (same operations as [`limiter`]). At stage 0 (h = 0) the rate
+/// bound is zero and the output is the memory itself, so that case skips the arithmetic.
+#[inline(always)]
+fn limiter_v<const L: usize>(
+    raw: V<L>,
+    y_prev: V<L>,
+    lim: &Limit,
+    h: f64,
+    sat_first: bool,
+    stage0: bool,
+) -> V<L> {
+    if stage0 {
+        return if sat_first {
+            y_prev
+        } else {
+            y_prev.clamp(lim.lo, lim.hi)
+        };
+    }
+    let pre = if sat_first {
+        raw.clamp(lim.lo, lim.hi)
+    } else {
+        raw
+    };
+    let rh = lim.rate * h;
+    let y = y_prev + (pre - y_prev).clamp(-rh, rh);
+    if sat_first {
+        y
+    } else {
+        y.clamp(lim.lo, lim.hi)
+    }
+}
+
+/// The right-hand side f(t + c·dt, x) for all lanes (MICROGRID_NOTES.md §A.2). Stage 0's
+/// signals (the values at the accepted point) are written to `aux`.
 #[inline(always)]
 fn rhs<const L: usize>(
     m: &Model,
@@ -419,105 +504,99 @@ fn rhs<const L: usize>(
     aux: &mut Aux<L>,
 ) {
     let h = c * m.dt;
+    let stage0 = stage == 0;
     // Controller: u = direct·e + integral branch + derivative branch, e = −Δf.
-    let mut e = [0.0; L];
-    let mut u = [0.0; L];
-    for l in 0..L {
-        e[l] = -x[DF][l];
-        u[l] = m.ctrl.direct * e[l];
-    }
-    let mut idx = NP;
+    let df = V(x[DF]);
+    let e = -df;
+    let mut u = e * m.ctrl.direct;
+    let mut idx = m.c0;
     for br in [&m.ctrl.integral, &m.ctrl.derivative] {
         if br.len == 0 {
             continue;
         }
-        let mut v = [0.0; L];
-        for l in 0..L {
-            v[l] = br.gain * e[l];
-        }
+        let mut v = e * br.gain;
         for s in br.sections() {
-            let xi = &x[idx];
-            let di = &mut dx[idx];
-            for l in 0..L {
-                di[l] = s.a * xi[l] + s.b * v[l];
-                v[l] = s.c * xi[l] + s.d * v[l];
-            }
+            let xi = V(x[idx]);
+            dx[idx] = (xi * s.a + v).0;
+            v = xi * s.c + v * s.d;
             idx += 1;
         }
-        for l in 0..L {
-            u[l] += v[l];
-        }
+        u = u + v;
     }
 
     let [gam_w, gam_s, s_l] = inp.sched[stage];
     let lims = &m.limits;
-    for l in 0..L {
-        // Disturbances: χ = 1 + (η/√β)·(φ − Gφ), G's as states.
-        let phw = inp.phi[0][l];
-        let phs = inp.phi[1][l];
-        let phl = inp.phi[2][l];
-        let ew = phw - x[GW][l];
-        dx[GW][l] = ew * m.inv_tau_gw;
-        let p_w_in = (1.0 + m.kw * ew) * gam_w;
-        let es = phs - x[GS][l];
-        dx[GS][l] = es * m.inv_tau_gs;
-        let p_pv_in = (1.0 + m.ks * es) * gam_s;
-        let g1 = x[GL1][l];
-        let g2 = x[GL2][l];
-        dx[GL1][l] = (m.k_gl1 * phl - g1) * m.inv_tau_gl1;
-        dx[GL2][l] = (m.load_prod * g1 + m.load_sum * phl - g2) * m.inv_tau_gl2;
-        let g_phi = g2 + m.load_sum * g1;
-        let p_l = s_l + m.load_chi_gain * (1.0 + m.kl * (phl - g_phi));
+    // Disturbances: χ = 1 + (η/√β)·(φ − Gφ), the G's as states.
+    let phw = V(inp.phi[0]);
+    let phs = V(inp.phi[1]);
+    let phl = V(inp.phi[2]);
+    let ew = phw - V(x[GW]);
+    dx[GW] = (ew * m.inv_tau_gw).0;
+    let p_w_in = (ew * m.kw + 1.0) * gam_w;
+    let es = phs - V(x[GS]);
+    dx[GS] = (es * m.inv_tau_gs).0;
+    let p_pv_in = (es * m.ks + 1.0) * gam_s;
+    let g1 = V(x[GL1]);
+    let g2 = V(x[GL2]);
+    dx[GL1] = ((phl * m.k_gl1 - g1) * m.inv_tau_gl1).0;
+    dx[GL2] = ((g1 * m.load_prod + phl * m.load_sum - g2) * m.inv_tau_gl2).0;
+    let g_phi = g2 + g1 * m.load_sum;
+    let p_l = ((phl - g_phi) * m.kl + 1.0) * m.load_chi_gain + s_l;
 
-        // Renewables.
-        let wtg = x[WTG][l];
-        dx[WTG][l] = (m.k_wtg * p_w_in - wtg) * m.inv_t_wtg;
-        let p_wtg = wtg.max(m.wtg_lo).min(m.wtg_hi);
-        let pv1 = x[PV1][l];
-        let pv2 = x[PV2][l];
-        dx[PV1][l] = (p_pv_in - pv1) * m.inv_t_in;
-        dx[PV2][l] = (pv1 - pv2) * m.inv_t_ic;
-        let p_pv = if m.pv_lags { pv2 } else { p_pv_in };
-        let p_pv = p_pv.max(m.pv_lo).min(m.pv_hi);
+    // Renewables.
+    let wtg = V(x[WTG]);
+    dx[WTG] = ((p_w_in * m.k_wtg - wtg) * m.inv_t_wtg).0;
+    let p_wtg = wtg.clamp(m.wtg_lo, m.wtg_hi);
+    let p_pv = if m.pv_lags {
+        let pv1 = V(x[PV1]);
+        let pv2 = V(x[PV2]);
+        dx[PV1] = ((p_pv_in - pv1) * m.inv_t_in).0;
+        dx[PV2] = ((pv1 - pv2) * m.inv_t_ic).0;
+        pv2
+    } else {
+        p_pv_in
+    };
+    let p_pv = p_pv.clamp(m.pv_lo, m.pv_hi);
 
-        let df = x[DF][l];
-        let uu = u[l] * inp.gate_in[l];
-        // Fuel cell: FC → inverter → interconnection device, then the limiter.
-        let f1 = x[FC1][l];
-        let f2 = x[FC2][l];
-        let f3 = x[FC3][l];
-        dx[FC1][l] = (m.a_fc * uu - f1) * m.inv_t_fc;
-        dx[FC2][l] = (f1 - f2) * m.inv_t_in;
-        dx[FC3][l] = (f2 - f3) * m.inv_t_ic;
-        let p_fc = limiter(f3, inp.ymem[L_FC][l], &lims[L_FC], h, m.sat_first) * inp.gate_out[l];
-        // Diesel: governor with droop, turbine, limiter.
-        let xg = x[GOV][l];
-        let xt = x[TUR][l];
-        dx[GOV][l] = (m.a_deg * uu - m.droop_r * df - xg) * m.inv_t_g;
-        dx[TUR][l] = (xg - xt) * m.inv_t_t;
-        let p_deg =
-            limiter(xt, inp.ymem[L_DEG][l], &lims[L_DEG], h, m.sat_first) * inp.gate_out[l];
-        // Storage, fed by −Δf.
-        let fe = x[FE][l];
-        let be = x[BE][l];
-        dx[FE][l] = (-m.k_fess * df - fe) * m.inv_t_fess;
-        dx[BE][l] = (-m.k_bess * df - be) * m.inv_t_bess;
-        let p_fess = limiter(fe, inp.ymem[L_FESS][l], &lims[L_FESS], h, m.sat_first);
-        let p_bess = limiter(be, inp.ymem[L_BESS][l], &lims[L_BESS], h, m.sat_first);
-        // Swing: 2H·Δf' + D·Δf = ΔP.
-        let dp = p_wtg + p_pv + p_fc + p_deg + p_fess + p_bess - p_l;
-        dx[DF][l] = (dp - m.d * df) * m.inv_2h;
+    let uu = u * V(*inp.gate_in);
+    let gate_out = V(*inp.gate_out);
+    // Fuel cell: FC → inverter → interconnection device, then the limiter.
+    let f1 = V(x[FC1]);
+    let f2 = V(x[FC2]);
+    let f3 = V(x[FC3]);
+    dx[FC1] = ((uu * m.a_fc - f1) * m.inv_t_fc).0;
+    dx[FC2] = ((f1 - f2) * m.inv_t_in).0;
+    dx[FC3] = ((f2 - f3) * m.inv_t_ic).0;
+    let y = |k: usize| V(inp.ymem[k]);
+    let p_fc = limiter_v(f3, y(L_FC), &lims[L_FC], h, m.sat_first, stage0) * gate_out;
+    // Diesel: governor with droop, turbine, limiter.
+    let xg = V(x[GOV]);
+    let xt = V(x[TUR]);
+    dx[GOV] = ((uu * m.a_deg - df * m.droop_r - xg) * m.inv_t_g).0;
+    dx[TUR] = ((xg - xt) * m.inv_t_t).0;
+    let p_deg = limiter_v(xt, y(L_DEG), &lims[L_DEG], h, m.sat_first, stage0) * gate_out;
+    // Storage, fed by −Δf.
+    let fe = V(x[FE]);
+    let be = V(x[BE]);
+    dx[FE] = ((e * m.k_fess - fe) * m.inv_t_fess).0;
+    dx[BE] = ((e * m.k_bess - be) * m.inv_t_bess).0;
+    let p_fess = limiter_v(fe, y(L_FESS), &lims[L_FESS], h, m.sat_first, stage0);
+    let p_bess = limiter_v(be, y(L_BESS), &lims[L_BESS], h, m.sat_first, stage0);
+    // Swing: 2H·Δf' + D·Δf = ΔP.
+    let dp = p_wtg + p_pv + p_fc + p_deg + p_fess + p_bess - p_l;
+    dx[DF] = ((dp - df * m.d) * m.inv_2h).0;
 
-        aux.u[l] = u[l];
-        aux.dp[l] = dp;
-        aux.p_w_in[l] = p_w_in;
-        aux.p_wtg[l] = p_wtg;
-        aux.p_pv[l] = p_pv;
-        aux.p_l[l] = p_l;
-        aux.p_fc[l] = p_fc;
-        aux.p_deg[l] = p_deg;
-        aux.p_fess[l] = p_fess;
-        aux.p_bess[l] = p_bess;
+    if stage0 {
+        aux.u = u.0;
+        aux.dp = dp.0;
+        aux.p_w_in = p_w_in.0;
+        aux.p_wtg = p_wtg.0;
+        aux.p_pv = p_pv.0;
+        aux.p_l = p_l.0;
+        aux.p_fc = p_fc.0;
+        aux.p_deg = p_deg.0;
+        aux.p_fess = p_fess.0;
+        aux.p_bess = p_bess.0;
     }
 }
 
@@ -645,7 +724,14 @@ pub(crate) fn run_lanes<const L: usize, S: Sink>(
             gate_out: &gate_out,
         };
 
-        work.first_stage(&x, &mut |s, c, xs, dxs| rhs(m, s, c, &inp, xs, dxs, &mut aux));
+        work.first_stage(
+            &x,
+            &mut StageRhs {
+                m,
+                inp: &inp,
+                aux: &mut aux,
+            },
+        );
 
         // Cost at the accepted point t_n.
         for l in 0..L {
@@ -689,15 +775,23 @@ pub(crate) fn run_lanes<const L: usize, S: Sink>(
             break;
         }
 
-        work.finish(&mut x, n, dt, &mut |s, c, xs, dxs| {
-            rhs(m, s, c, &inp, xs, dxs, &mut scratch)
-        });
+        work.finish(
+            &mut x,
+            n,
+            dt,
+            &mut StageRhs {
+                m,
+                inp: &inp,
+                aux: &mut scratch,
+            },
+        );
 
         // Limiter memories at the new accepted point (h = dt).
         let raws = [FC3, TUR, FE, BE];
         for k in 0..4 {
             for l in 0..L {
-                ymem[k][l] = limiter_memory(x[raws[k]][l], ymem[k][l], &m.limits[k], dt, m.sat_first);
+                ymem[k][l] =
+                    limiter_memory(x[raws[k]][l], ymem[k][l], &m.limits[k], dt, m.sat_first);
             }
         }
 
@@ -737,7 +831,13 @@ pub(crate) fn run_lanes<const L: usize, S: Sink>(
         let isu_v = s_u * dt;
         let j = m.w * ise_v + (1.0 - m.w) / m.kn * isu_v;
         out[l] = if j.is_finite() {
-            Outputs { j, ise: ise_v, isu: isu_v, max_abs_df: max_df[l], unstable: false }
+            Outputs {
+                j,
+                ise: ise_v,
+                isu: isu_v,
+                max_abs_df: max_df[l],
+                unstable: false,
+            }
         } else {
             Outputs {
                 j: m.penalty,
@@ -754,7 +854,11 @@ pub(crate) fn run_lanes<const L: usize, S: Sink>(
 /// Lane runner compiled for the baseline target and, on x86-64, for AVX2 (chosen at run time).
 /// Both perform the same IEEE operations (no FMA contraction is ever emitted by rustc), so the
 /// result does not depend on which one runs.
-pub(crate) fn run<const L: usize, S: Sink>(m: &Model, seeds: &[u64; L], sink: &mut S) -> [Outputs; L] {
+pub(crate) fn run<const L: usize, S: Sink>(
+    m: &Model,
+    seeds: &[u64; L],
+    sink: &mut S,
+) -> [Outputs; L] {
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx2") {
@@ -767,6 +871,10 @@ pub(crate) fn run<const L: usize, S: Sink>(m: &Model, seeds: &[u64; L], sink: &m
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn run_avx2<const L: usize, S: Sink>(m: &Model, seeds: &[u64; L], sink: &mut S) -> [Outputs; L] {
+unsafe fn run_avx2<const L: usize, S: Sink>(
+    m: &Model,
+    seeds: &[u64; L],
+    sink: &mut S,
+) -> [Outputs; L] {
     run_lanes::<L, S>(m, seeds, sink)
 }
