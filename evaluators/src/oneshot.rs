@@ -7,7 +7,7 @@
 //!
 //! Beyond the spec, for scripts that cannot easily parse JSON, the same values are also in the
 //! environment (`KRIGOPT_TRIAL`, `KRIGOPT_REPLICATE`, `KRIGOPT_SEED`, `KRIGOPT_X` as
-//! comma-separated numbers, `KRIGOPT_OPTIONS` as JSON), and when stdout has chatter before the
+//! comma-separated numbers unless longer than 64 KiB, `KRIGOPT_OPTIONS` as JSON), and when stdout has chatter before the
 //! answer, its last non-empty line is tried too.
 
 use crate::process::{
@@ -27,6 +27,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{mpsc, Arc, Mutex};
 use std::thread;
 use std::time::{Duration, Instant};
+
+/// Inputs up to this size fit in a fresh pipe's buffer and are written inline.
+const INLINE_WRITE: usize = 16 * 1024;
 
 /// Most stdout kept from one evaluation; the answer is a number or a small object.
 const MAX_STDOUT: usize = 1 << 20;
@@ -208,9 +211,13 @@ impl Inner {
             .env("KRIGOPT_TRIAL", ctx.trial.to_string())
             .env("KRIGOPT_REPLICATE", ctx.replicate.to_string())
             .env("KRIGOPT_SEED", seed.to_string())
-            .env("KRIGOPT_X", format_x(x))
             .env("KRIGOPT_OPTIONS", self.config.options.to_string())
             .process_group(0);
+        // Linux caps one environment string at 128 KiB; a huge x is on stdin only.
+        let xs = format_x(x);
+        if xs.len() <= 64 * 1024 {
+            cmd.env("KRIGOPT_X", xs);
+        }
         if let Some(d) = &self.config.working_dir {
             cmd.current_dir(d);
         }
@@ -260,8 +267,26 @@ impl Inner {
             )));
         }
         if let Some(mut stdin) = child.stdin.take() {
-            // A command that ignores its input may exit before reading it: not an error.
-            let _ = stdin.write_all(input.as_bytes());
+            // A command that ignores its input may exit before reading it: not an error. A
+            // line too long for the pipe buffer is written from a helper thread, so that a
+            // command that never reads cannot hold up the timeout (the kill ends the helper).
+            if input.len() <= INLINE_WRITE {
+                let _ = stdin.write_all(input.as_bytes());
+            } else {
+                let spawned =
+                    thread::Builder::new()
+                        .name("oneshot-stdin".into())
+                        .spawn(move || {
+                            let _ = stdin.write_all(input.as_bytes());
+                        });
+                if let Err(e) = spawned {
+                    kill_group(pid, libc::SIGKILL);
+                    let _ = child.wait();
+                    return Err(EvalError::Fatal(format!(
+                        "cannot start a writer thread: {e}"
+                    )));
+                }
+            }
         }
 
         let deadline = match self.config.timeout {

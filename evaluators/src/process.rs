@@ -314,6 +314,11 @@ fn first_chars(s: &str, n: usize) -> String {
 // One worker process
 // ---------------------------------------------------------------------------------------------
 
+/// Lines up to this size are written by the caller itself: at most a worker's
+/// `max_concurrency` requests are unanswered at once, so such a line fits in the pipe unless
+/// the worker stopped reading while earlier requests, whose timeouts run, are outstanding.
+const INLINE_WRITE: usize = 4096;
+
 enum Reply {
     Response(Response),
     Died(String),
@@ -340,8 +345,10 @@ struct Worker {
     /// Set when the engine stops the worker on purpose: its exit is then no news.
     stopping: AtomicBool,
     tail: Arc<StderrTail>,
-    /// Set by the reader thread once the process is reaped.
+    /// Set by the reader thread once the process is reaped and its reason recorded.
     reaped: Mutex<bool>,
+    /// Set, under this lock, when the leader is reaped: from then on the group id is not ours.
+    group_gone: Mutex<bool>,
     reaped_cv: Condvar,
 }
 
@@ -366,7 +373,16 @@ impl Worker {
     /// Marks the worker dead and kills its process group; the reader thread then reaps it.
     fn kill(&self, reason: String) {
         self.mark_dead(reason);
-        kill_group(self.pid, libc::SIGKILL);
+        self.signal_group(libc::SIGKILL);
+    }
+
+    /// Signals the worker's process group unless the leader was already reaped (then the id
+    /// may belong to someone else). The reader holds the same lock while it reaps.
+    fn signal_group(&self, sig: libc::c_int) {
+        let reaped = lock(&self.group_gone);
+        if !*reaped {
+            kill_group(self.pid, sig);
+        }
     }
 
     fn wait_reaped(&self, timeout: Duration) -> bool {
@@ -386,7 +402,11 @@ impl Worker {
     }
 
     /// Sends a request; returns the id and the channel its reply arrives on.
-    fn send(&self, method: &str, params: Value) -> Result<(i64, mpsc::Receiver<Reply>), String> {
+    fn send(
+        self: &Arc<Self>,
+        method: &str,
+        params: Value,
+    ) -> Result<(i64, mpsc::Receiver<Reply>), String> {
         let id = self.next_id.fetch_add(1, Ordering::Relaxed);
         let (tx, rx) = mpsc::sync_channel(1);
         {
@@ -397,6 +417,27 @@ impl Worker {
             p.waiting.insert(id, tx);
         }
         let line = Request::new(id, method, params).to_line();
+        if line.len() <= INLINE_WRITE {
+            self.write_line(&line);
+        } else {
+            // A long line can fill the pipe of a worker that has stopped reading; written from
+            // a helper thread it cannot hold up the caller's timeout (the kill that follows a
+            // timeout breaks the pipe and ends the helper).
+            let w = self.clone();
+            let spawned = thread::Builder::new()
+                .name(format!("exec-{}-writer", self.slot))
+                .spawn(move || w.write_line(&line));
+            if let Err(e) = spawned {
+                self.kill(format!(
+                    "worker {}: cannot start a writer thread: {e}",
+                    self.slot
+                ));
+            }
+        }
+        Ok((id, rx))
+    }
+
+    fn write_line(&self, line: &str) {
         let written = match lock(&self.stdin).as_mut() {
             Some(w) => w.write_all(line.as_bytes()).and_then(|()| w.flush()),
             None => Err(io::Error::new(
@@ -404,18 +445,16 @@ impl Worker {
                 "stdin already closed",
             )),
         };
-        if let Err(e) = written {
-            // The reader will see EOF and reap; waiting callers get this reason.
-            self.kill(format!(
-                "worker {}: writing to its stdin failed: {e}",
-                self.slot
-            ));
+        if written.is_err() {
+            // Usually the worker has already exited. Its exit status and stderr say more than
+            // "broken pipe", so leave the reason to the reader, which sees EOF once the group
+            // is gone.
+            self.signal_group(libc::SIGKILL);
         }
-        Ok((id, rx))
     }
 
     fn call(
-        &self,
+        self: &Arc<Self>,
         method: &str,
         params: Value,
         timeout: Option<Duration>,
@@ -515,6 +554,7 @@ fn spawn_worker(
         stopping: AtomicBool::new(false),
         tail: tail.clone(),
         reaped: Mutex::new(false),
+        group_gone: Mutex::new(false),
         reaped_cv: Condvar::new(),
     });
     let started =
@@ -658,12 +698,15 @@ fn reader_loop(
         worker.kill(format!("worker {slot} sent an invalid line: {what}"));
     }
     // EOF: the worker is exiting (or closed stdout and lingers: give it a moment, then kill).
-    if !wait_exited_until(worker.pid, Instant::now() + Duration::from_secs(1)) {
-        kill_group(worker.pid, libc::SIGKILL);
-    }
+    wait_exited_until(worker.pid, Instant::now() + Duration::from_secs(1));
     // Anything the worker left behind in its group goes too, before the leader is reaped.
-    kill_group(worker.pid, libc::SIGKILL);
-    let status = child.wait();
+    let status = {
+        let mut gone = lock(&worker.group_gone);
+        kill_group(worker.pid, libc::SIGKILL);
+        let status = child.wait();
+        *gone = true;
+        status
+    };
     worker.tail.wait_done(Duration::from_millis(200));
     let how = match status {
         Ok(s) => describe_status(s),
@@ -704,11 +747,12 @@ fn check_inputs(inputs: &[Input], who: &str) -> Result<(), String> {
     if inputs.is_empty() {
         return Err(format!("{who} declares no inputs"));
     }
+    let mut seen = std::collections::HashSet::with_capacity(inputs.len());
     for (k, i) in inputs.iter().enumerate() {
         if i.name.trim().is_empty() {
             return Err(format!("{who}: input {k} has an empty name"));
         }
-        if inputs[..k].iter().any(|j| j.name == i.name) {
+        if !seen.insert(i.name.as_str()) {
             return Err(format!("{who}: input name {:?} appears twice", i.name));
         }
         if !(i.lower.is_finite() && i.upper.is_finite() && i.lower < i.upper) {
@@ -1101,7 +1145,7 @@ fn shutdown_workers(workers: Vec<Arc<Worker>>, grace: Duration) {
         }
     }
     for w in &stubborn {
-        kill_group(w.pid, libc::SIGTERM);
+        w.signal_group(libc::SIGTERM);
     }
     let deadline = Instant::now() + grace.min(Duration::from_millis(500));
     for w in &stubborn {

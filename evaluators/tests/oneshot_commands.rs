@@ -215,3 +215,15 @@ fn configuration_errors_are_caught_up_front() {
         .unwrap();
     assert!(e.contains("bounds"), "{e}");
 }
+
+#[test]
+fn a_long_input_to_a_command_that_does_not_read_still_times_out() {
+    let mut cfg = OneshotConfig::new("exec sleep 30", inputs(20_000));
+    cfg.timeout = Some(Duration::from_millis(300));
+    let f = OneshotFactory::new(cfg).unwrap();
+    let x = vec![0.123456789; 20_000];
+    let t = Instant::now();
+    let r = eval(&f, &x);
+    assert!(matches!(r, Err(EvalError::Timeout(_))), "{r:?}");
+    assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+}

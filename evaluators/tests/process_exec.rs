@@ -535,3 +535,28 @@ fn shutdown_stops_workers_that_ignore_it() {
     let err = f.evaluate(&[0.5], 1, &EvalContext::default()).unwrap_err();
     assert!(matches!(err, EvalError::Fatal(_)), "{err:?}");
 }
+
+#[test]
+fn a_long_request_to_a_worker_that_stops_reading_still_times_out() {
+    // Answers initialize, then never reads again: a 20000-value x does not fit in the pipe.
+    let cmd = r#"read -r line; echo '{"jsonrpc":"2.0","id":1,"result":{}}'; exec sleep 30"#;
+    let mut cfg = ExecConfig::new(cmd);
+    cfg.inputs = Some(
+        (0..20_000)
+            .map(|i| Input {
+                name: format!("x{i}"),
+                lower: 0.0,
+                upper: 1.0,
+            })
+            .collect(),
+    );
+    cfg.eval_timeout = Some(Duration::from_millis(300));
+    let f = ExecFactory::start(cfg).unwrap();
+    let pid = f.worker_pids()[0].unwrap();
+    let x: Vec<f64> = (0..20_000).map(|i| i as f64 / 20_000.0 + 1e-9).collect();
+    let t = Instant::now();
+    let r = f.evaluate(&x, 1, &EvalContext::default());
+    assert!(matches!(r, Err(EvalError::Timeout(_))), "{r:?}");
+    assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+    assert!(wait_gone(pid, Duration::from_secs(2)));
+}
