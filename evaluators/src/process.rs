@@ -459,7 +459,7 @@ impl Worker {
         params: Value,
         timeout: Option<Duration>,
     ) -> Result<Response, CallError> {
-        let (id, rx) = self.send(method, params).map_err(CallError::Died)?;
+        let (_, rx) = self.send(method, params).map_err(CallError::Died)?;
         let got = match timeout {
             Some(t) => rx.recv_timeout(t),
             None => rx.recv().map_err(|_| RecvTimeoutError::Disconnected),
@@ -467,10 +467,10 @@ impl Worker {
         match got {
             Ok(Reply::Response(r)) => Ok(r),
             Ok(Reply::Died(reason)) => Err(CallError::Died(reason)),
-            Err(RecvTimeoutError::Timeout) => {
-                lock(&self.pending).waiting.remove(&id);
-                Err(CallError::Timeout)
-            }
+            // The entry stays registered: every caller kills the worker on a timeout, which
+            // drains it. Removing it first would let a response racing the kill look like a
+            // reply to nothing, i.e. a protocol violation.
+            Err(RecvTimeoutError::Timeout) => Err(CallError::Timeout),
             Err(RecvTimeoutError::Disconnected) => {
                 Err(CallError::Died(format!("worker {} went away", self.slot)))
             }
@@ -604,7 +604,7 @@ fn spawn_worker(
         Some(spec.init_timeout),
     ) {
         Ok(resp) => match resp.outcome {
-            Ok(v) => match serde_json::from_value::<ExecInitializeResult>(v) {
+            Ok(v) => match protocol::decode_at_path::<ExecInitializeResult>(&v) {
                 Ok(r) => r,
                 Err(e) => return fail(format!("worker {slot}: malformed initialize result: {e}")),
             },
@@ -1032,7 +1032,7 @@ impl Pool {
             self.eval_timeout,
         ) {
             Ok(resp) => match resp.outcome {
-                Ok(v) => match serde_json::from_value::<EvaluateResult>(v) {
+                Ok(v) => match protocol::decode_at_path::<EvaluateResult>(&v) {
                     Ok(res) => Attempt::Done(result_to_outputs(&self.problem, res)),
                     Err(e) => Attempt::Done(Err(EvalError::Failed(format!(
                         "worker {slot} returned a malformed evaluate result: {e}"

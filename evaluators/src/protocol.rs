@@ -255,10 +255,23 @@ impl Request {
     }
 }
 
-/// Decodes params into `T`, mapping serde's message to an `INVALID_PARAMS` error (serde names
-/// the field and says what it expected, e.g. `invalid type: string "a", expected u64`).
+/// Decodes params into `T`. A mismatch is an `INVALID_PARAMS` error whose message names the
+/// field (by its path, e.g. `results[2].trial`) and says expected vs. found, as PROTOCOL.md
+/// asks; serde alone reports the type mismatch without saying where.
 pub fn parse_params<T: DeserializeOwned>(params: &Value) -> Result<T, RpcError> {
-    T::deserialize(params).map_err(|e| RpcError::invalid_params(format!("invalid params: {e}")))
+    decode_at_path(params).map_err(RpcError::invalid_params)
+}
+
+/// Decodes `value` as `T`, prefixing serde's message with the path of the offending field.
+pub fn decode_at_path<T: DeserializeOwned>(value: &Value) -> Result<T, String> {
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let path = e.path().to_string();
+        if path.is_empty() || path == "." {
+            e.into_inner().to_string()
+        } else {
+            format!("{path}: {}", e.into_inner())
+        }
+    })
 }
 
 /// A response: a result or an error for the request with the same id. The id is `None` only
@@ -342,7 +355,7 @@ impl Response {
     /// shape is an `INTERNAL_ERROR` saying what serde expected.
     pub fn into_result<T: DeserializeOwned>(self) -> Result<T, RpcError> {
         let v = self.outcome?;
-        T::deserialize(&v).map_err(|e| RpcError::internal(format!("malformed result: {e}")))
+        decode_at_path(&v).map_err(|e| RpcError::internal(format!("malformed result: {e}")))
     }
 }
 

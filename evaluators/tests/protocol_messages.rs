@@ -140,7 +140,17 @@ fn typed_params_report_the_field() {
     .unwrap();
     let e = r.params::<EvaluateParams>().unwrap_err();
     assert_eq!(e.code, INVALID_PARAMS);
-    assert!(e.message.contains("seven"), "{}", e.message);
+    assert!(
+        e.message.contains("trial: ") && e.message.contains("seven"),
+        "{}",
+        e.message
+    );
+    let r = parse_request(
+        r#"{"jsonrpc":"2.0","id":1,"method":"evaluate","params":{"trial":1,"x":[1,"a"]}}"#,
+    )
+    .unwrap();
+    let e = r.params::<EvaluateParams>().unwrap_err();
+    assert!(e.message.starts_with("x[1]: "), "{}", e.message);
 }
 
 #[test]
