@@ -94,6 +94,17 @@ fn main() {
             vec![0.950, 4.350, 1.250, 0.660, 0.700],
         ),
     ];
+    // Optional filter: `cargo bench -p krigopt-microgrid -- FOPID` runs only matching rows.
+    let filter: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with("--"))
+        .collect();
+    let wanted = |name: &str, mode: &str| {
+        filter.is_empty()
+            || filter
+                .iter()
+                .any(|f| format!("{name} {mode}").contains(f.as_str()))
+    };
     let row = |name: &str, mode: &str, (cpu, wall): (f64, f64)| {
         println!(
             "{name:<6} {mode:<26} {cpu:>12.0} {wall:>12.0} {:>11.1}",
@@ -107,46 +118,56 @@ fn main() {
         };
         let seeds: Vec<u64> = (0..reps as u64).collect();
         let model = Model::new(&cfg, x).expect("valid");
-        row(
-            name,
-            "single (simulate)",
-            time_ns(rounds, reps, || {
-                for &s in &seeds {
-                    black_box(simulate(&cfg, black_box(x), s).expect("valid"));
-                }
-            }),
-        );
-        row(
-            name,
-            "lanes=2",
-            time_ns(rounds, reps, || {
-                black_box(simulate_many_lanes::<2>(&model, &seeds));
-            }),
-        );
-        row(
-            name,
-            "lanes=4 (simulate_many)",
-            time_ns(rounds, reps, || {
-                black_box(simulate_many(&cfg, black_box(x), &seeds).expect("valid"));
-            }),
-        );
-        row(
-            name,
-            "lanes=8",
-            time_ns(rounds, reps, || {
-                black_box(simulate_many_lanes::<8>(&model, &seeds));
-            }),
-        );
+        if wanted(name, "single (simulate)") {
+            row(
+                name,
+                "single (simulate)",
+                time_ns(rounds, reps, || {
+                    for &s in &seeds {
+                        black_box(simulate(&cfg, black_box(x), s).expect("valid"));
+                    }
+                }),
+            );
+        }
+        if wanted(name, "lanes=2") {
+            row(
+                name,
+                "lanes=2",
+                time_ns(rounds, reps, || {
+                    black_box(simulate_many_lanes::<2>(&model, &seeds));
+                }),
+            );
+        }
+        if wanted(name, "lanes=4 (simulate_many)") {
+            row(
+                name,
+                "lanes=4 (simulate_many)",
+                time_ns(rounds, reps, || {
+                    black_box(simulate_many(&cfg, black_box(x), &seeds).expect("valid"));
+                }),
+            );
+        }
+        if wanted(name, "lanes=8") {
+            row(
+                name,
+                "lanes=8",
+                time_ns(rounds, reps, || {
+                    black_box(simulate_many_lanes::<8>(&model, &seeds));
+                }),
+            );
+        }
         let ten: Vec<u64> = (0..10).collect();
         let calls = (reps / 10).max(1);
-        row(
-            name,
-            "simulate_many, 10 seeds",
-            time_ns(rounds, 10 * calls, || {
-                for _ in 0..calls {
-                    black_box(simulate_many(&cfg, black_box(x), &ten).expect("valid"));
-                }
-            }),
-        );
+        if wanted(name, "simulate_many, 10 seeds") {
+            row(
+                name,
+                "simulate_many, 10 seeds",
+                time_ns(rounds, 10 * calls, || {
+                    for _ in 0..calls {
+                        black_box(simulate_many(&cfg, black_box(x), &ten).expect("valid"));
+                    }
+                }),
+            );
+        }
     }
 }

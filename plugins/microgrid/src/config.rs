@@ -236,9 +236,10 @@ pub struct Config {
     pub quadrature: Quadrature,
     /// |Δf| above this (Hz) stops the run as unstable.
     pub blowup_hz: f64,
-    /// Any state with a magnitude above this stops the run as unstable. Not in MICROGRID.md: it
-    /// catches a diverging I/C mode hidden behind the FC limiter, which otherwise might grow
-    /// for the whole run without overflowing.
+    /// The run stops as unstable when Σ|state| exceeds this (or is NaN/inf, which is the
+    /// "a state is non-finite" rule of MICROGRID.md). Not in MICROGRID.md: it catches a
+    /// diverging I/C mode hidden behind the FC limiter, which may grow for the whole run
+    /// without overflowing (growth ×1.02 per step at T_I/C × 0.99). Physical states are O(1).
     pub blowup_state: f64,
     /// J reported for an unstable run.
     pub unstable_penalty: f64,

@@ -39,6 +39,26 @@ impl<const L: usize> V<L> {
         V(r)
     }
 
+    /// Elementwise max of two vectors (compare-select).
+    #[inline(always)]
+    pub fn max_v(self, o: V<L>) -> Self {
+        let mut r = self.0;
+        for l in 0..L {
+            r[l] = if r[l] > o.0[l] { r[l] } else { o.0[l] };
+        }
+        V(r)
+    }
+
+    /// Elementwise |x| (clears the sign bit; NaN stays NaN).
+    #[inline(always)]
+    pub fn abs(self) -> Self {
+        let mut r = self.0;
+        for l in 0..L {
+            r[l] = r[l].abs();
+        }
+        V(r)
+    }
+
     /// min(max(self, lo), hi).
     #[inline(always)]
     pub fn clamp(self, lo: f64, hi: f64) -> Self {

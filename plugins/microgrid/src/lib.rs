@@ -71,7 +71,7 @@ pub struct Outputs {
     /// max |Δf| over the cost window; for an unstable run also the value that stopped it
     /// (`blowup_hz` if that was not finite).
     pub max_abs_df: f64,
-    /// The run blew up (a state non-finite or above `blowup_state`, or |Δf| > `blowup_hz`).
+    /// The run blew up (a state non-finite, Σ|state| > `blowup_state`, or |Δf| > `blowup_hz`).
     pub unstable: bool,
 }
 

@@ -60,35 +60,15 @@ pub struct Limit {
 /// The limiter of MICROGRID.md: `s = clamp(raw, lo, hi); y = y_prev + clamp(s − y_prev, −r·h,
 /// r·h)`, with `y_prev` the output at the last accepted step and h the time since it. With
 /// `sat_first = false` the saturation comes after the rate limit instead (memory unsaturated).
-/// The final clamp is a no-op in the default order (y lies between y_prev and s, both in
-/// bounds) and is the saturation stage of the other order.
-#[inline(always)]
+/// Scalar form of the lane code the simulation runs (the same function, one lane).
 pub fn limiter(raw: f64, y_prev: f64, lim: &Limit, h: f64, sat_first: bool) -> f64 {
-    let pre = if sat_first {
-        fmin(fmax(raw, lim.lo), lim.hi)
-    } else {
-        raw
-    };
-    let rh = lim.rate * h;
-    let y = y_prev + fmin(fmax(pre - y_prev, -rh), rh);
-    if sat_first {
-        y
-    } else {
-        fmin(fmax(y, lim.lo), lim.hi)
-    }
+    limiter_v(V([raw]), V([y_prev]), lim, h, sat_first, h == 0.0).0[0]
 }
 
 /// The limiter's memory after an accepted step of length dt: the (saturated) output for
-/// sat→rate, the rate-limited but unsaturated signal for rate→sat.
-#[inline(always)]
-fn limiter_memory(raw: f64, y_prev: f64, lim: &Limit, dt: f64, sat_first: bool) -> f64 {
-    let pre = if sat_first {
-        fmin(fmax(raw, lim.lo), lim.hi)
-    } else {
-        raw
-    };
-    let rh = lim.rate * dt;
-    y_prev + fmin(fmax(pre - y_prev, -rh), rh)
+/// sat→rate, the rate-limited but unsaturated signal for rate→sat. Scalar form of the lane code.
+pub fn limiter_memory(raw: f64, y_prev: f64, lim: &Limit, dt: f64, sat_first: bool) -> f64 {
+    limiter_memory_v(V([raw]), V([y_prev]), lim, dt, sat_first).0[0]
 }
 
 /// Everything one evaluation needs, precomputed from the config and x.
@@ -438,29 +418,28 @@ impl<const L: usize> Rhs<L, NMAX> for StageRhs<'_, '_, L> {
     }
 }
 
-/// max(a, b) as a plain compare-select (one `maxsd`/`vmaxpd`); NaN handling does not matter
-/// here because non-finite states stop the run.
+/// [`limiter_memory`] for all lanes.
 #[inline(always)]
-fn fmax(a: f64, b: f64) -> f64 {
-    if a > b {
-        a
+fn limiter_memory_v<const L: usize>(
+    raw: V<L>,
+    y_prev: V<L>,
+    lim: &Limit,
+    dt: f64,
+    sat_first: bool,
+) -> V<L> {
+    let pre = if sat_first {
+        raw.clamp(lim.lo, lim.hi)
     } else {
-        b
-    }
+        raw
+    };
+    let rh = lim.rate * dt;
+    y_prev + (pre - y_prev).clamp(-rh, rh)
 }
 
-/// min(a, b) as a plain compare-select.
-#[inline(always)]
-fn fmin(a: f64, b: f64) -> f64 {
-    if a < b {
-        a
-    } else {
-        b
-    }
-}
-
-/// The limiter of all lanes (same operations as [`limiter`]). At stage 0 (h = 0) the rate
-/// bound is zero and the output is the memory itself, so that case skips the arithmetic.
+/// The limiter of all lanes. The final clamp is a no-op in the default order (y lies between
+/// y_prev and s, both within bounds) and is the saturation stage of the other order. At stage
+/// 0 (h = 0) the rate bound is zero and the output is the memory itself, so that case skips
+/// the arithmetic.
 #[inline(always)]
 fn limiter_v<const L: usize>(
     raw: V<L>,
@@ -615,6 +594,11 @@ impl Sink for NoSink {
 }
 
 /// Runs L realizations (one per seed) to the end and returns their outputs.
+///
+/// A lane that blows up has its outputs frozen at that step and is parked at the initial state
+/// (so no NaN or inf flows through the remaining arithmetic); the run ends when every lane is
+/// done. Everything per step is whole-vector arithmetic except the noise draws (every
+/// `noise_hold`) and the rare blow-up bookkeeping.
 #[inline(always)]
 pub(crate) fn run_lanes<const L: usize, S: Sink>(
     m: &Model,
@@ -641,61 +625,62 @@ pub(crate) fn run_lanes<const L: usize, S: Sink>(
     let mut gate_out = [1.0; L];
     let mut alive = [true; L];
     let mut out = [Outputs::default(); L];
-    let mut ise = [0.0; L];
-    let mut isu = [0.0; L];
-    let mut max_df = [0.0f64; L];
-    let mut u_prev = [0.0; L];
-    let mut first_f = [[0.0; 2]; L]; // trapezoid: (Δf², Δu²) at the window's left end
-    let mut last_f = [[0.0; 2]; L];
+    let mut ise = V::<L>::splat(0.0);
+    let mut isu = V::<L>::splat(0.0);
+    let mut max_df = V::<L>::splat(0.0);
+    let mut u_prev = V::<L>::splat(0.0);
+    let mut first_f = [V::<L>::splat(0.0); 2]; // trapezoid: Δf², Δu² at the window's left end
+    let mut last_f = [V::<L>::splat(0.0); 2];
     let mut work = Ode3Work::<L, NMAX>::default();
     let mut aux = Aux::<L>::default();
-    let mut scratch = Aux::<L>::default();
     let mut c_wind = m.wind.cursor();
     let mut c_solar = m.solar.cursor();
     let mut c_load = m.load.cursor();
-    let zero_state = m.x0; // dead lanes are parked at the initial state (no NaN traffic)
 
     for step in 0..=m.n_steps {
         let t = step as f64 * dt;
 
-        // Blow-up detection on the accepted state x(t_n).
-        let mut ok = [true; L];
+        // Blow-up detection on the accepted state x(t_n): Σ|x_i| is NaN or inf as soon as one
+        // state is, and bounds every state's magnitude.
+        let mut norm = V::<L>::splat(0.0);
         for i in 0..n {
+            norm = norm + V(x[i]).abs();
+        }
+        let adf = V(x[DF]).abs();
+        let mut bad = [false; L];
+        let mut any_bad = false;
+        for l in 0..L {
+            bad[l] = !(norm.0[l] <= m.blowup_state && adf.0[l] <= m.blowup_hz);
+            any_bad |= bad[l];
+        }
+        if any_bad {
+            let mut any_alive = false;
             for l in 0..L {
-                ok[l] &= x[i][l].abs() <= m.blowup_state;
-            }
-        }
-        for l in 0..L {
-            ok[l] &= x[DF][l].abs() <= m.blowup_hz;
-        }
-        let mut any_alive = false;
-        for l in 0..L {
-            if alive[l] && !ok[l] {
-                alive[l] = false;
-                let a = x[DF][l].abs();
-                let md = if a.is_finite() {
-                    max_df[l].max(a)
-                } else {
-                    max_df[l].max(m.blowup_hz)
-                };
-                out[l] = Outputs {
-                    j: m.penalty,
-                    ise: ise[l] * dt,
-                    isu: isu[l] * dt,
-                    max_abs_df: md,
-                    unstable: true,
-                };
-                for i in 0..n {
-                    x[i][l] = zero_state[i];
+                if alive[l] && bad[l] {
+                    alive[l] = false;
+                    let a = adf.0[l];
+                    let md = max_df.0[l].max(if a.is_finite() { a } else { m.blowup_hz });
+                    out[l] = Outputs {
+                        j: m.penalty,
+                        ise: ise.0[l] * dt,
+                        isu: isu.0[l] * dt,
+                        max_abs_df: md,
+                        unstable: true,
+                    };
                 }
-                for k in 0..4 {
-                    ymem[k][l] = m.y0[k];
+                if !alive[l] {
+                    for i in 0..n {
+                        x[i][l] = m.x0[i];
+                    }
+                    for k in 0..4 {
+                        ymem[k][l] = m.y0[k];
+                    }
                 }
+                any_alive |= alive[l];
             }
-            any_alive |= alive[l];
-        }
-        if !any_alive {
-            return out;
+            if !any_alive {
+                return out;
+            }
         }
 
         // Noise: a fresh φ for each stream at t = k·noise_hold, held in between.
@@ -733,28 +718,28 @@ pub(crate) fn run_lanes<const L: usize, S: Sink>(
             },
         );
 
-        // Cost at the accepted point t_n.
-        for l in 0..L {
-            let du = if m.du_rate {
-                if step == 0 {
-                    0.0
-                } else {
-                    (aux.u[l] - u_prev[l]) / dt
-                }
+        // Cost at the accepted point t_n (dead lanes accumulate harmlessly: their outputs are
+        // already frozen).
+        let u = V(aux.u);
+        let du = if m.du_rate {
+            if step == 0 {
+                V::splat(0.0)
             } else {
-                aux.u[l]
-            };
-            u_prev[l] = aux.u[l];
-            let df = x[DF][l];
-            let f = [df * df, du * du];
-            if step >= m.n_first {
-                ise[l] += f[0];
-                isu[l] += f[1];
-                max_df[l] = max_df[l].max(df.abs());
-                last_f[l] = f;
-            } else if step + 1 == m.n_first {
-                first_f[l] = f;
+                (u - u_prev) * (1.0 / dt)
             }
+        } else {
+            u
+        };
+        u_prev = u;
+        let df = V(x[DF]);
+        let f = [df * df, du * du];
+        if step >= m.n_first {
+            ise = ise + f[0];
+            isu = isu + f[1];
+            max_df = max_df.max_v(df.abs());
+            last_f = f;
+        } else if step + 1 == m.n_first {
+            first_f = f;
         }
         if S::ACTIVE {
             let a1 = Aux::<1> {
@@ -782,17 +767,14 @@ pub(crate) fn run_lanes<const L: usize, S: Sink>(
             &mut StageRhs {
                 m,
                 inp: &inp,
-                aux: &mut scratch,
+                aux: &mut aux,
             },
         );
 
         // Limiter memories at the new accepted point (h = dt).
         let raws = [FC3, TUR, FE, BE];
         for k in 0..4 {
-            for l in 0..L {
-                ymem[k][l] =
-                    limiter_memory(x[raws[k]][l], ymem[k][l], &m.limits[k], dt, m.sat_first);
-            }
+            ymem[k] = limiter_memory_v(V(x[raws[k]]), V(ymem[k]), &m.limits[k], dt, m.sat_first).0;
         }
 
         // Switching logic, once per major step on |Δf(t_{n+1})|.
@@ -822,30 +804,20 @@ pub(crate) fn run_lanes<const L: usize, S: Sink>(
         if !alive[l] {
             continue;
         }
-        let (mut s_f, mut s_u) = (ise[l], isu[l]);
+        let (mut s_f, mut s_u) = (ise.0[l], isu.0[l]);
         if m.trapezoid {
-            s_f += 0.5 * (first_f[l][0] - last_f[l][0]);
-            s_u += 0.5 * (first_f[l][1] - last_f[l][1]);
+            s_f += 0.5 * (first_f[0].0[l] - last_f[0].0[l]);
+            s_u += 0.5 * (first_f[1].0[l] - last_f[1].0[l]);
         }
         let ise_v = s_f * dt;
         let isu_v = s_u * dt;
         let j = m.w * ise_v + (1.0 - m.w) / m.kn * isu_v;
-        out[l] = if j.is_finite() {
-            Outputs {
-                j,
-                ise: ise_v,
-                isu: isu_v,
-                max_abs_df: max_df[l],
-                unstable: false,
-            }
-        } else {
-            Outputs {
-                j: m.penalty,
-                ise: ise_v,
-                isu: isu_v,
-                max_abs_df: max_df[l],
-                unstable: true,
-            }
+        out[l] = Outputs {
+            j: if j.is_finite() { j } else { m.penalty },
+            ise: ise_v,
+            isu: isu_v,
+            max_abs_df: max_df.0[l],
+            unstable: !j.is_finite(),
         };
     }
     out

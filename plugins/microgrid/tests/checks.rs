@@ -6,7 +6,7 @@
 use krigopt_microgrid::config::{ControllerKind, FoIntegral, Initial, Switching};
 use krigopt_microgrid::ode3::{stability_function, FnRhs, Ode3Work};
 use krigopt_microgrid::ora::{Oustaloup, Section};
-use krigopt_microgrid::sim::{limiter, Limit};
+use krigopt_microgrid::sim::{limiter, limiter_memory, Limit};
 use krigopt_microgrid::{simulate, simulate_many, simulate_traced, Config, OUTPUT_NAMES};
 
 const PID: [f64; 3] = [3.712, 1.391, 0.333];
@@ -353,7 +353,12 @@ fn limiter_never_exceeds_bounds_or_rate() {
                     assert!((out - y).abs() <= lim.rate * h * (1.0 + 1e-12) + 1e-15);
                 }
             }
-            y = limiter(raw, y, &lim, 0.01, sat_first);
+            let next = limiter_memory(raw, y, &lim, 0.01, sat_first);
+            assert!((next - y).abs() <= lim.rate * 0.01 * (1.0 + 1e-12));
+            if sat_first {
+                assert!((lim.lo..=lim.hi).contains(&next));
+            }
+            y = next;
         }
     }
 }
