@@ -889,6 +889,8 @@ struct Slot {
 struct PoolState {
     slots: Vec<Slot>,
     shut_down: bool,
+    /// Exclusive claims (retries) waiting for an idle worker.
+    exclusive_waiting: usize,
 }
 
 struct Pool {
@@ -907,6 +909,8 @@ struct Lease<'a> {
     pool: &'a Pool,
     slot: usize,
     worker: Arc<Worker>,
+    /// Request slots claimed: 1, or the worker's whole capacity for an exclusive claim.
+    weight: usize,
 }
 
 impl Drop for Lease<'_> {
@@ -917,7 +921,7 @@ impl Drop for Lease<'_> {
             .as_ref()
             .is_some_and(|w| Arc::ptr_eq(w, &self.worker))
         {
-            s.inflight = s.inflight.saturating_sub(1);
+            s.inflight = s.inflight.saturating_sub(self.weight);
         }
         drop(st);
         self.pool.cond.notify_all();
@@ -946,30 +950,66 @@ impl Pool {
         resolve_problem(user.as_deref(), None, declared, &Value::Null).map(|_| ())
     }
 
-    fn acquire(&self) -> Result<Lease<'_>, EvalError> {
+    /// Claims room on a live worker, restarting a dead one when none has room. An `exclusive`
+    /// claim (a retry after a worker died) takes a whole idle worker: the request that killed
+    /// the worker is among the retried ones, and sharing a worker with it again would take the
+    /// innocent ones down a second time. While one waits, ordinary claims hold back so that it
+    /// cannot starve.
+    fn acquire(&self, exclusive: bool) -> Result<Lease<'_>, EvalError> {
         let mut st = lock(&self.state);
+        if exclusive {
+            st.exclusive_waiting += 1;
+        }
+        let (mut st, r) = self.acquire_locked(st, exclusive);
+        if exclusive {
+            st.exclusive_waiting -= 1;
+        }
+        drop(st);
+        // Whoever held back for this claim may go on.
+        self.cond.notify_all();
+        r
+    }
+
+    fn acquire_locked<'a>(
+        &'a self,
+        mut st: MutexGuard<'a, PoolState>,
+        exclusive: bool,
+    ) -> (MutexGuard<'a, PoolState>, Result<Lease<'a>, EvalError>) {
+        let shut = || Err(EvalError::Fatal("the exec worker pool is shut down".into()));
         loop {
             if st.shut_down {
-                return Err(EvalError::Fatal("the exec worker pool is shut down".into()));
+                return (st, shut());
             }
+            let may_claim = exclusive || st.exclusive_waiting == 0;
             let best = st
                 .slots
                 .iter()
                 .enumerate()
                 .filter(|(_, s)| {
-                    s.worker.as_ref().is_some_and(|w| !w.is_dead()) && s.inflight < s.capacity
+                    may_claim
+                        && s.worker.as_ref().is_some_and(|w| !w.is_dead())
+                        && if exclusive {
+                            s.inflight == 0
+                        } else {
+                            s.inflight < s.capacity
+                        }
                 })
                 .min_by_key(|(_, s)| s.inflight)
                 .map(|(i, _)| i);
             if let Some(i) = best {
                 let s = &mut st.slots[i];
-                s.inflight += 1;
+                let weight = if exclusive { s.capacity } else { 1 };
                 if let Some(w) = s.worker.clone() {
-                    return Ok(Lease {
-                        pool: self,
-                        slot: i,
-                        worker: w,
-                    });
+                    s.inflight += weight;
+                    return (
+                        st,
+                        Ok(Lease {
+                            pool: self,
+                            slot: i,
+                            worker: w,
+                            weight,
+                        }),
+                    );
                 }
             }
             let restart = st
@@ -1000,9 +1040,7 @@ impl Pool {
                         if st.shut_down {
                             drop(st);
                             shutdown_workers(vec![w], self.grace);
-                            return Err(EvalError::Fatal(
-                                "the exec worker pool is shut down".into(),
-                            ));
+                            return (lock(&self.state), shut());
                         }
                         let s = &mut st.slots[i];
                         s.worker = Some(w);
@@ -1011,7 +1049,8 @@ impl Pool {
                         continue;
                     }
                     Err(e) => {
-                        return Err(EvalError::Fatal(format!("cannot restart worker {i}: {e}")))
+                        let e = EvalError::Fatal(format!("cannot restart worker {i}: {e}"));
+                        return (st, Err(e));
                     }
                 }
             }
@@ -1022,8 +1061,8 @@ impl Pool {
         }
     }
 
-    fn attempt(&self, params: &Value) -> Result<Attempt, EvalError> {
-        let lease = self.acquire()?;
+    fn attempt(&self, params: &Value, exclusive: bool) -> Result<Attempt, EvalError> {
+        let lease = self.acquire(exclusive)?;
         let w = &lease.worker;
         let slot = lease.slot;
         let r = match w.call(
@@ -1065,9 +1104,9 @@ impl Pool {
         };
         let params = serde_json::to_value(&params)
             .map_err(|e| EvalError::Fatal(format!("cannot encode evaluate params: {e}")))?;
-        match self.attempt(&params)? {
+        match self.attempt(&params, false)? {
             Attempt::Done(r) => r,
-            Attempt::Died(first) => match self.attempt(&params)? {
+            Attempt::Died(first) => match self.attempt(&params, true)? {
                 Attempt::Done(r) => r,
                 Attempt::Died(second) => Err(EvalError::Failed(format!(
                     "the worker died or misbehaved on this evaluation twice (it was retried once on a \
@@ -1277,6 +1316,7 @@ impl ExecFactory {
             state: Mutex::new(PoolState {
                 slots,
                 shut_down: false,
+                exclusive_waiting: 0,
             }),
             cond: Condvar::new(),
             auto_trial: AtomicU64::new(0),

@@ -560,3 +560,85 @@ fn a_long_request_to_a_worker_that_stops_reading_still_times_out() {
     assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
     assert!(wait_gone(pid, Duration::from_secs(2)));
 }
+
+#[test]
+fn innocent_requests_on_a_crashed_worker_are_retried() {
+    if !have_python() {
+        return;
+    }
+    let dir = temp_dir("innocent");
+    let (cfg, _) = faulty(&dir, json!({"max_concurrency": 2, "crash_delay": 0.3}));
+    let f = ExecFactory::start(cfg).unwrap();
+    assert_eq!(f.capacity(), 2);
+    let ctx = EvalContext::default();
+    let (crashed, innocent) = std::thread::scope(|s| {
+        let a = s.spawn(|| f.evaluate(&[0.5, 0.0], 1, &ctx));
+        std::thread::sleep(Duration::from_millis(100));
+        let b = s.spawn(|| f.evaluate(&[7.0, 0.5], 1, &ctx));
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    assert!(matches!(crashed, Err(EvalError::Failed(_))), "{crashed:?}");
+    assert_eq!(
+        innocent.unwrap(),
+        vec![49.25],
+        "the queued request was retried"
+    );
+    drop(f);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn many_threads_with_faults_neither_hang_nor_lose_results() {
+    if !have_python() {
+        return;
+    }
+    let dir = temp_dir("stress");
+    // Crashes, failures and NaNs; no hangs, so the test stays quick.
+    let (mut cfg, _) = faulty(
+        &dir,
+        json!({"regions": {"hang": null, "garbage": [2, 2.5]}}),
+    );
+    cfg.workers = 2;
+    let f = ExecFactory::start(cfg).unwrap();
+    let t = Instant::now();
+    let outcomes: Vec<(f64, Result<Vec<f64>, EvalError>)> = std::thread::scope(|s| {
+        let hs: Vec<_> = (0..4)
+            .map(|k| {
+                let mut e = f.create().unwrap();
+                s.spawn(move || {
+                    (0..12)
+                        .map(|i| {
+                            // Mostly fine points (x0 >= 6), one fault region per few calls.
+                            let x0 = match (i + k) % 6 {
+                                0 => 0.5,
+                                1 => 2.25,
+                                2 => 4.5,
+                                _ => 6.0 + (i * 4 + k) as f64 * 0.05,
+                            };
+                            (x0, e.evaluate(&[x0, 0.0], 1))
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        hs.into_iter().flat_map(|h| h.join().unwrap()).collect()
+    });
+    assert!(t.elapsed() < Duration::from_secs(30), "{:?}", t.elapsed());
+    assert_eq!(outcomes.len(), 48);
+    for (x0, r) in outcomes {
+        if x0 >= 6.0 {
+            assert_eq!(r.unwrap(), vec![x0 * x0], "x0 = {x0}");
+        } else {
+            assert!(matches!(r, Err(EvalError::Failed(_))), "x0 = {x0}: {r:?}");
+        }
+    }
+    let pids: Vec<u32> = f.worker_pids().into_iter().flatten().collect();
+    drop(f);
+    for pid in recorded_pids(&dir, "worker").into_iter().chain(pids) {
+        assert!(
+            wait_gone(pid, Duration::from_secs(2)),
+            "worker {pid} left running"
+        );
+    }
+    let _ = std::fs::remove_dir_all(dir);
+}

@@ -18,6 +18,9 @@ Options:
   stderr_bytes  bytes of chatter written to stderr per evaluation (tests pipe draining)
   pid_dir       write an empty file worker-<pid> (and grandchild-<pid>) there
   crash_on_start  exit(1) before answering initialize
+  crash_delay   seconds to sleep before crashing (default 0)
+  max_concurrency  declared in capabilities (requests are still handled one at a time, so
+                the extra ones wait in the pipe: a crash takes them down too)
 """
 import json
 import os
@@ -67,6 +70,7 @@ def evaluate(id_, params):
         sys.stderr.flush()
     kind = region(float(x[0]))
     if kind == "crash":
+        time.sleep(float(opts.get("crash_delay", 0)))
         sys.stderr.write("faulty: crashing on purpose at x0=%r\n" % x[0])
         sys.stderr.flush()
         os._exit(3)
@@ -115,6 +119,7 @@ def main():
                 "evaluator": {"name": "faulty", "version": "1"},
                 "problem": {"inputs": [{"name": "x0", "lower": 0, "upper": 10},
                                        {"name": "x1", "lower": 0, "upper": 1}]},
+                "capabilities": {"max_concurrency": int(opts.get("max_concurrency", 1))},
             })
         elif method == "evaluate":
             evaluate(id_, params)
