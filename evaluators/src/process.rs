@@ -1154,7 +1154,8 @@ impl Drop for Pool {
 
 /// `shutdown`, close stdin, grace; SIGTERM to the group, grace; SIGKILL. All workers at once.
 fn shutdown_workers(workers: Vec<Arc<Worker>>, grace: Duration) {
-    let live: Vec<Arc<Worker>> = workers.into_iter().filter(|w| !w.is_dead()).collect();
+    let (live, dead): (Vec<Arc<Worker>>, Vec<Arc<Worker>>) =
+        workers.into_iter().partition(|w| !w.is_dead());
     let deadline = Instant::now() + grace;
     for w in &live {
         w.stopping.store(true, Ordering::Release);
@@ -1192,6 +1193,11 @@ fn shutdown_workers(workers: Vec<Arc<Worker>>, grace: Duration) {
             w.kill("worker killed at shutdown".into());
             w.wait_reaped(Duration::from_secs(2));
         }
+    }
+    // Workers already killed (a timeout, a bad line) are being reaped by their readers; wait
+    // for that too, so that no process outlives the pool.
+    for w in &dead {
+        w.wait_reaped(Duration::from_secs(2));
     }
 }
 

@@ -1114,19 +1114,3 @@ impl<'de> Deserialize<'de> for EvaluateResult {
         }
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn nonstandard_literals_outside_strings_only() {
-        let v = parse_json_lenient(r#"{"a":NaN,"b":-Infinity,"c":"NaN Infinity","d":[Infinity]}"#)
-            .unwrap();
-        assert_eq!(v["a"], Value::Null);
-        assert_eq!(v["b"], Value::from("-inf"));
-        assert_eq!(v["c"], Value::from("NaN Infinity"));
-        assert_eq!(v["d"][0], Value::from("inf"));
-        assert!(parse_json_lenient("NaNx").is_err());
-    }
-}

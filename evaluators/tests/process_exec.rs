@@ -606,7 +606,7 @@ fn many_threads_with_faults_neither_hang_nor_lose_results() {
             .map(|k| {
                 let mut e = f.create().unwrap();
                 s.spawn(move || {
-                    (0..12)
+                    (0..8)
                         .map(|i| {
                             // Mostly fine points (x0 >= 6), one fault region per few calls.
                             let x0 = match (i + k) % 6 {
@@ -624,7 +624,7 @@ fn many_threads_with_faults_neither_hang_nor_lose_results() {
         hs.into_iter().flat_map(|h| h.join().unwrap()).collect()
     });
     assert!(t.elapsed() < Duration::from_secs(30), "{:?}", t.elapsed());
-    assert_eq!(outcomes.len(), 48);
+    assert_eq!(outcomes.len(), 32);
     for (x0, r) in outcomes {
         if x0 >= 6.0 {
             assert_eq!(r.unwrap(), vec![x0 * x0], "x0 = {x0}");

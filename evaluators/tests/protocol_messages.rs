@@ -470,3 +470,18 @@ fn initialize_messages_round_trip() {
         Default::default()
     );
 }
+
+#[test]
+fn nonstandard_literals_are_replaced_outside_strings_only() {
+    let v = parse_json_lenient(
+        r#"{"a":NaN,"b":-Infinity,"c":"NaN Infinity","d":[Infinity],"e":"q\"NaN"}"#,
+    )
+    .unwrap();
+    assert_eq!(v["a"], Value::Null);
+    assert_eq!(v["b"], Value::from("-inf"));
+    assert_eq!(v["c"], Value::from("NaN Infinity"));
+    assert_eq!(v["d"][0], Value::from("inf"));
+    assert_eq!(v["e"], Value::from("q\"NaN"));
+    assert!(parse_json_lenient("NaNx").is_err());
+    assert!(parse_json_lenient("[1, Nan]").is_err());
+}
