@@ -145,7 +145,15 @@ impl Model {
         let ctrl = Controller::new(cfg, x)?;
         let dt = cfg.dt;
         let tol = 1e-6 * dt;
-        let n_steps = ((cfg.t_end / dt) - 1e-9).ceil().max(1.0) as usize;
+        // t_end/dt rounded when it is an integer up to rounding (220/0.01 is 21999.999...),
+        // else rounded up so the run covers t_end.
+        let ratio = cfg.t_end / dt;
+        let n_steps = if (ratio - ratio.round()).abs() <= 1e-6 * ratio.max(1.0) {
+            ratio.round()
+        } else {
+            ratio.ceil()
+        }
+        .max(1.0) as usize;
         // First step strictly inside the cost window (t_cost, t_end].
         let n_first = ((cfg.t_cost + tol) / dt).floor() as usize + 1;
         let lim = |lo, hi, rate| Limit { lo, hi, rate };

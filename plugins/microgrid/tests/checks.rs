@@ -725,3 +725,66 @@ fn options_run() {
     .j;
     assert!(rel(t, r) < 1e-3);
 }
+
+#[test]
+fn blow_up_reports_the_penalty_and_lanes_agree() {
+    // Positive feedback (Kp < 0) with wide FC/DEG limits drives |Δf| past blowup_hz.
+    let cfg = Config {
+        fc_min: -1e3,
+        fc_max: 1e3,
+        fc_rate: 1e6,
+        deg_min: -1e3,
+        deg_max: 1e3,
+        deg_rate: 1e6,
+        ..pid_cfg()
+    };
+    let x = [-5.0, 0.0, 0.0];
+    let o = simulate(&cfg, &x, 1).unwrap();
+    assert!(o.unstable);
+    assert_eq!(o.j, cfg.unstable_penalty);
+    assert!(o.max_abs_df >= cfg.blowup_hz);
+    let seeds = [1, 2, 3, 4, 5, 6];
+    let many = simulate_many(&cfg, &x, &seeds).unwrap();
+    for (s, m) in seeds.iter().zip(&many) {
+        let one = simulate(&cfg, &x, *s).unwrap();
+        assert_eq!(
+            one.to_array().map(f64::to_bits),
+            m.to_array().map(f64::to_bits)
+        );
+    }
+}
+
+#[test]
+fn naive_switching_chatters_more_than_min_on() {
+    let count_offs = |sw: Switching| {
+        let cfg = Config {
+            switching: sw,
+            ..pid_cfg()
+        };
+        let tr = simulate_traced(&cfg, &PID, 4, 1).unwrap();
+        tr.switch_on
+            .windows(2)
+            .filter(|w| w[0] == 1.0 && w[1] == 0.0)
+            .count()
+    };
+    let naive = count_offs(Switching::Naive);
+    let min_on = count_offs(Switching::MinOn);
+    // min_on: at most one OFF per 10 s of the 220 s run.
+    assert!(
+        min_on <= 22 && naive > min_on,
+        "naive {naive}, min_on {min_on}"
+    );
+}
+
+#[test]
+fn noise_off_is_deterministic_and_seed_independent() {
+    let cfg = Config {
+        noise: false,
+        ..Config::default()
+    };
+    assert_eq!(
+        simulate(&cfg, &FOPID, 1).unwrap(),
+        simulate(&cfg, &FOPID, 2).unwrap()
+    );
+    assert_eq!(cfg.describe()["stochastic"], false);
+}
