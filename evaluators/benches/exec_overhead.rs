@@ -11,8 +11,8 @@
 use krigopt_evaluators::oneshot::{OneshotConfig, OneshotFactory};
 use krigopt_evaluators::process::{ExecConfig, ExecFactory};
 use krigopt_evaluators::protocol::{
-    self, method, EvaluateParams, EvaluateResult, ExecInitializeResult, InputDecl, LineReader,
-    ProblemDecl, Request, Response,
+    self, method, EvaluateParams, EvaluateResult, ExecInitializeResult, InputDecl, ProblemDecl,
+    Request, Response, RpcError,
 };
 use krigopt_evaluators::{EvalContext, EvalError, Evaluator, Input, Problem, RunDefaults};
 use serde_json::{json, Value};
@@ -30,64 +30,36 @@ fn sphere(x: &[f64]) -> f64 {
 /// The compiled worker: answers `initialize`, `evaluate` (sphere) and `shutdown`; ends at EOF.
 fn worker_main() {
     let stdin = std::io::stdin();
-    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
-    let mut lines = LineReader::new(stdin.lock());
-    loop {
-        let line = match lines.next_line() {
-            Ok(Some(Ok(l))) => l,
-            Ok(Some(Err(e))) => {
-                let r = Response::from_error(None, e.to_rpc_error());
-                let _ = out
-                    .write_all(r.to_line().as_bytes())
-                    .and_then(|()| out.flush());
-                continue;
-            }
-            Ok(None) | Err(_) => return,
-        };
-        let resp = match protocol::parse_request(line) {
-            Err(rej) => rej.into_response(),
-            Ok(req) => match req.method.as_str() {
-                method::INITIALIZE => {
-                    let inputs = (0..DIM)
-                        .map(|i| InputDecl {
-                            name: format!("x{i}"),
-                            lower: -5.0,
-                            upper: 5.0,
-                        })
-                        .collect();
-                    let r = ExecInitializeResult {
-                        problem: Some(ProblemDecl {
-                            inputs: Some(inputs),
-                            ..Default::default()
-                        }),
-                        ..Default::default()
-                    };
-                    Response::ok_with(req.id, &r)
-                }
-                method::EVALUATE => match req.params::<EvaluateParams>() {
-                    Ok(p) => Response::ok_with(
-                        req.id,
-                        &EvaluateResult::Ok {
-                            y: sphere(&p.x),
-                            outputs: Default::default(),
-                        },
-                    ),
-                    Err(e) => Response::from_error(Some(req.id), e),
-                },
-                method::SHUTDOWN => Response::ok(req.id, Value::Null),
-                other => {
-                    Response::from_error(Some(req.id), protocol::RpcError::method_not_found(other))
-                }
-            },
-        };
-        if out
-            .write_all(resp.to_line().as_bytes())
-            .and_then(|()| out.flush())
-            .is_err()
-        {
-            return;
+    let out = std::io::BufWriter::new(std::io::stdout().lock());
+    let _ = protocol::run_server(stdin.lock(), out, |req| match req.method.as_str() {
+        method::INITIALIZE => {
+            let inputs = (0..DIM)
+                .map(|i| InputDecl {
+                    name: format!("x{i}"),
+                    lower: -5.0,
+                    upper: 5.0,
+                })
+                .collect();
+            let r = ExecInitializeResult {
+                problem: Some(ProblemDecl {
+                    inputs: Some(inputs),
+                    ..Default::default()
+                }),
+                ..Default::default()
+            };
+            serde_json::to_value(r).map_err(|e| RpcError::internal(e.to_string()))
         }
-    }
+        method::EVALUATE => {
+            let p: EvaluateParams = req.params()?;
+            let r = EvaluateResult::Ok {
+                y: sphere(&p.x),
+                outputs: Default::default(),
+            };
+            serde_json::to_value(r).map_err(|e| RpcError::internal(e.to_string()))
+        }
+        method::SHUTDOWN => Ok(Value::Null),
+        other => Err(RpcError::method_not_found(other)),
+    });
 }
 
 struct Direct {
@@ -216,67 +188,71 @@ fn main() {
         base,
     );
 
+    // The exec paths are measured in interleaved rounds, so that a burst of load from other
+    // processes hits all of them alike; the table gives the best and the median round.
     let ctx = EvalContext::default();
-    match ExecFactory::start(ExecConfig::new(worker_cmd.clone())) {
-        Ok(f) => {
-            let us = measure(10_000, 7, |i| {
-                f.evaluate(&point(i), i, &ctx).map_or(0.0, |v| v[0])
-            });
-            row(
-                "--exec, compiled worker, 1 worker, sequential",
-                10_000,
-                us,
-                base,
-            );
-        }
-        Err(e) => eprintln!("cannot start the compiled worker: {e}"),
-    }
-
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples");
+    let one = ExecFactory::start(ExecConfig::new(worker_cmd.clone()))
+        .map_err(|e| eprintln!("cannot start the compiled worker: {e}"))
+        .ok();
     let mut cfg = ExecConfig::new(worker_cmd);
     cfg.workers = 2;
-    match ExecFactory::start(cfg) {
-        Ok(f) => {
-            let n = 20_000u64;
-            let mut best = f64::INFINITY;
-            for _ in 0..3 {
-                let t = Instant::now();
-                std::thread::scope(|s| {
-                    for k in 0..2u64 {
-                        let f = &f;
-                        s.spawn(move || {
-                            for i in 0..n / 2 {
-                                black_box(f.evaluate(&point(i + k * n), i, &ctx).ok());
-                            }
-                        });
-                    }
-                });
-                best = best.min(t.elapsed().as_secs_f64() * 1e6 / n as f64);
-            }
-            row(
-                "--exec, compiled worker, 2 workers, 2 threads (wall)",
-                n,
-                best,
-                base,
-            );
-        }
-        Err(e) => eprintln!("cannot start the compiled workers: {e}"),
-    }
-
-    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples");
+    let two = ExecFactory::start(cfg)
+        .map_err(|e| eprintln!("cannot start the compiled workers: {e}"))
+        .ok();
     let mut cfg = ExecConfig::new(format!(
         "exec python3 '{}'",
         examples.join("python_exec/evaluator.py").display()
     ));
     cfg.options = json!({"function": "sphere", "dim": DIM});
     cfg.init_timeout = Duration::from_secs(20);
-    match ExecFactory::start(cfg) {
-        Ok(f) => {
-            let us = measure(5_000, 7, |i| {
+    let py = ExecFactory::start(cfg)
+        .map_err(|e| eprintln!("(Python worker skipped: {e})"))
+        .ok();
+    let (n_one, n_two, n_py) = (5_000u64, 10_000u64, 2_000u64);
+    let mut rounds: [Vec<f64>; 3] = Default::default();
+    for _ in 0..9 {
+        if let Some(f) = &one {
+            rounds[0].push(measure(n_one, 1, |i| {
                 f.evaluate(&point(i), i, &ctx).map_or(0.0, |v| v[0])
-            });
-            row("--exec, Python example worker, sequential", 5_000, us, base);
+            }));
         }
-        Err(e) => eprintln!("(Python worker skipped: {e})"),
+        if let Some(f) = &two {
+            let t = Instant::now();
+            std::thread::scope(|s| {
+                for k in 0..2u64 {
+                    s.spawn(move || {
+                        for i in 0..n_two / 2 {
+                            black_box(f.evaluate(&point(i + k * n_two), i, &ctx).ok());
+                        }
+                    });
+                }
+            });
+            rounds[1].push(t.elapsed().as_secs_f64() * 1e6 / n_two as f64);
+        }
+        if let Some(f) = &py {
+            rounds[2].push(measure(n_py, 1, |i| {
+                f.evaluate(&point(i), i, &ctx).map_or(0.0, |v| v[0])
+            }));
+        }
+    }
+    let names = [
+        "--exec, compiled worker, 1 worker, sequential",
+        "--exec, compiled worker, 2 workers, 2 threads (wall)",
+        "--exec, Python example worker, sequential",
+    ];
+    let mut medians = Vec::new();
+    for ((name, n), r) in names
+        .iter()
+        .zip([n_one, n_two, n_py])
+        .zip(rounds.iter_mut())
+    {
+        if r.is_empty() {
+            continue;
+        }
+        r.sort_by(f64::total_cmp);
+        row(name, n, r[0], base);
+        medians.push((name, r[r.len() / 2]));
     }
 
     let inputs = problem.inputs.clone();
@@ -300,6 +276,10 @@ fn main() {
             us,
             base,
         );
+    }
+    println!("\nmedian of 9 interleaved rounds (machine load shows here):");
+    for (name, m) in medians {
+        println!("  {name:<52} {m:>9.3} µs / eval");
     }
     let _ = std::io::stdout().lock().flush();
 }

@@ -264,6 +264,10 @@ pub fn parse_params<T: DeserializeOwned>(params: &Value) -> Result<T, RpcError> 
 
 /// Decodes `value` as `T`, prefixing serde's message with the path of the offending field.
 pub fn decode_at_path<T: DeserializeOwned>(value: &Value) -> Result<T, String> {
+    // Path tracking costs on every field; only a failure needs it, so decode again then.
+    if let Ok(v) = T::deserialize(value) {
+        return Ok(v);
+    }
     serde_path_to_error::deserialize(value).map_err(|e| {
         let path = e.path().to_string();
         if path.is_empty() || path == "." {
@@ -753,6 +757,37 @@ impl<R: BufRead> LineReader<R> {
             })));
         }
     }
+}
+
+/// The server half of the framing rules, for `krigopt serve` and for workers written in Rust:
+/// reads requests from `input` until EOF, answers each with `handler`'s result, and answers
+/// every bad line (over-long, not UTF-8, not JSON, not a request) with the matching error
+/// instead of stopping. Each response is flushed at once: the peer waits for it.
+///
+/// Returns at EOF (the clean end of a session, with or without a prior `shutdown`) or when
+/// writing fails (the peer is gone). Requests are answered in order; a server that wants to
+/// answer out of order runs its own loop with [`LineReader`] and [`parse_request`].
+pub fn run_server<R: BufRead, W: io::Write>(
+    input: R,
+    mut output: W,
+    mut handler: impl FnMut(&Request) -> Result<Value, RpcError>,
+) -> io::Result<()> {
+    let mut lines = LineReader::new(input);
+    while let Some(line) = lines.next_line()? {
+        let response = match line {
+            Err(e) => Response::from_error(None, e.to_rpc_error()),
+            Ok(text) => match parse_request(text) {
+                Err(rejection) => rejection.into_response(),
+                Ok(req) => Response {
+                    id: Some(req.id.clone()),
+                    outcome: handler(&req),
+                },
+            },
+        };
+        output.write_all(response.to_line().as_bytes())?;
+        output.flush()?;
+    }
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -485,3 +485,49 @@ fn nonstandard_literals_are_replaced_outside_strings_only() {
     assert!(parse_json_lenient("NaNx").is_err());
     assert!(parse_json_lenient("[1, Nan]").is_err());
 }
+
+#[test]
+fn run_server_answers_every_line_and_reads_on() {
+    let mut input = String::new();
+    input.push_str("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"echo\",\"params\":{\"v\":1.5}}\r\n");
+    input.push_str("not json\n");
+    input.push_str(&"x".repeat(MAX_LINE_BYTES + 10));
+    input.push('\n');
+    input.push_str("{\"jsonrpc\":\"2.0\",\"id\":\"b\",\"method\":\"nope\"}\n");
+    input.push_str("[]\n");
+    input.push_str("{\"jsonrpc\":\"2.0\",\"id\":3,\"method\":\"echo\"}"); // no final newline
+    let mut out = Vec::new();
+    run_server(Cursor::new(input), &mut out, |req| {
+        match req.method.as_str() {
+            "echo" => Ok(req.params.clone()),
+            m => Err(RpcError::method_not_found(m)),
+        }
+    })
+    .unwrap();
+    let replies: Vec<Response> = String::from_utf8(out)
+        .unwrap()
+        .lines()
+        .map(|l| parse_response(l).unwrap())
+        .collect();
+    assert_eq!(replies.len(), 6);
+    assert_eq!(replies[0], Response::ok(1i64, json!({"v": 1.5})));
+    let codes: Vec<(Option<Id>, i64)> = replies[1..]
+        .iter()
+        .map(|r| {
+            (
+                r.id.clone(),
+                r.outcome.as_ref().map_or_else(|e| e.code, |_| 0),
+            )
+        })
+        .collect();
+    assert_eq!(
+        codes,
+        vec![
+            (None, PARSE_ERROR),
+            (None, PARSE_ERROR),
+            (Some(Id::Str("b".into())), METHOD_NOT_FOUND),
+            (None, INVALID_REQUEST),
+            (Some(Id::Num(3)), 0),
+        ]
+    );
+}
