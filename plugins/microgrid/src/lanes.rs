@@ -49,6 +49,16 @@ impl<const L: usize> V<L> {
         V(r)
     }
 
+    /// Elementwise min of two vectors (compare-select).
+    #[inline(always)]
+    pub fn min_v(self, o: V<L>) -> Self {
+        let mut r = self.0;
+        for l in 0..L {
+            r[l] = if r[l] < o.0[l] { r[l] } else { o.0[l] };
+        }
+        V(r)
+    }
+
     /// Elementwise |x| (clears the sign bit; NaN stays NaN).
     #[inline(always)]
     pub fn abs(self) -> Self {

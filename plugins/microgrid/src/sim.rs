@@ -441,11 +441,11 @@ fn limiter_memory_v<const L: usize>(
         raw
     };
     let rh = lim.rate * dt;
-    y_prev + (pre - y_prev).clamp(-rh, rh)
+    pre.max_v(y_prev - rh).min_v(y_prev + rh)
 }
 
-/// The limiter of all lanes. The final clamp is a no-op in the default order (y lies between
-/// y_prev and s, both within bounds) and is the saturation stage of the other order. At stage
+/// The limiter of all lanes. In the default order y lies between y_prev and s, both within
+/// bounds, so no final clamp is needed; the other order clamps last. At stage
 /// 0 (h = 0) the rate bound is zero and the output is the memory itself, so that case skips
 /// the arithmetic.
 #[inline(always)]
@@ -470,7 +470,11 @@ fn limiter_v<const L: usize>(
         raw
     };
     let rh = lim.rate * h;
-    let y = y_prev + (pre - y_prev).clamp(-rh, rh);
+    // y_prev + clamp(s − y_prev, −r·h, r·h), written as clamp(s, y_prev − r·h, y_prev + r·h):
+    // equal in exact arithmetic, and the window is known at the start of the step, so only two
+    // compare-selects sit on the stage's critical path instead of a subtract, two compares and
+    // an add.
+    let y = pre.max_v(y_prev - rh).min_v(y_prev + rh);
     if sat_first {
         y
     } else {
@@ -505,7 +509,13 @@ fn rhs<const L: usize>(
         for s in br.sections() {
             let xi = V(x[idx]);
             dx[idx] = (xi * s.a + v).0;
-            v = xi * s.c + v * s.d;
+            // ORA factors have d = 1; v·1 is exact, so skipping it changes no bit and takes a
+            // multiply off the chain that runs through all sections.
+            v = if s.d == 1.0 {
+                xi * s.c + v
+            } else {
+                xi * s.c + v * s.d
+            };
             idx += 1;
         }
         u = u + v;
@@ -570,7 +580,9 @@ fn rhs<const L: usize>(
     let p_fess = limiter_v(fe, y(L_FESS), &lims[L_FESS], h, m.sat_first, stage0);
     let p_bess = limiter_v(be, y(L_BESS), &lims[L_BESS], h, m.sat_first, stage0);
     // Swing: 2H·Δf' + D·Δf = ΔP.
-    let dp = p_wtg + p_pv + p_fc + p_deg + p_fess + p_bess - p_l;
+    // Summed as a tree: the limited FC/DEG/storage powers come last in the stage's dependency
+    // chain, so they are added last.
+    let dp = ((p_wtg + p_pv) - p_l) + ((p_fess + p_bess) + (p_fc + p_deg));
     dx[DF] = ((dp - df * m.d) * m.inv_2h).0;
 
     if stage0 {
