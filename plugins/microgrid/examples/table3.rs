@@ -3,7 +3,7 @@
 //!
 //! `cargo run --release -p krigopt-microgrid --example table3`
 
-use krigopt_microgrid::config::{ControllerKind, FoIntegral, Initial};
+use krigopt_microgrid::config::{ControllerKind, Du, FoIntegral, Initial};
 use krigopt_microgrid::{mean_outputs, simulate_many, Config};
 
 fn main() {
@@ -43,6 +43,55 @@ fn main() {
                     .sqrt();
                 println!("{:<6} {:<18} {:<12} {:>12.6} {:>12.4e} {:>12.4} {:>10.4} {:>9.1} {:>10} (sd {:.2e})", name, format!("{fo:?}"), format!("{init:?}"), m[0], m[1], m[2], m[3], m[4], paper, sd);
             }
+        }
+    }
+
+    // How much the reconstruction choices move J at the same points (seeds 0..9).
+    println!();
+    println!("sensitivity (equilibrium start, fo_integral = ora unless noted):");
+    let variants: [(&str, Config); 5] = [
+        ("default", Config::default()),
+        (
+            "du = rate",
+            Config {
+                du: Du::Rate,
+                ..Config::default()
+            },
+        ),
+        (
+            "noise_hold = 0.01",
+            Config {
+                noise_hold: 0.01,
+                ..Config::default()
+            },
+        ),
+        (
+            "noise = false",
+            Config {
+                noise: false,
+                ..Config::default()
+            },
+        ),
+        (
+            "T_ic x 0.995",
+            Config {
+                t_ic: 0.004 * 0.995,
+                ..Config::default()
+            },
+        ),
+    ];
+    for (name, kind, x, _) in &points {
+        for (label, base) in &variants {
+            let cfg = Config {
+                controller: *kind,
+                ..base.clone()
+            };
+            let outs = simulate_many(&cfg, x, &seeds).expect("valid point");
+            let m = mean_outputs(&outs);
+            println!(
+                "{name:<6} {label:<20} J {:>10.6}  ise {:>10.4e}  isu {:>9.4}",
+                m[0], m[1], m[2]
+            );
         }
     }
 }
