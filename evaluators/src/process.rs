@@ -16,6 +16,14 @@
 //! - a line that is not a valid response is reported with the worker id and its first 200
 //!   characters, and the worker is killed and restarted (its in-flight requests retried once).
 //!
+//! Wiring from the command line (CLI.md): `--exec CMD` → [`ExecConfig::new`]`(CMD)` with
+//! `workers` = `--workers`, `options` = the `[evaluator]` table plus `--set`s, `inputs` = the
+//! `[problem]` inputs if any, `eval_timeout` = `--eval-timeout`, `log_dir` = `OUT/workers`.
+//! [`ExecFactory::start`] fails before any run with an [`ExecError`] naming the problem; the
+//! engine then runs `max_parallel()` threads (the sum of the workers' `max_concurrency`), each
+//! with its own [`ExecEvaluator`] from `create()`, calling [`Evaluator::evaluate_ctx`] so the
+//! worker sees the real trial and replicate numbers.
+//!
 //! Workers run as `sh -c CMD` in their own process group so that killing the group also
 //! reaches anything CMD started (a wrapper script's simulator, for instance). Only the reader
 //! thread reaps a worker, and it always signals the group *before* reaping the leader: the
