@@ -4,6 +4,7 @@
 //! `cli` touch the outside world.
 
 pub mod cli;
+pub mod design;
 pub mod kriging;
 pub mod table;
 pub mod testdata;
