@@ -788,3 +788,78 @@ fn noise_off_is_deterministic_and_seed_independent() {
     );
     assert_eq!(cfg.describe()["stochastic"], false);
 }
+
+#[test]
+fn zero_gains_with_storage_follow_the_analytic_second_order_response() {
+    // u ≡ 0, no wind, no droop, storage limits out of reach: with s = P_FESS + P_BESS,
+    //   Δf' = (ΔP_ext + s − D·Δf)/2H,   s' = (−2Δf − s)/T_s,
+    // a linear 2×2 system x' = A·x + B·ΔP_ext. A step of size A_k at t_k contributes
+    // A_k·[A⁻¹(e^{Aτ} − I)B]_Δf, with the 2×2 exponential
+    //   e^{Aτ} = e^{pτ}[cos(ωτ)·I + sin(ωτ)/ω·(A − p·I)], p = tr A/2, ω = √(det A − p²).
+    let base = Config {
+        droop: false,
+        wind_steps: vec![],
+        fess_min: -100.0,
+        fess_max: 100.0,
+        fess_rate: 1e9,
+        bess_min: -100.0,
+        bess_max: 100.0,
+        bess_rate: 1e9,
+        ..quiet()
+    };
+    let (d, two_h, ts): (f64, f64, f64) = (0.015, 0.1667, 0.1);
+    let a = [[-d / two_h, 1.0 / two_h], [-2.0 / ts, -1.0 / ts]];
+    let b = [1.0 / two_h, 0.0];
+    let p = (a[0][0] + a[1][1]) / 2.0;
+    let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+    let w = (det - p * p).sqrt();
+    assert!(w.is_finite() && w > 0.0, "complex pair expected");
+    // A⁻¹ (e^{Aτ} − I) B, first component.
+    let step = |tau: f64| {
+        let (c, s) = ((w * tau).cos(), (w * tau).sin() / w);
+        let e = (p * tau).exp();
+        let m = [
+            [e * (c + s * (a[0][0] - p)) - 1.0, e * s * a[0][1]],
+            [e * s * a[1][0], e * (c + s * (a[1][1] - p)) - 1.0],
+        ];
+        let v = [
+            m[0][0] * b[0] + m[0][1] * b[1],
+            m[1][0] * b[0] + m[1][1] * b[1],
+        ];
+        // A⁻¹ = adj(A)/det
+        (a[1][1] * v[0] - a[0][1] * v[1]) / det
+    };
+    let steps = [
+        (0.0, 0.05),
+        (180.0, 0.02),
+        (0.0, -0.92),
+        (110.0, -0.03),
+        (130.0, -0.03),
+        (150.0, -0.03),
+        (170.0, 0.15),
+        (190.0, -0.1),
+    ];
+    let worst = |dt: f64| {
+        let cfg = Config { dt, ..base.clone() };
+        let tr = simulate_traced(&cfg, &[0.0, 0.0, 0.0], 0, 1).unwrap();
+        let mut worst: f64 = 0.0;
+        for (t, df) in tr.t.iter().zip(&tr.df) {
+            let exact: f64 = steps
+                .iter()
+                .filter(|s| *t >= s.0 - 1e-9)
+                .map(|&(t0, amp)| amp * step(t - t0))
+                .sum();
+            worst = worst.max((df - exact).abs());
+        }
+        worst
+    };
+    // |Δf| is about 0.43 Hz; the deviation is ode3's truncation error on the eigenvalues
+    // ≈ −5 ± 15i: small, and falling by 2³ when dt halves.
+    let (e1, e2) = (worst(0.01), worst(0.005));
+    assert!(e1 < 1e-4, "worst deviation {e1} Hz");
+    let order = (e1 / e2).log2();
+    assert!(
+        (2.7..3.3).contains(&order),
+        "observed order {order} ({e1} → {e2})"
+    );
+}
