@@ -239,7 +239,9 @@ pub struct Config {
     /// The run stops as unstable when Σ|state| exceeds this (or is NaN/inf, which is the
     /// "a state is non-finite" rule of MICROGRID.md). Not in MICROGRID.md: it catches a
     /// diverging I/C mode hidden behind the FC limiter, which may grow for the whole run
-    /// without overflowing (growth ×1.02 per step at T_I/C × 0.99). Physical states are O(1).
+    /// without overflowing (growth ×1.02 per step at T_I/C × 0.99). Physical states are O(1),
+    /// ORA section states of order v/p (estimated ≲ 1e4 within the input bounds); 1e8 leaves
+    /// a wide margin and still stops the T_I/C × 0.99 run within about 30 s.
     pub blowup_state: f64,
     /// J reported for an unstable run.
     pub unstable_penalty: f64,
@@ -334,7 +336,7 @@ impl Default for Config {
             du: Du::U,
             quadrature: Quadrature::Rectangle,
             blowup_hz: 50.0,
-            blowup_state: 1e6,
+            blowup_state: 1e8,
             unstable_penalty: 1e3,
             switching: Switching::Off,
             switch_threshold: 0.05,

@@ -31,7 +31,7 @@
 //!   λ: Ki·(1/s)·ORA(1−λ) for 0 < λ < 1 (as MICROGRID.md says) and Ki·(1/s²)·ORA(2−λ) for
 //!   1 < λ < 2 (MICROGRID.md only spells out the first case).
 //! - **Blow-up.** Besides |Δf| > `blowup_hz` and non-finite states, Σ|state| >
-//!   `blowup_state` (1e6) stops a run: a diverging I/C mode can hide behind the FC limiter and
+//!   `blowup_state` (1e8) stops a run: a diverging I/C mode can hide behind the FC limiter and
 //!   grow for the whole run without overflowing.
 //! - **Outputs.** `ise`, `isu` and `max_abs_df` are over the cost window (t_cost, t_end]; for a
 //!   blown-up run `ise`/`isu` are the sums up to the stop and `max_abs_df` includes the value
