@@ -892,6 +892,17 @@ struct Slot {
     capacity: usize,
     starting: bool,
     generation: u64,
+    /// Consecutive failed starts, and when the next start may be tried: a command that fails
+    /// to start is retried with back-off rather than on every evaluation.
+    failed_starts: u32,
+    retry_at: Option<Instant>,
+}
+
+/// Wait before the next start after `failures` consecutive failed ones: 0.25 s doubling, at
+/// most 10 s.
+fn start_backoff(failures: u32) -> Duration {
+    Duration::from_millis(250u64.saturating_mul(1 << failures.saturating_sub(1).min(6)))
+        .min(Duration::from_secs(10))
 }
 
 struct PoolState {
@@ -984,10 +995,14 @@ impl Pool {
         exclusive: bool,
     ) -> (MutexGuard<'a, PoolState>, Result<Lease<'a>, EvalError>) {
         let shut = || Err(EvalError::Fatal("the exec worker pool is shut down".into()));
+        // Each caller tries at most one start: when that fails and no worker is left to wait
+        // for, it fails with the reason instead of waiting for the command to get better.
+        let mut own_start_failed: Option<String> = None;
         loop {
             if st.shut_down {
                 return (st, shut());
             }
+            let now = Instant::now();
             let may_claim = exclusive || st.exclusive_waiting == 0;
             let best = st
                 .slots
@@ -1020,10 +1035,12 @@ impl Pool {
                     );
                 }
             }
+            let dead = |s: &Slot| s.worker.as_ref().is_none_or(|w| w.is_dead());
             let restart = st
                 .slots
                 .iter()
-                .position(|s| !s.starting && s.worker.as_ref().is_none_or(|w| w.is_dead()));
+                .position(|s| !s.starting && dead(s) && s.retry_at.is_none_or(|t| now >= t));
+            let restart = restart.filter(|_| own_start_failed.is_none());
             if let Some(i) = restart {
                 st.slots[i].starting = true;
                 st.slots[i].generation += 1;
@@ -1054,17 +1071,46 @@ impl Pool {
                         s.worker = Some(w);
                         s.inflight = 0;
                         s.capacity = cap;
+                        s.failed_starts = 0;
+                        s.retry_at = None;
                         continue;
                     }
                     Err(e) => {
-                        let e = EvalError::Fatal(format!("cannot restart worker {i}: {e}"));
-                        return (st, Err(e));
+                        let s = &mut st.slots[i];
+                        s.failed_starts += 1;
+                        s.retry_at = Some(Instant::now() + start_backoff(s.failed_starts));
+                        own_start_failed = Some(format!("cannot restart worker {i}: {e}"));
+                        continue;
                     }
                 }
             }
-            st = match self.cond.wait(st) {
-                Ok(g) => g,
-                Err(p) => p.into_inner(),
+            let serving = st.slots.iter().any(|s| s.starting || !dead(s));
+            if !serving {
+                if let Some(e) = own_start_failed {
+                    return (st, Err(EvalError::Fatal(e)));
+                }
+            }
+            // Wake for a released slot, a finished start, or the end of a back-off.
+            let next_retry = st
+                .slots
+                .iter()
+                .filter(|s| !s.starting && dead(s))
+                .filter_map(|s| s.retry_at)
+                .min();
+            st = match next_retry {
+                Some(t) => {
+                    let d = t
+                        .saturating_duration_since(Instant::now())
+                        .max(Duration::from_millis(1));
+                    match self.cond.wait_timeout(st, d) {
+                        Ok((g, _)) => g,
+                        Err(p) => p.into_inner().0,
+                    }
+                }
+                None => match self.cond.wait(st) {
+                    Ok(g) => g,
+                    Err(p) => p.into_inner(),
+                },
             };
         }
     }
@@ -1312,6 +1358,8 @@ impl ExecFactory {
             .map(|(w, init)| Slot {
                 worker: Some(w),
                 inflight: 0,
+                failed_starts: 0,
+                retry_at: None,
                 capacity: init
                     .capabilities
                     .and_then(|c| c.max_concurrency)

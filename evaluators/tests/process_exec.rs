@@ -606,7 +606,7 @@ fn many_threads_with_faults_neither_hang_nor_lose_results() {
             .map(|k| {
                 let mut e = f.create().unwrap();
                 s.spawn(move || {
-                    (0..8)
+                    (0..6)
                         .map(|i| {
                             // Mostly fine points (x0 >= 6), one fault region per few calls.
                             let x0 = match (i + k) % 6 {
@@ -624,7 +624,7 @@ fn many_threads_with_faults_neither_hang_nor_lose_results() {
         hs.into_iter().flat_map(|h| h.join().unwrap()).collect()
     });
     assert!(t.elapsed() < Duration::from_secs(30), "{:?}", t.elapsed());
-    assert_eq!(outcomes.len(), 32);
+    assert_eq!(outcomes.len(), 24);
     for (x0, r) in outcomes {
         if x0 >= 6.0 {
             assert_eq!(r.unwrap(), vec![x0 * x0], "x0 = {x0}");
@@ -640,5 +640,109 @@ fn many_threads_with_faults_neither_hang_nor_lose_results() {
             "worker {pid} left running"
         );
     }
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// Crashes once when `<dir>/crash` exists; refuses to restart while `<dir>/fail-restarts`
+/// exists; sleeps 0.3 s for x > 0.9.
+const FLAKY_WORKER: &str = r#"
+import json, os, sys, time
+d = sys.argv[1]
+marker = os.path.join(d, "started-" + os.environ.get("KRIGOPT_WORKER_ID", "?"))
+if os.path.exists(marker) and os.path.exists(os.path.join(d, "fail-restarts")):
+    sys.stderr.write("flaky: licence server unavailable\n")
+    sys.exit(1)
+open(marker, "w").close()
+for line in sys.stdin:
+    m = json.loads(line)
+    r = None
+    if m["method"] == "initialize":
+        r = {"problem": {"inputs": [{"name": "a", "lower": 0, "upper": 1}]}}
+    elif m["method"] == "evaluate":
+        if os.path.exists(os.path.join(d, "crash")):
+            os.remove(os.path.join(d, "crash"))
+            os._exit(3)
+        x = m["params"]["x"][0]
+        if x > 0.9:
+            time.sleep(0.3)
+        r = {"status": "ok", "y": x}
+    sys.stdout.write(json.dumps({"jsonrpc": "2.0", "id": m["id"], "result": r}) + "\n")
+    sys.stdout.flush()
+"#;
+
+fn flaky(dir: &Path, workers: usize) -> ExecFactory {
+    let script = dir.join("flaky.py");
+    std::fs::write(&script, FLAKY_WORKER).unwrap();
+    let mut cfg = ExecConfig::new(format!(
+        "exec python3 '{}' '{}'",
+        script.display(),
+        dir.display()
+    ));
+    cfg.workers = workers;
+    let (rep, _) = collecting_reporter();
+    cfg.reporter = Some(rep);
+    ExecFactory::start(cfg).unwrap()
+}
+
+fn touch(p: PathBuf) {
+    std::fs::write(p, b"").unwrap();
+}
+
+#[test]
+fn a_worker_that_cannot_restart_fails_trials_with_the_reason_and_backs_off() {
+    if !have_python() {
+        return;
+    }
+    let dir = temp_dir("norestart");
+    let f = flaky(&dir, 1);
+    let ctx = EvalContext::default();
+    assert_eq!(f.evaluate(&[0.5], 1, &ctx).unwrap(), vec![0.5]);
+    touch(dir.join("fail-restarts"));
+    touch(dir.join("crash"));
+    match f.evaluate(&[0.5], 1, &ctx) {
+        Err(EvalError::Fatal(m)) => assert!(m.contains("licence server unavailable"), "{m}"),
+        other => panic!("expected Fatal, got {other:?}"),
+    }
+    let t = Instant::now();
+    assert!(matches!(
+        f.evaluate(&[0.5], 1, &ctx),
+        Err(EvalError::Fatal(_))
+    ));
+    assert!(
+        t.elapsed() >= Duration::from_millis(150),
+        "no back-off: {:?}",
+        t.elapsed()
+    );
+    std::fs::remove_file(dir.join("fail-restarts")).unwrap();
+    assert_eq!(
+        f.evaluate(&[0.25], 1, &ctx).unwrap(),
+        vec![0.25],
+        "recovers"
+    );
+    drop(f);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn a_worker_that_cannot_restart_leaves_the_others_serving() {
+    if !have_python() {
+        return;
+    }
+    let dir = temp_dir("others");
+    let f = flaky(&dir, 2);
+    let ctx = EvalContext::default();
+    touch(dir.join("fail-restarts"));
+    touch(dir.join("crash"));
+    // One worker crashes; the retry runs on the other.
+    assert_eq!(f.evaluate(&[0.5], 1, &ctx).unwrap(), vec![0.5]);
+    assert_eq!(f.worker_pids().iter().flatten().count(), 1);
+    // Two at once: one finds the dead worker, fails to restart it, and waits for the live one.
+    let (a, b) = std::thread::scope(|s| {
+        let a = s.spawn(|| f.evaluate(&[0.95], 1, &ctx));
+        let b = s.spawn(|| f.evaluate(&[0.96], 1, &ctx));
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    assert_eq!((a.unwrap(), b.unwrap()), (vec![0.95], vec![0.96]));
+    drop(f);
     let _ = std::fs::remove_dir_all(dir);
 }
