@@ -11,10 +11,13 @@
 //! Failure handling (PROTOCOL.md "Engine-side guarantees"):
 //! - an evaluation past the timeout is [`EvalError::Timeout`]; its worker's process group is
 //!   killed, and the worker is restarted when next needed;
-//! - a worker that dies fails its in-flight requests; each is retried once (on whichever
-//!   worker is free, the dead one being restarted first if it is picked);
+//! - a worker that dies fails its in-flight requests; each is retried once, on an idle worker
+//!   claimed exclusively (a dead one is restarted for it when no live one is idle), so that the
+//!   request that killed the worker cannot take the innocent ones down a second time;
 //! - a line that is not a valid response is reported with the worker id and its first 200
-//!   characters, and the worker is killed and restarted (its in-flight requests retried once).
+//!   characters, and the worker is killed and restarted (its in-flight requests retried once);
+//! - a worker that fails to restart is retried with back-off (0.25 s doubling to 10 s); a
+//!   trial fails ([`EvalError::Fatal`], with the start error) only when no worker is left.
 //!
 //! Wiring from the command line (CLI.md): `--exec CMD` → [`ExecConfig::new`]`(CMD)` with
 //! `workers` = `--workers`, `options` = the `[evaluator]` table plus `--set`s, `inputs` = the
