@@ -20,7 +20,9 @@
 //!    the second parent with probability ½ (a random binary mask).
 //! 5. **Gaussian mutation** (`mutationgaussian`, Scale 1, Shrink 1): add `N(0, σ_k²)` to each
 //!    coordinate with `σ_k = Scale·(1 − Shrink·g/G)·range_k`; in the unit cube `range_k = 1`.
-//!    Children are clipped to `[0, 1]` so bounds are respected.
+//!    Children are clipped to `[0, 1]` so bounds are respected. (MATLAB itself switches to
+//!    `mutationadaptfeasible` when a problem has bounds; the paper names no mutation function,
+//!    and DESIGN.md asks for the shrinking Gaussian, so we keep `mutationgaussian` and clip.)
 //!
 //! The initial population is uniform in the cube (MATLAB's default creation,
 //! `gacreationuniform`) unless the caller supplies one (e.g. an SLHD); a partial initial
@@ -288,7 +290,10 @@ impl Ga {
         n: usize,
         rng: &mut ChaCha8Rng,
     ) -> Vec<Vec<f64>> {
-        if self.is_done() {
+        let cap = n.min(ctx.remaining.unwrap_or(usize::MAX));
+        // Nothing is created or bred for a request of zero points, so that how often the
+        // caller polls does not change when the generator is used.
+        if cap == 0 || self.is_done() {
             return Vec::new();
         }
         if self.members.is_empty() {
@@ -296,7 +301,6 @@ impl Ga {
         } else if self.generation_scored() {
             self.breed(rng);
         }
-        let cap = n.min(ctx.remaining.unwrap_or(usize::MAX));
         let mut out = Vec::new();
         for m in self.members.iter_mut().filter(|m| m.trial.is_none()) {
             if out.len() == cap {
@@ -826,7 +830,7 @@ mod tests {
         assert!((e[order[0]] / e[order[3]] - 2.0).abs() < 1e-12);
         // Ties are broken by member index.
         assert!(order.iter().position(|&i| i == 3) < order.iter().position(|&i| i == 4));
-        assert!(e.windows(1).all(|w| w[0] > 0.0));
+        assert!(e.iter().all(|&v| v > 0.0));
     }
 
     #[test]
