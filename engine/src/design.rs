@@ -97,8 +97,8 @@ pub enum DesignError {
     #[error("an initial design needs at least one input, found d = 0")]
     NoInputs,
     #[error(
-        "a {kind} design in {d} dimensions needs at least {min} points for rank([1, S]) = d + 1 \
-         = {rank}, found {n}"
+        "a {kind} design in d = {d} dimensions needs at least {min} points so that \
+         rank([1, S]) = d + 1 = {rank}, found n = {n}"
     )]
     TooFewPoints {
         kind: Design,
@@ -109,7 +109,10 @@ pub enum DesignError {
     },
     #[error("best_of must be at least 1, found 0")]
     ZeroBestOf,
-    #[error("no {kind} design with {n} points in {d} dimensions reached rank([1, S]) = d + 1 in {tries} draws")]
+    #[error(
+        "no {kind} design with n = {n} points in d = {d} dimensions reached rank([1, S]) = d + 1 \
+         in {tries} draws"
+    )]
     RankNotReached {
         kind: Design,
         n: usize,
@@ -539,8 +542,8 @@ mod tests {
             initial_design(Design::Lhs, 1, 1, 1, &mut rng(0))
                 .unwrap_err()
                 .to_string(),
-            "a lhs design in 1 dimensions needs at least 2 points for rank([1, S]) = d + 1 = 2, \
-             found 1"
+            "a lhs design in d = 1 dimensions needs at least 2 points so that rank([1, S]) = d \
+             + 1 = 2, found n = 1"
         );
         assert_eq!(
             initial_design(Design::Slhd, 5, 0, 1, &mut rng(0)),
