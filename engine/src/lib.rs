@@ -3,8 +3,14 @@
 //! The core (space, design, kriging, strategy, optimizer) does no I/O; only `run`, `serve` and
 //! `cli` touch the outside world.
 
+pub mod checkpoint;
 pub mod cli;
 pub mod design;
+pub mod journal;
 pub mod kriging;
+pub mod optimizer;
+pub mod run;
+pub mod space;
+pub mod strategy;
 pub mod table;
 pub mod testdata;

@@ -15,6 +15,8 @@ use std::time::Instant;
 pub enum BenchName {
     /// Kriging fit and predict on sinquad5 (d = 5, n ∈ {50, 150, 400}, 2000 predictions).
     Kriging,
+    /// Optimization quality of every strategy on the built-in test functions.
+    Strategies,
 }
 
 #[derive(Args, Debug)]
@@ -27,11 +29,23 @@ pub struct BenchArgs {
     /// so other tools can be measured on the same data.
     #[arg(long, value_name = "DIR")]
     pub write_data: Option<PathBuf>,
+    /// `strategies`: independent runs per problem and strategy.
+    #[arg(long, default_value_t = 10)]
+    pub seeds: usize,
+    /// `strategies`: evaluations per run.
+    #[arg(long, default_value_t = 150)]
+    pub budget: usize,
+    /// `strategies`: only strategies whose name contains this text.
+    #[arg(long)]
+    pub only: Option<String>,
 }
 
 pub fn run(args: &BenchArgs) -> Result<(), Failure> {
     match args.name {
         BenchName::Kriging => kriging(args),
+        BenchName::Strategies => {
+            super::bench_strategies::run(args.seeds, args.budget, args.only.as_deref())
+        }
     }
 }
 

@@ -4,6 +4,7 @@
 //! key or file), 1 failure during a run.
 
 pub mod bench;
+mod bench_strategies;
 pub mod fit;
 mod values;
 

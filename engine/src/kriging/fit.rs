@@ -28,7 +28,7 @@ pub fn dace_nugget(m: usize) -> f64 {
 
 /// How the diagonal of R is regularised beyond DACE's `(10+m)·eps`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "lowercase")]
+#[serde(rename_all = "lowercase")]
 pub enum Nugget {
     /// Exactly DACE: interpolation, `(10+m)·eps` only.
     Dace,

@@ -1,0 +1,232 @@
+//! Checkpoints: a versioned, checksummed binary snapshot of a run, written atomically.
+//!
+//! Layout (little-endian):
+//!
+//! | bytes | content |
+//! |---|---|
+//! | 8 | magic `KRIGOPTC` |
+//! | 4 | format version ([`FORMAT_VERSION`]) |
+//! | 8 | payload length |
+//! | 8 | FNV-1a 64 checksum of the payload |
+//! | n | payload: bincode 2 (standard config) of the state |
+//!
+//! This is the only module that knows the encoding, so bincode (pinned at `=2.0.1`: 3.x is an
+//! empty crate and the project is unmaintained) can be swapped without touching the rest.
+//! Files are written to `NAME.tmp`, synced, then renamed over `NAME`, so a crash leaves either
+//! the old or the new checkpoint, never a torn one.
+
+use serde::de::DeserializeOwned;
+use serde::Serialize;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+pub const MAGIC: [u8; 8] = *b"KRIGOPTC";
+pub const FORMAT_VERSION: u32 = 1;
+const HEADER: usize = 8 + 4 + 8 + 8;
+/// Refuse absurd payload sizes before allocating (a corrupt length field).
+const MAX_PAYLOAD: u64 = 1 << 32;
+
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("{}: not a krigopt checkpoint (bad magic bytes)", path.display())]
+    BadMagic { path: PathBuf },
+    #[error("{}: checkpoint format version {found}, this krigopt reads version {expected}", path.display())]
+    Version {
+        path: PathBuf,
+        found: u32,
+        expected: u32,
+    },
+    #[error("{}: truncated checkpoint: {found} bytes, expected {expected}", path.display())]
+    Truncated {
+        path: PathBuf,
+        found: u64,
+        expected: u64,
+    },
+    #[error("{}: corrupt checkpoint: checksum {found:016x}, expected {expected:016x}", path.display())]
+    Checksum {
+        path: PathBuf,
+        found: u64,
+        expected: u64,
+    },
+    #[error("{}: checkpoint payload does not decode: {message}", path.display())]
+    Decode { path: PathBuf, message: String },
+    #[error("cannot encode the checkpoint: {0}")]
+    Encode(String),
+}
+
+/// FNV-1a, 64 bit (Fowler, Noll & Vo): simple and enough to detect corruption.
+fn fnv1a(data: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in data {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// Encodes `state` into the envelope.
+pub fn encode<T: Serialize>(state: &T) -> Result<Vec<u8>, CheckpointError> {
+    let payload = bincode::serde::encode_to_vec(state, bincode::config::standard())
+        .map_err(|e| CheckpointError::Encode(e.to_string()))?;
+    let mut out = Vec::with_capacity(HEADER + payload.len());
+    out.extend_from_slice(&MAGIC);
+    out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+    out.extend_from_slice(&fnv1a(&payload).to_le_bytes());
+    out.extend_from_slice(&payload);
+    Ok(out)
+}
+
+/// Decodes an envelope; `path` names the file in errors.
+pub fn decode<T: DeserializeOwned>(bytes: &[u8], path: &Path) -> Result<T, CheckpointError> {
+    let p = || path.to_path_buf();
+    if bytes.len() < 8 || bytes[..8] != MAGIC {
+        return Err(CheckpointError::BadMagic { path: p() });
+    }
+    if bytes.len() < HEADER {
+        return Err(CheckpointError::Truncated {
+            path: p(),
+            found: bytes.len() as u64,
+            expected: HEADER as u64,
+        });
+    }
+    let word = |r: std::ops::Range<usize>| {
+        let mut b = [0u8; 8];
+        b[..r.len()].copy_from_slice(&bytes[r]);
+        u64::from_le_bytes(b)
+    };
+    let version = word(8..12) as u32;
+    if version != FORMAT_VERSION {
+        return Err(CheckpointError::Version {
+            path: p(),
+            found: version,
+            expected: FORMAT_VERSION,
+        });
+    }
+    let len = word(12..20);
+    let sum = word(20..28);
+    let expected_total = (HEADER as u64).saturating_add(len.min(MAX_PAYLOAD));
+    if len > MAX_PAYLOAD || bytes.len() as u64 != expected_total {
+        return Err(CheckpointError::Truncated {
+            path: p(),
+            found: bytes.len() as u64,
+            expected: expected_total,
+        });
+    }
+    let payload = &bytes[HEADER..];
+    let found = fnv1a(payload);
+    if found != sum {
+        return Err(CheckpointError::Checksum {
+            path: p(),
+            found,
+            expected: sum,
+        });
+    }
+    let config = bincode::config::standard().with_limit::<{ 1 << 32 }>();
+    let (state, used) = bincode::serde::decode_from_slice(payload, config).map_err(|e| {
+        CheckpointError::Decode {
+            path: p(),
+            message: e.to_string(),
+        }
+    })?;
+    if used != payload.len() {
+        return Err(CheckpointError::Decode {
+            path: p(),
+            message: format!("{} trailing bytes", payload.len() - used),
+        });
+    }
+    Ok(state)
+}
+
+/// Writes `state` to `path` atomically (temp file, fsync, rename).
+pub fn save<T: Serialize>(state: &T, path: &Path) -> Result<(), CheckpointError> {
+    let bytes = encode(state)?;
+    let tmp = path.with_extension("bin.tmp");
+    let io = |source| CheckpointError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    {
+        let mut f = std::fs::File::create(&tmp).map_err(io)?;
+        f.write_all(&bytes).map_err(io)?;
+        f.sync_all().map_err(io)?;
+    }
+    std::fs::rename(&tmp, path).map_err(io)?;
+    Ok(())
+}
+
+/// Reads a checkpoint written by [`save`].
+pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T, CheckpointError> {
+    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    decode(&bytes, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+    struct S {
+        a: Vec<f64>,
+        b: String,
+        c: Option<u64>,
+    }
+
+    fn sample() -> S {
+        S {
+            a: vec![0.1, f64::NAN, -3.5e300],
+            b: "trial".into(),
+            c: Some(7),
+        }
+    }
+
+    #[test]
+    fn round_trip_is_exact() {
+        let bytes = encode(&sample()).unwrap();
+        let back: S = decode(&bytes, Path::new("c.bin")).unwrap();
+        assert_eq!(back.a[0].to_bits(), 0.1f64.to_bits());
+        assert!(back.a[1].is_nan());
+        assert_eq!(back.b, "trial");
+    }
+
+    #[test]
+    fn corruption_is_named() {
+        let p = Path::new("run/checkpoint.bin");
+        let bytes = encode(&sample()).unwrap();
+        let mut flipped = bytes.clone();
+        let last = flipped.len() - 1;
+        flipped[last] ^= 1;
+        let e = decode::<S>(&flipped, p).unwrap_err().to_string();
+        assert!(e.contains("run/checkpoint.bin") && e.contains("checksum"), "{e}");
+        let e = decode::<S>(&bytes[..bytes.len() - 3], p).unwrap_err().to_string();
+        assert!(e.contains("truncated"), "{e}");
+        let mut v = bytes.clone();
+        v[8] = 9;
+        let e = decode::<S>(&v, p).unwrap_err().to_string();
+        assert!(e.contains("version 9") && e.contains("version 1"), "{e}");
+        let e = decode::<S>(b"hello world", p).unwrap_err().to_string();
+        assert!(e.contains("bad magic"), "{e}");
+        let e = decode::<S>(&bytes[..10], p).unwrap_err().to_string();
+        assert!(e.contains("truncated"), "{e}");
+    }
+
+    #[test]
+    fn save_is_atomic_and_loads() {
+        let dir = std::env::temp_dir().join(format!("krigopt-ckpt-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("checkpoint.bin");
+        save(&sample(), &path).unwrap();
+        assert!(!dir.join("checkpoint.bin.tmp").exists());
+        let back: S = load(&path).unwrap();
+        assert_eq!(back.c, Some(7));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -1,0 +1,506 @@
+//! The ask/tell state machine: trials, the pending set, the budget, failures and the best.
+//!
+//! `ask(n)` hands out up to `n` trials: first the points of the initial design, then the
+//! strategy's proposals (which see every told trial and every pending point). `tell` records a
+//! result for an asked trial, in any order; `tell_new` records a point that was never asked
+//! (warm start). The optimizer does no I/O and is a plain serialisable value, so a checkpoint
+//! of it resumes the exact random stream.
+//!
+//! Determinism: with the same seed, configuration and results told in the same order, the
+//! same trials are proposed bit for bit. The strategy sees told trials sorted by trial number,
+//! so the model does not depend on the order results arrived in; only the step-size schedule
+//! of the candidate strategy (which counts successes as results arrive) and which results have
+//! arrived when a point is asked can make asynchronous runs differ.
+
+use crate::design::{initial_design, Design};
+use crate::space::{Space, SpaceError};
+use crate::strategy::candidate::{Candidate, CandidateSettings};
+use crate::strategy::ei::{EiSettings, ExpectedImprovement};
+use crate::strategy::ga::{Ga, GaSettings};
+use crate::strategy::random::RandomSearch;
+use crate::strategy::{Evaluated, ProposalContext};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Which strategy proposes points after the initial design, with its settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum StrategyConfig {
+    Candidate(CandidateSettings),
+    Ei(EiSettings),
+    Ga(GaSettings),
+    Random,
+}
+
+impl StrategyConfig {
+    pub fn name(&self) -> &'static str {
+        match self {
+            StrategyConfig::Candidate(_) => "candidate",
+            StrategyConfig::Ei(_) => "ei",
+            StrategyConfig::Ga(_) => "ga",
+            StrategyConfig::Random => "random",
+        }
+    }
+}
+
+/// Everything that determines a run's proposals.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OptimizerConfig {
+    /// Points of the initial design (ignored by the GA, which starts from its own population).
+    pub initial: usize,
+    /// Total number of trials (initial design included); None for unbounded.
+    pub budget: Option<usize>,
+    pub design: Design,
+    /// Draw this many valid designs and keep the maximin one (1 = first draw).
+    pub design_best_of: usize,
+    pub strategy: StrategyConfig,
+    pub seed: u64,
+}
+
+/// The strategy's state.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+enum StrategyState {
+    Candidate(Box<Candidate>),
+    Ei(ExpectedImprovement),
+    Ga(Box<Ga>),
+    Random(RandomSearch),
+}
+
+/// Where a trial came from.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Origin {
+    Design,
+    Strategy,
+    /// Told without being asked (`tell_new`, `--warm-start`).
+    WarmStart,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Status {
+    Pending,
+    Ok { y: f64 },
+    Failed { message: String },
+}
+
+/// One trial: a point, its seed, and what became of it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Trial {
+    pub id: u64,
+    /// User units.
+    pub x: Vec<f64>,
+    /// Unit cube.
+    pub u: Vec<f64>,
+    pub seed: u64,
+    pub origin: Origin,
+    pub status: Status,
+    /// What the strategy reported when it proposed the point (JSON text), e.g. theta, psi,
+    /// weight and step scale of the candidate strategy.
+    pub diagnostics: String,
+}
+
+/// What `ask` hands out.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Asked {
+    pub trial: u64,
+    pub x: Vec<f64>,
+    pub seed: u64,
+}
+
+/// A result to tell.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Outcome {
+    Value(f64),
+    Failed(String),
+}
+
+/// Why a `tell` was refused. Codes match PROTOCOL.md.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum TellError {
+    #[error("unknown trial {trial}: {}", if *asked == 0 { "no trials were asked".to_string() } else { format!("trials 0..{} were asked", asked - 1) })]
+    UnknownTrial { trial: u64, asked: u64 },
+    #[error("trial {0} was already told")]
+    AlreadyTold(u64),
+    #[error(transparent)]
+    BadPoint(#[from] SpaceError),
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Phase {
+    InitialDesign,
+    Adaptive,
+    Done,
+}
+
+impl Phase {
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::InitialDesign => "initial_design",
+            Phase::Adaptive => "adaptive",
+            Phase::Done => "done",
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("{0}")]
+    Design(String),
+    #[error("budget {budget} is smaller than the initial design ({initial} points)")]
+    BudgetBelowDesign { budget: usize, initial: usize },
+}
+
+/// The ask/tell optimizer.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Optimizer {
+    config: OptimizerConfig,
+    space: Space,
+    rng: ChaCha8Rng,
+    trials: Vec<Trial>,
+    /// Design points not handed out yet (unit cube), in order.
+    design_queue: Vec<Vec<f64>>,
+    strategy: StrategyState,
+}
+
+/// SplitMix64's finaliser: a bijective 64-bit mix (Steele, Lea & Flood 2014).
+fn mix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The seed of trial `trial` in a run with seed `run_seed`.
+pub fn trial_seed(run_seed: u64, trial: u64) -> u64 {
+    mix64(mix64(run_seed) ^ trial.wrapping_mul(0xD6E8_FEB8_6659_FD93))
+}
+
+/// The seed of replicate `r` of a trial (`repeats`): derived from (run seed, trial,
+/// replicate), so results do not depend on which worker evaluates what.
+pub fn replicate_seed(run_seed: u64, trial: u64, replicate: u64) -> u64 {
+    if replicate == 0 {
+        return trial_seed(run_seed, trial);
+    }
+    mix64(trial_seed(run_seed, trial) ^ replicate.wrapping_mul(0xA076_1D64_78BD_642F))
+}
+
+impl Optimizer {
+    pub fn new(space: Space, config: OptimizerConfig) -> Result<Self, ConfigError> {
+        let dim = space.dim();
+        let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
+        let is_ga = matches!(config.strategy, StrategyConfig::Ga(_));
+        let initial = if is_ga { 0 } else { config.initial };
+        if let Some(b) = config.budget {
+            if b < initial {
+                return Err(ConfigError::BudgetBelowDesign { budget: b, initial });
+            }
+        }
+        let design_queue = if initial > 0 {
+            initial_design(config.design, initial, dim, config.design_best_of.max(1), &mut rng)
+                .map_err(|e| ConfigError::Design(e.to_string()))?
+        } else {
+            Vec::new()
+        };
+        let strategy = match &config.strategy {
+            StrategyConfig::Candidate(s) => {
+                StrategyState::Candidate(Box::new(Candidate::new(s.clone(), dim, initial)))
+            }
+            StrategyConfig::Ei(s) => StrategyState::Ei(ExpectedImprovement::new(s.clone(), dim)),
+            StrategyConfig::Ga(s) => StrategyState::Ga(Box::new(Ga::new(s.clone(), dim))),
+            StrategyConfig::Random => StrategyState::Random(RandomSearch),
+        };
+        Ok(Optimizer {
+            config,
+            space,
+            rng,
+            trials: Vec::new(),
+            design_queue,
+            strategy,
+        })
+    }
+
+    pub fn config(&self) -> &OptimizerConfig {
+        &self.config
+    }
+
+    pub fn space(&self) -> &Space {
+        &self.space
+    }
+
+    pub fn trials(&self) -> &[Trial] {
+        &self.trials
+    }
+
+    pub fn trial(&self, id: u64) -> Option<&Trial> {
+        self.trials.get(id as usize)
+    }
+
+    /// Design points not handed out yet.
+    pub fn design_remaining(&self) -> usize {
+        self.design_queue.len()
+    }
+
+    /// Trials asked or told so far (what counts against the budget).
+    pub fn used(&self) -> usize {
+        self.trials.len()
+    }
+
+    pub fn pending(&self) -> Vec<u64> {
+        self.trials
+            .iter()
+            .filter(|t| t.status == Status::Pending)
+            .map(|t| t.id)
+            .collect()
+    }
+
+    pub fn evaluations(&self) -> usize {
+        self.trials
+            .iter()
+            .filter(|t| t.status != Status::Pending)
+            .count()
+    }
+
+    pub fn failures(&self) -> usize {
+        self.trials
+            .iter()
+            .filter(|t| matches!(t.status, Status::Failed { .. }))
+            .count()
+    }
+
+    /// The best successful trial (lowest y; the earliest on ties).
+    pub fn best(&self) -> Option<&Trial> {
+        let mut best: Option<(&Trial, f64)> = None;
+        for t in &self.trials {
+            if let Status::Ok { y } = t.status {
+                if best.is_none_or(|(_, b)| y < b) {
+                    best = Some((t, y));
+                }
+            }
+        }
+        best.map(|b| b.0)
+    }
+
+    fn remaining(&self) -> Option<usize> {
+        self.config
+            .budget
+            .map(|b| b.saturating_sub(self.trials.len()))
+    }
+
+    pub fn is_done(&self) -> bool {
+        let spent = self.remaining() == Some(0) || self.strategy_finished();
+        spent && self.pending().is_empty()
+    }
+
+    /// Whether the budget is spent (no more trials will be handed out).
+    pub fn budget_spent(&self) -> bool {
+        self.remaining() == Some(0) || self.strategy_finished()
+    }
+
+    fn strategy_finished(&self) -> bool {
+        matches!(&self.strategy, StrategyState::Ga(g) if g.is_done())
+    }
+
+    pub fn phase(&self) -> Phase {
+        if self.is_done() {
+            Phase::Done
+        } else if !self.design_queue.is_empty()
+            || self
+                .trials
+                .iter()
+                .any(|t| t.origin == Origin::Design && t.status == Status::Pending)
+        {
+            Phase::InitialDesign
+        } else {
+            Phase::Adaptive
+        }
+    }
+
+    /// The strategy's latest diagnostics (theta of the last model, ...), as JSON text.
+    pub fn last_diagnostics(&self) -> Option<&str> {
+        self.trials
+            .iter()
+            .rev()
+            .find(|t| t.origin == Origin::Strategy && !t.diagnostics.is_empty())
+            .map(|t| t.diagnostics.as_str())
+    }
+
+    fn push_trial(&mut self, u: Vec<f64>, origin: Origin, diagnostics: String) -> Asked {
+        let id = self.trials.len() as u64;
+        let x = self.space.from_unit(&u);
+        let seed = trial_seed(self.config.seed, id);
+        self.trials.push(Trial {
+            id,
+            x: x.clone(),
+            u,
+            seed,
+            origin,
+            status: Status::Pending,
+            diagnostics,
+        });
+        Asked { trial: id, x, seed }
+    }
+
+    /// Hands out up to `n` new trials. Fewer (possibly none) come back when the budget is
+    /// spent, or when the strategy cannot propose before pending results arrive (the GA
+    /// between generations).
+    pub fn ask(&mut self, n: usize) -> Vec<Asked> {
+        let n = n.min(self.remaining().unwrap_or(usize::MAX));
+        let mut out = Vec::with_capacity(n);
+        while out.len() < n {
+            if !self.design_queue.is_empty() {
+                let u = self.design_queue.remove(0);
+                out.push(self.push_trial(u, Origin::Design, String::new()));
+                continue;
+            }
+            if self.maybe_restart() {
+                continue;
+            }
+            let want = n - out.len();
+            let proposals = self.propose(want);
+            if proposals.is_empty() {
+                break;
+            }
+            for (u, diag) in proposals {
+                let diag = if diag.is_null() {
+                    String::new()
+                } else {
+                    diag.to_string()
+                };
+                out.push(self.push_trial(u, Origin::Strategy, diag));
+            }
+        }
+        out
+    }
+
+    /// A candidate-strategy restart: a fresh design when the step has collapsed and the budget
+    /// still has room for a whole design plus at least one adaptive point.
+    fn maybe_restart(&mut self) -> bool {
+        let initial = self.config.initial;
+        let room = self.remaining().unwrap_or(usize::MAX);
+        let StrategyState::Candidate(c) = &mut self.strategy else {
+            return false;
+        };
+        if initial == 0 || !c.wants_restart() || room <= initial {
+            return false;
+        }
+        let dim = self.space.dim();
+        match initial_design(
+            self.config.design,
+            initial,
+            dim,
+            self.config.design_best_of.max(1),
+            &mut self.rng,
+        ) {
+            Ok(design) => {
+                c.restart(self.trials.len() as u64);
+                self.design_queue = design;
+                true
+            }
+            Err(_) => false,
+        }
+    }
+
+    fn propose(&mut self, n: usize) -> Vec<(Vec<f64>, serde_json::Value)> {
+        let mut evaluated: Vec<Evaluated> = self
+            .trials
+            .iter()
+            .filter_map(|t| match &t.status {
+                Status::Pending => None,
+                Status::Ok { y } => Some(Evaluated {
+                    trial: t.id,
+                    x: t.u.clone(),
+                    y: Some(*y),
+                }),
+                Status::Failed { .. } => Some(Evaluated {
+                    trial: t.id,
+                    x: t.u.clone(),
+                    y: None,
+                }),
+            })
+            .collect();
+        evaluated.sort_by_key(|e| e.trial);
+        let pending: Vec<Vec<f64>> = self
+            .trials
+            .iter()
+            .filter(|t| t.status == Status::Pending)
+            .map(|t| t.u.clone())
+            .collect();
+        let ctx = ProposalContext {
+            dim: self.space.dim(),
+            evaluated: &evaluated,
+            pending: &pending,
+            next_trial: self.trials.len() as u64,
+            remaining: self.remaining(),
+            budget: self.config.budget,
+        };
+        let rng = &mut self.rng;
+        match &mut self.strategy {
+            StrategyState::Candidate(c) => c.propose(&ctx, n, rng),
+            StrategyState::Ei(e) => e.propose(&ctx, n, rng),
+            StrategyState::Ga(g) => g
+                .propose(&ctx, n, rng)
+                .into_iter()
+                .map(|u| (u, serde_json::Value::Null))
+                .collect(),
+            StrategyState::Random(r) => r
+                .propose(&ctx, n, rng)
+                .into_iter()
+                .map(|u| (u, serde_json::Value::Null))
+                .collect(),
+        }
+    }
+
+    /// Records the result of an asked trial. A non-finite value is a failure
+    /// ("non-finite objective").
+    pub fn tell(&mut self, trial: u64, outcome: Outcome) -> Result<(), TellError> {
+        let asked = self.trials.len() as u64;
+        let t = self
+            .trials
+            .get_mut(trial as usize)
+            .ok_or(TellError::UnknownTrial { trial, asked })?;
+        if t.status != Status::Pending {
+            return Err(TellError::AlreadyTold(trial));
+        }
+        t.status = match outcome {
+            Outcome::Value(y) if y.is_finite() => Status::Ok { y },
+            Outcome::Value(_) => Status::Failed {
+                message: "non-finite objective".into(),
+            },
+            Outcome::Failed(m) => Status::Failed { message: m },
+        };
+        let y = match &t.status {
+            Status::Ok { y } => Some(*y),
+            _ => None,
+        };
+        match &mut self.strategy {
+            StrategyState::Candidate(c) => c.observe(trial, y),
+            StrategyState::Ga(g) => g.observe(trial, y),
+            StrategyState::Ei(_) | StrategyState::Random(_) => {}
+        }
+        Ok(())
+    }
+
+    /// Records a point that was never asked (warm start); it gets the next trial number and
+    /// counts against the budget.
+    pub fn tell_new(&mut self, x: &[f64], outcome: Outcome) -> Result<u64, TellError> {
+        self.space.check(x)?;
+        let u = self.space.to_unit(x);
+        let asked = self.push_trial(u, Origin::WarmStart, String::new());
+        // Keep the user's exact coordinates (the unit-cube round trip may move the last bit).
+        self.trials[asked.trial as usize].x = x.to_vec();
+        self.tell(asked.trial, outcome)?;
+        Ok(asked.trial)
+    }
+
+    /// The pending trials, to hand out again after a resume (same x, same seed).
+    pub fn pending_trials(&self) -> Vec<Asked> {
+        self.trials
+            .iter()
+            .filter(|t| t.status == Status::Pending)
+            .map(|t| Asked {
+                trial: t.id,
+                x: t.x.clone(),
+                seed: t.seed,
+            })
+            .collect()
+    }
+}

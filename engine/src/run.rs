@@ -1,0 +1,488 @@
+//! The driver loop of `krigopt run`: optimizer + evaluator, parallel workers, repeats, the
+//! journal, checkpoints and progress.
+//!
+//! The loop asks in a fixed pattern that does not depend on the number of workers — the whole
+//! initial design at once, then batches of `batch` points (1 by default) — evaluates every
+//! replicate of a batch in parallel, and tells results in trial order as soon as each trial's
+//! replicates are in. So the same seed and configuration give the same trials with 1 worker or
+//! with 16; workers only change the wall time.
+//!
+//! After every told result the journal gets the trial's records and the checkpoint is rewritten
+//! atomically; a killed run resumes from the checkpoint, re-telling from the journal any result
+//! the checkpoint missed and evaluating pending trials again with the same x and seeds.
+
+use crate::checkpoint::{self, CheckpointError};
+use crate::journal::{self, Journal, JournalError, Record, ReplicateRecord, ResultRecord};
+use crate::optimizer::{replicate_seed, Asked, Optimizer, Origin, Outcome, Phase, Status};
+use krigopt_evaluators::{EvalContext, EvalError, Evaluator, EvaluatorFactory};
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+pub const JOURNAL_FILE: &str = "journal.jsonl";
+pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
+pub const SUMMARY_FILE: &str = "summary.json";
+pub const CONVERGENCE_FILE: &str = "convergence.svg";
+pub const CONFIG_FILE: &str = "config.toml";
+
+/// What is checkpointed: the optimizer and the run's own bookkeeping.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct RunState {
+    pub optimizer: Optimizer,
+    pub repeats: usize,
+    pub batch: usize,
+    /// Output names of the problem (`[0]` is the objective).
+    pub outputs: Vec<String>,
+    /// Wall time spent before the last resume.
+    pub elapsed_before: f64,
+}
+
+/// How the loop runs; none of this changes which trials are proposed.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    pub workers: usize,
+    pub out_dir: PathBuf,
+    pub progress: Progress,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Progress {
+    /// A bar when stderr is a terminal.
+    Auto,
+    Always,
+    Never,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    #[error(transparent)]
+    Journal(#[from] JournalError),
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot create an evaluator: {0}")]
+    Evaluator(String),
+    #[error("{0}")]
+    Inconsistent(String),
+}
+
+/// The summary written to `summary.json` and stdout.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Summary {
+    pub best: Option<BestPoint>,
+    pub evaluations: usize,
+    pub failures: usize,
+    pub budget: Option<usize>,
+    pub strategy: String,
+    pub seed: u64,
+    pub repeats: usize,
+    pub wall_time: f64,
+    pub out_dir: String,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct BestPoint {
+    pub trial: u64,
+    pub x: Vec<f64>,
+    pub y: f64,
+}
+
+struct Job {
+    trial: u64,
+    replicate: u64,
+    x: Vec<f64>,
+    seed: u64,
+}
+
+struct JobResult {
+    trial: u64,
+    replicate: u64,
+    outcome: Result<Vec<f64>, EvalError>,
+    wall_time: f64,
+}
+
+/// A trial whose replicates are being evaluated.
+struct InFlight {
+    asked: Asked,
+    results: Vec<Option<JobResult>>,
+}
+
+/// Runs until the budget is spent. `state` is updated in place (and checkpointed).
+pub fn run(
+    state: &mut RunState,
+    factory: &dyn EvaluatorFactory,
+    opts: &RunOptions,
+) -> Result<Summary, RunError> {
+    let started = Instant::now();
+    let journal_path = opts.out_dir.join(JOURNAL_FILE);
+    let ckpt_path = opts.out_dir.join(CHECKPOINT_FILE);
+    let mut journal = Journal::open(&journal_path)?;
+    let workers = opts.workers.max(1).min(factory.max_parallel().max(1));
+    let progress = ProgressBar::new(opts.progress, state.optimizer.config().budget);
+    progress.set(state.optimizer.evaluations(), best_y(&state.optimizer));
+
+    let (job_tx, job_rx) = mpsc::channel::<Job>();
+    let job_rx = Arc::new(Mutex::new(job_rx));
+    let (res_tx, res_rx) = mpsc::channel::<JobResult>();
+    // Create every instance before the first job so a plugin that cannot start fails the run
+    // before anything is evaluated.
+    let mut instances = Vec::with_capacity(workers);
+    for _ in 0..workers {
+        instances.push(
+            factory
+                .create()
+                .map_err(|e| RunError::Evaluator(e.to_string()))?,
+        );
+    }
+
+    std::thread::scope(|scope| -> Result<Summary, RunError> {
+        // Owned by this closure, so every way out of it closes the job channel and lets the
+        // workers finish (the scope joins them).
+        let job_tx = job_tx;
+        for instance in instances {
+            let rx = Arc::clone(&job_rx);
+            let tx = res_tx.clone();
+            scope.spawn(move || worker(instance, factory, rx, tx));
+        }
+        drop(res_tx);
+
+        let mut inflight: BTreeMap<u64, InFlight> = BTreeMap::new();
+        // Trials left pending by an interrupted run are evaluated again first.
+        let mut queue: Vec<Asked> = state.optimizer.pending_trials();
+        loop {
+            if inflight.is_empty() {
+                if queue.is_empty() {
+                    queue = next_asks(&mut state.optimizer, state.batch);
+                }
+                if queue.is_empty() {
+                    break;
+                }
+                for asked in queue.drain(..) {
+                    for r in 0..state.repeats as u64 {
+                        let seed = replicate_seed(state.optimizer.config().seed, asked.trial, r);
+                        let job = Job {
+                            trial: asked.trial,
+                            replicate: r,
+                            x: asked.x.clone(),
+                            seed,
+                        };
+                        if job_tx.send(job).is_err() {
+                            return Err(RunError::Evaluator("all workers stopped".into()));
+                        }
+                    }
+                    let results = (0..state.repeats).map(|_| None).collect();
+                    inflight.insert(asked.trial, InFlight { asked, results });
+                }
+            }
+            let res = res_rx
+                .recv()
+                .map_err(|_| RunError::Evaluator("all workers stopped".into()))?;
+            if let Some(f) = inflight.get_mut(&res.trial) {
+                let slot = res.replicate as usize;
+                f.results[slot] = Some(res);
+            }
+            // Tell, in trial order, every trial whose replicates are all in.
+            while let Some(entry) = inflight.first_entry() {
+                if entry.get().results.iter().any(Option::is_none) {
+                    break;
+                }
+                let done = entry.remove();
+                tell_trial(state, done, &mut journal, started)?;
+                checkpoint::save(&*state, &ckpt_path)?;
+                progress.set(state.optimizer.evaluations(), best_y(&state.optimizer));
+            }
+        }
+        drop(job_tx);
+        progress.finish();
+        let summary = summary(state, started, &opts.out_dir);
+        Ok(summary)
+    })
+}
+
+/// The next trials to evaluate: the whole remaining design at once, then batches.
+fn next_asks(opt: &mut Optimizer, batch: usize) -> Vec<Asked> {
+    if opt.budget_spent() {
+        return Vec::new();
+    }
+    let n = if opt.phase() == Phase::InitialDesign {
+        opt.design_remaining().max(1)
+    } else {
+        batch.max(1)
+    };
+    opt.ask(n)
+}
+
+fn worker(
+    mut instance: Box<dyn Evaluator>,
+    factory: &dyn EvaluatorFactory,
+    jobs: Arc<Mutex<mpsc::Receiver<Job>>>,
+    results: mpsc::Sender<JobResult>,
+) {
+    loop {
+        let job = {
+            let Ok(rx) = jobs.lock() else { return };
+            match rx.recv() {
+                Ok(j) => j,
+                Err(_) => return,
+            }
+        };
+        let t = Instant::now();
+        let ctx = EvalContext {
+            trial: job.trial,
+            replicate: job.replicate as u32,
+        };
+        let outcome = instance.evaluate_ctx(&job.x, job.seed, &ctx);
+        if matches!(outcome, Err(EvalError::Fatal(_))) {
+            // The instance is unusable: replace it (the failed evaluation stays failed).
+            if let Ok(fresh) = factory.create() {
+                instance = fresh;
+            }
+        }
+        let r = JobResult {
+            trial: job.trial,
+            replicate: job.replicate,
+            outcome,
+            wall_time: t.elapsed().as_secs_f64(),
+        };
+        if results.send(r).is_err() {
+            return;
+        }
+    }
+}
+
+fn origin_name(o: Origin) -> &'static str {
+    match o {
+        Origin::Design => "design",
+        Origin::Strategy => "strategy",
+        Origin::WarmStart => "warm_start",
+    }
+}
+
+/// Combines a trial's replicates, tells the optimizer and appends the journal records.
+fn tell_trial(
+    state: &mut RunState,
+    done: InFlight,
+    journal: &mut Journal,
+    started: Instant,
+) -> Result<(), RunError> {
+    let names = &state.outputs;
+    let mut records = Vec::with_capacity(done.results.len() + 1);
+    let mut ys = Vec::new();
+    let mut sums: BTreeMap<String, f64> = BTreeMap::new();
+    let mut failure: Option<String> = None;
+    let mut wall = 0.0;
+    for r in done.results.into_iter().flatten() {
+        wall += r.wall_time;
+        let seed = replicate_seed(state.optimizer.config().seed, r.trial, r.replicate);
+        let (status, y, outputs, message) = match r.outcome {
+            Ok(v) if v.first().is_some_and(|y| y.is_finite()) => {
+                let outputs: BTreeMap<String, f64> = names
+                    .iter()
+                    .skip(1)
+                    .zip(v.iter().skip(1))
+                    .map(|(n, x)| (n.clone(), *x))
+                    .collect();
+                ("ok", Some(v[0]), outputs, None)
+            }
+            Ok(v) => {
+                let msg = match v.first() {
+                    Some(y) => format!("non-finite objective ({y})"),
+                    None => "the evaluator returned no values".to_string(),
+                };
+                ("failed", None, BTreeMap::new(), Some(msg))
+            }
+            Err(e) => ("failed", None, BTreeMap::new(), Some(e.to_string())),
+        };
+        match (&y, &message) {
+            (Some(v), _) => {
+                ys.push(*v);
+                for (k, x) in &outputs {
+                    *sums.entry(k.clone()).or_insert(0.0) += x;
+                }
+            }
+            (None, Some(m)) => {
+                failure.get_or_insert_with(|| {
+                    if state.repeats > 1 {
+                        format!("replicate {}: {m}", r.replicate)
+                    } else {
+                        m.clone()
+                    }
+                });
+            }
+            (None, None) => {}
+        }
+        records.push(Record::Replicate(ReplicateRecord {
+            trial: r.trial,
+            replicate: r.replicate,
+            x: done.asked.x.clone(),
+            seed,
+            status: status.into(),
+            y,
+            outputs,
+            message,
+            wall_time: r.wall_time,
+        }));
+    }
+    let trial = done.asked.trial;
+    let outcome = match &failure {
+        Some(m) => Outcome::Failed(m.clone()),
+        None => Outcome::Value(ys.iter().sum::<f64>() / ys.len().max(1) as f64),
+    };
+    state
+        .optimizer
+        .tell(trial, outcome)
+        .map_err(|e| RunError::Inconsistent(format!("telling trial {trial}: {e}")))?;
+    let t = state.optimizer.trial(trial).cloned();
+    let (status, y, message) = match t.as_ref().map(|t| &t.status) {
+        Some(Status::Ok { y }) => ("ok", Some(*y), None),
+        Some(Status::Failed { message }) => ("failed", None, Some(message.clone())),
+        _ => ("pending", None, None),
+    };
+    let n_ok = ys.len().max(1) as f64;
+    let outputs = if failure.is_none() {
+        sums.into_iter().map(|(k, v)| (k, v / n_ok)).collect()
+    } else {
+        BTreeMap::new()
+    };
+    let diagnostics = t
+        .as_ref()
+        .and_then(|t| serde_json::from_str(&t.diagnostics).ok())
+        .unwrap_or(serde_json::Value::Null);
+    records.push(Record::Result(ResultRecord {
+        trial,
+        x: done.asked.x.clone(),
+        seed: done.asked.seed,
+        origin: origin_name(t.as_ref().map_or(Origin::Strategy, |t| t.origin)).into(),
+        status: status.into(),
+        y,
+        outputs,
+        message,
+        replicates: state.repeats as u64,
+        wall_time: wall,
+        evaluations: state.optimizer.evaluations(),
+        best_y: best_y(&state.optimizer),
+        elapsed: state.elapsed_before + started.elapsed().as_secs_f64(),
+        diagnostics,
+    }));
+    journal.append(&records)?;
+    Ok(())
+}
+
+fn best_y(opt: &Optimizer) -> Option<f64> {
+    opt.best().and_then(|t| match t.status {
+        Status::Ok { y } => Some(y),
+        _ => None,
+    })
+}
+
+/// The run's summary (also after a resume: wall time accumulates).
+pub fn summary(state: &RunState, started: Instant, out_dir: &Path) -> Summary {
+    let opt = &state.optimizer;
+    Summary {
+        best: opt.best().and_then(|t| match t.status {
+            Status::Ok { y } => Some(BestPoint {
+                trial: t.id,
+                x: t.x.clone(),
+                y,
+            }),
+            _ => None,
+        }),
+        evaluations: opt.evaluations(),
+        failures: opt.failures(),
+        budget: opt.config().budget,
+        strategy: opt.config().strategy.name().into(),
+        seed: opt.config().seed,
+        repeats: state.repeats,
+        wall_time: state.elapsed_before + started.elapsed().as_secs_f64(),
+        out_dir: out_dir.display().to_string(),
+    }
+}
+
+/// Re-tells, from the journal, results the checkpoint does not have (a crash between the
+/// journal write and the checkpoint write). Returns how many were recovered.
+pub fn recover_from_journal(state: &mut RunState, journal_path: &Path) -> Result<usize, RunError> {
+    let records = journal::read(journal_path)?;
+    let mut recovered = 0;
+    let pending: HashMap<u64, ()> = state
+        .optimizer
+        .pending()
+        .into_iter()
+        .map(|t| (t, ()))
+        .collect();
+    for r in records {
+        if let Record::Result(res) = r {
+            if !pending.contains_key(&res.trial) {
+                continue;
+            }
+            let outcome = match (res.status.as_str(), res.y) {
+                ("ok", Some(y)) => Outcome::Value(y),
+                _ => Outcome::Failed(res.message.unwrap_or_else(|| "failed".into())),
+            };
+            state.optimizer.tell(res.trial, outcome).map_err(|e| {
+                RunError::Inconsistent(format!(
+                    "{}: trial {}: {e}",
+                    journal_path.display(),
+                    res.trial
+                ))
+            })?;
+            recovered += 1;
+        }
+    }
+    Ok(recovered)
+}
+
+/// Progress on stderr: an indicatif bar when wanted and possible.
+struct ProgressBar {
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl ProgressBar {
+    fn new(mode: Progress, budget: Option<usize>) -> Self {
+        use std::io::IsTerminal;
+        let show = match mode {
+            Progress::Never => false,
+            Progress::Always => true,
+            Progress::Auto => std::io::stderr().is_terminal(),
+        };
+        if !show {
+            return ProgressBar { bar: None };
+        }
+        let bar = match budget {
+            Some(b) => indicatif::ProgressBar::new(b as u64),
+            None => indicatif::ProgressBar::no_length(),
+        };
+        if mode == Progress::Always {
+            bar.set_draw_target(indicatif::ProgressDrawTarget::stderr_with_hz(4));
+        }
+        let style = indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} evaluations, {msg} (eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> ");
+        bar.set_style(style);
+        ProgressBar { bar: Some(bar) }
+    }
+
+    fn set(&self, evaluations: usize, best: Option<f64>) {
+        if let Some(b) = &self.bar {
+            b.set_position(evaluations as u64);
+            b.set_message(match best {
+                Some(y) => format!("best {y:.6e}"),
+                None => "no result yet".into(),
+            });
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(b) = &self.bar {
+            b.finish();
+        }
+    }
+}

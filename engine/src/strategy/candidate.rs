@@ -1,0 +1,507 @@
+//! The candidate-point strategy of the paper (after Regis & Shoemaker 2007, "A stochastic RBF
+//! method for the global optimization of expensive functions", and MATSuMoTo's CANDglob), with
+//! the DYCORS perturbation schedule of Regis & Shoemaker 2013.
+//!
+//! Each proposal draws candidates around the best point of the current cycle (each coordinate
+//! perturbed with probability P by a Gaussian step whose standard deviation is drawn per
+//! coordinate from `scale·{0.2, 0.1, 0.05}`), optionally plus uniform candidates, and picks the
+//! candidate with the lowest `w·V + (1−w)·D`: V the min–max scaled kriging prediction, D the
+//! min–max scaled negated distance to every evaluated, failed and pending point. The weight w
+//! cycles through `1, .75, .5, .25, 0`. The step scale doubles after 3 successes (improvement
+//! above `1e-3·|best|`) and halves after `max(5, d)` failures; after 5 halvings without a
+//! success the strategy asks for a restart from a fresh design.
+
+use super::surrogate::{Surrogate, SurrogateSettings};
+use super::{normal, Evaluated, ProposalContext};
+use crate::kriging::PredictWorkspace;
+use rand::Rng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// The probability that a coordinate is perturbed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Perturbation {
+    /// DYCORS: `P_k = max(min(20/d, 1)·(1 − ln k / ln(N − n0)), min(1, 1/d))`.
+    Dycors,
+    /// The paper (MATSuMoTo): 1 for d ≤ 5, else max(0.1, 5/d).
+    Paper,
+    Fixed { p: f64 },
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CandidateSettings {
+    /// Perturbed candidates per input (500 → 500·d candidates).
+    pub perturbed_per_dim: usize,
+    /// Uniform candidates per input (0 by default; the paper uses 500).
+    pub uniform_per_dim: usize,
+    pub perturbation: Perturbation,
+    /// Step standard deviations (unit-cube fractions) drawn per coordinate.
+    pub sigmas: Vec<f64>,
+    /// The weight cycle of the score `w·V + (1−w)·D`.
+    pub weights: Vec<f64>,
+    /// Relative improvement that counts as a success.
+    pub success_tolerance: f64,
+    pub successes_to_expand: usize,
+    /// Failures before the step shrinks; None means max(5, d).
+    pub failures_to_shrink: Option<usize>,
+    /// Halvings without a success before a restart.
+    pub shrinks_to_restart: usize,
+    pub restarts: bool,
+    /// Candidates closer than this (unit cube) to a known point are excluded.
+    pub min_distance: f64,
+    pub surrogate: SurrogateSettings,
+}
+
+impl Default for CandidateSettings {
+    /// DESIGN.md "default" (measured best in `notes/CANDIDATE_POINT_STUDY.md`).
+    fn default() -> Self {
+        CandidateSettings {
+            perturbed_per_dim: 500,
+            uniform_per_dim: 0,
+            perturbation: Perturbation::Dycors,
+            sigmas: vec![0.2, 0.1, 0.05],
+            weights: vec![1.0, 0.75, 0.5, 0.25, 0.0],
+            success_tolerance: 1e-3,
+            successes_to_expand: 3,
+            failures_to_shrink: None,
+            shrinks_to_restart: 5,
+            restarts: true,
+            min_distance: 1e-3,
+            surrogate: SurrogateSettings::default(),
+        }
+    }
+}
+
+impl CandidateSettings {
+    /// Pan & Das as written: perturbed plus uniform candidates, the paper's P.
+    pub fn paper() -> Self {
+        CandidateSettings {
+            uniform_per_dim: 500,
+            perturbation: Perturbation::Paper,
+            ..Default::default()
+        }
+    }
+}
+
+/// The state of the strategy (serialisable for checkpoints).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Candidate {
+    pub settings: CandidateSettings,
+    dim: usize,
+    /// Size of the initial design (n0 of DYCORS).
+    design_size: usize,
+    scale: f64,
+    successes: usize,
+    failures: usize,
+    shrinks_without_success: usize,
+    weight_index: usize,
+    /// Adaptive proposals made so far (all cycles): the k of DYCORS.
+    proposals: usize,
+    /// Trials this strategy proposed, in increasing order.
+    proposed: Vec<u64>,
+    /// Trials from this number on belong to the current cycle (restarts start a new one).
+    cycle_start: u64,
+    cycle_best: Option<f64>,
+    restarts_done: usize,
+}
+
+/// What one proposal did, for the journal.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct CandidateDiagnostics {
+    pub theta: Vec<f64>,
+    pub psi: f64,
+    pub weight: f64,
+    pub sigma_scale: f64,
+    pub probability: f64,
+    pub candidates: usize,
+    pub predicted: f64,
+    pub cycle: usize,
+}
+
+impl Candidate {
+    pub fn new(settings: CandidateSettings, dim: usize, design_size: usize) -> Self {
+        Candidate {
+            settings,
+            dim,
+            design_size,
+            scale: 1.0,
+            successes: 0,
+            failures: 0,
+            shrinks_without_success: 0,
+            weight_index: 0,
+            proposals: 0,
+            proposed: Vec::new(),
+            cycle_start: 0,
+            cycle_best: None,
+            restarts_done: 0,
+        }
+    }
+
+    fn failures_to_shrink(&self) -> usize {
+        self.settings.failures_to_shrink.unwrap_or(self.dim.max(5))
+    }
+
+    /// The perturbation probability for the next proposal.
+    pub fn probability(&self, adaptive_budget: Option<usize>) -> f64 {
+        let d = self.dim as f64;
+        match &self.settings.perturbation {
+            Perturbation::Fixed { p } => *p,
+            Perturbation::Paper => {
+                if self.dim <= 5 {
+                    1.0
+                } else {
+                    (5.0 / d).max(0.1)
+                }
+            }
+            Perturbation::Dycors => match adaptive_budget {
+                Some(n) if n > 1 => {
+                    let k = (self.proposals + 1) as f64;
+                    let p = (20.0 / d).min(1.0) * (1.0 - k.ln() / (n as f64).ln());
+                    p.max((1.0 / d).min(1.0))
+                }
+                Some(_) => (20.0 / d).min(1.0),
+                None => (5.0 / d).min(1.0),
+            },
+        }
+    }
+
+    /// Whether the step has collapsed and a fresh design would serve better.
+    pub fn wants_restart(&self) -> bool {
+        self.settings.restarts && self.shrinks_without_success >= self.settings.shrinks_to_restart
+    }
+
+    /// Starts a new cycle whose trials begin at `first_trial` (the fresh design's).
+    pub fn restart(&mut self, first_trial: u64) {
+        self.scale = 1.0;
+        self.successes = 0;
+        self.failures = 0;
+        self.shrinks_without_success = 0;
+        self.weight_index = 0;
+        self.cycle_start = first_trial;
+        self.cycle_best = None;
+        self.restarts_done += 1;
+    }
+
+    /// A told result. Results of the strategy's own proposals drive the step schedule.
+    pub fn observe(&mut self, trial: u64, y: Option<f64>) {
+        if trial < self.cycle_start {
+            return;
+        }
+        let own = self.proposed.binary_search(&trial).is_ok();
+        let before = self.cycle_best;
+        if let Some(v) = y {
+            if before.is_none_or(|b| v < b) {
+                self.cycle_best = Some(v);
+            }
+        }
+        if !own {
+            return;
+        }
+        let success = match (y, before) {
+            (Some(v), Some(b)) => v < b - self.settings.success_tolerance * b.abs(),
+            (Some(_), None) => true,
+            (None, _) => false,
+        };
+        if success {
+            self.successes += 1;
+            self.failures = 0;
+            self.shrinks_without_success = 0;
+            if self.successes >= self.settings.successes_to_expand {
+                self.scale = (self.scale * 2.0).min(1.0);
+                self.successes = 0;
+            }
+        } else {
+            self.failures += 1;
+            self.successes = 0;
+            if self.failures >= self.failures_to_shrink() {
+                self.scale *= 0.5;
+                self.failures = 0;
+                self.shrinks_without_success += 1;
+            }
+        }
+    }
+
+    /// Proposes up to `n` points (unit cube). Returns the points and one diagnostics record
+    /// per point.
+    pub fn propose(
+        &mut self,
+        ctx: &ProposalContext<'_>,
+        n: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> Vec<(Vec<f64>, serde_json::Value)> {
+        let d = self.dim;
+        let (mut xs, mut ys, best) = cycle_data(ctx.evaluated, self.cycle_start);
+        // Every known point repels candidates: evaluated (any cycle, failed too) and pending.
+        let mut avoid: Vec<Vec<f64>> = ctx.evaluated.iter().map(|e| e.x.clone()).collect();
+        avoid.extend(ctx.pending.iter().cloned());
+        let adaptive_budget = ctx.budget.map(|b| b.saturating_sub(self.design_size));
+
+        let seed = rng.random::<u64>();
+        let fitted = self.settings.surrogate.fit(&xs, &ys, seed).ok().flatten();
+        let mut model = match fitted {
+            Some(base) => {
+                // Believer values for pending points.
+                if ctx.pending.is_empty() {
+                    Some(base)
+                } else {
+                    let mut bx = xs.clone();
+                    let mut by = ys.clone();
+                    for p in ctx.pending {
+                        bx.push(p.clone());
+                        by.push(base.model.predict(p));
+                    }
+                    let refit = self.settings.surrogate.refit_with(&base, &bx, &by).ok();
+                    if refit.is_some() {
+                        xs = bx;
+                        ys = by;
+                    }
+                    refit.or(Some(base))
+                }
+            }
+            None => None,
+        };
+
+        let mut out = Vec::with_capacity(n);
+        let mut ws = PredictWorkspace::default();
+        for i in 0..n {
+            let p = self.probability(adaptive_budget);
+            let w = self.settings.weights[self.weight_index % self.settings.weights.len()];
+            let center = best.clone().unwrap_or_else(|| vec![0.5; d]);
+            let cands = self.candidates(&center, p, rng);
+            let (choice, predicted) = match &model {
+                Some(m) => {
+                    score_and_pick(&cands, m, &avoid, w, self.settings.min_distance, &mut ws)
+                }
+                None => (pick_farthest(&cands, &avoid, rng), f64::NAN),
+            };
+            let x = cands[choice].clone();
+            let diag = CandidateDiagnostics {
+                theta: model.as_ref().map(|m| m.theta.clone()).unwrap_or_default(),
+                psi: model.as_ref().map_or(f64::NAN, |m| m.psi),
+                weight: w,
+                sigma_scale: self.scale,
+                probability: p,
+                candidates: cands.len(),
+                predicted,
+                cycle: self.restarts_done,
+            };
+            self.weight_index += 1;
+            self.proposals += 1;
+            self.proposed.push(ctx.next_trial + i as u64);
+            avoid.push(x.clone());
+            if i + 1 < n {
+                if let Some(m) = &model {
+                    xs.push(x.clone());
+                    ys.push(predicted);
+                    if let Ok(r) = self.settings.surrogate.refit_with(m, &xs, &ys) {
+                        model = Some(r);
+                    } else {
+                        xs.pop();
+                        ys.pop();
+                    }
+                }
+            }
+            out.push((
+                x,
+                serde_json::to_value(&diag).unwrap_or(serde_json::Value::Null),
+            ));
+        }
+        out
+    }
+
+    fn candidates(&self, center: &[f64], p: f64, rng: &mut ChaCha8Rng) -> Vec<Vec<f64>> {
+        let d = self.dim;
+        let n_pert = self.settings.perturbed_per_dim * d;
+        let n_unif = self.settings.uniform_per_dim * d;
+        let mut cands = Vec::with_capacity(n_pert + n_unif);
+        for _ in 0..n_pert {
+            let mut x = center.to_vec();
+            let mut moved = false;
+            for xj in x.iter_mut() {
+                if rng.random::<f64>() < p {
+                    let s = self.settings.sigmas[rng.random_range(0..self.settings.sigmas.len())];
+                    *xj = (*xj + self.scale * s * normal(rng)).clamp(0.0, 1.0);
+                    moved = true;
+                }
+            }
+            if !moved {
+                // DYCORS: at least one coordinate is perturbed.
+                let j = rng.random_range(0..d);
+                let s = self.settings.sigmas[rng.random_range(0..self.settings.sigmas.len())];
+                x[j] = (x[j] + self.scale * s * normal(rng)).clamp(0.0, 1.0);
+            }
+            cands.push(x);
+        }
+        for _ in 0..n_unif {
+            cands.push((0..d).map(|_| rng.random::<f64>()).collect());
+        }
+        cands
+    }
+}
+
+/// Successful trials of the cycle starting at `cycle_start`, and the cycle's best point.
+fn cycle_data(
+    evaluated: &[Evaluated],
+    cycle_start: u64,
+) -> (Vec<Vec<f64>>, Vec<f64>, Option<Vec<f64>>) {
+    let mut xs = Vec::new();
+    let mut ys = Vec::new();
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    for e in evaluated.iter().filter(|e| e.trial >= cycle_start) {
+        if let Some(y) = e.y {
+            xs.push(e.x.clone());
+            ys.push(y);
+            if best.as_ref().is_none_or(|(b, _)| y < *b) {
+                best = Some((y, e.x.clone()));
+            }
+        }
+    }
+    (xs, ys, best.map(|b| b.1))
+}
+
+/// Smallest Euclidean distance from `x` to any point of `set` (∞ for an empty set).
+pub(crate) fn min_distance(x: &[f64], set: &[Vec<f64>]) -> f64 {
+    set.iter()
+        .map(|s| {
+            s.iter()
+                .zip(x)
+                .map(|(a, b)| (a - b) * (a - b))
+                .sum::<f64>()
+        })
+        .fold(f64::INFINITY, f64::min)
+        .sqrt()
+}
+
+/// The candidate minimising `w·V + (1−w)·D` among those not too close to a known point.
+/// Returns its index and its prediction.
+fn score_and_pick(
+    cands: &[Vec<f64>],
+    model: &Surrogate,
+    avoid: &[Vec<f64>],
+    w: f64,
+    min_dist: f64,
+    ws: &mut PredictWorkspace,
+) -> (usize, f64) {
+    let flat: Vec<f64> = cands.iter().flatten().copied().collect();
+    let mut v = vec![0.0; cands.len()];
+    model.model.predict_batch(&flat, &mut v, None, ws);
+    let dist: Vec<f64> = cands.iter().map(|c| min_distance(c, avoid)).collect();
+    let ok: Vec<usize> = (0..cands.len()).filter(|&i| dist[i] >= min_dist).collect();
+    let pool: Vec<usize> = if ok.is_empty() {
+        (0..cands.len()).collect()
+    } else {
+        ok
+    };
+    let (vmin, vmax) = min_max(pool.iter().map(|&i| v[i]));
+    let (dmin, dmax) = min_max(pool.iter().map(|&i| dist[i]));
+    let scaled = |val: f64, lo: f64, hi: f64| {
+        if hi > lo {
+            (val - lo) / (hi - lo)
+        } else {
+            1.0
+        }
+    };
+    let mut best = pool[0];
+    let mut best_score = f64::INFINITY;
+    for &i in &pool {
+        let vs = scaled(v[i], vmin, vmax);
+        // Negated distance, min–max scaled: far points score low.
+        let ds = if dmax > dmin {
+            (dmax - dist[i]) / (dmax - dmin)
+        } else {
+            1.0
+        };
+        let s = w * vs + (1.0 - w) * ds;
+        if s < best_score {
+            best_score = s;
+            best = i;
+        }
+    }
+    (best, v[best])
+}
+
+/// Without a model (too few points), the candidate farthest from every known point.
+fn pick_farthest(cands: &[Vec<f64>], avoid: &[Vec<f64>], rng: &mut ChaCha8Rng) -> usize {
+    if avoid.is_empty() {
+        return rng.random_range(0..cands.len());
+    }
+    let mut best = 0;
+    let mut best_d = f64::NEG_INFINITY;
+    for (i, c) in cands.iter().enumerate() {
+        let d = min_distance(c, avoid);
+        if d > best_d {
+            best_d = d;
+            best = i;
+        }
+    }
+    best
+}
+
+fn min_max(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn dycors_probability_schedule() {
+        let mut c = Candidate::new(CandidateSettings::default(), 5, 12);
+        // k = 1: min(20/5, 1) = 1.
+        assert_eq!(c.probability(Some(138)), 1.0);
+        c.proposals = 137; // k = 138 = N − n0: the floor min(1, 1/d) = 0.2.
+        assert!((c.probability(Some(138)) - 0.2).abs() < 1e-12);
+        c.proposals = 9; // k = 10
+        let expected = (1.0 - 10f64.ln() / 138f64.ln()).max(0.2);
+        assert!((c.probability(Some(138)) - expected).abs() < 1e-12);
+        assert_eq!(c.probability(None), 1.0);
+        let c = Candidate::new(CandidateSettings::paper(), 10, 50);
+        assert_eq!(c.probability(Some(100)), 0.5);
+    }
+
+    #[test]
+    fn step_schedule_doubles_halves_and_asks_for_restart() {
+        let mut c = Candidate::new(CandidateSettings::default(), 2, 6);
+        c.observe(0, Some(10.0));
+        c.proposed = (1..200).collect();
+        c.scale = 0.25;
+        // Three successes double the scale.
+        c.observe(1, Some(9.0));
+        c.observe(2, Some(8.0));
+        c.observe(3, Some(7.0));
+        assert_eq!(c.scale, 0.5);
+        // An improvement below 1e-3·|best| is a failure; max(5, d) = 5 failures halve.
+        for t in 4..9 {
+            c.observe(t, Some(7.0 - 1e-5));
+        }
+        assert_eq!(c.scale, 0.25);
+        for t in 9..29 {
+            c.observe(t, None);
+        }
+        assert_eq!(c.shrinks_without_success, 5);
+        assert!(c.wants_restart());
+        c.restart(100);
+        assert!(!c.wants_restart());
+        assert_eq!(c.scale, 1.0);
+        assert_eq!(c.cycle_best, None);
+    }
+
+    #[test]
+    fn candidates_stay_in_the_cube_and_move_at_least_one_coordinate() {
+        let c = Candidate::new(CandidateSettings::default(), 3, 8);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let center = [0.99, 0.01, 0.5];
+        let cands = c.candidates(&center, 0.0, &mut rng);
+        assert_eq!(cands.len(), 1500);
+        for x in &cands {
+            assert!(x.iter().all(|v| (0.0..=1.0).contains(v)));
+            let moved = x.iter().zip(&center).filter(|(a, b)| a != b).count();
+            assert_eq!(moved, 1, "P = 0 still perturbs exactly one coordinate");
+        }
+    }
+}

@@ -1,0 +1,48 @@
+//! Infill strategies: given what has been evaluated (and what is pending), propose new points.
+//!
+//! All strategies work in the unit cube. A strategy is a plain serialisable value (an enum
+//! variant of [`Strategy`]), so the whole optimizer state, strategy included, goes into a
+//! checkpoint and resumes bit for bit.
+
+pub mod candidate;
+pub mod ei;
+pub mod ga;
+pub mod random;
+pub mod surrogate;
+
+use serde::{Deserialize, Serialize};
+
+/// One finished trial as a strategy sees it (unit-cube coordinates).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Evaluated {
+    pub trial: u64,
+    pub x: Vec<f64>,
+    /// The objective, or `None` for a failed trial (which still repels new points).
+    pub y: Option<f64>,
+}
+
+/// What a strategy may look at when it proposes points.
+#[derive(Clone, Copy, Debug)]
+pub struct ProposalContext<'a> {
+    pub dim: usize,
+    /// Every told trial, in the order they were told.
+    pub evaluated: &'a [Evaluated],
+    /// Points asked but not told yet (unit cube).
+    pub pending: &'a [Vec<f64>],
+    /// The trial number the first proposed point will get (points get consecutive numbers).
+    pub next_trial: u64,
+    /// Evaluations the budget still allows after the pending ones (None: unbounded).
+    pub remaining: Option<usize>,
+    /// The total budget (None: unbounded).
+    pub budget: Option<usize>,
+}
+
+/// A standard normal deviate (Box–Muller transform; one of the pair is used so that the number
+/// of uniform draws per deviate is fixed, which keeps streams easy to reason about).
+pub(crate) fn normal(rng: &mut rand_chacha::ChaCha8Rng) -> f64 {
+    use rand::Rng;
+    // 1 − u ∈ (0, 1] keeps the logarithm finite.
+    let u1 = 1.0 - rng.random::<f64>();
+    let u2 = rng.random::<f64>();
+    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+}
