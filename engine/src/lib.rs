@@ -9,6 +9,7 @@ pub mod design;
 pub mod journal;
 pub mod kriging;
 pub mod optimizer;
+pub mod report;
 pub mod run;
 pub mod space;
 pub mod strategy;

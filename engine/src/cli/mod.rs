@@ -5,7 +5,14 @@
 
 pub mod bench;
 mod bench_strategies;
+pub mod config;
+pub mod eval;
+pub mod evaluator;
 pub mod fit;
+pub mod options;
+pub mod plugin;
+pub mod run;
+pub mod serve;
 mod values;
 
 use clap::{Parser, Subcommand};
@@ -47,6 +54,15 @@ pub struct Cli {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
+    /// Optimize: ask the strategy, evaluate, tell, until the budget is spent.
+    Run(Box<run::RunArgs>),
+    /// Ask/tell server on stdin/stdout (PROTOCOL.md).
+    Serve(Box<serve::ServeArgs>),
+    /// Evaluate one point and print {"y":..., "outputs":{...}, "replicates":[...]}.
+    Eval(Box<eval::EvalArgs>),
+    /// List plugins or show one plugin's ABI, flags and description.
+    #[command(subcommand)]
+    Plugin(plugin::PluginCommand),
     /// Fit a DACE-style kriging surrogate to a CSV file and predict at the rows of another.
     Fit(fit::FitArgs),
     /// Run a built-in benchmark and print its table.
@@ -56,6 +72,10 @@ pub enum Command {
 /// Runs the parsed command.
 pub fn dispatch(cli: Cli) -> Result<(), Failure> {
     match cli.command {
+        Command::Run(args) => run::run_command(&args),
+        Command::Serve(args) => serve::run(&args),
+        Command::Eval(args) => eval::run(&args),
+        Command::Plugin(cmd) => plugin::run(&cmd),
         Command::Fit(args) => fit::run(&args),
         Command::Bench(args) => bench::run(&args),
     }

@@ -1,0 +1,278 @@
+//! The configuration file of `run` and `serve` (TOML, or JSON when the file ends in `.json`):
+//! `[problem]`, `[strategy]`, `[kriging]`, `[run]` and `[evaluator]` (passed to the evaluator
+//! untouched). Unknown keys are errors naming the key and the nearest known one.
+
+use super::Failure;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::path::Path;
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct InputEntry {
+    pub name: String,
+    pub lower: f64,
+    pub upper: f64,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ProblemTable {
+    #[serde(default)]
+    pub inputs: Vec<InputEntry>,
+    #[serde(default)]
+    pub outputs: Vec<String>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StrategyTable {
+    pub name: Option<String>,
+    pub preset: Option<String>,
+    pub initial: Option<usize>,
+    pub budget: Option<usize>,
+    pub design: Option<String>,
+    pub seed: Option<u64>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct KrigingTable {
+    pub correlation: Option<String>,
+    pub regression: Option<String>,
+    pub y_transform: Option<String>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunTable {
+    pub plugin: Option<String>,
+    pub exec: Option<String>,
+    pub exec_oneshot: Option<String>,
+    pub builtin: Option<String>,
+    pub repeats: Option<usize>,
+    pub workers: Option<usize>,
+    pub eval_timeout: Option<f64>,
+    pub batch: Option<usize>,
+    pub out: Option<String>,
+}
+
+/// A parsed configuration file (every table optional).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FileConfig {
+    pub problem: Option<ProblemTable>,
+    pub strategy: StrategyTable,
+    pub kriging: KrigingTable,
+    pub run: RunTable,
+    /// The `[evaluator]` table, as JSON.
+    pub evaluator: serde_json::Map<String, Value>,
+}
+
+const TABLES: &[&str] = &["problem", "strategy", "kriging", "run", "evaluator"];
+const PROBLEM_KEYS: &[&str] = &["inputs", "outputs"];
+const INPUT_KEYS: &[&str] = &["name", "lower", "upper"];
+const STRATEGY_KEYS: &[&str] = &["name", "preset", "initial", "budget", "design", "seed"];
+const KRIGING_KEYS: &[&str] = &["correlation", "regression", "y_transform"];
+const RUN_KEYS: &[&str] = &[
+    "plugin",
+    "exec",
+    "exec_oneshot",
+    "builtin",
+    "repeats",
+    "workers",
+    "eval_timeout",
+    "batch",
+    "out",
+];
+
+/// Levenshtein distance, for "did you mean" suggestions.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut cur = vec![i + 1; b.len() + 1];
+        for (j, cb) in b.iter().enumerate() {
+            cur[j + 1] = (prev[j] + usize::from(ca != *cb))
+                .min(prev[j + 1] + 1)
+                .min(cur[j] + 1);
+        }
+        prev = cur;
+    }
+    prev[b.len()]
+}
+
+/// The known key closest to `key`.
+pub fn nearest<'a>(key: &str, known: &[&'a str]) -> &'a str {
+    known
+        .iter()
+        .min_by_key(|k| edit_distance(key, k))
+        .copied()
+        .unwrap_or("")
+}
+
+fn check_keys(
+    path: &Path,
+    where_: &str,
+    table: &serde_json::Map<String, Value>,
+    known: &[&str],
+) -> Result<(), Failure> {
+    for key in table.keys() {
+        if !known.contains(&key.as_str()) {
+            return Err(Failure::Usage(format!(
+                "{}: unknown key '{key}' in {where_} (did you mean '{}'? known keys: {})",
+                path.display(),
+                nearest(key, known),
+                known.join(", ")
+            )));
+        }
+    }
+    Ok(())
+}
+
+fn table<'a>(
+    path: &Path,
+    root: &'a serde_json::Map<String, Value>,
+    name: &str,
+) -> Result<Option<&'a serde_json::Map<String, Value>>, Failure> {
+    match root.get(name) {
+        None => Ok(None),
+        Some(Value::Object(m)) => Ok(Some(m)),
+        Some(other) => Err(Failure::Usage(format!(
+            "{}: [{name}] must be a table, found {other}",
+            path.display()
+        ))),
+    }
+}
+
+fn typed<T: serde::de::DeserializeOwned + Default>(
+    path: &Path,
+    name: &str,
+    t: Option<&serde_json::Map<String, Value>>,
+) -> Result<T, Failure> {
+    match t {
+        None => Ok(T::default()),
+        Some(m) => serde_json::from_value(Value::Object(m.clone())).map_err(|e| {
+            Failure::Usage(format!("{}: in [{name}]: {e}", path.display()))
+        }),
+    }
+}
+
+impl FileConfig {
+    /// Reads and checks a configuration file.
+    pub fn read(path: &Path) -> Result<Self, Failure> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Failure::Usage(format!("{}: {e}", path.display())))?;
+        let root: Value = if path.extension().is_some_and(|e| e == "json") {
+            serde_json::from_str(&text)
+                .map_err(|e| Failure::Usage(format!("{}: {e}", path.display())))?
+        } else {
+            let t: toml::Table = toml::from_str(&text)
+                .map_err(|e| Failure::Usage(format!("{}: {e}", path.display())))?;
+            serde_json::to_value(t)
+                .map_err(|e| Failure::Usage(format!("{}: {e}", path.display())))?
+        };
+        Self::from_value(path, &root)
+    }
+
+    pub fn from_value(path: &Path, root: &Value) -> Result<Self, Failure> {
+        let Value::Object(root) = root else {
+            return Err(Failure::Usage(format!(
+                "{}: the configuration must be a table of tables",
+                path.display()
+            )));
+        };
+        check_keys(path, "the top level", root, TABLES)?;
+        let problem = table(path, root, "problem")?;
+        if let Some(p) = problem {
+            check_keys(path, "[problem]", p, PROBLEM_KEYS)?;
+            if let Some(Value::Array(inputs)) = p.get("inputs") {
+                for (i, input) in inputs.iter().enumerate() {
+                    if let Value::Object(m) = input {
+                        check_keys(path, &format!("[[problem.inputs]] #{}", i + 1), m, INPUT_KEYS)?;
+                    }
+                }
+            }
+        }
+        let strategy = table(path, root, "strategy")?;
+        if let Some(t) = strategy {
+            check_keys(path, "[strategy]", t, STRATEGY_KEYS)?;
+        }
+        let kriging = table(path, root, "kriging")?;
+        if let Some(t) = kriging {
+            check_keys(path, "[kriging]", t, KRIGING_KEYS)?;
+        }
+        let run = table(path, root, "run")?;
+        if let Some(t) = run {
+            check_keys(path, "[run]", t, RUN_KEYS)?;
+        }
+        Ok(FileConfig {
+            problem: match problem {
+                Some(_) => Some(typed(path, "problem", problem)?),
+                None => None,
+            },
+            strategy: typed(path, "strategy", strategy)?,
+            kriging: typed(path, "kriging", kriging)?,
+            run: typed(path, "run", run)?,
+            evaluator: table(path, root, "evaluator")?.cloned().unwrap_or_default(),
+        })
+    }
+}
+
+/// Applies `--set key=value` overrides to the evaluator table: the value is parsed as JSON,
+/// else taken as a string (`--set controller=pid`, `--set T_fc=0.312`).
+pub fn apply_sets(
+    table: &mut serde_json::Map<String, Value>,
+    sets: &[String],
+) -> Result<(), Failure> {
+    for s in sets {
+        let Some((k, v)) = s.split_once('=') else {
+            return Err(Failure::Usage(format!(
+                "--set '{s}': expected key=value"
+            )));
+        };
+        let k = k.trim();
+        if k.is_empty() {
+            return Err(Failure::Usage(format!("--set '{s}': empty key")));
+        }
+        let value = serde_json::from_str(v.trim()).unwrap_or_else(|_| Value::String(v.to_string()));
+        table.insert(k.to_string(), value);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unknown_keys_name_the_nearest_known_key() {
+        let p = Path::new("cfg.toml");
+        let v = serde_json::json!({"strategy": {"budgett": 3}});
+        let e = FileConfig::from_value(p, &v).unwrap_err();
+        let m = e.message();
+        assert!(m.contains("cfg.toml") && m.contains("'budgett'") && m.contains("'budget'"), "{m}");
+        let v = serde_json::json!({"krigin": {}});
+        assert!(FileConfig::from_value(p, &v).unwrap_err().message().contains("'kriging'"));
+        let v = serde_json::json!({"strategy": {"budget": "many"}});
+        assert!(FileConfig::from_value(p, &v).unwrap_err().message().contains("[strategy]"));
+    }
+
+    #[test]
+    fn tables_parse_and_evaluator_passes_through() {
+        let p = Path::new("c.toml");
+        let v = serde_json::json!({
+            "problem": {"inputs": [{"name": "a", "lower": 0.0, "upper": 1.0}]},
+            "strategy": {"budget": 40, "name": "ei"},
+            "evaluator": {"anything": {"goes": [1, 2]}}
+        });
+        let c = FileConfig::from_value(p, &v).unwrap();
+        assert_eq!(c.strategy.budget, Some(40));
+        assert_eq!(c.problem.unwrap().inputs[0].name, "a");
+        assert_eq!(c.evaluator["anything"]["goes"][1], 2);
+    }
+
+    #[test]
+    fn set_values_are_json_else_strings() {
+        let mut t = serde_json::Map::new();
+        apply_sets(&mut t, &["controller=pid".into(), "T_fc=0.312".into(), "dim=3".into()]).unwrap();
+        assert_eq!(t["controller"], "pid");
+        assert_eq!(t["T_fc"], 0.312);
+        assert_eq!(t["dim"], 3);
+        assert!(apply_sets(&mut t, &["nokey".into()]).is_err());
+    }
+}

@@ -1,0 +1,215 @@
+//! Choosing and building the evaluator of `run`, `eval` and `serve`: `--plugin`, `--exec`,
+//! `--exec-oneshot` or `--builtin`, configured by the `[evaluator]` table and `--set`.
+
+use super::config::{apply_sets, FileConfig, ProblemTable};
+use super::Failure;
+use crate::space::{Dimension, Space};
+use clap::Args;
+use krigopt_evaluators::builtin::builtin;
+use krigopt_evaluators::oneshot::{OneshotConfig, OneshotFactory};
+use krigopt_evaluators::plugin;
+use krigopt_evaluators::process::{ExecConfig, ExecFactory};
+use krigopt_evaluators::{EvaluatorFactory, Input, Problem};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+#[derive(Args, Debug, Clone, Default)]
+pub struct EvaluatorArgs {
+    /// A plugin by name (searched in KRIGOPT_PLUGIN_PATH, next to krigopt, ../lib/krigopt) or
+    /// path [default evaluator: the microgrid plugin].
+    #[arg(long, value_name = "NAME|PATH", group = "evaluator")]
+    pub plugin: Option<String>,
+    /// An external program speaking the exec protocol (PROTOCOL.md), run as `sh -c CMD`.
+    #[arg(long, value_name = "CMD", group = "evaluator")]
+    pub exec: Option<String>,
+    /// An external program run once per evaluation (one JSON line in, a result out).
+    #[arg(long, value_name = "CMD", group = "evaluator")]
+    pub exec_oneshot: Option<String>,
+    /// A built-in test function: branin, hartmann6, ackley, rastrigin, rosenbrock, sphere.
+    #[arg(long, value_name = "NAME", group = "evaluator")]
+    pub builtin: Option<String>,
+    /// Configuration file (TOML, or JSON if it ends in .json).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Evaluator option override, `key=value` (value parsed as JSON, else a string).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    /// Seconds allowed for one evaluation (exec and one-shot evaluators).
+    #[arg(long, value_name = "SECS")]
+    pub eval_timeout: Option<f64>,
+}
+
+/// The evaluator a run uses, as recorded in `config.toml`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EvaluatorChoice {
+    Plugin(String),
+    Exec(String),
+    ExecOneshot(String),
+    Builtin(String),
+}
+
+impl EvaluatorArgs {
+    /// The file configuration (empty without `--config`).
+    pub fn file(&self) -> Result<FileConfig, Failure> {
+        match &self.config {
+            Some(p) => FileConfig::read(p),
+            None => Ok(FileConfig::default()),
+        }
+    }
+
+    /// Flags over the file's `[run]` table; the microgrid plugin when nothing is chosen.
+    pub fn choice(&self, file: &FileConfig) -> Result<EvaluatorChoice, Failure> {
+        if let Some(p) = &self.plugin {
+            return Ok(EvaluatorChoice::Plugin(p.clone()));
+        }
+        if let Some(c) = &self.exec {
+            return Ok(EvaluatorChoice::Exec(c.clone()));
+        }
+        if let Some(c) = &self.exec_oneshot {
+            return Ok(EvaluatorChoice::ExecOneshot(c.clone()));
+        }
+        if let Some(b) = &self.builtin {
+            return Ok(EvaluatorChoice::Builtin(b.clone()));
+        }
+        let r = &file.run;
+        let given: Vec<EvaluatorChoice> = [
+            r.plugin.clone().map(EvaluatorChoice::Plugin),
+            r.exec.clone().map(EvaluatorChoice::Exec),
+            r.exec_oneshot.clone().map(EvaluatorChoice::ExecOneshot),
+            r.builtin.clone().map(EvaluatorChoice::Builtin),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        match given.len() {
+            0 => Ok(EvaluatorChoice::Plugin("microgrid".into())),
+            1 => Ok(given[0].clone()),
+            _ => Err(Failure::Usage(
+                "[run] names more than one evaluator (plugin, exec, exec_oneshot, builtin): keep one"
+                    .into(),
+            )),
+        }
+    }
+
+    /// The evaluator options: the file's `[evaluator]` table with `--set` applied.
+    pub fn options(&self, file: &FileConfig) -> Result<serde_json::Map<String, Value>, Failure> {
+        let mut t = file.evaluator.clone();
+        apply_sets(&mut t, &self.sets)?;
+        Ok(t)
+    }
+
+    pub fn timeout(&self, file: &FileConfig) -> Result<Option<Duration>, Failure> {
+        match self.eval_timeout.or(file.run.eval_timeout) {
+            None => Ok(None),
+            Some(s) if s.is_finite() && s > 0.0 => Ok(Some(Duration::from_secs_f64(s))),
+            Some(s) => Err(Failure::Usage(format!(
+                "--eval-timeout {s}: expected a positive number of seconds"
+            ))),
+        }
+    }
+}
+
+fn user_inputs(problem: Option<&ProblemTable>) -> Option<Vec<Input>> {
+    let p = problem?;
+    if p.inputs.is_empty() {
+        return None;
+    }
+    Some(
+        p.inputs
+            .iter()
+            .map(|i| Input {
+                name: i.name.clone(),
+                lower: i.lower,
+                upper: i.upper,
+            })
+            .collect(),
+    )
+}
+
+/// Builds the evaluator factory. `workers` is the number of parallel instances wanted (exec
+/// starts that many processes); `log_dir` receives external workers' stderr.
+pub fn build_factory(
+    choice: &EvaluatorChoice,
+    options: &serde_json::Map<String, Value>,
+    problem: Option<&ProblemTable>,
+    workers: usize,
+    timeout: Option<Duration>,
+    log_dir: Option<&Path>,
+) -> Result<Box<dyn EvaluatorFactory>, Failure> {
+    let usage = Failure::Usage;
+    match choice {
+        EvaluatorChoice::Builtin(name) => {
+            let mut dim = None;
+            for (k, v) in options {
+                match k.as_str() {
+                    "dim" => {
+                        dim = Some(v.as_u64().filter(|d| *d >= 1).ok_or_else(|| {
+                            usage(format!("builtin option dim = {v}: expected a whole number ≥ 1"))
+                        })? as usize)
+                    }
+                    other => {
+                        return Err(usage(format!(
+                            "builtin {name}: unknown option '{other}' (known options: dim)"
+                        )))
+                    }
+                }
+            }
+            let f = builtin(name, dim).map_err(|e| usage(format!("--builtin {name}: {e}")))?;
+            Ok(Box::new(f))
+        }
+        EvaluatorChoice::Plugin(spec) => {
+            let text = Value::Object(options.clone()).to_string();
+            let f = plugin::factory(spec, &text).map_err(|e| usage(e.to_string()))?;
+            Ok(Box::new(f))
+        }
+        EvaluatorChoice::Exec(cmd) => {
+            let mut cfg = ExecConfig::new(cmd.clone());
+            cfg.workers = workers.max(1);
+            cfg.options = Value::Object(options.clone());
+            cfg.inputs = user_inputs(problem);
+            cfg.outputs = problem.filter(|p| !p.outputs.is_empty()).map(|p| p.outputs.clone());
+            cfg.eval_timeout = timeout;
+            if let Some(t) = timeout {
+                cfg.init_timeout = cfg.init_timeout.max(t);
+            }
+            cfg.log_dir = log_dir.map(Path::to_path_buf);
+            let f = ExecFactory::start(cfg).map_err(|e| usage(format!("--exec {cmd}: {e}")))?;
+            Ok(Box::new(f))
+        }
+        EvaluatorChoice::ExecOneshot(cmd) => {
+            let inputs = user_inputs(problem).ok_or_else(|| {
+                usage(format!(
+                    "--exec-oneshot {cmd}: a one-shot evaluator cannot declare its inputs; give them \
+                     in the configuration file's [[problem.inputs]] (name, lower, upper)"
+                ))
+            })?;
+            let mut cfg = OneshotConfig::new(cmd.clone(), inputs);
+            cfg.outputs = problem.filter(|p| !p.outputs.is_empty()).map(|p| p.outputs.clone());
+            cfg.options = Value::Object(options.clone());
+            cfg.timeout = timeout;
+            cfg.log_dir = log_dir.map(Path::to_path_buf);
+            let f = OneshotFactory::new(cfg)
+                .map_err(|e| usage(format!("--exec-oneshot {cmd}: {e}")))?;
+            Ok(Box::new(f))
+        }
+    }
+}
+
+/// The optimizer's space for a problem.
+pub fn space_of(problem: &Problem) -> Result<Space, Failure> {
+    Space::new(
+        problem
+            .inputs
+            .iter()
+            .map(|i| Dimension {
+                name: i.name.clone(),
+                lower: i.lower,
+                upper: i.upper,
+            })
+            .collect(),
+    )
+    .map_err(|e| Failure::Usage(format!("the evaluator's problem: {e}")))
+}

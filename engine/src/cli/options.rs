@@ -1,0 +1,187 @@
+//! Strategy and kriging options shared by `run` and `serve`, from flags and from the
+//! configuration file (CLI.md "Configuration file": flags override the file).
+
+use super::config::FileConfig;
+use super::Failure;
+use crate::design::Design;
+use crate::kriging::{Correlation, Regression};
+use crate::optimizer::{OptimizerConfig, StrategyConfig};
+use crate::strategy::candidate::CandidateSettings;
+use crate::strategy::ei::{Acquisition, EiSettings};
+use crate::strategy::ga::GaSettings;
+use crate::strategy::surrogate::{SurrogateSettings, YTransform};
+use clap::Args;
+use krigopt_evaluators::RunDefaults;
+
+#[derive(Args, Debug, Clone, Default)]
+pub struct StrategyArgs {
+    /// candidate | ei | lcb | ga | random [default: candidate]
+    #[arg(long)]
+    pub strategy: Option<String>,
+    /// Correlation family [default: gauss; the paper preset keeps gauss unless given].
+    #[arg(long, value_parser = parse_correlation)]
+    pub correlation: Option<Correlation>,
+    /// default | paper (DESIGN.md, candidate-point strategy) [default: default]
+    #[arg(long)]
+    pub preset: Option<String>,
+    /// constant | linear | quadratic [default: constant]
+    #[arg(long, value_parser = parse_regression)]
+    pub regression: Option<Regression>,
+    /// Output transform before the kriging fit: none | median-cap | log [default: median-cap]
+    #[arg(long)]
+    pub y_transform: Option<String>,
+    /// Points of the initial design [default: the evaluator's run_defaults, else 2(d+1)].
+    #[arg(long)]
+    pub initial: Option<usize>,
+    /// Total evaluations, initial design included [default: run_defaults, else 150].
+    #[arg(long)]
+    pub budget: Option<usize>,
+    /// Initial design: slhd | lhs [default: slhd]
+    #[arg(long)]
+    pub design: Option<String>,
+    /// Seed of the run [default: 1].
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+fn parse_correlation(s: &str) -> Result<Correlation, String> {
+    s.parse()
+}
+
+fn parse_regression(s: &str) -> Result<Regression, String> {
+    s.parse()
+}
+
+/// The resolved strategy section (what `config.toml` records).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StrategySection {
+    pub strategy: String,
+    pub preset: String,
+    pub correlation: String,
+    pub regression: String,
+    pub y_transform: String,
+    pub initial: usize,
+    pub budget: usize,
+    pub design: String,
+    pub seed: u64,
+}
+
+impl StrategyArgs {
+    /// Flags over the file's `[strategy]`/`[kriging]` keys over the defaults.
+    pub fn resolve(
+        &self,
+        file: &FileConfig,
+        dim: usize,
+        defaults: &RunDefaults,
+    ) -> Result<StrategySection, Failure> {
+        let s = &file.strategy;
+        let k = &file.kriging;
+        let pick = |flag: &Option<String>, key: &Option<String>, default: &str| {
+            flag.clone()
+                .or_else(|| key.clone())
+                .unwrap_or_else(|| default.to_string())
+        };
+        let section = StrategySection {
+            strategy: pick(&self.strategy, &s.name, "candidate"),
+            preset: pick(&self.preset, &s.preset, "default"),
+            correlation: self
+                .correlation
+                .map(|c| c.name().to_string())
+                .or_else(|| k.correlation.clone())
+                .unwrap_or_else(|| "gauss".into()),
+            regression: self
+                .regression
+                .map(|r| r.name().to_string())
+                .or_else(|| k.regression.clone())
+                .unwrap_or_else(|| "constant".into()),
+            y_transform: pick(&self.y_transform, &k.y_transform, "median-cap"),
+            initial: self
+                .initial
+                .or(s.initial)
+                .or(defaults.initial)
+                .unwrap_or(2 * (dim + 1)),
+            budget: self.budget.or(s.budget).or(defaults.budget).unwrap_or(150),
+            design: pick(&self.design, &s.design, "slhd"),
+            seed: self.seed.or(s.seed).unwrap_or(1),
+        };
+        // Validate every name now, with the flag or key it came from.
+        section.optimizer_config()?;
+        Ok(section)
+    }
+}
+
+impl StrategySection {
+    pub fn optimizer_config(&self) -> Result<OptimizerConfig, Failure> {
+        let usage = |m: String| Failure::Usage(m);
+        let correlation: Correlation = self
+            .correlation
+            .parse()
+            .map_err(|e| usage(format!("--correlation / [kriging] correlation: {e}")))?;
+        let regression: Regression = self
+            .regression
+            .parse()
+            .map_err(|e| usage(format!("--regression / [kriging] regression: {e}")))?;
+        let y_transform: YTransform = self
+            .y_transform
+            .parse()
+            .map_err(|e| usage(format!("--y-transform / [kriging] y_transform: {e}")))?;
+        let design: Design = self
+            .design
+            .parse()
+            .map_err(|e| usage(format!("--design / [strategy] design: {e}")))?;
+        let surrogate = SurrogateSettings {
+            regression,
+            correlation,
+            y_transform,
+            ..SurrogateSettings::default()
+        };
+        let candidate = match self.preset.as_str() {
+            "default" => CandidateSettings::default(),
+            "paper" => CandidateSettings::paper(),
+            other => {
+                return Err(usage(format!(
+                    "--preset / [strategy] preset: unknown preset '{other}', expected default or paper"
+                )))
+            }
+        };
+        let strategy = match self.strategy.as_str() {
+            "candidate" => StrategyConfig::Candidate(CandidateSettings {
+                surrogate,
+                ..candidate
+            }),
+            "ei" => StrategyConfig::Ei(EiSettings {
+                surrogate,
+                ..EiSettings::default()
+            }),
+            "lcb" => StrategyConfig::Ei(EiSettings {
+                acquisition: Acquisition::Lcb { kappa: 2.0 },
+                surrogate,
+                ..EiSettings::default()
+            }),
+            "ga" => StrategyConfig::Ga(GaSettings::default()),
+            "random" => StrategyConfig::Random,
+            other => {
+                return Err(usage(format!(
+                    "--strategy / [strategy] name: unknown strategy '{other}', expected candidate, ei, lcb, ga or random"
+                )))
+            }
+        };
+        if self.budget == 0 {
+            return Err(usage("--budget must be at least 1".into()));
+        }
+        if !matches!(strategy, StrategyConfig::Ga(_)) && self.initial > self.budget {
+            return Err(usage(format!(
+                "--initial {} is larger than --budget {}",
+                self.initial, self.budget
+            )));
+        }
+        Ok(OptimizerConfig {
+            initial: self.initial,
+            budget: Some(self.budget),
+            design,
+            design_best_of: 1,
+            strategy,
+            seed: self.seed,
+        })
+    }
+}

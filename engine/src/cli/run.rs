@@ -1,0 +1,358 @@
+//! `krigopt run`: optimize with an evaluator, writing the output folder of CLI.md.
+
+use super::config::FileConfig;
+use super::evaluator::{build_factory, space_of, EvaluatorArgs, EvaluatorChoice};
+use super::options::{StrategyArgs, StrategySection};
+use super::Failure;
+use crate::checkpoint;
+use crate::optimizer::{Optimizer, Outcome};
+use crate::report::{write_convergence, write_summary};
+use crate::run::{
+    recover_from_journal, run, Progress, RunOptions, RunState, CHECKPOINT_FILE, CONFIG_FILE,
+    CONVERGENCE_FILE, JOURNAL_FILE, SUMMARY_FILE,
+};
+use crate::table::Table;
+use clap::{Args, ValueEnum};
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ProgressArg {
+    Auto,
+    Always,
+    Never,
+}
+
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub evaluator: EvaluatorArgs,
+    #[command(flatten)]
+    pub strategy: StrategyArgs,
+    /// Evaluations per trial (their mean is told; seeds from (seed, trial, replicate))
+    /// [default: the evaluator's run_defaults, else 1].
+    #[arg(long)]
+    pub repeats: Option<usize>,
+    /// Parallel evaluations [default: available cores]. Results do not depend on it.
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Points proposed per adaptive step [default: 1].
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Output folder [default: runs/<timestamp>].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Continue the run in DIR from its checkpoint (its config.toml is used; nothing already
+    /// evaluated is evaluated again).
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["plugin", "exec", "exec_oneshot", "builtin", "config", "out"])]
+    pub resume: Option<PathBuf>,
+    /// Points evaluated beforehand: CSV with the input columns, then the objective.
+    #[arg(long, value_name = "FILE.csv")]
+    pub warm_start: Option<PathBuf>,
+    /// No progress and no summary on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+    #[arg(long, value_enum, default_value = "auto")]
+    pub progress: ProgressArg,
+}
+
+/// Everything `config.toml` records (enough to rerun or resume).
+struct Effective {
+    choice: EvaluatorChoice,
+    strategy: StrategySection,
+    repeats: usize,
+    batch: usize,
+    eval_timeout: Option<f64>,
+    file: FileConfig,
+    options: serde_json::Map<String, Value>,
+}
+
+fn config_toml(e: &Effective, workers: usize, out: &Path) -> Result<String, Failure> {
+    let (key, value) = match &e.choice {
+        EvaluatorChoice::Plugin(p) => ("plugin", p),
+        EvaluatorChoice::Exec(c) => ("exec", c),
+        EvaluatorChoice::ExecOneshot(c) => ("exec_oneshot", c),
+        EvaluatorChoice::Builtin(b) => ("builtin", b),
+    };
+    let s = &e.strategy;
+    let mut run = json!({
+        key: value,
+        "repeats": e.repeats,
+        "workers": workers,
+        "batch": e.batch,
+        "out": out.display().to_string(),
+    });
+    if let Some(t) = e.eval_timeout {
+        run["eval_timeout"] = json!(t);
+    }
+    let mut doc = json!({
+        "run": run,
+        "strategy": {
+            "name": s.strategy, "preset": s.preset, "initial": s.initial, "budget": s.budget,
+            "design": s.design, "seed": s.seed,
+        },
+        "kriging": {
+            "correlation": s.correlation, "regression": s.regression, "y_transform": s.y_transform,
+        },
+        "evaluator": Value::Object(e.options.clone()),
+    });
+    if let Some(p) = &e.file.problem {
+        doc["problem"] = serde_json::to_value(p).map_err(|x| Failure::Run(x.to_string()))?;
+    }
+    let table: toml::Table =
+        serde_json::from_value(doc).map_err(|x| Failure::Run(x.to_string()))?;
+    let body = toml::to_string(&table).map_err(|x| Failure::Run(x.to_string()))?;
+    Ok(format!(
+        "# The effective configuration of this run (krigopt {}).\n# Resume: krigopt run --resume {}\n# Rerun elsewhere: krigopt run --config {} --out NEW_DIR\n\n{body}",
+        env!("CARGO_PKG_VERSION"),
+        out.display(),
+        out.join(CONFIG_FILE).display()
+    ))
+}
+
+fn default_out_dir() -> PathBuf {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    // UTC timestamp without a date library: days since the epoch → civil date (Hinnant).
+    let days = (secs / 86_400) as i64;
+    let tod = secs % 86_400;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    PathBuf::from("runs").join(format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        tod / 3600,
+        (tod / 60) % 60,
+        tod % 60
+    ))
+}
+
+fn io_err(path: &Path, e: std::io::Error) -> Failure {
+    Failure::Run(format!("{}: {e}", path.display()))
+}
+
+pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
+    let resuming = args.resume.is_some();
+    let (file, out) = match &args.resume {
+        Some(dir) => {
+            let cfg = dir.join(CONFIG_FILE);
+            if !cfg.exists() {
+                return Err(Failure::Usage(format!(
+                    "--resume {}: no {CONFIG_FILE} there (is it a krigopt run folder?)",
+                    dir.display()
+                )));
+            }
+            (FileConfig::read(&cfg)?, dir.clone())
+        }
+        None => {
+            let file = args.evaluator.file()?;
+            let out = args
+                .out
+                .clone()
+                .or_else(|| file.run.out.clone().map(PathBuf::from))
+                .unwrap_or_else(default_out_dir);
+            if out.join(CHECKPOINT_FILE).exists() || out.join(JOURNAL_FILE).exists() {
+                return Err(Failure::Usage(format!(
+                    "--out {}: the folder already holds a run; resume it with `krigopt run \
+                     --resume {}` or choose another --out",
+                    out.display(),
+                    out.display()
+                )));
+            }
+            (file, out)
+        }
+    };
+    // On resume only the saved configuration counts: flags of the original run are in it.
+    let evaluator_args = if resuming {
+        EvaluatorArgs::default()
+    } else {
+        args.evaluator.clone()
+    };
+    let strategy_args = if resuming {
+        StrategyArgs::default()
+    } else {
+        args.strategy.clone()
+    };
+    let choice = evaluator_args.choice(&file)?;
+    let options = evaluator_args.options(&file)?;
+    let timeout = evaluator_args.timeout(&file)?;
+    let workers = args
+        .workers
+        .or(file.run.workers.filter(|_| !resuming))
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    std::fs::create_dir_all(&out).map_err(|e| io_err(&out, e))?;
+    let log_dir = out.join("workers");
+    let factory = build_factory(
+        &choice,
+        &options,
+        file.problem.as_ref(),
+        workers,
+        timeout,
+        Some(&log_dir),
+    )?;
+    let problem = factory.problem().clone();
+    let space = space_of(&problem)?;
+    let strategy = strategy_args.resolve(&file, space.dim(), &problem.run_defaults)?;
+    let effective = Effective {
+        choice,
+        repeats: args
+            .repeats
+            .filter(|_| !resuming)
+            .or(file.run.repeats)
+            .or(problem.run_defaults.repeats)
+            .unwrap_or(1)
+            .max(1),
+        batch: args.batch.filter(|_| !resuming).or(file.run.batch).unwrap_or(1).max(1),
+        eval_timeout: timeout.map(|t| t.as_secs_f64()),
+        strategy,
+        file,
+        options,
+    };
+
+    let ckpt_path = out.join(CHECKPOINT_FILE);
+    let mut state = if resuming {
+        let mut state: RunState =
+            checkpoint::load(&ckpt_path).map_err(|e| Failure::Usage(e.to_string()))?;
+        if state.optimizer.space() != &space {
+            return Err(Failure::Usage(format!(
+                "{}: the checkpoint's inputs differ from the evaluator's ({} vs {} inputs, or \
+                 other names/bounds); was the evaluator or its configuration changed?",
+                ckpt_path.display(),
+                state.optimizer.space().dim(),
+                space.dim()
+            )));
+        }
+        let recovered = recover_from_journal(&mut state, &out.join(JOURNAL_FILE))
+            .map_err(|e| Failure::Usage(e.to_string()))?;
+        if !args.quiet {
+            eprintln!(
+                "resuming {}: {} evaluations done, {} recovered from the journal, {} pending to \
+                 evaluate again",
+                out.display(),
+                state.optimizer.evaluations(),
+                recovered,
+                state.optimizer.pending().len()
+            );
+        }
+        state
+    } else {
+        let config = effective.strategy.optimizer_config()?;
+        let optimizer = Optimizer::new(space, config).map_err(|e| Failure::Usage(e.to_string()))?;
+        std::fs::write(
+            out.join(CONFIG_FILE),
+            config_toml(&effective, workers, &out)?,
+        )
+        .map_err(|e| io_err(&out.join(CONFIG_FILE), e))?;
+        let mut state = RunState {
+            optimizer,
+            repeats: effective.repeats,
+            batch: effective.batch,
+            outputs: problem.outputs.clone(),
+            elapsed_before: 0.0,
+        };
+        if let Some(ws) = &args.warm_start {
+            warm_start(&mut state.optimizer, ws)?;
+        }
+        checkpoint::save(&state, &ckpt_path).map_err(|e| Failure::Run(e.to_string()))?;
+        state
+    };
+
+    let progress = if args.quiet {
+        Progress::Never
+    } else {
+        match args.progress {
+            ProgressArg::Auto => Progress::Auto,
+            ProgressArg::Always => Progress::Always,
+            ProgressArg::Never => Progress::Never,
+        }
+    };
+    let opts = RunOptions {
+        workers,
+        out_dir: out.clone(),
+        progress,
+    };
+    let result = run(&mut state, factory.as_ref(), &opts);
+    let summary = result.map_err(|e| {
+        Failure::Run(format!(
+            "{e}\n{} evaluations are saved in {}; continue with `krigopt run --resume {}`",
+            state.optimizer.evaluations(),
+            out.display(),
+            out.display()
+        ))
+    })?;
+    write_summary(&summary, &out.join(SUMMARY_FILE))
+        .map_err(|e| io_err(&out.join(SUMMARY_FILE), e))?;
+    write_convergence(&state.optimizer, &out.join(CONVERGENCE_FILE)).map_err(Failure::Run)?;
+    let text = serde_json::to_string_pretty(&summary).map_err(|e| Failure::Run(e.to_string()))?;
+    println!("{text}");
+    if !args.quiet {
+        match &summary.best {
+            Some(b) => eprintln!(
+                "best y = {} at trial {} (x = {:?}); {} evaluations, {} failed; files in {}",
+                b.y,
+                b.trial,
+                b.x,
+                summary.evaluations,
+                summary.failures,
+                out.display()
+            ),
+            None => eprintln!(
+                "no successful evaluation ({} failed); files in {}",
+                summary.failures,
+                out.display()
+            ),
+        }
+    }
+    Ok(())
+}
+
+/// Tells the points of a CSV (input columns named like the problem's, then the objective).
+fn warm_start(opt: &mut Optimizer, path: &Path) -> Result<(), Failure> {
+    let t = Table::read(path, true).map_err(|e| Failure::Usage(e.to_string()))?;
+    let d = opt.space().dim();
+    if t.cols() != d + 1 {
+        return Err(Failure::Usage(format!(
+            "{}: {} columns, expected the {d} inputs ({}) and the objective",
+            path.display(),
+            t.cols(),
+            opt.space()
+                .dims()
+                .iter()
+                .map(|x| x.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )));
+    }
+    for (j, dim) in opt.space().dims().iter().enumerate() {
+        if t.header[j] != dim.name {
+            return Err(Failure::Usage(format!(
+                "{}: column {} is '{}', expected input '{}'",
+                path.display(),
+                j + 1,
+                t.header[j],
+                dim.name
+            )));
+        }
+    }
+    for i in 0..t.rows {
+        let row = t.row(i);
+        let y = row[d];
+        let outcome = if y.is_finite() {
+            Outcome::Value(y)
+        } else {
+            Outcome::Failed("non-finite objective (warm start)".into())
+        };
+        opt.tell_new(&row[..d], outcome)
+            .map_err(|e| Failure::Usage(format!("{}:{}: {e}", path.display(), t.lines[i])))?;
+    }
+    Ok(())
+}
