@@ -7,8 +7,8 @@
 //! replicates are in. So the same seed and configuration give the same trials with 1 worker or
 //! with 16; workers only change the wall time.
 //!
-//! After every told result the journal gets the trial's records and the checkpoint is rewritten
-//! atomically; a killed run resumes from the checkpoint, re-telling from the journal any result
+//! After every ask and every told result the checkpoint is rewritten atomically (and the journal
+//! gets the trial's records); a killed run resumes from the checkpoint, re-telling from the journal any result
 //! the checkpoint missed and evaluating pending trials again with the same x and seeds.
 
 use crate::checkpoint::{self, CheckpointError};
@@ -160,6 +160,12 @@ pub fn run(
             if inflight.is_empty() {
                 if queue.is_empty() {
                     queue = next_asks(&mut state.optimizer, state.batch);
+                    // The new pending trials go into the checkpoint before they are evaluated,
+                    // so a crash after their journal records still lets the resume tell them
+                    // from the journal instead of evaluating them again.
+                    if !queue.is_empty() {
+                        checkpoint::save(&*state, &ckpt_path)?;
+                    }
                 }
                 if queue.is_empty() {
                     break;

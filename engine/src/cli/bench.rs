@@ -38,13 +38,21 @@ pub struct BenchArgs {
     /// `strategies`: only strategies whose name contains this text.
     #[arg(long)]
     pub only: Option<String>,
+    /// `strategies`: only these problems (comma-separated).
+    #[arg(long)]
+    pub problems: Option<String>,
 }
 
 pub fn run(args: &BenchArgs) -> Result<(), Failure> {
     match args.name {
         BenchName::Kriging => kriging(args),
         BenchName::Strategies => {
-            super::bench_strategies::run(args.seeds, args.budget, args.only.as_deref())
+            super::bench_strategies::run(
+            args.seeds,
+            args.budget,
+            args.only.as_deref(),
+            args.problems.as_deref(),
+        )
         }
     }
 }

@@ -90,7 +90,12 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
 }
 
-pub fn run(seeds: usize, budget: usize, filter: Option<&str>) -> Result<(), Failure> {
+pub fn run(
+    seeds: usize,
+    budget: usize,
+    filter: Option<&str>,
+    problems: Option<&str>,
+) -> Result<(), Failure> {
     let with_corr = |c: Correlation| {
         let mut s = CandidateSettings::default();
         s.surrogate.correlation = c;
@@ -101,6 +106,20 @@ pub fn run(seeds: usize, budget: usize, filter: Option<&str>) -> Result<(), Fail
         ("candidate, matern52".into(), with_corr(Correlation::Matern52)),
         ("candidate, spline".into(), with_corr(Correlation::Spline)),
         ("candidate, exp".into(), with_corr(Correlation::Exp)),
+        ("candidate, fitted nugget".into(), {
+            let mut s = CandidateSettings::default();
+            s.surrogate.nugget = crate::kriging::Nugget::Fitted {
+                initial: 1e-6,
+                lower: 1e-10,
+                upper: 1.0,
+            };
+            StrategyConfig::Candidate(s)
+        }),
+        ("candidate, 2 theta starts".into(), {
+            let mut s = CandidateSettings::default();
+            s.surrogate.extra_starts = 1;
+            StrategyConfig::Candidate(s)
+        }),
         (
             "candidate --preset paper".into(),
             StrategyConfig::Candidate(CandidateSettings::paper()),
@@ -134,6 +153,10 @@ pub fn run(seeds: usize, budget: usize, filter: Option<&str>) -> Result<(), Fail
         let mut time = 0.0;
         let mut steps = 0;
         for (problem, _) in PYSOT {
+            if problems.is_some_and(|p| !p.split(',').any(|q| q == problem)) {
+                print!(" – |");
+                continue;
+            }
             let mut bests = Vec::with_capacity(seeds);
             for seed in 1..=seeds as u64 {
                 let (b, t, s) =

@@ -1,11 +1,301 @@
-//! `krigopt eval`: evaluate one point. (Being written.)
+//! `krigopt eval`: evaluate one point with any evaluator and print what it gave.
+//!
+//! The point of the command is to answer "what does my simulator say at this x?" without
+//! starting a run, and to replay one trial of a run exactly. So the evaluator is chosen and
+//! configured exactly as for `run` (the same flattened [`EvaluatorArgs`], config file and
+//! `--set`), and the seeds are the ones a run would use:
+//!
+//! - replicate `r` gets `replicate_seed(--seed, --trial, r)` ([`replicate_seed`]), with
+//!   `--trial` 0 by default. So `krigopt eval --seed S --trial T --repeats R --x X` evaluates
+//!   with exactly the seeds trial T of `krigopt run --seed S --repeats R` used; with the
+//!   default trial 0 it reproduces a run's first trial. A deterministic evaluator ignores seeds.
+//! - the printed `y` is the mean of the replicates' objectives and `outputs` the means of the
+//!   observations, as a run tells them; if any replicate fails, the evaluation fails (as a run
+//!   fails the trial), `y` is null and the exit status is 1.
+//!
+//! stdout gets one JSON document:
+//! `{"x":[...], "seed":S, "trial":T, "status":"ok"|"failed", "message":null|"...", "y":...,
+//!   "outputs":{...}, "replicates":[{"replicate":0, "seed":..., "y":..., "outputs":{...},
+//!   "status":"ok", "message":null, "wall_time":...}, ...]}`.
 
+use super::evaluator::{build_factory, EvaluatorArgs};
 use super::Failure;
+use crate::optimizer::replicate_seed;
 use clap::Args;
+use krigopt_evaluators::{EvalContext, EvalError, Problem};
+use serde_json::{json, Map, Value};
+use std::collections::BTreeMap;
+use std::time::Instant;
 
 #[derive(Args, Debug)]
-pub struct EvalArgs {}
+pub struct EvalArgs {
+    #[command(flatten)]
+    pub evaluator: EvaluatorArgs,
+    /// The point, one value per input in the problem's order, comma-separated (user units).
+    #[arg(long = "x", value_name = "V1,V2,...", allow_hyphen_values = true)]
+    pub x: String,
+    /// Run seed the replicate seeds derive from (as `run --seed`) [default: the config file's
+    /// [strategy] seed, else 1].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Evaluations of the point (their mean is printed) [default: the config file's [run]
+    /// repeats, else the evaluator's run_defaults, else 1].
+    #[arg(long)]
+    pub repeats: Option<usize>,
+    /// The trial number whose seeds to use, to replay trial T of a run with the same --seed.
+    #[arg(long, default_value_t = 0)]
+    pub trial: u64,
+}
 
-pub fn run(_args: &EvalArgs) -> Result<(), Failure> {
-    Err(Failure::Usage("krigopt eval is not implemented yet".into()))
+/// Parses `--x` against the problem: the right number of finite values, each inside its bounds.
+fn parse_point(text: &str, problem: &Problem) -> Result<Vec<f64>, Failure> {
+    let usage = Failure::Usage;
+    let cells: Vec<&str> = text.split(',').map(str::trim).collect();
+    let d = problem.dim();
+    let names = || {
+        problem
+            .inputs
+            .iter()
+            .map(|i| i.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if cells.len() != d {
+        return Err(usage(format!(
+            "--x {text}: expected {d} values (the inputs {}), found {}",
+            names(),
+            cells.len()
+        )));
+    }
+    let mut x = Vec::with_capacity(d);
+    for (k, (cell, input)) in cells.iter().zip(&problem.inputs).enumerate() {
+        let v: f64 = cell.parse().map_err(|_| {
+            usage(format!(
+                "--x {text}: value {} ('{cell}', input {}) is not a number",
+                k + 1,
+                input.name
+            ))
+        })?;
+        if !v.is_finite() {
+            return Err(usage(format!(
+                "--x {text}: value {} (input {}) is {v}, expected a finite number",
+                k + 1,
+                input.name
+            )));
+        }
+        if v < input.lower || v > input.upper {
+            return Err(usage(format!(
+                "--x {text}: value {} (input {}) is {v}, outside its bounds [{}, {}]",
+                k + 1,
+                input.name,
+                input.lower,
+                input.upper
+            )));
+        }
+        x.push(v);
+    }
+    Ok(x)
+}
+
+/// A JSON number, or null when not finite (PROTOCOL.md: non-finite values are written null).
+fn num(v: f64) -> Value {
+    if v.is_finite() {
+        json!(v)
+    } else {
+        Value::Null
+    }
+}
+
+/// One replicate's record and, when it succeeded, its objective and observations.
+struct Replicate {
+    record: Value,
+    value: Option<(f64, BTreeMap<String, f64>)>,
+    message: Option<String>,
+}
+
+fn replicate_record(
+    r: u64,
+    seed: u64,
+    outcome: Result<Vec<f64>, EvalError>,
+    names: &[String],
+    wall: f64,
+) -> Replicate {
+    let (value, message) = match outcome {
+        Ok(v) => match v.first() {
+            Some(y) if y.is_finite() => {
+                let outputs: BTreeMap<String, f64> = names
+                    .iter()
+                    .skip(1)
+                    .zip(v.iter().skip(1))
+                    .map(|(n, x)| (n.clone(), *x))
+                    .collect();
+                (Some((*y, outputs)), None)
+            }
+            Some(y) => (None, Some(format!("non-finite objective ({y})"))),
+            None => (None, Some("the evaluator returned no values".to_owned())),
+        },
+        Err(e) => (None, Some(e.to_string())),
+    };
+    let outputs: Map<String, Value> = value
+        .as_ref()
+        .map(|(_, o)| o.iter().map(|(k, v)| (k.clone(), num(*v))).collect())
+        .unwrap_or_default();
+    let record = json!({
+        "replicate": r,
+        "seed": seed,
+        "status": if value.is_some() { "ok" } else { "failed" },
+        "y": value.as_ref().map_or(Value::Null, |(y, _)| num(*y)),
+        "outputs": outputs,
+        "message": message,
+        "wall_time": wall,
+    });
+    Replicate {
+        record,
+        value,
+        message,
+    }
+}
+
+pub fn run(args: &EvalArgs) -> Result<(), Failure> {
+    let ev = &args.evaluator;
+    let file = ev.file()?;
+    let choice = ev.choice(&file)?;
+    let options = ev.options(&file)?;
+    let timeout = ev.timeout(&file)?;
+    // One point: one instance (one exec worker), and worker stderr goes to ours (no log dir).
+    let factory = build_factory(&choice, &options, file.problem.as_ref(), 1, timeout, None)?;
+    let problem = factory.problem().clone();
+    let x = parse_point(&args.x, &problem)?;
+    let seed = args.seed.or(file.strategy.seed).unwrap_or(1);
+    let repeats = args
+        .repeats
+        .or(file.run.repeats)
+        .or(problem.run_defaults.repeats)
+        .unwrap_or(1);
+    if repeats == 0 {
+        return Err(Failure::Usage(
+            "--repeats 0: expected at least 1 evaluation".into(),
+        ));
+    }
+    let mut instance = factory
+        .create()
+        .map_err(|e| Failure::Run(format!("cannot create an evaluator: {e}")))?;
+
+    let mut replicates = Vec::with_capacity(repeats);
+    for r in 0..repeats as u64 {
+        let rseed = replicate_seed(seed, args.trial, r);
+        let ctx = EvalContext {
+            trial: args.trial,
+            replicate: u32::try_from(r).unwrap_or(u32::MAX),
+        };
+        let started = Instant::now();
+        let outcome = instance.evaluate_ctx(&x, rseed, &ctx);
+        let wall = started.elapsed().as_secs_f64();
+        // As in a run: an unusable instance is replaced for the next replicate; this one
+        // stays failed.
+        let fatal = matches!(outcome, Err(EvalError::Fatal(_)));
+        replicates.push(replicate_record(r, rseed, outcome, &problem.outputs, wall));
+        if fatal && r + 1 < repeats as u64 {
+            instance = factory.create().map_err(|e| {
+                Failure::Run(format!("cannot recreate the evaluator after a fatal error: {e}"))
+            })?;
+        }
+    }
+    drop(instance);
+
+    // The first failure fails the evaluation, named by replicate when there are several.
+    let failure = replicates.iter().enumerate().find_map(|(r, rep)| {
+        rep.message.as_ref().map(|m| {
+            if repeats > 1 {
+                format!("replicate {r}: {m}")
+            } else {
+                m.clone()
+            }
+        })
+    });
+    let (y, outputs) = if failure.is_none() {
+        let n = replicates.len() as f64;
+        let y = replicates
+            .iter()
+            .filter_map(|r| r.value.as_ref().map(|(y, _)| *y))
+            .sum::<f64>()
+            / n;
+        let mut sums: BTreeMap<String, f64> = BTreeMap::new();
+        for (_, o) in replicates.iter().filter_map(|r| r.value.as_ref()) {
+            for (k, v) in o {
+                *sums.entry(k.clone()).or_insert(0.0) += v;
+            }
+        }
+        let outputs: Map<String, Value> =
+            sums.into_iter().map(|(k, v)| (k, num(v / n))).collect();
+        (num(y), outputs)
+    } else {
+        (Value::Null, Map::new())
+    };
+    let doc = json!({
+        "x": x,
+        "seed": seed,
+        "trial": args.trial,
+        "status": if failure.is_none() { "ok" } else { "failed" },
+        "message": failure,
+        "y": y,
+        "outputs": outputs,
+        "replicates": replicates.into_iter().map(|r| r.record).collect::<Vec<_>>(),
+    });
+    let text = serde_json::to_string_pretty(&doc).map_err(|e| Failure::Run(e.to_string()))?;
+    println!("{text}");
+    match failure {
+        Some(m) => Err(Failure::Run(format!("the evaluation failed: {m}"))),
+        None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use krigopt_evaluators::{Input, RunDefaults};
+
+    fn problem() -> Problem {
+        Problem {
+            inputs: vec![
+                Input {
+                    name: "a".into(),
+                    lower: -1.0,
+                    upper: 1.0,
+                },
+                Input {
+                    name: "b".into(),
+                    lower: 0.0,
+                    upper: 2.0,
+                },
+            ],
+            outputs: vec!["f".into()],
+            stochastic: false,
+            run_defaults: RunDefaults::default(),
+            config: Value::Null,
+        }
+    }
+
+    fn usage_message(r: Result<Vec<f64>, Failure>) -> String {
+        match r {
+            Err(Failure::Usage(m)) => m,
+            other => panic!("expected a usage error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn parses_a_point_and_names_what_is_wrong() {
+        let p = problem();
+        assert_eq!(parse_point("-0.5, 1.5", &p).unwrap(), vec![-0.5, 1.5]);
+        let m = usage_message(parse_point("0.1", &p));
+        assert!(m.contains("--x") && m.contains("expected 2") && m.contains("found 1"), "{m}");
+        let m = usage_message(parse_point("0,3", &p));
+        assert!(m.contains("input b") && m.contains("[0, 2]"), "{m}");
+        let m = usage_message(parse_point("0,zz", &p));
+        assert!(m.contains("not a number"), "{m}");
+        let m = usage_message(parse_point("nan,1", &p));
+        assert!(m.contains("finite"), "{m}");
+        let m = usage_message(parse_point("", &p));
+        assert!(m.contains("found 1"), "{m}");
+    }
 }

@@ -1,14 +1,128 @@
-//! `krigopt plugin list|info`. (Being written.)
+//! `krigopt plugin list|info`: what discovery finds and what one plugin negotiates and
+//! describes (PLUGIN_ABI.md).
+//!
+//! Both commands follow the CLI rule that human text goes to stderr and one machine-readable
+//! JSON document goes to stdout, so `krigopt plugin info microgrid | jq .problem.inputs` works
+//! while a person at a terminal still sees a readable summary above the JSON.
+//!
+//! A plugin that cannot be opened or described is a configuration problem (exit 2) whose
+//! message comes from the host (`krigopt_evaluators::plugin::PluginError`): it names the file
+//! and says what was expected, or, for a name not found, lists every directory searched.
 
+use super::config::{apply_sets, FileConfig};
 use super::Failure;
-use clap::Subcommand;
+use clap::{Args, Subcommand};
+use krigopt_evaluators::plugin::{self, PluginListing};
+use serde_json::{json, Value};
+use std::path::PathBuf;
 
 #[derive(Subcommand, Debug)]
 pub enum PluginCommand {
-    /// Plugins found in the discovery directories.
+    /// Plugins found in the discovery directories (KRIGOPT_PLUGIN_PATH, next to krigopt,
+    /// ../lib/krigopt), in search order; a name found again later is marked as shadowed.
     List,
+    /// One plugin's negotiated ABI version, flags, name, version and problem description.
+    Info(InfoArgs),
 }
 
-pub fn run(_cmd: &PluginCommand) -> Result<(), Failure> {
-    Err(Failure::Usage("krigopt plugin is not implemented yet".into()))
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    /// A plugin name (searched like `run --plugin NAME`) or the path of a shared library.
+    #[arg(value_name = "NAME|PATH")]
+    pub plugin: String,
+    /// Configuration file whose [evaluator] table configures the description.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Plugin option override, `key=value` (value parsed as JSON, else a string).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+}
+
+pub fn run(cmd: &PluginCommand) -> Result<(), Failure> {
+    match cmd {
+        PluginCommand::List => list(),
+        PluginCommand::Info(args) => info(args),
+    }
+}
+
+fn listing_json(l: &PluginListing) -> Value {
+    let mut v = json!({
+        "name": l.name,
+        "path": l.path.display().to_string(),
+        "shadowed_by": l.shadowed_by.as_ref().map(|p| p.display().to_string()),
+    });
+    match &l.info {
+        Ok(i) => {
+            v["version"] = json!(i.version);
+            v["description"] = json!(i.description);
+            v["abi"] = json!(format!("{}.{}", i.abi_major, i.abi_minor));
+            v["flags"] = json!(i.flag_names());
+            v["error"] = Value::Null;
+        }
+        Err(e) => v["error"] = json!(e.to_string()),
+    }
+    v
+}
+
+fn list() -> Result<(), Failure> {
+    let dirs = plugin::search_dirs();
+    let found = plugin::list_plugins();
+    eprintln!("searched, in order:");
+    for d in &dirs {
+        eprintln!("  {}", d.display());
+    }
+    if found.is_empty() {
+        eprintln!(
+            "no plugins found (a plugin is a libkrigopt_NAME.so or, outside the executable's \
+             directory, a libNAME.so; add directories with {})",
+            plugin::PLUGIN_PATH_ENV
+        );
+    }
+    for l in &found {
+        let what = match &l.info {
+            Ok(i) => format!("{} — {}", i.version, i.description),
+            Err(e) => format!("cannot be loaded: {e}"),
+        };
+        eprintln!("{:<16} {what}", l.name);
+        eprintln!("{:<16} {}", "", l.path.display());
+        if let Some(winner) = &l.shadowed_by {
+            eprintln!(
+                "{:<16} (shadowed: --plugin {} loads {})",
+                "",
+                l.name,
+                winner.display()
+            );
+        }
+    }
+    let doc = json!({
+        "searched": dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>(),
+        "plugins": found.iter().map(listing_json).collect::<Vec<_>>(),
+    });
+    print_json(&doc)
+}
+
+fn info(args: &InfoArgs) -> Result<(), Failure> {
+    let file = match &args.config {
+        Some(p) => FileConfig::read(p)?,
+        None => FileConfig::default(),
+    };
+    let mut options = file.evaluator;
+    apply_sets(&mut options, &args.sets)?;
+    let lib = plugin::open(&args.plugin).map_err(|e| Failure::Usage(e.to_string()))?;
+    let config = if options.is_empty() {
+        String::new()
+    } else {
+        Value::Object(options).to_string()
+    };
+    let doc = lib
+        .info_document(&config)
+        .map_err(|e| Failure::Usage(e.to_string()))?;
+    eprintln!("{}", lib.info());
+    print_json(&doc)
+}
+
+fn print_json(doc: &Value) -> Result<(), Failure> {
+    let text = serde_json::to_string_pretty(doc).map_err(|e| Failure::Run(e.to_string()))?;
+    println!("{text}");
+    Ok(())
 }

@@ -1,0 +1,301 @@
+//! `krigopt run` end to end: determinism across worker counts, kill -9 then `--resume` at
+//! several cut points, and corrupt checkpoints.
+
+use krigopt_tests::{describe, krigopt, krigopt_bin, scratch_dir, workspace_root};
+use serde_json::Value;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// The result records of a journal: (trial, x, seed, status, y) with floats as bit patterns.
+fn results(dir: &Path) -> Vec<(u64, Vec<u64>, u64, String, Option<u64>)> {
+    let text = std::fs::read_to_string(dir.join("journal.jsonl")).expect("journal");
+    let mut out: Vec<_> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|v| v["kind"] == "result")
+        .map(|v| {
+            (
+                v["trial"].as_u64().unwrap(),
+                v["x"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|x| x.as_f64().unwrap().to_bits())
+                    .collect(),
+                v["seed"].as_u64().unwrap(),
+                v["status"].as_str().unwrap().to_string(),
+                v["y"].as_f64().map(f64::to_bits),
+            )
+        })
+        .collect();
+    out.sort_by_key(|r| r.0);
+    out
+}
+
+fn replicate_seeds(dir: &Path) -> Vec<(u64, u64, u64)> {
+    let text = std::fs::read_to_string(dir.join("journal.jsonl")).expect("journal");
+    let mut out: Vec<_> = text
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|v| v["kind"] == "replicate")
+        .map(|v| {
+            (
+                v["trial"].as_u64().unwrap(),
+                v["replicate"].as_u64().unwrap(),
+                v["seed"].as_u64().unwrap(),
+            )
+        })
+        .collect();
+    out.sort();
+    out
+}
+
+fn summary_best(dir: &Path) -> Value {
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    s["best"].clone()
+}
+
+#[test]
+fn same_seed_same_trials_with_one_or_several_workers() {
+    let base = scratch_dir("determinism");
+    let mut dirs = Vec::new();
+    for workers in ["1", "3"] {
+        let dir = base.join(format!("w{workers}"));
+        let out = krigopt(&[
+            "run",
+            "--builtin",
+            "hartmann6",
+            "--budget",
+            "30",
+            "--repeats",
+            "3",
+            "--batch",
+            "2",
+            "--workers",
+            workers,
+            "--seed",
+            "7",
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", describe(&out));
+        dirs.push(dir);
+    }
+    let (a, b) = (results(&dirs[0]), results(&dirs[1]));
+    assert_eq!(a.len(), 30);
+    assert_eq!(
+        a, b,
+        "trials, x, seeds and values must not depend on the worker count"
+    );
+    let seeds = replicate_seeds(&dirs[0]);
+    assert_eq!(seeds.len(), 90);
+    assert_eq!(seeds, replicate_seeds(&dirs[1]));
+    // Replicate seeds are distinct.
+    let mut s: Vec<u64> = seeds.iter().map(|r| r.2).collect();
+    s.sort();
+    s.dedup();
+    assert_eq!(s.len(), 90);
+    // A different seed gives a different run.
+    let dir = base.join("other-seed");
+    let out = krigopt(&[
+        "run",
+        "--builtin",
+        "hartmann6",
+        "--budget",
+        "30",
+        "--seed",
+        "8",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", describe(&out));
+    assert_ne!(results(&dir)[0].1, a[0].1);
+}
+
+fn exec_args(dir: &Path) -> Vec<String> {
+    let worker = workspace_root().join("examples/python_exec/evaluator.py");
+    vec![
+        "run".into(),
+        "--exec".into(),
+        format!("python3 {}", worker.display()),
+        "--set".into(),
+        "sleep=0.02".into(),
+        "--budget".into(),
+        "26".into(),
+        "--workers".into(),
+        "1".into(),
+        "--seed".into(),
+        "3".into(),
+        "--out".into(),
+        dir.to_str().unwrap().into(),
+    ]
+}
+
+fn python_available() -> bool {
+    Command::new("python3")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+fn result_lines(dir: &Path) -> usize {
+    std::fs::read_to_string(dir.join("journal.jsonl"))
+        .map(|t| {
+            t.lines()
+                .filter(|l| l.contains("\"kind\":\"result\""))
+                .count()
+        })
+        .unwrap_or(0)
+}
+
+#[test]
+fn kill_minus_nine_then_resume_equals_an_uninterrupted_run() {
+    if !python_available() {
+        eprintln!("SKIPPED: python3 is needed for the exec worker");
+        return;
+    }
+    let base = scratch_dir("resume");
+    let full = base.join("full");
+    let out = krigopt(
+        &exec_args(&full)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+    );
+    assert!(out.status.success(), "{}", describe(&out));
+    let reference = results(&full);
+    assert_eq!(reference.len(), 26);
+
+    for cut in [3usize, 9, 17, 24] {
+        let dir = base.join(format!("cut{cut}"));
+        let mut child = Command::new(krigopt_bin())
+            .args(exec_args(&dir))
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start krigopt");
+        let t0 = Instant::now();
+        while result_lines(&dir) < cut && t0.elapsed() < Duration::from_secs(60) {
+            if child.try_wait().ok().flatten().is_some() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        // SIGKILL: no chance to clean up.
+        let _ = child.kill();
+        let _ = child.wait();
+        let told = result_lines(&dir);
+        assert!(
+            told < 26,
+            "cut {cut}: the run finished before it was killed"
+        );
+        let out = krigopt(&["run", "--resume", dir.to_str().unwrap()]);
+        assert!(out.status.success(), "cut {cut}: {}", describe(&out));
+        assert_eq!(
+            results(&dir),
+            reference,
+            "cut {cut}: trials differ from the uninterrupted run"
+        );
+        assert_eq!(
+            summary_best(&dir),
+            summary_best(&full),
+            "cut {cut}: best differs"
+        );
+    }
+}
+
+#[test]
+fn corrupt_or_truncated_checkpoint_is_a_clear_error_and_keeps_the_journal() {
+    let dir = scratch_dir("corrupt");
+    let out = krigopt(&[
+        "run",
+        "--builtin",
+        "branin",
+        "--budget",
+        "12",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", describe(&out));
+    let ckpt = dir.join("checkpoint.bin");
+    let journal = std::fs::read(dir.join("journal.jsonl")).unwrap();
+    let good = std::fs::read(&ckpt).unwrap();
+
+    let mut bad = good.clone();
+    let n = bad.len();
+    bad[n - 5] ^= 0x40;
+    std::fs::write(&ckpt, &bad).unwrap();
+    let out = krigopt(&["run", "--resume", dir.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("checkpoint.bin") && e.contains("checksum"),
+        "{e}"
+    );
+
+    std::fs::write(&ckpt, &good[..good.len() / 2]).unwrap();
+    let out = krigopt(&["run", "--resume", dir.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("truncated"));
+
+    let mut v = good.clone();
+    v[8] = 99;
+    std::fs::write(&ckpt, &v).unwrap();
+    let out = krigopt(&["run", "--resume", dir.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("version 99"));
+
+    assert_eq!(
+        std::fs::read(dir.join("journal.jsonl")).unwrap(),
+        journal,
+        "journal untouched"
+    );
+    // A folder that already holds a run is not overwritten by a fresh run.
+    let out = krigopt(&["run", "--builtin", "branin", "--out", dir.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--resume"));
+}
+
+#[test]
+fn run_writes_every_file_and_the_summary_on_stdout() {
+    let dir = scratch_dir("files");
+    let out = krigopt(&[
+        "run",
+        "--builtin",
+        "branin",
+        "--budget",
+        "40",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", describe(&out));
+    for f in [
+        "config.toml",
+        "journal.jsonl",
+        "checkpoint.bin",
+        "summary.json",
+        "convergence.svg",
+    ] {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+    let stdout: Value = serde_json::from_slice(&out.stdout).expect("summary JSON on stdout");
+    assert_eq!(
+        stdout,
+        serde_json::from_str::<Value>(&std::fs::read_to_string(dir.join("summary.json")).unwrap())
+            .unwrap()
+    );
+    assert_eq!(stdout["evaluations"], 40);
+    let best = stdout["best"]["y"].as_f64().unwrap();
+    assert!(best < 0.45, "branin best {best} after 40 evaluations");
+    let svg = std::fs::read_to_string(dir.join("convergence.svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("</svg>") && svg.contains("evaluations"));
+    // The effective configuration reruns.
+    let cfg = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    assert!(
+        cfg.contains("builtin = \"branin\"") && cfg.contains("budget = 40"),
+        "{cfg}"
+    );
+}
