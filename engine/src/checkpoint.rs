@@ -205,8 +205,13 @@ mod tests {
         let last = flipped.len() - 1;
         flipped[last] ^= 1;
         let e = decode::<S>(&flipped, p).unwrap_err().to_string();
-        assert!(e.contains("run/checkpoint.bin") && e.contains("checksum"), "{e}");
-        let e = decode::<S>(&bytes[..bytes.len() - 3], p).unwrap_err().to_string();
+        assert!(
+            e.contains("run/checkpoint.bin") && e.contains("checksum"),
+            "{e}"
+        );
+        let e = decode::<S>(&bytes[..bytes.len() - 3], p)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("truncated"), "{e}");
         let mut v = bytes.clone();
         v[8] = 9;

@@ -159,7 +159,8 @@ pub fn read(path: &Path) -> Result<Vec<Record>, JournalError> {
                 let last = i + 1 == lines.len();
                 // A torn write can only be the last line; a line terminated by a later
                 // newline that we appended on reopen is also torn.
-                let torn = (last && !ends_clean) || serde_json::from_str::<serde_json::Value>(line).is_err();
+                let torn = (last && !ends_clean)
+                    || serde_json::from_str::<serde_json::Value>(line).is_err();
                 if torn {
                     continue;
                 }
@@ -207,7 +208,10 @@ mod tests {
         j.append(&[result(0), result(1)]).unwrap();
         drop(j);
         // Simulate a crash in the middle of a write.
-        let mut f = std::fs::OpenOptions::new().append(true).open(&path).unwrap();
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .unwrap();
         f.write_all(b"{\"kind\":\"result\",\"tri").unwrap();
         drop(f);
         assert_eq!(read(&path).unwrap().len(), 2);

@@ -195,8 +195,14 @@ impl Optimizer {
             }
         }
         let design_queue = if initial > 0 {
-            initial_design(config.design, initial, dim, config.design_best_of.max(1), &mut rng)
-                .map_err(|e| ConfigError::Design(e.to_string()))?
+            initial_design(
+                config.design,
+                initial,
+                dim,
+                config.design_best_of.max(1),
+                &mut rng,
+            )
+            .map_err(|e| ConfigError::Design(e.to_string()))?
         } else {
             Vec::new()
         };

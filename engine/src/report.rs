@@ -69,11 +69,18 @@ pub fn line_chart_svg(
         let (y0, y1) = pts().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
             (a.min(p.1), b.max(p.1))
         });
-        let (x0, x1) = if x0.is_finite() && x1 > x0 { (x0, x1) } else { (0.0, 1.0) };
+        let (x0, x1) = if x0.is_finite() && x1 > x0 {
+            (x0, x1)
+        } else {
+            (0.0, 1.0)
+        };
         let (y0, y1) = if y0.is_finite() && y1 > y0 {
             (y0, y1)
         } else if y0.is_finite() {
-            (y0 - 0.5 * y0.abs().max(1e-12), y0 + 0.5 * y0.abs().max(1e-12))
+            (
+                y0 - 0.5 * y0.abs().max(1e-12),
+                y0 + 0.5 * y0.abs().max(1e-12),
+            )
         } else {
             (0.0, 1.0)
         };
@@ -93,7 +100,8 @@ pub fn line_chart_svg(
                 .draw()
                 .map_err(|e| e.to_string())?;
             for s in series {
-                let data: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| p.1 > 0.0).collect();
+                let data: Vec<(f64, f64)> =
+                    s.points.iter().copied().filter(|p| p.1 > 0.0).collect();
                 c.draw_series(LineSeries::new(data, s.color.stroke_width(2)))
                     .map_err(|e| e.to_string())?
                     .label(s.label)

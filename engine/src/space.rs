@@ -25,13 +25,21 @@ pub enum SpaceError {
     #[error("the problem has no inputs")]
     Empty,
     #[error("input '{name}': bounds must be finite with lower < upper, found [{lower}, {upper}]")]
-    BadBounds { name: String, lower: f64, upper: f64 },
+    BadBounds {
+        name: String,
+        lower: f64,
+        upper: f64,
+    },
     #[error("input names must be unique: '{0}' appears twice")]
     DuplicateName(String),
     #[error("x has {found} values, the problem has {expected} inputs")]
     WrongLength { found: usize, expected: usize },
     #[error("x[{index}] ('{name}') = {value} is not a finite number")]
-    NonFinite { index: usize, name: String, value: f64 },
+    NonFinite {
+        index: usize,
+        name: String,
+        value: f64,
+    },
     #[error("x[{index}] ('{name}') = {value} is outside [{lower}, {upper}]")]
     OutOfBounds {
         index: usize,
@@ -162,7 +170,11 @@ mod tests {
             "x has 1 values, the problem has 2 inputs"
         );
         assert!(s.check(&[0.5, f64::NAN]).is_err());
-        assert!(s.check(&[0.5, 1.5]).unwrap_err().to_string().contains("outside"));
+        assert!(s
+            .check(&[0.5, 1.5])
+            .unwrap_err()
+            .to_string()
+            .contains("outside"));
         assert!(s.check(&[0.5, 1.0]).is_ok());
     }
 }

@@ -200,7 +200,7 @@ mod tests {
             0.1,
             1.0 / 3.0,
             -2.5e-300,
-            123456789.123456789,
+            123_456_789.123_456_78,
             f64::MIN_POSITIVE,
         ];
         let text = write_csv(&["v"], vals.len(), |i, _| vals[i]);

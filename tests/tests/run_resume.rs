@@ -7,8 +7,11 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-/// The result records of a journal: (trial, x, seed, status, y) with floats as bit patterns.
-fn results(dir: &Path) -> Vec<(u64, Vec<u64>, u64, String, Option<u64>)> {
+/// One result record: (trial, x, seed, status, y), floats as bit patterns.
+type ResultKey = (u64, Vec<u64>, u64, String, Option<u64>);
+
+/// The result records of a journal, sorted by trial.
+fn results(dir: &Path) -> Vec<ResultKey> {
     let text = std::fs::read_to_string(dir.join("journal.jsonl")).expect("journal");
     let mut out: Vec<_> = text
         .lines()

@@ -46,14 +46,12 @@ pub struct BenchArgs {
 pub fn run(args: &BenchArgs) -> Result<(), Failure> {
     match args.name {
         BenchName::Kriging => kriging(args),
-        BenchName::Strategies => {
-            super::bench_strategies::run(
+        BenchName::Strategies => super::bench_strategies::run(
             args.seeds,
             args.budget,
             args.only.as_deref(),
             args.problems.as_deref(),
-        )
-        }
+        ),
     }
 }
 

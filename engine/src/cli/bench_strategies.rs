@@ -71,7 +71,8 @@ pub fn one_run(
         }
         for a in asked {
             let y = eval.evaluate(&a.x, a.seed).map_err(|e| e.to_string())?[0];
-            opt.tell(a.trial, Outcome::Value(y)).map_err(|e| e.to_string())?;
+            opt.tell(a.trial, Outcome::Value(y))
+                .map_err(|e| e.to_string())?;
         }
     }
     let best = opt
@@ -102,8 +103,14 @@ pub fn run(
         StrategyConfig::Candidate(s)
     };
     let strategies: Vec<(String, StrategyConfig)> = vec![
-        ("candidate (default, gauss)".into(), with_corr(Correlation::Gauss)),
-        ("candidate, matern52".into(), with_corr(Correlation::Matern52)),
+        (
+            "candidate (default, gauss)".into(),
+            with_corr(Correlation::Gauss),
+        ),
+        (
+            "candidate, matern52".into(),
+            with_corr(Correlation::Matern52),
+        ),
         ("candidate, spline".into(), with_corr(Correlation::Spline)),
         ("candidate, exp".into(), with_corr(Correlation::Exp)),
         ("candidate, fitted nugget".into(), {
@@ -159,8 +166,7 @@ pub fn run(
             }
             let mut bests = Vec::with_capacity(seeds);
             for seed in 1..=seeds as u64 {
-                let (b, t, s) =
-                    one_run(problem, strategy, budget, seed).map_err(Failure::Run)?;
+                let (b, t, s) = one_run(problem, strategy, budget, seed).map_err(Failure::Run)?;
                 bests.push(b);
                 time += t;
                 steps += s;

@@ -146,9 +146,8 @@ fn typed<T: serde::de::DeserializeOwned + Default>(
 ) -> Result<T, Failure> {
     match t {
         None => Ok(T::default()),
-        Some(m) => serde_json::from_value(Value::Object(m.clone())).map_err(|e| {
-            Failure::Usage(format!("{}: in [{name}]: {e}", path.display()))
-        }),
+        Some(m) => serde_json::from_value(Value::Object(m.clone()))
+            .map_err(|e| Failure::Usage(format!("{}: in [{name}]: {e}", path.display()))),
     }
 }
 
@@ -183,7 +182,12 @@ impl FileConfig {
             if let Some(Value::Array(inputs)) = p.get("inputs") {
                 for (i, input) in inputs.iter().enumerate() {
                     if let Value::Object(m) = input {
-                        check_keys(path, &format!("[[problem.inputs]] #{}", i + 1), m, INPUT_KEYS)?;
+                        check_keys(
+                            path,
+                            &format!("[[problem.inputs]] #{}", i + 1),
+                            m,
+                            INPUT_KEYS,
+                        )?;
                     }
                 }
             }
@@ -221,9 +225,7 @@ pub fn apply_sets(
 ) -> Result<(), Failure> {
     for s in sets {
         let Some((k, v)) = s.split_once('=') else {
-            return Err(Failure::Usage(format!(
-                "--set '{s}': expected key=value"
-            )));
+            return Err(Failure::Usage(format!("--set '{s}': expected key=value")));
         };
         let k = k.trim();
         if k.is_empty() {
@@ -245,11 +247,20 @@ mod tests {
         let v = serde_json::json!({"strategy": {"budgett": 3}});
         let e = FileConfig::from_value(p, &v).unwrap_err();
         let m = e.message();
-        assert!(m.contains("cfg.toml") && m.contains("'budgett'") && m.contains("'budget'"), "{m}");
+        assert!(
+            m.contains("cfg.toml") && m.contains("'budgett'") && m.contains("'budget'"),
+            "{m}"
+        );
         let v = serde_json::json!({"krigin": {}});
-        assert!(FileConfig::from_value(p, &v).unwrap_err().message().contains("'kriging'"));
+        assert!(FileConfig::from_value(p, &v)
+            .unwrap_err()
+            .message()
+            .contains("'kriging'"));
         let v = serde_json::json!({"strategy": {"budget": "many"}});
-        assert!(FileConfig::from_value(p, &v).unwrap_err().message().contains("[strategy]"));
+        assert!(FileConfig::from_value(p, &v)
+            .unwrap_err()
+            .message()
+            .contains("[strategy]"));
     }
 
     #[test]
@@ -269,7 +280,11 @@ mod tests {
     #[test]
     fn set_values_are_json_else_strings() {
         let mut t = serde_json::Map::new();
-        apply_sets(&mut t, &["controller=pid".into(), "T_fc=0.312".into(), "dim=3".into()]).unwrap();
+        apply_sets(
+            &mut t,
+            &["controller=pid".into(), "T_fc=0.312".into(), "dim=3".into()],
+        )
+        .unwrap();
         assert_eq!(t["controller"], "pid");
         assert_eq!(t["T_fc"], 0.312);
         assert_eq!(t["dim"], 3);

@@ -197,7 +197,9 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
         replicates.push(replicate_record(r, rseed, outcome, &problem.outputs, wall));
         if fatal && r + 1 < repeats as u64 {
             instance = factory.create().map_err(|e| {
-                Failure::Run(format!("cannot recreate the evaluator after a fatal error: {e}"))
+                Failure::Run(format!(
+                    "cannot recreate the evaluator after a fatal error: {e}"
+                ))
             })?;
         }
     }
@@ -226,8 +228,7 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
                 *sums.entry(k.clone()).or_insert(0.0) += v;
             }
         }
-        let outputs: Map<String, Value> =
-            sums.into_iter().map(|(k, v)| (k, num(v / n))).collect();
+        let outputs: Map<String, Value> = sums.into_iter().map(|(k, v)| (k, num(v / n))).collect();
         (num(y), outputs)
     } else {
         (Value::Null, Map::new())
@@ -242,8 +243,7 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
         "outputs": outputs,
         "replicates": replicates.into_iter().map(|r| r.record).collect::<Vec<_>>(),
     });
-    let text = serde_json::to_string_pretty(&doc).map_err(|e| Failure::Run(e.to_string()))?;
-    println!("{text}");
+    super::plugin::print_json(&doc)?;
     match failure {
         Some(m) => Err(Failure::Run(format!("the evaluation failed: {m}"))),
         None => Ok(()),
@@ -288,7 +288,10 @@ mod tests {
         let p = problem();
         assert_eq!(parse_point("-0.5, 1.5", &p).unwrap(), vec![-0.5, 1.5]);
         let m = usage_message(parse_point("0.1", &p));
-        assert!(m.contains("--x") && m.contains("expected 2") && m.contains("found 1"), "{m}");
+        assert!(
+            m.contains("--x") && m.contains("expected 2") && m.contains("found 1"),
+            "{m}"
+        );
         let m = usage_message(parse_point("0,3", &p));
         assert!(m.contains("input b") && m.contains("[0, 2]"), "{m}");
         let m = usage_message(parse_point("0,zz", &p));

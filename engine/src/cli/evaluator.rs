@@ -147,7 +147,9 @@ pub fn build_factory(
                 match k.as_str() {
                     "dim" => {
                         dim = Some(v.as_u64().filter(|d| *d >= 1).ok_or_else(|| {
-                            usage(format!("builtin option dim = {v}: expected a whole number ≥ 1"))
+                            usage(format!(
+                                "builtin option dim = {v}: expected a whole number ≥ 1"
+                            ))
                         })? as usize)
                     }
                     other => {
@@ -170,7 +172,9 @@ pub fn build_factory(
             cfg.workers = workers.max(1);
             cfg.options = Value::Object(options.clone());
             cfg.inputs = user_inputs(problem);
-            cfg.outputs = problem.filter(|p| !p.outputs.is_empty()).map(|p| p.outputs.clone());
+            cfg.outputs = problem
+                .filter(|p| !p.outputs.is_empty())
+                .map(|p| p.outputs.clone());
             cfg.eval_timeout = timeout;
             if let Some(t) = timeout {
                 cfg.init_timeout = cfg.init_timeout.max(t);
@@ -187,7 +191,9 @@ pub fn build_factory(
                 ))
             })?;
             let mut cfg = OneshotConfig::new(cmd.clone(), inputs);
-            cfg.outputs = problem.filter(|p| !p.outputs.is_empty()).map(|p| p.outputs.clone());
+            cfg.outputs = problem
+                .filter(|p| !p.outputs.is_empty())
+                .map(|p| p.outputs.clone());
             cfg.options = Value::Object(options.clone());
             cfg.timeout = timeout;
             cfg.log_dir = log_dir.map(Path::to_path_buf);

@@ -121,8 +121,16 @@ fn info(args: &InfoArgs) -> Result<(), Failure> {
     print_json(&doc)
 }
 
-fn print_json(doc: &Value) -> Result<(), Failure> {
+/// Writes `doc` pretty-printed to stdout. A closed pipe (`... | head`) is not an error: the
+/// reader has what it wanted, and `println!` would panic instead.
+pub(super) fn print_json(doc: &Value) -> Result<(), Failure> {
+    use std::io::Write;
     let text = serde_json::to_string_pretty(doc).map_err(|e| Failure::Run(e.to_string()))?;
-    println!("{text}");
-    Ok(())
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{text}").and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+            Err(Failure::Run(format!("writing to stdout: {e}")))
+        }
+        _ => Ok(()),
+    }
 }

@@ -211,7 +211,12 @@ pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
             .or(problem.run_defaults.repeats)
             .unwrap_or(1)
             .max(1),
-        batch: args.batch.filter(|_| !resuming).or(file.run.batch).unwrap_or(1).max(1),
+        batch: args
+            .batch
+            .filter(|_| !resuming)
+            .or(file.run.batch)
+            .unwrap_or(1)
+            .max(1),
         eval_timeout: timeout.map(|t| t.as_secs_f64()),
         strategy,
         file,

@@ -7,5 +7,7 @@ use clap::Args;
 pub struct ServeArgs {}
 
 pub fn run(_args: &ServeArgs) -> Result<(), Failure> {
-    Err(Failure::Usage("krigopt serve is not implemented yet".into()))
+    Err(Failure::Usage(
+        "krigopt serve is not implemented yet".into(),
+    ))
 }

@@ -21,6 +21,7 @@ const ROUND_MAGIC: f64 = 6_755_399_441_055_744.0;
 /// `exp(x)` for one value (same arithmetic as [`exp_in_place`]).
 #[inline(always)]
 pub fn exp(x: f64) -> f64 {
+    #[allow(clippy::manual_clamp)] // clamp() does not vectorise: it checks min <= max
     let xc = x.max(-708.0).min(709.0);
     let kf = xc * LOG2E + ROUND_MAGIC;
     let k_bits = kf.to_bits().wrapping_sub(ROUND_MAGIC.to_bits());

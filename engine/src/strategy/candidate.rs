@@ -26,7 +26,9 @@ pub enum Perturbation {
     Dycors,
     /// The paper (MATSuMoTo): 1 for d ≤ 5, else max(0.1, 5/d).
     Paper,
-    Fixed { p: f64 },
+    Fixed {
+        p: f64,
+    },
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -363,12 +365,7 @@ fn cycle_data(
 /// Smallest Euclidean distance from `x` to any point of `set` (∞ for an empty set).
 pub(crate) fn min_distance(x: &[f64], set: &[Vec<f64>]) -> f64 {
     set.iter()
-        .map(|s| {
-            s.iter()
-                .zip(x)
-                .map(|(a, b)| (a - b) * (a - b))
-                .sum::<f64>()
-        })
+        .map(|s| s.iter().zip(x).map(|(a, b)| (a - b) * (a - b)).sum::<f64>())
         .fold(f64::INFINITY, f64::min)
         .sqrt()
 }

@@ -143,7 +143,12 @@ impl ExpectedImprovement {
                     xs.push(p.clone());
                     ys.push(base.model.predict(p));
                 }
-                model = self.settings.surrogate.refit_with(base, &xs, &ys).ok().or(model);
+                model = self
+                    .settings
+                    .surrogate
+                    .refit_with(base, &xs, &ys)
+                    .ok()
+                    .or(model);
             }
         }
         let mut ws = PredictWorkspace::default();
@@ -167,7 +172,12 @@ impl ExpectedImprovement {
             if let Some(m) = &model {
                 xs.push(x.clone());
                 ys.push(predicted);
-                model = self.settings.surrogate.refit_with(m, &xs, &ys).ok().or(model);
+                model = self
+                    .settings
+                    .surrogate
+                    .refit_with(m, &xs, &ys)
+                    .ok()
+                    .or(model);
             }
             out.push((x, diag));
         }
@@ -256,7 +266,12 @@ fn acquisition_gradient(acq: &Acquisition, m: &Surrogate, x: &[f64], fmin: f64) 
                 .map(|(dy, dsv)| big_phi(z) * dy - phi(z) * dsv)
                 .collect()
         }
-        Acquisition::Lcb { kappa } => p.dy.iter().zip(&ds).map(|(dy, dsv)| dy - kappa * dsv).collect(),
+        Acquisition::Lcb { kappa } => {
+            p.dy.iter()
+                .zip(&ds)
+                .map(|(dy, dsv)| dy - kappa * dsv)
+                .collect()
+        }
     }
 }
 

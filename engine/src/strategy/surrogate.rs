@@ -208,7 +208,10 @@ mod tests {
     fn median_cap_and_log() {
         let y = [5.0, 1.0, 100.0, 3.0];
         assert_eq!(YTransform::MedianCap.apply(&y), vec![4.0, 1.0, 4.0, 3.0]);
-        assert_eq!(YTransform::MedianCap.apply(&[3.0, 1.0, 2.0]), vec![2.0, 1.0, 2.0]);
+        assert_eq!(
+            YTransform::MedianCap.apply(&[3.0, 1.0, 2.0]),
+            vec![2.0, 1.0, 2.0]
+        );
         let l = YTransform::Log.apply(&y);
         assert_eq!(l[1], 0.0);
         assert!(l[2] > l[0] && l[0] > l[3]);

@@ -1,0 +1,708 @@
+//! The ask/tell server behind `krigopt serve` (PROTOCOL.md, "serve").
+//!
+//! A [`Server`] owns an [`Optimizer`] and answers the driver's requests one at a time; the
+//! framing (bad lines, the 1 MiB limit, parse errors, EOF) is
+//! [`krigopt_evaluators::protocol::run_server`]'s job, so this module only maps requests to
+//! the optimizer and the optimizer's refusals to the protocol's error codes.
+//!
+//! Choices the protocol leaves open, made here so drivers can rely on them:
+//!
+//! - A `tell` with several `results` is all or nothing: every entry is checked (shape, trial
+//!   known, not told yet, not twice in the same request) before any is recorded, so an error
+//!   response always means nothing changed and the driver can fix and resend the whole batch.
+//! - `done` in the `ask` result means "no further trial will be handed out" (the budget is
+//!   spent); pending trials may still be told after it.
+//! - After `--resume`, the trials that were pending in the checkpoint are handed out again by
+//!   the first `ask`s (same trial number, point and seed), before any new point: the driver
+//!   that asked them is usually gone, and re-asking them keeps the budget and the random
+//!   stream exactly where the checkpoint left them.
+//! - `evaluate` (with `--plugin`) only evaluates; it does not tell. The driver tells the
+//!   result it got, so one code path (tell) records every result whoever evaluated it.
+//! - Requests after `shutdown` are still answered: shutdown only announces the end; EOF ends
+//!   the session.
+//!
+//! The library prints nothing; the command prints [`Server::summary_line`] at the end.
+
+use crate::checkpoint;
+use crate::journal::{Journal, Record, ResultRecord};
+use crate::optimizer::{Asked, Optimizer, Origin, Outcome, Status, StrategyConfig, TellError};
+use crate::report::write_summary;
+use crate::run::{BestPoint, Summary, JOURNAL_FILE, SUMMARY_FILE};
+use krigopt_evaluators::protocol::{
+    lenient_f64_option, method, negotiate_version, parse_params, run_server, EvaluateParams,
+    EvaluateResult, InitializeParams, Num, Request, RpcError, Software,
+};
+use krigopt_evaluators::{EvalContext, EvalError, Evaluator, EvaluatorFactory};
+use serde::Deserialize;
+use serde_json::{json, Map, Value};
+use std::collections::{BTreeMap, HashSet, VecDeque};
+use std::io::{self, BufRead, Write};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Relative tolerance when a `tell` gives both `trial` and `x`: the driver echoes the point it
+/// was handed, which round-trips exactly, but a driver that rescales and maps back may move
+/// the last bits.
+const X_ECHO_TOLERANCE: f64 = 1e-9;
+
+/// Why a server could not be set up (before any request is read).
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    #[error("{}: {source}", path.display())]
+    Io {
+        path: PathBuf,
+        source: io::Error,
+    },
+    #[error("--out {}: the folder already holds a journal; resume the session with --resume CHECKPOINT or choose another --out", path.display())]
+    OutInUse { path: PathBuf },
+    #[error(transparent)]
+    Journal(#[from] crate::journal::JournalError),
+}
+
+/// How a server is set up besides its optimizer.
+#[derive(Default)]
+pub struct ServerOptions {
+    /// The plugin's factory, for `evaluate` (`--plugin`).
+    pub evaluator: Option<Box<dyn EvaluatorFactory>>,
+    /// Output folder: `journal.jsonl` during the session, `summary.json` at the end.
+    pub out_dir: Option<PathBuf>,
+    /// The optimizer comes from a checkpoint: reissue its pending trials, append to an
+    /// existing journal.
+    pub resumed: bool,
+}
+
+/// The ask/tell server state.
+pub struct Server {
+    optimizer: Optimizer,
+    factory: Option<Box<dyn EvaluatorFactory>>,
+    /// Created on the first `evaluate`, recreated after a fatal error.
+    instance: Option<Box<dyn Evaluator>>,
+    out_dir: Option<PathBuf>,
+    journal: Option<Journal>,
+    /// Pending trials of a resumed checkpoint, handed out again before new points.
+    reissue: VecDeque<Asked>,
+    started: Instant,
+    shutdown_requested: bool,
+}
+
+/// One entry of `tell`: `{"trial":7,"y":0.1}`, a failure, or a warm-start point `{"x":..}`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct TellItem {
+    #[serde(default)]
+    trial: Option<u64>,
+    #[serde(default)]
+    x: Option<Vec<Num>>,
+    #[serde(default, with = "lenient_f64_option")]
+    y: Option<f64>,
+    #[serde(default)]
+    status: Option<String>,
+    #[serde(default)]
+    message: Option<String>,
+    #[serde(default)]
+    outputs: Option<BTreeMap<String, Num>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct AskParams {
+    #[serde(default = "one")]
+    n: u64,
+}
+
+fn one() -> u64 {
+    1
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CheckpointParams {
+    path: String,
+}
+
+/// A checked `tell` entry, ready to record.
+struct Checked {
+    target: Target,
+    outcome: Outcome,
+    outputs: BTreeMap<String, f64>,
+}
+
+enum Target {
+    Trial(u64),
+    New(Vec<f64>),
+}
+
+fn kind(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}
+
+/// The params of a method as an object (JSON-RPC also allows arrays; no method here takes
+/// positional params, and accepting them would make `[3]` silently mean `{"n":3}`).
+fn object_params(req: &Request) -> Result<&Map<String, Value>, RpcError> {
+    match &req.params {
+        Value::Object(m) => Ok(m),
+        other => Err(RpcError::invalid_params(format!(
+            "params: expected an object, found {}",
+            kind(other)
+        ))),
+    }
+}
+
+fn origin_name(o: Origin) -> &'static str {
+    match o {
+        Origin::Design => "design",
+        Origin::Strategy => "strategy",
+        Origin::WarmStart => "warm_start",
+    }
+}
+
+fn tell_error(prefix: &str, e: TellError) -> RpcError {
+    let msg = format!("{prefix}{e}");
+    match e {
+        TellError::UnknownTrial { .. } => RpcError::unknown_trial(msg),
+        TellError::AlreadyTold(_) => RpcError::already_told(msg),
+        TellError::BadPoint(_) => RpcError::invalid_params(msg),
+    }
+}
+
+fn close_enough(a: f64, b: f64) -> bool {
+    a == b || (a - b).abs() <= X_ECHO_TOLERANCE * a.abs().max(b.abs()).max(1.0)
+}
+
+impl Server {
+    /// A server for `optimizer`. With an output folder, opens (creates) its journal; a folder
+    /// that already has a journal is refused unless resuming, so two sessions never interleave
+    /// their records by accident.
+    pub fn new(optimizer: Optimizer, options: ServerOptions) -> Result<Self, ServeError> {
+        let journal = match &options.out_dir {
+            None => None,
+            Some(dir) => {
+                std::fs::create_dir_all(dir).map_err(|source| ServeError::Io {
+                    path: dir.clone(),
+                    source,
+                })?;
+                let path = dir.join(JOURNAL_FILE);
+                let in_use = std::fs::metadata(&path).is_ok_and(|m| m.len() > 0);
+                if in_use && !options.resumed {
+                    return Err(ServeError::OutInUse { path: dir.clone() });
+                }
+                Some(Journal::open(&path)?)
+            }
+        };
+        let reissue = if options.resumed {
+            optimizer.pending_trials().into()
+        } else {
+            VecDeque::new()
+        };
+        Ok(Server {
+            optimizer,
+            factory: options.evaluator,
+            instance: None,
+            out_dir: options.out_dir,
+            journal,
+            reissue,
+            started: Instant::now(),
+            shutdown_requested: false,
+        })
+    }
+
+    pub fn optimizer(&self) -> &Optimizer {
+        &self.optimizer
+    }
+
+    /// Whether the driver sent `shutdown`.
+    pub fn shutdown_requested(&self) -> bool {
+        self.shutdown_requested
+    }
+
+    /// Serves requests from `input` until EOF, writing responses to `output`.
+    pub fn serve<R: BufRead, W: Write>(&mut self, input: R, output: W) -> io::Result<()> {
+        run_server(input, output, |req| self.handle(req))
+    }
+
+    /// Answers one request. A panic inside (a bug, never an input) becomes an internal error
+    /// so that one request cannot end the session.
+    pub fn handle(&mut self, req: &Request) -> Result<Value, RpcError> {
+        match catch_unwind(AssertUnwindSafe(|| self.dispatch(req))) {
+            Ok(r) => r,
+            Err(panic) => {
+                let what = panic
+                    .downcast_ref::<String>()
+                    .cloned()
+                    .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                    .unwrap_or_else(|| "unknown panic".into());
+                Err(RpcError::internal(format!(
+                    "internal error in {:?}: {what}",
+                    req.method
+                )))
+            }
+        }
+    }
+
+    fn dispatch(&mut self, req: &Request) -> Result<Value, RpcError> {
+        match req.method.as_str() {
+            method::INITIALIZE => self.initialize(req),
+            method::ASK => self.ask(req),
+            method::TELL => self.tell(req),
+            method::BEST => {
+                object_params(req)?;
+                Ok(self.best_value())
+            }
+            method::STATUS => {
+                object_params(req)?;
+                Ok(self.status())
+            }
+            method::CHECKPOINT => self.checkpoint(req),
+            method::SHUTDOWN => {
+                object_params(req)?;
+                self.shutdown_requested = true;
+                Ok(Value::Null)
+            }
+            method::EVALUATE if self.factory.is_some() => self.evaluate(req),
+            method::EVALUATE => Err(RpcError::new(
+                krigopt_evaluators::protocol::METHOD_NOT_FOUND,
+                "method not found: \"evaluate\" (this server was started without --plugin, so \
+                 it has nothing to evaluate with)",
+            )),
+            other => Err(RpcError::method_not_found(other)),
+        }
+    }
+
+    fn initialize(&mut self, req: &Request) -> Result<Value, RpcError> {
+        object_params(req)?;
+        let p: InitializeParams = parse_params(&req.params)?;
+        let version = negotiate_version(p.protocol.as_ref())?;
+        let cfg = self.optimizer.config();
+        let inputs: Vec<Value> = self
+            .optimizer
+            .space()
+            .dims()
+            .iter()
+            .map(|d| json!({"name": d.name, "lower": d.lower, "upper": d.upper}))
+            .collect();
+        let mut problem = json!({ "inputs": inputs });
+        if let Some(f) = &self.factory {
+            let outputs: Vec<Value> = f
+                .problem()
+                .outputs
+                .iter()
+                .map(|n| json!({ "name": n }))
+                .collect();
+            problem["outputs"] = Value::Array(outputs);
+        }
+        Ok(json!({
+            "protocol": {"version": version},
+            "engine": Software::krigopt(),
+            "problem": problem,
+            "budget": cfg.budget,
+            "strategy": cfg.strategy.name(),
+            "seed": cfg.seed,
+        }))
+    }
+
+    fn ask(&mut self, req: &Request) -> Result<Value, RpcError> {
+        object_params(req)?;
+        let p: AskParams = parse_params(&req.params)?;
+        if p.n == 0 {
+            return Err(RpcError::invalid_params(
+                "n: expected an integer ≥ 1, found 0",
+            ));
+        }
+        let n = usize::try_from(p.n).unwrap_or(usize::MAX);
+        let mut trials = Vec::new();
+        while trials.len() < n {
+            match self.reissue.pop_front() {
+                // Told since the resume: nothing to hand out again.
+                Some(a) if self.is_pending(a.trial) => trials.push(a),
+                Some(_) => {}
+                None => break,
+            }
+        }
+        if trials.len() < n {
+            trials.extend(self.optimizer.ask(n - trials.len()));
+        }
+        let done = self.reissue.iter().all(|a| !self.is_pending(a.trial))
+            && self.optimizer.budget_spent();
+        let trials: Vec<Value> = trials
+            .into_iter()
+            .map(|a| json!({"trial": a.trial, "x": a.x, "seed": a.seed}))
+            .collect();
+        Ok(json!({ "trials": trials, "done": done }))
+    }
+
+    fn is_pending(&self, trial: u64) -> bool {
+        self.optimizer
+            .trial(trial)
+            .is_some_and(|t| t.status == Status::Pending)
+    }
+
+    /// Checks one `tell` entry; `prefix` locates it in the request (`results[2].`).
+    fn check_item(&self, value: &Value, prefix: &str) -> Result<Checked, RpcError> {
+        let at = |m: String| RpcError::invalid_params(format!("{prefix}{m}"));
+        if !value.is_object() {
+            return Err(at(format!(
+                "expected an object like {{\"trial\":7,\"y\":0.5}}, found {}",
+                kind(value)
+            )));
+        }
+        let item: TellItem = krigopt_evaluators::protocol::decode_at_path(value).map_err(at)?;
+        let outcome = match item.status.as_deref() {
+            None | Some("ok") => match item.y {
+                Some(y) if y.is_finite() => Outcome::Value(y),
+                Some(_) => Outcome::Failed("non-finite objective".into()),
+                None => {
+                    return Err(at(
+                        "y: missing; expected a number (or \"status\":\"failed\" for a failure)"
+                            .into(),
+                    ))
+                }
+            },
+            Some("failed") => Outcome::Failed(
+                item.message
+                    .clone()
+                    .filter(|m| !m.is_empty())
+                    .unwrap_or_else(|| "failed".into()),
+            ),
+            Some(other) => {
+                return Err(at(format!(
+                    "status: expected \"ok\" or \"failed\", found {other:?}"
+                )))
+            }
+        };
+        let outputs = item
+            .outputs
+            .unwrap_or_default()
+            .into_iter()
+            .map(|(k, v)| (k, v.0))
+            .collect();
+        let x: Option<Vec<f64>> = item.x.map(|v| v.into_iter().map(|n| n.0).collect());
+        let target = match (item.trial, x) {
+            (Some(trial), x) => {
+                let asked = self.optimizer.used() as u64;
+                let t = self
+                    .optimizer
+                    .trial(trial)
+                    .ok_or_else(|| tell_error(prefix, TellError::UnknownTrial { trial, asked }))?;
+                if t.status != Status::Pending {
+                    return Err(tell_error(prefix, TellError::AlreadyTold(trial)));
+                }
+                if let Some(x) = x {
+                    let same = x.len() == t.x.len()
+                        && x.iter().zip(&t.x).all(|(a, b)| close_enough(*a, *b));
+                    if !same {
+                        return Err(at(format!(
+                            "x: expected trial {trial}'s point {:?} (or no x), found {x:?}",
+                            t.x
+                        )));
+                    }
+                }
+                Target::Trial(trial)
+            }
+            (None, Some(x)) => {
+                self.optimizer
+                    .space()
+                    .check(&x)
+                    .map_err(|e| at(e.to_string()))?;
+                Target::New(x)
+            }
+            (None, None) => {
+                return Err(at("trial: missing; expected the trial number of an asked point, \
+                     or x for a point that was never asked (warm start)"
+                    .into()))
+            }
+        };
+        Ok(Checked {
+            target,
+            outcome,
+            outputs,
+        })
+    }
+
+    fn tell(&mut self, req: &Request) -> Result<Value, RpcError> {
+        let params = object_params(req)?;
+        let mut items = Vec::new();
+        if let Some(results) = params.get("results") {
+            if let Some(extra) = params.keys().find(|k| k.as_str() != "results") {
+                return Err(RpcError::invalid_params(format!(
+                    "{extra}: unexpected next to results; put every field inside the entries \
+                     of results"
+                )));
+            }
+            let Value::Array(list) = results else {
+                return Err(RpcError::invalid_params(format!(
+                    "results: expected an array of results, found {}",
+                    kind(results)
+                )));
+            };
+            if list.is_empty() {
+                return Err(RpcError::invalid_params(
+                    "results: expected at least one result, found an empty array",
+                ));
+            }
+            let mut seen = HashSet::new();
+            for (i, v) in list.iter().enumerate() {
+                let prefix = format!("results[{i}].");
+                let c = self.check_item(v, &prefix)?;
+                if let Target::Trial(t) = c.target {
+                    if !seen.insert(t) {
+                        return Err(RpcError::already_told(format!(
+                            "{prefix}trial {t} appears twice in this request"
+                        )));
+                    }
+                }
+                items.push(c);
+            }
+        } else {
+            items.push(self.check_item(&req.params, "")?);
+        }
+        let accepted = items.len();
+        let mut records = Vec::with_capacity(accepted);
+        for c in items {
+            let trial = match c.target {
+                Target::Trial(t) => self.optimizer.tell(t, c.outcome).map(|_| t),
+                Target::New(x) => self.optimizer.tell_new(&x, c.outcome),
+            }
+            // Checked above; a failure here would be a bug, reported rather than hidden.
+            .map_err(|e| RpcError::internal(format!("recording a checked result: {e}")))?;
+            if self.journal.is_some() {
+                records.push(self.result_record(trial, c.outputs));
+            }
+        }
+        if let Some(j) = &mut self.journal {
+            j.append(&records).map_err(|e| {
+                RpcError::internal(format!(
+                    "the {accepted} result(s) were recorded (do not send them again) but could \
+                     not be written to the journal: {e}"
+                ))
+            })?;
+        }
+        Ok(json!({
+            "accepted": accepted,
+            "evaluations": self.optimizer.evaluations(),
+            "pending": self.optimizer.pending().len(),
+            "best": self.best_point().map(|b| json!({"trial": b.trial, "x": b.x, "y": b.y})),
+        }))
+    }
+
+    fn result_record(&self, trial: u64, outputs: BTreeMap<String, f64>) -> Record {
+        let t = self.optimizer.trial(trial);
+        let (status, y, message) = match t.map(|t| &t.status) {
+            Some(Status::Ok { y }) => ("ok", Some(*y), None),
+            Some(Status::Failed { message }) => ("failed", None, Some(message.clone())),
+            _ => ("pending", None, None),
+        };
+        Record::Result(ResultRecord {
+            trial,
+            x: t.map(|t| t.x.clone()).unwrap_or_default(),
+            seed: t.map_or(0, |t| t.seed),
+            origin: origin_name(t.map_or(Origin::Strategy, |t| t.origin)).into(),
+            status: status.into(),
+            y,
+            outputs,
+            message,
+            replicates: 1,
+            // The driver evaluated; the server does not know how long it took.
+            wall_time: 0.0,
+            evaluations: self.optimizer.evaluations(),
+            best_y: self.best_point().map(|b| b.y),
+            elapsed: self.started.elapsed().as_secs_f64(),
+            diagnostics: t
+                .and_then(|t| serde_json::from_str(&t.diagnostics).ok())
+                .unwrap_or(Value::Null),
+        })
+    }
+
+    fn best_point(&self) -> Option<BestPoint> {
+        self.optimizer.best().and_then(|t| match t.status {
+            Status::Ok { y } => Some(BestPoint {
+                trial: t.id,
+                x: t.x.clone(),
+                y,
+            }),
+            _ => None,
+        })
+    }
+
+    fn best_value(&self) -> Value {
+        match self.best_point() {
+            Some(b) => json!({
+                "trial": b.trial, "x": b.x, "y": b.y,
+                "evaluations": self.optimizer.evaluations(),
+            }),
+            None => Value::Null,
+        }
+    }
+
+    /// The surrogate behind the latest proposal: the strategy's settings and the theta it
+    /// reported; null before the first model (initial design) or for strategies without one.
+    fn model(&self) -> Value {
+        let surrogate = match &self.optimizer.config().strategy {
+            StrategyConfig::Candidate(s) => &s.surrogate,
+            StrategyConfig::Ei(s) => &s.surrogate,
+            StrategyConfig::Ga(_) | StrategyConfig::Random => return Value::Null,
+        };
+        let theta = self
+            .optimizer
+            .last_diagnostics()
+            .and_then(|d| serde_json::from_str::<Value>(d).ok())
+            .and_then(|d| d.get("theta").cloned())
+            .filter(|t| t.as_array().is_some_and(|a| !a.is_empty()));
+        match theta {
+            Some(theta) => json!({
+                "regression": surrogate.regression.name(),
+                "correlation": surrogate.correlation.name(),
+                "theta": theta,
+            }),
+            None => Value::Null,
+        }
+    }
+
+    fn status(&self) -> Value {
+        let budget = self.optimizer.config().budget;
+        json!({
+            "evaluations": self.optimizer.evaluations(),
+            "failed": self.optimizer.failures(),
+            "pending": self.optimizer.pending(),
+            "budget": budget,
+            "phase": self.optimizer.phase().name(),
+            "model": self.model(),
+        })
+    }
+
+    fn checkpoint(&mut self, req: &Request) -> Result<Value, RpcError> {
+        object_params(req)?;
+        let p: CheckpointParams = parse_params(&req.params)?;
+        if p.path.is_empty() {
+            return Err(RpcError::invalid_params(
+                "path: expected a file name, found an empty string",
+            ));
+        }
+        let path = Path::new(&p.path);
+        if path.is_dir() {
+            return Err(RpcError::invalid_params(format!(
+                "path: expected a file name, found the folder {:?}",
+                p.path
+            )));
+        }
+        // The request was fine; failing to write is the server's problem (disk full, no
+        // permission, missing folder), hence an internal error naming the file.
+        checkpoint::save(&self.optimizer, path)
+            .map_err(|e| RpcError::internal(format!("checkpoint not written: {e}")))?;
+        Ok(json!({ "path": p.path }))
+    }
+
+    fn evaluate(&mut self, req: &Request) -> Result<Value, RpcError> {
+        object_params(req)?;
+        let p: EvaluateParams = parse_params(&req.params)?;
+        self.optimizer
+            .space()
+            .check(&p.x)
+            .map_err(|e| RpcError::invalid_params(e.to_string()))?;
+        let Some(factory) = &self.factory else {
+            return Err(RpcError::method_not_found(method::EVALUATE));
+        };
+        let outputs = factory.problem().outputs.clone();
+        if self.instance.is_none() {
+            let inst = factory
+                .create()
+                .map_err(|e| RpcError::internal(format!("cannot create the evaluator: {e}")))?;
+            self.instance = Some(inst);
+        }
+        let ctx = EvalContext {
+            trial: p.trial,
+            replicate: p.replicate,
+        };
+        let result = match &mut self.instance {
+            Some(inst) => inst.evaluate_ctx(&p.x, p.seed, &ctx),
+            None => Err(EvalError::Fatal("no evaluator instance".into())),
+        };
+        let result = match result {
+            Ok(values) => match values.first() {
+                Some(y) if y.is_finite() => EvaluateResult::Ok {
+                    y: *y,
+                    outputs: outputs
+                        .iter()
+                        .skip(1)
+                        .zip(values.iter().skip(1))
+                        .map(|(k, v)| (k.clone(), *v))
+                        .collect(),
+                },
+                Some(_) => EvaluateResult::Failed {
+                    message: "non-finite objective".into(),
+                },
+                None => EvaluateResult::Failed {
+                    message: "the evaluator returned no values".into(),
+                },
+            },
+            Err(e) => {
+                if matches!(e, EvalError::Fatal(_)) {
+                    // Unusable now; the next evaluate makes a fresh instance.
+                    self.instance = None;
+                }
+                EvaluateResult::Failed {
+                    message: e.to_string(),
+                }
+            }
+        };
+        serde_json::to_value(&result)
+            .map_err(|e| RpcError::internal(format!("result not serialisable: {e}")))
+    }
+
+    /// The session's summary (the same document as `krigopt run`'s `summary.json`).
+    pub fn summary(&self) -> Summary {
+        let cfg = self.optimizer.config();
+        Summary {
+            best: self.best_point(),
+            evaluations: self.optimizer.evaluations(),
+            failures: self.optimizer.failures(),
+            budget: cfg.budget,
+            strategy: cfg.strategy.name().into(),
+            seed: cfg.seed,
+            repeats: 1,
+            wall_time: self.started.elapsed().as_secs_f64(),
+            out_dir: self
+                .out_dir
+                .as_ref()
+                .map(|d| d.display().to_string())
+                .unwrap_or_default(),
+        }
+    }
+
+    /// One human line for stderr at the end of the session.
+    pub fn summary_line(&self) -> String {
+        let s = self.summary();
+        let pending = self.optimizer.pending().len();
+        let best = match &s.best {
+            Some(b) => format!("best y = {} at trial {} (x = {:?})", b.y, b.trial, b.x),
+            None => "no successful result".into(),
+        };
+        let mut line = format!(
+            "krigopt serve: {best}; {} evaluations, {} failed, {pending} pending",
+            s.evaluations, s.failures
+        );
+        if let Some(d) = &self.out_dir {
+            line.push_str(&format!("; files in {}", d.display()));
+        }
+        line
+    }
+
+    /// Writes `summary.json` to the output folder (if any); returns its path.
+    pub fn finish(&self) -> io::Result<Option<PathBuf>> {
+        match &self.out_dir {
+            None => Ok(None),
+            Some(d) => {
+                let path = d.join(SUMMARY_FILE);
+                write_summary(&self.summary(), &path)?;
+                Ok(Some(path))
+            }
+        }
+    }
+}
