@@ -17,6 +17,8 @@ pub enum BenchName {
     Kriging,
     /// Optimization quality of every strategy on the built-in test functions.
     Strategies,
+    /// Engine overhead of one adaptive step (refit + candidate scoring) at n = 150, d = 5.
+    Step,
 }
 
 #[derive(Args, Debug)]
@@ -46,6 +48,7 @@ pub struct BenchArgs {
 pub fn run(args: &BenchArgs) -> Result<(), Failure> {
     match args.name {
         BenchName::Kriging => kriging(args),
+        BenchName::Step => step(args),
         BenchName::Strategies => super::bench_strategies::run(
             args.seeds,
             args.budget,
@@ -172,5 +175,82 @@ fn write_data(
         std::fs::write(&path, text)
             .map_err(|e| Failure::Run(format!("{}: cannot write: {e}", path.display())))?;
     }
+    Ok(())
+}
+
+/// One adaptive step of the default candidate strategy at n = 150 told points in 5-D:
+/// the theta refit (boxmin, ~55 likelihood evaluations), scoring 500·d candidates, and the
+/// whole `ask(1)`, single-threaded.
+fn step(args: &BenchArgs) -> Result<(), Failure> {
+    use crate::optimizer::{Optimizer, OptimizerConfig, Outcome, StrategyConfig};
+    use crate::space::Space;
+    use crate::strategy::candidate::CandidateSettings;
+    use crate::strategy::surrogate::SurrogateSettings;
+    let n = 150;
+    let data = sinquad5_dataset(n, 1, 5);
+    let space = Space::from_bounds(&crate::testdata::SINQUAD5_BOUNDS)
+        .map_err(|e| Failure::Run(e.to_string()))?;
+    let config = OptimizerConfig {
+        initial: 0,
+        budget: None,
+        design: crate::design::Design::Slhd,
+        design_best_of: 1,
+        strategy: StrategyConfig::Candidate(CandidateSettings::default()),
+        seed: 1,
+    };
+    let mut opt = Optimizer::new(space.clone(), config).map_err(|e| Failure::Run(e.to_string()))?;
+    // Skip the design: tell n points directly (warm start), so the step sees n observations.
+    for i in 0..n {
+        let x = &data.x[i * 5..(i + 1) * 5];
+        opt.tell_new(x, Outcome::Value(data.y[i]))
+            .map_err(|e| Failure::Run(e.to_string()))?;
+    }
+    while opt.design_remaining() > 0 {
+        for a in opt.ask(opt.design_remaining()) {
+            let y = crate::testdata::sinquad5(&a.x);
+            opt.tell(a.trial, Outcome::Value(y))
+                .map_err(|e| Failure::Run(e.to_string()))?;
+        }
+    }
+    let told = opt.evaluations();
+    let u: Vec<Vec<f64>> = opt.trials().iter().map(|t| t.u.clone()).collect();
+    let y: Vec<f64> = opt
+        .trials()
+        .iter()
+        .map(|t| match t.status {
+            crate::optimizer::Status::Ok { y } => y,
+            _ => f64::NAN,
+        })
+        .collect();
+    let surrogate = SurrogateSettings::default();
+    let fit_ms = median_ms(args.repeats, || {
+        let _ = surrogate.fit(&u, &y, 1);
+    });
+    let step_ms = median_ms(args.repeats, || {
+        let mut o = opt.clone();
+        let _ = o.ask(1);
+    });
+    let chol_ms = cholesky_baseline_ms(told, args.repeats);
+    println!("one adaptive step of the default candidate strategy, d = 5, {told} observations,");
+    println!(
+        "single-threaded; median of {} runs; baseline: one faer Cholesky at n = {told}.\n",
+        args.repeats
+    );
+    println!("| part | ms | × Cholesky |");
+    println!("|---|---|---|");
+    println!(
+        "| theta refit (boxmin) + GLS | {fit_ms:.2} | {:.0}× |",
+        fit_ms / chol_ms
+    );
+    println!(
+        "| candidate scoring (2500 candidates) | {:.2} | {:.0}× |",
+        step_ms - fit_ms,
+        (step_ms - fit_ms) / chol_ms
+    );
+    println!(
+        "| whole ask(1) | {step_ms:.2} | {:.0}× |",
+        step_ms / chol_ms
+    );
+    println!("| Cholesky baseline | {chol_ms:.3} | 1× |");
     Ok(())
 }

@@ -138,9 +138,11 @@ impl StrategySection {
         let candidate = match self.preset.as_str() {
             "default" => CandidateSettings::default(),
             "paper" => CandidateSettings::paper(),
-            other => return Err(usage(format!(
+            other => {
+                return Err(usage(format!(
                 "--preset / [strategy] preset: unknown preset '{other}', expected default or paper"
-            ))),
+            )))
+            }
         };
         let strategy = match self.strategy.as_str() {
             "candidate" => StrategyConfig::Candidate(CandidateSettings {
