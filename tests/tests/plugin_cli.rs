@@ -1,0 +1,623 @@
+//! Plugins end to end through the real `krigopt` binary: `plugin info` / `plugin list`, runs and
+//! `eval` with the Rust testfns plugin and the example C plugin, discovery by name through
+//! `KRIGOPT_PLUGIN_PATH`, deliberately broken C libraries (each must be a configuration error,
+//! exit 2, naming the file and what was expected), and a plugin that panics mid-run (its trials
+//! fail, the run completes its budget).
+//!
+//! Every child process runs under a deadline ([`run_timed`]) so a hang fails the test instead of
+//! stalling the suite. Tests that need a C compiler print `SKIPPED: ...` and pass when none
+//! exists.
+
+use krigopt_tests::{krigopt_bin, plugin_cdylib, scratch_dir, workspace_root};
+use serde_json::Value;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// Runs `krigopt ARGS` with extra environment variables, killing it after `limit`.
+fn run_timed(args: &[&str], env: &[(&str, &str)], limit: Duration) -> Output {
+    let mut cmd = Command::new(krigopt_bin());
+    cmd.args(args)
+        .current_dir(workspace_root())
+        .env("RUST_BACKTRACE", "0")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    let mut child = cmd.spawn().expect("start krigopt");
+    // Drain both pipes on their own threads so a chatty child never blocks on a full pipe.
+    let mut so = child.stdout.take().expect("stdout");
+    let mut se = child.stderr.take().expect("stderr");
+    let t_out = std::thread::spawn(move || {
+        let mut b = Vec::new();
+        let _ = so.read_to_end(&mut b);
+        b
+    });
+    let t_err = std::thread::spawn(move || {
+        let mut b = Vec::new();
+        let _ = se.read_to_end(&mut b);
+        b
+    });
+    let deadline = Instant::now() + limit;
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait for krigopt") {
+            break s;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            let err = t_err.join().unwrap_or_default();
+            panic!(
+                "krigopt {args:?} did not finish within {limit:?}; stderr:\n{}",
+                String::from_utf8_lossy(&err)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    Output {
+        status,
+        stdout: t_out.join().unwrap_or_default(),
+        stderr: t_err.join().unwrap_or_default(),
+    }
+}
+
+fn show(out: &Output) -> String {
+    format!(
+        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+fn stdout_json(out: &Output) -> Value {
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("stdout is not one JSON document ({e}):\n{}", show(out)))
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// The journal's `"kind":"result"` records of a run folder.
+fn results(dir: &Path) -> Vec<Value> {
+    let text = std::fs::read_to_string(dir.join("journal.jsonl")).expect("journal.jsonl");
+    text.lines()
+        .map(|l| serde_json::from_str::<Value>(l).expect("journal line is JSON"))
+        .filter(|v| v["kind"] == "result")
+        .collect()
+}
+
+const LIMIT: Duration = Duration::from_secs(60);
+
+fn c_compiler() -> Option<String> {
+    if let Ok(cc) = std::env::var("CC") {
+        return Some(cc);
+    }
+    ["gcc", "cc"]
+        .into_iter()
+        .find(|c| {
+            Command::new(c)
+                .arg("--version")
+                .output()
+                .is_ok_and(|o| o.status.success())
+        })
+        .map(str::to_owned)
+}
+
+/// Compiles C `src` into `dir/file` (a shared library) against the plugin header. None, after
+/// printing why, when no C compiler is installed.
+fn compile_c(dir: &Path, file: &str, src: &str) -> Option<PathBuf> {
+    let Some(cc) = c_compiler() else {
+        eprintln!("SKIPPED: no C compiler (gcc/cc, or set CC) to build {file}");
+        return None;
+    };
+    let src_path = dir.join(format!("{file}.c"));
+    std::fs::write(&src_path, src).expect("write C source");
+    let so = dir.join(file);
+    let out = Command::new(&cc)
+        .args([
+            "-shared", "-fPIC", "-O1", "-std=c99", "-Wall", "-Wextra", "-I",
+        ])
+        .arg(workspace_root().join("plugins/include"))
+        .arg("-o")
+        .arg(&so)
+        .arg(&src_path)
+        .arg("-lm")
+        .output()
+        .expect("run the C compiler");
+    assert!(
+        out.status.success(),
+        "{cc} failed on {file}:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Some(so)
+}
+
+fn cquad(dir: &Path) -> Option<PathBuf> {
+    let src = std::fs::read_to_string(workspace_root().join("examples/c_plugin/cquad.c"))
+        .expect("examples/c_plugin/cquad.c");
+    compile_c(dir, "libkrigopt_cquad.so", &src)
+}
+
+fn path_str(p: &Path) -> &str {
+    p.to_str().expect("UTF-8 path")
+}
+
+#[test]
+fn testfns_info_shows_abi_flags_and_description() {
+    let so = plugin_cdylib("krigopt-testfns");
+    let out = run_timed(
+        &[
+            "plugin",
+            "info",
+            path_str(&so),
+            "--set",
+            "function=hartmann6",
+        ],
+        &[],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    let doc = stdout_json(&out);
+    assert_eq!(doc["abi"], "1.0");
+    assert_eq!(doc["name"], "testfns");
+    assert!(doc["version"].as_str().is_some_and(|v| !v.is_empty()));
+    let flags: Vec<&str> = doc["flags"]
+        .as_array()
+        .expect("flags array")
+        .iter()
+        .filter_map(Value::as_str)
+        .collect();
+    assert!(flags.contains(&"INSTANCE_SEND"), "{flags:?}");
+    assert_eq!(doc["problem"]["inputs"].as_array().map(Vec::len), Some(6));
+    assert_eq!(doc["problem"]["config"]["function"], "hartmann6");
+    // The human summary on stderr.
+    let err = stderr(&out);
+    assert!(
+        err.contains("abi:") && err.contains("1.0") && err.contains("flags:"),
+        "{err}"
+    );
+
+    // A config the plugin rejects is a usage error with the plugin's message.
+    let out = run_timed(
+        &["plugin", "info", path_str(&so), "--set", "functon=branin"],
+        &[],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", show(&out));
+    assert!(stderr(&out).contains("functon"), "{}", show(&out));
+}
+
+#[test]
+fn testfns_run_finds_the_branin_minimum() {
+    let so = plugin_cdylib("krigopt-testfns");
+    let dir = scratch_dir("plugin-branin");
+    let out_dir = dir.join("run");
+    let out = run_timed(
+        &[
+            "run",
+            "--plugin",
+            path_str(&so),
+            "--set",
+            "function=branin",
+            "--budget",
+            "40",
+            "--workers",
+            "2",
+            "--quiet",
+            "--out",
+            path_str(&out_dir),
+        ],
+        &[],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    let summary = stdout_json(&out);
+    let best = summary["best"]["y"].as_f64().expect("best y");
+    assert!(
+        best < 0.45,
+        "best {best} is not near 0.397887:\n{summary:#}"
+    );
+    assert!(
+        best >= 0.397887 - 1e-6,
+        "best {best} is below the global minimum"
+    );
+    assert_eq!(summary["evaluations"], 40, "{summary:#}");
+    assert_eq!(results(&out_dir).len(), 40);
+}
+
+#[test]
+fn c_plugin_runs_and_evaluates() {
+    let dir = scratch_dir("plugin-cquad");
+    let Some(so) = cquad(&dir) else { return };
+    let out_dir = dir.join("run");
+    let out = run_timed(
+        &[
+            "run",
+            "--plugin",
+            path_str(&so),
+            "--budget",
+            "30",
+            "--workers",
+            "2",
+            "--quiet",
+            "--out",
+            path_str(&out_dir),
+        ],
+        &[],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    let summary = stdout_json(&out);
+    let best = summary["best"]["y"].as_f64().expect("best y");
+    assert!(
+        best < 0.5,
+        "best {best}, the minimum is 0 at (1,1,1):\n{summary:#}"
+    );
+
+    let out = run_timed(
+        &["eval", "--plugin", path_str(&so), "--x", "2,1,-1"],
+        &[],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    let doc = stdout_json(&out);
+    assert_eq!(doc["y"].as_f64(), Some(5.0), "{doc:#}");
+    assert_eq!(doc["outputs"]["f_exact"].as_f64(), Some(5.0), "{doc:#}");
+    assert_eq!(doc["replicates"][0]["status"], "ok");
+
+    // Wrong number of values for the plugin's 3 inputs.
+    let out = run_timed(
+        &["eval", "--plugin", path_str(&so), "--x", "1,2"],
+        &[],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", show(&out));
+    let err = stderr(&out);
+    assert!(
+        err.contains("--x") && err.contains("expected 3") && err.contains("found 2"),
+        "{err}"
+    );
+}
+
+/// `eval --seed S --trial T --repeats R` uses the seeds trial T of `run --seed S --repeats R`
+/// used, so a stochastic plugin gives the same y.
+#[test]
+fn eval_reproduces_a_run_trial_of_a_stochastic_plugin() {
+    let dir = scratch_dir("plugin-reproduce");
+    let Some(so) = cquad(&dir) else { return };
+    let out_dir = dir.join("run");
+    let out = run_timed(
+        &[
+            "run",
+            "--plugin",
+            path_str(&so),
+            "--set",
+            "noise=0.5",
+            "--seed",
+            "7",
+            "--repeats",
+            "2",
+            "--initial",
+            "8",
+            "--budget",
+            "8",
+            "--quiet",
+            "--out",
+            path_str(&out_dir),
+        ],
+        &[],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    let records = results(&out_dir);
+    let rec = records
+        .iter()
+        .find(|r| r["trial"] == 3)
+        .expect("trial 3 in the journal");
+    let x: Vec<String> = rec["x"]
+        .as_array()
+        .expect("x")
+        .iter()
+        .map(|v| v.as_f64().expect("x value").to_string())
+        .collect();
+    let xs = x.join(",");
+    let out = run_timed(
+        &[
+            "eval",
+            "--plugin",
+            path_str(&so),
+            "--set",
+            "noise=0.5",
+            "--seed",
+            "7",
+            "--trial",
+            "3",
+            "--repeats",
+            "2",
+            "--x",
+            &xs,
+        ],
+        &[],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    let doc = stdout_json(&out);
+    let y = doc["y"].as_f64().expect("y");
+    let want = rec["y"].as_f64().expect("journal y");
+    assert!(
+        (y - want).abs() <= 1e-12 * want.abs().max(1.0),
+        "eval {y} vs run {want}"
+    );
+    assert_eq!(doc["replicates"].as_array().map(Vec::len), Some(2));
+}
+
+/// A small valid C plugin whose pieces the broken variants replace.
+fn c_plugin_source(entry_name: &str, abi_major: &str, describe_text: &str) -> String {
+    format!(
+        r#"#include "krigopt_plugin.h"
+#include <string.h>
+struct krigopt_instance {{ int unused; }};
+static struct krigopt_instance ONE;
+static int64_t d(const char *config, char *buf, int64_t cap) {{
+    const char *t = "{describe_text}";
+    int64_t n = (int64_t)strlen(t) + 1;
+    (void)config;
+    if (cap >= n) memcpy(buf, t, (size_t)n);
+    return n;
+}}
+static int32_t c(const char *config, uint64_t seed, krigopt_instance **out, char *err,
+                 int64_t cap) {{
+    (void)config; (void)seed; (void)err; (void)cap;
+    *out = &ONE;
+    return KRIGOPT_OK;
+}}
+static void x(krigopt_instance *i) {{ (void)i; }}
+static int32_t e(krigopt_instance *i, const double *x, int32_t n_in, uint64_t seed, double *y,
+                 int32_t n_out, char *err, int64_t cap) {{
+    (void)i; (void)n_in; (void)seed; (void)n_out; (void)err; (void)cap;
+    y[0] = x[0] * x[0];
+    return KRIGOPT_OK;
+}}
+static const krigopt_plugin_v1 T = {{
+    sizeof(krigopt_plugin_v1), {abi_major}, 0, 0, "broken", "0.0.1", "a test library",
+    d, c, x, e,
+}};
+int32_t {entry_name}(const krigopt_host *host, const krigopt_plugin_v1 **out) {{
+    (void)host;
+    *out = &T;
+    return KRIGOPT_OK;
+}}
+"#
+    )
+}
+
+const GOOD_DESCRIBE: &str =
+    r#"{\"inputs\":[{\"name\":\"a\",\"lower\":-1,\"upper\":1}],\"outputs\":[{\"name\":\"y\"}]}"#;
+
+#[test]
+fn broken_libraries_are_usage_errors_naming_the_file() {
+    let dir = scratch_dir("plugin-broken");
+    let cases = [
+        (
+            "libno_entry.so",
+            c_plugin_source("some_other_symbol", "1", GOOD_DESCRIBE),
+            vec!["krigopt_plugin_entry_v1", "expected"],
+        ),
+        (
+            "libwrong_major.so",
+            c_plugin_source("krigopt_plugin_entry_v1", "2", GOOD_DESCRIBE),
+            vec!["ABI major 1", "ABI major 2"],
+        ),
+        (
+            "libbad_json.so",
+            c_plugin_source("krigopt_plugin_entry_v1", "1", "{inputs: oops"),
+            vec!["not JSON", "invalid problem description"],
+        ),
+    ];
+    // The template itself is valid: the same source with nothing broken loads and evaluates.
+    let Some(good) = compile_c(
+        &dir,
+        "libgood.so",
+        &c_plugin_source("krigopt_plugin_entry_v1", "1", GOOD_DESCRIBE),
+    ) else {
+        return;
+    };
+    let out = run_timed(
+        &["eval", "--plugin", path_str(&good), "--x", "0.5"],
+        &[],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(stdout_json(&out)["y"].as_f64(), Some(0.25));
+
+    for (file, src, expected) in cases {
+        let Some(so) = compile_c(&dir, file, &src) else {
+            return;
+        };
+        for args in [
+            vec!["plugin", "info", path_str(&so)],
+            vec!["run", "--plugin", path_str(&so), "--budget", "4", "--quiet"],
+        ] {
+            let mut args = args;
+            let out_dir = dir.join(format!("run-{file}"));
+            if args[0] == "run" {
+                args.extend(["--out", path_str(&out_dir)]);
+            }
+            let out = run_timed(&args, &[], LIMIT);
+            assert_eq!(
+                out.status.code(),
+                Some(2),
+                "{file} {args:?}:\n{}",
+                show(&out)
+            );
+            let err = stderr(&out);
+            assert!(
+                err.contains(path_str(&so)),
+                "{file}: the message must name the file:\n{err}"
+            );
+            for e in &expected {
+                assert!(
+                    err.contains(e),
+                    "{file}: the message must say {e:?}:\n{err}"
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn discovery_by_name_through_krigopt_plugin_path() {
+    let dir = scratch_dir("plugin-discovery");
+    let plugins = dir.join("plugins");
+    std::fs::create_dir_all(&plugins).expect("plugins dir");
+    let so = plugin_cdylib("krigopt-testfns");
+    let copy = plugins.join("libkrigopt_testfns.so");
+    std::fs::copy(&so, &copy).expect("copy the testfns plugin");
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).expect("empty dir");
+    let search = format!("{}:{}", path_str(&empty), path_str(&plugins));
+    let env = [("KRIGOPT_PLUGIN_PATH", search.as_str())];
+
+    let out = run_timed(
+        &[
+            "plugin",
+            "info",
+            "testfns",
+            "--set",
+            "function=sphere",
+            "--set",
+            "dim=2",
+        ],
+        &env,
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    let doc = stdout_json(&out);
+    let canonical = copy.canonicalize().expect("canonical copy");
+    assert_eq!(doc["path"].as_str(), canonical.to_str(), "{doc:#}");
+
+    let out = run_timed(
+        &[
+            "eval",
+            "--plugin",
+            "testfns",
+            "--set",
+            "function=sphere",
+            "--set",
+            "dim=2",
+            "--x",
+            "1,2",
+        ],
+        &env,
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(stdout_json(&out)["y"].as_f64(), Some(5.0));
+
+    // `plugin list` finds it; a same-named plugin later in the search order is shadowed.
+    let out = run_timed(&["plugin", "list"], &env, LIMIT);
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    let doc = stdout_json(&out);
+    let listed = doc["plugins"].as_array().expect("plugins");
+    let first = listed
+        .iter()
+        .find(|p| p["name"] == "testfns")
+        .expect("testfns listed");
+    assert_eq!(first["path"].as_str(), canonical.to_str(), "{doc:#}");
+    assert!(first["shadowed_by"].is_null());
+    assert_eq!(first["version"], "0.1.0");
+    // The copy next to the binary (cargo's output folder) is found after it, shadowed.
+    let exe_dir = krigopt_bin()
+        .canonicalize()
+        .expect("canonical binary")
+        .parent()
+        .map(Path::to_path_buf)
+        .expect("binary dir");
+    if exe_dir.join("libkrigopt_testfns.so").is_file() {
+        let later = listed
+            .iter()
+            .filter(|p| p["name"] == "testfns")
+            .nth(1)
+            .expect("the copy next to the binary");
+        assert_eq!(later["shadowed_by"].as_str(), canonical.to_str(), "{doc:#}");
+        assert!(stderr(&out).contains("shadowed"), "{}", show(&out));
+    }
+
+    // A name found nowhere lists every directory searched.
+    let out = run_timed(&["plugin", "info", "no_such_plugin"], &env, LIMIT);
+    assert_eq!(out.status.code(), Some(2), "{}", show(&out));
+    let err = stderr(&out);
+    for d in [&empty, &plugins, &exe_dir] {
+        let d = std::path::absolute(d).expect("absolute");
+        assert!(
+            err.contains(path_str(&d)),
+            "{} missing from:\n{err}",
+            d.display()
+        );
+    }
+    assert!(err.contains("libkrigopt_no_such_plugin.so"), "{err}");
+}
+
+/// testfns with `fault=panic` panics in evaluate where x0 > 2.5: those trials fail (the SDK
+/// catches the panic, the host recreates the instance) and the run still spends its budget.
+#[test]
+fn panicking_plugin_fails_trials_and_the_run_completes() {
+    let so = plugin_cdylib("krigopt-testfns");
+    let dir = scratch_dir("plugin-panic");
+    let out_dir = dir.join("run");
+    let budget = 20;
+    let out = run_timed(
+        &[
+            "run",
+            "--plugin",
+            path_str(&so),
+            "--set",
+            "function=branin",
+            "--set",
+            "fault=panic",
+            "--set",
+            "fault_x0_above=2.5",
+            "--budget",
+            &budget.to_string(),
+            "--initial",
+            "10",
+            "--workers",
+            "2",
+            "--quiet",
+            "--out",
+            path_str(&out_dir),
+        ],
+        &[],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    let summary = stdout_json(&out);
+    let records = results(&out_dir);
+    assert_eq!(records.len(), budget, "every trial is journaled");
+    let failed: Vec<&Value> = records.iter().filter(|r| r["status"] == "failed").collect();
+    assert!(
+        !failed.is_empty(),
+        "an LHS of 10 points puts some at x0 > 2.5"
+    );
+    for r in &failed {
+        let x0 = r["x"][0].as_f64().expect("x0");
+        assert!(x0 > 2.5, "only x0 > 2.5 panics: {r}");
+        let m = r["message"].as_str().unwrap_or("");
+        assert!(m.contains("panic"), "the message says what happened: {r}");
+    }
+    for r in records.iter().filter(|r| r["status"] == "ok") {
+        assert!(r["x"][0].as_f64().expect("x0") <= 2.5, "{r}");
+        assert!(r["y"].as_f64().is_some(), "{r}");
+    }
+    assert_eq!(
+        summary["failures"].as_u64(),
+        Some(failed.len() as u64),
+        "{summary:#}"
+    );
+    assert!(summary["best"]["y"].as_f64().is_some(), "{summary:#}");
+}
