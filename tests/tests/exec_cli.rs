@@ -1,0 +1,372 @@
+//! External evaluators end to end through the real `krigopt` binary: a Python `--exec` worker,
+//! the deliberately faulty worker (crash, hang past `--eval-timeout`, garbage on stdout, NaN,
+//! model failure, JSON-RPC error: every trial still journaled with its status and message, the
+//! run completes its budget and finds the best), a shell `--exec-oneshot` evaluator whose
+//! problem comes from a `[problem]` config file, and commands that exit at once.
+//!
+//! Every child runs under a deadline ([`run_timed`]); tests that need python3 print
+//! `SKIPPED: ...` and pass when it is missing.
+
+use krigopt_tests::{krigopt_bin, scratch_dir, workspace_root};
+use serde_json::Value;
+use std::io::Read;
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// Runs `krigopt ARGS` from the workspace root (so the examples' relative paths work), killing
+/// it after `limit`.
+fn run_timed(args: &[&str], limit: Duration) -> Output {
+    let mut child = Command::new(krigopt_bin())
+        .args(args)
+        .current_dir(workspace_root())
+        .env("RUST_BACKTRACE", "0")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start krigopt");
+    // Drain both pipes on their own threads so a chatty child never blocks on a full pipe.
+    let mut so = child.stdout.take().expect("stdout");
+    let mut se = child.stderr.take().expect("stderr");
+    let t_out = std::thread::spawn(move || {
+        let mut b = Vec::new();
+        let _ = so.read_to_end(&mut b);
+        b
+    });
+    let t_err = std::thread::spawn(move || {
+        let mut b = Vec::new();
+        let _ = se.read_to_end(&mut b);
+        b
+    });
+    let deadline = Instant::now() + limit;
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait for krigopt") {
+            break s;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("krigopt {args:?} did not finish within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    Output {
+        status,
+        stdout: t_out.join().unwrap_or_default(),
+        stderr: t_err.join().unwrap_or_default(),
+    }
+}
+
+fn show(out: &Output) -> String {
+    format!(
+        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+fn stdout_json(out: &Output) -> Value {
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("stdout is not one JSON document ({e}):\n{}", show(out)))
+}
+
+/// The journal's `"kind":"result"` records.
+fn results(dir: &Path) -> Vec<Value> {
+    let text = std::fs::read_to_string(dir.join("journal.jsonl")).expect("journal.jsonl");
+    text.lines()
+        .map(|l| serde_json::from_str::<Value>(l).expect("journal line is JSON"))
+        .filter(|v| v["kind"] == "result")
+        .collect()
+}
+
+fn have(program: &str) -> bool {
+    let ok = Command::new(program)
+        .arg("--version")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        eprintln!("SKIPPED: {program} is not installed");
+    }
+    ok
+}
+
+fn path_str(p: &Path) -> &str {
+    p.to_str().expect("UTF-8 path")
+}
+
+const LIMIT: Duration = Duration::from_secs(60);
+
+#[test]
+fn python_worker_finds_the_branin_minimum() {
+    if !have("python3") {
+        return;
+    }
+    let dir = scratch_dir("exec-python");
+    let out_dir = dir.join("run");
+    let out = run_timed(
+        &[
+            "run",
+            "--exec",
+            "python3 examples/python_exec/evaluator.py",
+            "--budget",
+            "30",
+            "--workers",
+            "2",
+            "--quiet",
+            "--out",
+            path_str(&out_dir),
+        ],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    let summary = stdout_json(&out);
+    let best = summary["best"]["y"].as_f64().expect("best y");
+    assert!(
+        (0.397887 - 1e-6..0.45).contains(&best),
+        "best {best}, branin's minimum is 0.397887:\n{summary:#}"
+    );
+    assert_eq!(summary["evaluations"], 30);
+    let records = results(&out_dir);
+    assert_eq!(records.len(), 30);
+    assert!(records.iter().all(|r| r["status"] == "ok"), "{records:#?}");
+}
+
+/// The faulty worker's fault bands moved to x0 ≥ 5 so the minimum of sum(x²) at the origin is
+/// reachable; a 20-point Latin hypercube puts two points in each band.
+#[test]
+fn faulty_worker_every_fault_is_a_journaled_failure_and_the_run_completes() {
+    if !have("python3") {
+        return;
+    }
+    let dir = scratch_dir("exec-faulty");
+    let out_dir = dir.join("run");
+    let pid_dir = dir.join("pids");
+    std::fs::create_dir_all(&pid_dir).expect("pid dir");
+    let regions = r#"regions={"crash":[5,6],"hang":[6,7],"garbage":[7,8],"nan":[8,9],"fail":[9,9.5],"error":[9.5,10.01]}"#;
+    let pid_set = format!("pid_dir={}", path_str(&pid_dir));
+    let started = Instant::now();
+    let out = run_timed(
+        &[
+            "run",
+            "--exec",
+            "python3 examples/faulty_worker/faulty.py",
+            "--set",
+            regions,
+            "--set",
+            &pid_set,
+            "--eval-timeout",
+            "1",
+            "--initial",
+            "20",
+            "--budget",
+            "30",
+            "--workers",
+            "2",
+            "--quiet",
+            "--out",
+            path_str(&out_dir),
+        ],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert!(
+        started.elapsed() < Duration::from_secs(30),
+        "took {:?}",
+        started.elapsed()
+    );
+    let summary = stdout_json(&out);
+    let records = results(&out_dir);
+    assert_eq!(records.len(), 30, "every trial is journaled");
+    let trials: std::collections::BTreeSet<u64> =
+        records.iter().filter_map(|r| r["trial"].as_u64()).collect();
+    assert_eq!(trials, (0..30).collect(), "trials 0..30, each once");
+
+    let failed: Vec<&Value> = records.iter().filter(|r| r["status"] == "failed").collect();
+    let message_of = |band: (f64, f64)| -> Vec<String> {
+        failed
+            .iter()
+            .filter(|r| {
+                let x0 = r["x"][0].as_f64().unwrap_or(f64::NAN);
+                band.0 <= x0 && x0 < band.1
+            })
+            .map(|r| r["message"].as_str().unwrap_or("").to_owned())
+            .collect()
+    };
+    for (what, band, needle) in [
+        ("crash", (5.0, 6.0), "exited with status 3"),
+        ("hang", (6.0, 7.0), "timed out"),
+        ("garbage", (7.0, 8.0), "invalid line"),
+        ("nan", (8.0, 9.0), "non-finite"),
+        ("fail", (9.0, 9.5), "solver diverged"),
+        ("error", (9.5, 10.01), "-32603"),
+    ] {
+        let msgs = message_of(band);
+        assert!(
+            !msgs.is_empty(),
+            "no failed trial in the {what} band:\n{records:#?}"
+        );
+        for m in &msgs {
+            assert!(m.contains(needle), "{what}: message {m:?} lacks {needle:?}");
+        }
+    }
+    // Outside the bands every trial succeeded, and the failures are the summary's.
+    for r in &records {
+        let x0 = r["x"][0].as_f64().expect("x0");
+        if x0 < 5.0 {
+            assert_eq!(r["status"], "ok", "{r}");
+        } else {
+            assert_eq!(r["status"], "failed", "{r}");
+            assert!(r["y"].is_null(), "{r}");
+        }
+    }
+    assert_eq!(summary["failures"].as_u64(), Some(failed.len() as u64));
+    let best = summary["best"]["y"].as_f64().expect("best y");
+    assert!(
+        best < 0.1,
+        "best {best}; the minimum is 0 at the origin:\n{summary:#}"
+    );
+
+    // Hung workers were killed with their process group: no `sleep 1000` grandchild survives.
+    std::thread::sleep(Duration::from_millis(200));
+    let grandchildren: Vec<String> = std::fs::read_dir(&pid_dir)
+        .expect("pid dir")
+        .filter_map(Result::ok)
+        .filter_map(|e| e.file_name().into_string().ok())
+        .filter_map(|f| f.strip_prefix("grandchild-").map(str::to_owned))
+        .collect();
+    assert!(
+        !grandchildren.is_empty(),
+        "the hang band started grandchildren"
+    );
+    for pid in grandchildren {
+        let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+        let alive = !status.is_empty() && !status.contains("State:\tZ");
+        assert!(!alive, "grandchild {pid} is still running");
+    }
+}
+
+#[test]
+fn oneshot_shell_evaluator_with_a_problem_file() {
+    // `--version` is not portable across sh and awk implementations: ask the shell instead.
+    let tools = Command::new("sh")
+        .args(["-c", "command -v awk && command -v sed"])
+        .stdout(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !tools {
+        eprintln!("SKIPPED: sh, awk or sed is not installed");
+        return;
+    }
+    let dir = scratch_dir("exec-oneshot");
+    let cfg = dir.join("oneshot.toml");
+    std::fs::write(
+        &cfg,
+        "[[problem.inputs]]\nname = \"a\"\nlower = -2\nupper = 3\n\n\
+         [[problem.inputs]]\nname = \"b\"\nlower = -2\nupper = 3\n",
+    )
+    .expect("write config");
+    let out_dir = dir.join("run");
+    let out = run_timed(
+        &[
+            "run",
+            "--exec-oneshot",
+            "sh examples/shell_oneshot/eval.sh",
+            "--config",
+            path_str(&cfg),
+            "--budget",
+            "30",
+            "--workers",
+            "2",
+            "--quiet",
+            "--out",
+            path_str(&out_dir),
+        ],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    let summary = stdout_json(&out);
+    let best = summary["best"]["y"].as_f64().expect("best y");
+    assert!(
+        best < 0.05,
+        "best {best}; the minimum is 0 at (1, 1):\n{summary:#}"
+    );
+    assert_eq!(results(&out_dir).len(), 30);
+
+    // The same evaluator through `eval`: (a, b) = (2, -1) gives 1 + 4.
+    let out = run_timed(
+        &[
+            "eval",
+            "--exec-oneshot",
+            "sh examples/shell_oneshot/eval.sh",
+            "--config",
+            path_str(&cfg),
+            "--x",
+            "2,-1",
+        ],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(stdout_json(&out)["y"].as_f64(), Some(5.0));
+
+    // Without the problem file a one-shot evaluator has no inputs: a usage error saying so.
+    let out = run_timed(
+        &[
+            "run",
+            "--exec-oneshot",
+            "sh examples/shell_oneshot/eval.sh",
+            "--budget",
+            "5",
+            "--quiet",
+            "--out",
+            path_str(&dir.join("no-problem")),
+        ],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", show(&out));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("problem.inputs"),
+        "{}",
+        show(&out)
+    );
+}
+
+#[test]
+fn exec_command_that_exits_at_once_is_a_clear_error() {
+    let dir = scratch_dir("exec-bad");
+    for (cmd, needle) in [
+        ("exit 3", "exited with status 3"),
+        ("true", "exited with status 0"),
+        ("no_such_command_krigopt_test", "not found"),
+    ] {
+        let out_dir = dir.join(cmd.replace(' ', "_"));
+        let out = run_timed(
+            &[
+                "run",
+                "--exec",
+                cmd,
+                "--budget",
+                "5",
+                "--quiet",
+                "--out",
+                path_str(&out_dir),
+            ],
+            LIMIT,
+        );
+        assert_eq!(out.status.code(), Some(2), "{cmd}:\n{}", show(&out));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("--exec") && err.contains(cmd), "{cmd}: {err}");
+        assert!(
+            err.contains("initialize") && err.contains(needle),
+            "{cmd}: {err}"
+        );
+        assert!(
+            out.stdout.is_empty(),
+            "{cmd}: nothing on stdout:\n{}",
+            show(&out)
+        );
+    }
+}
