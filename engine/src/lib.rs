@@ -11,6 +11,7 @@ pub mod kriging;
 pub mod optimizer;
 pub mod report;
 pub mod run;
+pub mod serve;
 pub mod space;
 pub mod strategy;
 pub mod table;

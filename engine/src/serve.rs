@@ -50,10 +50,7 @@ const X_ECHO_TOLERANCE: f64 = 1e-9;
 #[derive(Debug, thiserror::Error)]
 pub enum ServeError {
     #[error("{}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        source: io::Error,
-    },
+    Io { path: PathBuf, source: io::Error },
     #[error("--out {}: the folder already holds a journal; resume the session with --resume CHECKPOINT or choose another --out", path.display())]
     OutInUse { path: PathBuf },
     #[error(transparent)]
@@ -329,8 +326,8 @@ impl Server {
         if trials.len() < n {
             trials.extend(self.optimizer.ask(n - trials.len()));
         }
-        let done = self.reissue.iter().all(|a| !self.is_pending(a.trial))
-            && self.optimizer.budget_spent();
+        let done =
+            self.reissue.iter().all(|a| !self.is_pending(a.trial)) && self.optimizer.budget_spent();
         let trials: Vec<Value> = trials
             .into_iter()
             .map(|a| json!({"trial": a.trial, "x": a.x, "seed": a.seed}))
@@ -354,29 +351,28 @@ impl Server {
             )));
         }
         let item: TellItem = krigopt_evaluators::protocol::decode_at_path(value).map_err(at)?;
-        let outcome = match item.status.as_deref() {
-            None | Some("ok") => match item.y {
-                Some(y) if y.is_finite() => Outcome::Value(y),
-                Some(_) => Outcome::Failed("non-finite objective".into()),
-                None => {
-                    return Err(at(
+        let outcome =
+            match item.status.as_deref() {
+                None | Some("ok") => match item.y {
+                    Some(y) if y.is_finite() => Outcome::Value(y),
+                    Some(_) => Outcome::Failed("non-finite objective".into()),
+                    None => return Err(at(
                         "y: missing; expected a number (or \"status\":\"failed\" for a failure)"
                             .into(),
-                    ))
+                    )),
+                },
+                Some("failed") => Outcome::Failed(
+                    item.message
+                        .clone()
+                        .filter(|m| !m.is_empty())
+                        .unwrap_or_else(|| "failed".into()),
+                ),
+                Some(other) => {
+                    return Err(at(format!(
+                        "status: expected \"ok\" or \"failed\", found {other:?}"
+                    )))
                 }
-            },
-            Some("failed") => Outcome::Failed(
-                item.message
-                    .clone()
-                    .filter(|m| !m.is_empty())
-                    .unwrap_or_else(|| "failed".into()),
-            ),
-            Some(other) => {
-                return Err(at(format!(
-                    "status: expected \"ok\" or \"failed\", found {other:?}"
-                )))
-            }
-        };
+            };
         let outputs = item
             .outputs
             .unwrap_or_default()
@@ -414,9 +410,11 @@ impl Server {
                 Target::New(x)
             }
             (None, None) => {
-                return Err(at("trial: missing; expected the trial number of an asked point, \
+                return Err(at(
+                    "trial: missing; expected the trial number of an asked point, \
                      or x for a point that was never asked (warm start)"
-                    .into()))
+                        .into(),
+                ))
             }
         };
         Ok(Checked {

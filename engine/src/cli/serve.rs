@@ -1,13 +1,177 @@
-//! `krigopt serve`: the ask/tell server (PROTOCOL.md). (Being written.)
+//! `krigopt serve`: the ask/tell server on stdin/stdout (PROTOCOL.md, CLI.md).
+//!
+//! Everything that can be wrong with the flags or files is checked before the first request
+//! is read, so a driver either gets a working server or an exit status 2 with a message on
+//! stderr — never a server that fails on its first `ask`.
 
+use super::config::{apply_sets, FileConfig, ProblemTable};
+use super::evaluator::{build_factory, space_of, EvaluatorChoice};
+use super::options::StrategyArgs;
 use super::Failure;
+use crate::checkpoint;
+use crate::optimizer::Optimizer;
+use crate::run::RunState;
+use crate::serve::{Server, ServerOptions};
+use crate::space::{Dimension, Space};
 use clap::Args;
+use krigopt_evaluators::{EvaluatorFactory, RunDefaults};
+use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
-pub struct ServeArgs {}
+pub struct ServeArgs {
+    /// A plugin by name or path: defines the problem and enables the `evaluate` method.
+    #[arg(long, value_name = "NAME|PATH", conflicts_with = "space")]
+    pub plugin: Option<String>,
+    /// A configuration file whose [problem] table holds the inputs ([[problem.inputs]] with
+    /// name, lower, upper).
+    #[arg(long, value_name = "FILE")]
+    pub space: Option<PathBuf>,
+    /// Configuration file (TOML, or JSON if it ends in .json): [strategy], [kriging],
+    /// [evaluator], and [problem] when --space is not given.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Plugin option override, `key=value` (value parsed as JSON, else a string).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub sets: Vec<String>,
+    #[command(flatten)]
+    pub strategy: StrategyArgs,
+    /// Output folder: journal.jsonl (every told result) and summary.json (at the end).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Continue from a checkpoint written by the `checkpoint` method (or a `krigopt run`
+    /// folder's checkpoint.bin); its strategy settings are used.
+    #[arg(
+        long,
+        value_name = "FILE",
+        conflicts_with_all = [
+            "strategy", "correlation", "preset", "regression", "y_transform", "initial",
+            "budget", "design", "seed",
+        ]
+    )]
+    pub resume: Option<PathBuf>,
+    /// No summary on stderr at the end.
+    #[arg(long)]
+    pub quiet: bool,
+}
 
-pub fn run(_args: &ServeArgs) -> Result<(), Failure> {
-    Err(Failure::Usage(
-        "krigopt serve is not implemented yet".into(),
-    ))
+fn space_from_table(path: &Path, problem: Option<&ProblemTable>) -> Result<Space, Failure> {
+    let inputs = problem.map(|p| p.inputs.as_slice()).unwrap_or_default();
+    if inputs.is_empty() {
+        return Err(Failure::Usage(format!(
+            "{}: no [[problem.inputs]] entries (each with name, lower, upper)",
+            path.display()
+        )));
+    }
+    Space::new(
+        inputs
+            .iter()
+            .map(|i| Dimension {
+                name: i.name.clone(),
+                lower: i.lower,
+                upper: i.upper,
+            })
+            .collect(),
+    )
+    .map_err(|e| Failure::Usage(format!("{}: [problem]: {e}", path.display())))
+}
+
+/// A checkpoint of the `checkpoint` method (an optimizer) or of `krigopt run` (a run state).
+fn load_checkpoint(path: &Path) -> Result<Optimizer, Failure> {
+    match checkpoint::load::<Optimizer>(path) {
+        Ok(o) => Ok(o),
+        Err(first) => match checkpoint::load::<RunState>(path) {
+            Ok(state) => Ok(state.optimizer),
+            Err(_) => Err(Failure::Usage(format!("--resume: {first}"))),
+        },
+    }
+}
+
+pub fn run(args: &ServeArgs) -> Result<(), Failure> {
+    let file = match &args.config {
+        Some(p) => FileConfig::read(p)?,
+        None => FileConfig::default(),
+    };
+    let plugin = args.plugin.clone().or_else(|| file.run.plugin.clone());
+    let mut factory: Option<Box<dyn EvaluatorFactory>> = None;
+    let mut defaults = RunDefaults::default();
+    let space = if let Some(spec) = &plugin {
+        let mut options = file.evaluator.clone();
+        apply_sets(&mut options, &args.sets)?;
+        let f = build_factory(
+            &EvaluatorChoice::Plugin(spec.clone()),
+            &options,
+            None,
+            1,
+            None,
+            None,
+        )?;
+        defaults = f.problem().run_defaults.clone();
+        let space = space_of(f.problem())?;
+        factory = Some(f);
+        Some(space)
+    } else {
+        if !args.sets.is_empty() {
+            return Err(Failure::Usage(
+                "--set configures a plugin; give --plugin NAME|PATH too".into(),
+            ));
+        }
+        match (&args.space, &args.config) {
+            (Some(p), _) => Some(space_from_table(p, FileConfig::read(p)?.problem.as_ref())?),
+            (None, Some(c)) if file.problem.is_some() => {
+                Some(space_from_table(c, file.problem.as_ref())?)
+            }
+            _ => None,
+        }
+    };
+    let resumed = args.resume.is_some();
+    let optimizer = match (&args.resume, space) {
+        (Some(ckpt), space) => {
+            let opt = load_checkpoint(ckpt)?;
+            if let Some(space) = space {
+                if opt.space() != &space {
+                    return Err(Failure::Usage(format!(
+                        "--resume {}: the checkpoint's inputs differ from the problem's ({} vs \
+                         {} inputs, or other names or bounds)",
+                        ckpt.display(),
+                        opt.space().dim(),
+                        space.dim()
+                    )));
+                }
+            }
+            opt
+        }
+        (None, Some(space)) => {
+            let section = args.strategy.resolve(&file, space.dim(), &defaults)?;
+            let config = section.optimizer_config()?;
+            Optimizer::new(space, config).map_err(|e| Failure::Usage(e.to_string()))?
+        }
+        (None, None) => {
+            return Err(Failure::Usage(
+                "krigopt serve needs a problem: --plugin NAME|PATH, --space FILE (a [problem] \
+                 table with [[problem.inputs]]), or --resume CHECKPOINT"
+                    .into(),
+            ))
+        }
+    };
+    let options = ServerOptions {
+        evaluator: factory,
+        out_dir: args.out.clone(),
+        resumed,
+    };
+    let mut server = Server::new(optimizer, options).map_err(|e| Failure::Usage(e.to_string()))?;
+    let served = server.serve(std::io::stdin().lock(), std::io::stdout().lock());
+    let written = server.finish();
+    if !args.quiet {
+        eprintln!("{}", server.summary_line());
+    }
+    if let Err(e) = written {
+        return Err(Failure::Run(format!("summary.json not written: {e}")));
+    }
+    match served {
+        Ok(()) => Ok(()),
+        // The driver closed its end of stdout: it is done listening, which ends the session
+        // like EOF does.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(e) => Err(Failure::Run(format!("stdin/stdout: {e}"))),
+    }
 }
