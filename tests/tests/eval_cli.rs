@@ -1,0 +1,299 @@
+//! `krigopt eval` end to end: one point of a built-in against its analytic value, replicates and
+//! their seeds, failures (exit 1 with the JSON still printed) and bad `--x` (exit 2 naming the
+//! flag and what was expected). Every child runs under a deadline.
+
+use krigopt_tests::{krigopt_bin, plugin_cdylib, workspace_root};
+use serde_json::Value;
+use std::io::Read;
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+/// Runs `krigopt ARGS`, killing it after 60 s.
+fn run_timed(args: &[&str]) -> Output {
+    let limit = Duration::from_secs(60);
+    let mut child = Command::new(krigopt_bin())
+        .args(args)
+        .current_dir(workspace_root())
+        .env("RUST_BACKTRACE", "0")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start krigopt");
+    let mut so = child.stdout.take().expect("stdout");
+    let mut se = child.stderr.take().expect("stderr");
+    let t_out = std::thread::spawn(move || {
+        let mut b = Vec::new();
+        let _ = so.read_to_end(&mut b);
+        b
+    });
+    let t_err = std::thread::spawn(move || {
+        let mut b = Vec::new();
+        let _ = se.read_to_end(&mut b);
+        b
+    });
+    let deadline = Instant::now() + limit;
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait for krigopt") {
+            break s;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("krigopt {args:?} did not finish within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    Output {
+        status,
+        stdout: t_out.join().unwrap_or_default(),
+        stderr: t_err.join().unwrap_or_default(),
+    }
+}
+
+fn show(out: &Output) -> String {
+    format!(
+        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    )
+}
+
+fn stdout_json(out: &Output) -> Value {
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("stdout is not one JSON document ({e}):\n{}", show(out)))
+}
+
+fn stderr(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// Branin's global minimum, 5/(4π) · ... = 0.397887357729738 at (−π, 12.275).
+const BRANIN_MIN: f64 = 0.397_887_357_729_738;
+
+#[test]
+fn branin_at_its_minimum_gives_the_analytic_value() {
+    let out = run_timed(&[
+        "eval",
+        "--builtin",
+        "branin",
+        "--x",
+        "-3.141592653589793,12.275",
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    let doc = stdout_json(&out);
+    let y = doc["y"].as_f64().expect("y");
+    assert!((y - BRANIN_MIN).abs() < 1e-9, "y = {y}");
+    assert_eq!(doc["status"], "ok");
+    assert!(
+        doc["outputs"].as_object().is_some_and(|o| o.is_empty()),
+        "{doc:#}"
+    );
+    let reps = doc["replicates"].as_array().expect("replicates");
+    assert_eq!(reps.len(), 1);
+    assert_eq!(reps[0]["status"], "ok");
+    assert_eq!(reps[0]["y"].as_f64(), Some(y));
+    assert!(reps[0]["message"].is_null());
+    assert!(reps[0]["seed"].as_u64().is_some());
+    assert_eq!(doc["x"][0].as_f64(), Some(-std::f64::consts::PI));
+
+    // `--x=...` spelling and spaces after commas are accepted too.
+    let out = run_timed(&[
+        "eval",
+        "--builtin",
+        "branin",
+        "--x=-3.141592653589793, 12.275",
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(stdout_json(&out)["y"].as_f64(), Some(y));
+}
+
+#[test]
+fn repeats_list_replicates_with_distinct_seeds_that_depend_on_the_seed() {
+    let seeds_of = |seed: &str| -> (Vec<u64>, Value) {
+        let out = run_timed(&[
+            "eval",
+            "--builtin",
+            "sphere",
+            "--set",
+            "dim=2",
+            "--x",
+            "1,2",
+            "--repeats",
+            "3",
+            "--seed",
+            seed,
+        ]);
+        assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+        let doc = stdout_json(&out);
+        let reps = doc["replicates"].as_array().expect("replicates").clone();
+        assert_eq!(reps.len(), 3, "{doc:#}");
+        for (i, r) in reps.iter().enumerate() {
+            assert_eq!(r["replicate"].as_u64(), Some(i as u64));
+            assert_eq!(r["y"].as_f64(), Some(5.0));
+        }
+        (
+            reps.iter().filter_map(|r| r["seed"].as_u64()).collect(),
+            doc,
+        )
+    };
+    let (a, doc) = seeds_of("11");
+    let unique: std::collections::BTreeSet<u64> = a.iter().copied().collect();
+    assert_eq!(unique.len(), 3, "distinct seeds: {a:?}");
+    assert_eq!(doc["y"].as_f64(), Some(5.0), "the mean of the replicates");
+    assert_eq!(doc["seed"].as_u64(), Some(11));
+    let (again, _) = seeds_of("11");
+    assert_eq!(a, again, "the same --seed gives the same replicate seeds");
+    let (b, _) = seeds_of("12");
+    assert_ne!(a, b, "another --seed gives other replicate seeds");
+}
+
+#[test]
+fn wrong_x_is_a_usage_error_naming_the_flag() {
+    let cases: &[(&[&str], &[&str])] = &[
+        (&["--x", "1"], &["--x", "expected 2", "found 1"]),
+        (&["--x", "1,2,3"], &["--x", "expected 2", "found 3"]),
+        (&["--x", "1,abc"], &["--x", "not a number"]),
+        (&["--x", "11,2"], &["--x", "outside its bounds", "[-5, 10]"]),
+        (&["--x", "nan,2"], &["--x", "finite"]),
+    ];
+    for (extra, needles) in cases {
+        let mut args = vec!["eval", "--builtin", "branin"];
+        args.extend_from_slice(extra);
+        let out = run_timed(&args);
+        assert_eq!(out.status.code(), Some(2), "{args:?}:\n{}", show(&out));
+        let err = stderr(&out);
+        for n in *needles {
+            assert!(err.contains(n), "{args:?}: {n:?} missing from {err}");
+        }
+        assert!(out.stdout.is_empty(), "{args:?}: nothing on stdout");
+    }
+    // No --x at all: clap's usage error, also exit 2.
+    let out = run_timed(&["eval", "--builtin", "branin"]);
+    assert_eq!(out.status.code(), Some(2), "{}", show(&out));
+    assert!(stderr(&out).contains("--x"), "{}", show(&out));
+}
+
+#[test]
+fn a_failed_evaluation_exits_1_and_still_prints_the_document() {
+    let so = plugin_cdylib("krigopt-testfns");
+    let out = run_timed(&[
+        "eval",
+        "--plugin",
+        so.to_str().expect("UTF-8 path"),
+        "--set",
+        "fault=fail",
+        "--repeats",
+        "2",
+        "--x",
+        "1,2",
+    ]);
+    assert_eq!(out.status.code(), Some(1), "{}", show(&out));
+    let doc = stdout_json(&out);
+    assert_eq!(doc["status"], "failed");
+    assert!(doc["y"].is_null());
+    let m = doc["message"].as_str().expect("message");
+    assert!(
+        m.contains("replicate 0") && m.contains("requested failure"),
+        "{m}"
+    );
+    for r in doc["replicates"].as_array().expect("replicates") {
+        assert_eq!(r["status"], "failed");
+        assert!(r["y"].is_null());
+        assert!(r["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("requested failure")));
+    }
+    assert!(stderr(&out).contains("requested failure"), "{}", show(&out));
+
+    // A panic (KRIGOPT_FATAL) is a failure too; the instance is recreated for the next
+    // replicate, which fails the same way.
+    let out = run_timed(&[
+        "eval",
+        "--plugin",
+        so.to_str().expect("UTF-8 path"),
+        "--set",
+        "fault=panic",
+        "--repeats",
+        "2",
+        "--x",
+        "1,2",
+    ]);
+    assert_eq!(out.status.code(), Some(1), "{}", show(&out));
+    let doc = stdout_json(&out);
+    assert_eq!(doc["replicates"].as_array().map(Vec::len), Some(2));
+    assert!(
+        doc["message"].as_str().is_some_and(|m| m.contains("panic")),
+        "{doc:#}"
+    );
+
+    // NaN from the plugin: a failed evaluation with "non-finite objective".
+    let out = run_timed(&[
+        "eval",
+        "--plugin",
+        so.to_str().expect("UTF-8 path"),
+        "--set",
+        "fault=nan",
+        "--x",
+        "1,2",
+    ]);
+    assert_eq!(out.status.code(), Some(1), "{}", show(&out));
+    let doc = stdout_json(&out);
+    assert!(
+        doc["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("non-finite")),
+        "{doc:#}"
+    );
+}
+
+#[test]
+fn repeats_default_comes_from_the_config_file() {
+    let dir = krigopt_tests::scratch_dir("eval-config");
+    let cfg = dir.join("c.toml");
+    std::fs::write(
+        &cfg,
+        "[run]\nbuiltin = \"branin\"\nrepeats = 4\n\n[strategy]\nseed = 5\n",
+    )
+    .expect("write config");
+    let out = run_timed(&[
+        "eval",
+        "--config",
+        cfg.to_str().expect("path"),
+        "--x",
+        "0,0",
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    let doc = stdout_json(&out);
+    assert_eq!(
+        doc["replicates"].as_array().map(Vec::len),
+        Some(4),
+        "{doc:#}"
+    );
+    assert_eq!(doc["seed"].as_u64(), Some(5));
+    let out = run_timed(&[
+        "eval",
+        "--config",
+        cfg.to_str().expect("path"),
+        "--x",
+        "0,0",
+        "--repeats",
+        "1",
+    ]);
+    assert_eq!(
+        stdout_json(&out)["replicates"].as_array().map(Vec::len),
+        Some(1)
+    );
+    let out = run_timed(&[
+        "eval",
+        "--config",
+        cfg.to_str().expect("path"),
+        "--x",
+        "0,0",
+        "--repeats",
+        "0",
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", show(&out));
+    assert!(stderr(&out).contains("--repeats"), "{}", show(&out));
+}
