@@ -10,6 +10,7 @@ pub mod journal;
 pub mod kriging;
 pub mod optimizer;
 pub mod report;
+pub mod reproduce;
 pub mod run;
 pub mod serve;
 pub mod space;

@@ -11,6 +11,7 @@ pub mod evaluator;
 pub mod fit;
 pub mod options;
 pub mod plugin;
+pub mod reproduce;
 pub mod run;
 pub mod serve;
 mod values;
@@ -67,6 +68,8 @@ pub enum Command {
     Fit(fit::FitArgs),
     /// Run a built-in benchmark and print its table.
     Bench(bench::BenchArgs),
+    /// The paper's experiments on the microgrid model: tables and figures beside its values.
+    Reproduce(Box<reproduce::ReproduceArgs>),
 }
 
 /// Runs the parsed command.
@@ -78,5 +81,6 @@ pub fn dispatch(cli: Cli) -> Result<(), Failure> {
         Command::Plugin(cmd) => plugin::run(&cmd),
         Command::Fit(args) => fit::run(&args),
         Command::Bench(args) => bench::run(&args),
+        Command::Reproduce(args) => reproduce::run(&args),
     }
 }

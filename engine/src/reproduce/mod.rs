@@ -1,0 +1,291 @@
+//! `krigopt reproduce`: the experiments of Pan & Das 2015 on the microgrid model
+//! (MICROGRID.md "Experiments"), written as Markdown + CSV tables and SVG figures, each beside
+//! the paper's values.
+//!
+//! - [`runs`]: the Table 2 optimizations (rows × controllers × runs), in parallel, stored one
+//!   JSON file per run so an interrupted reproduction resumes where it stopped.
+//! - [`tables`]: Tables 2–4, the limiter statistics and the checks of the paper's claims.
+//! - [`figures`]: Figures 4–13 from the microgrid library's traced simulation.
+//! - [`paper`]: the paper's own numbers, typed in and labelled as such.
+//!
+//! Seeds: run r (0-based) of every optimizer uses seed r + 1, and trial/replicate seeds derive
+//! from it exactly as in `krigopt run`. Every re-evaluation (Table 3's fresh J, Table 4, the
+//! figures) uses one fixed set of common seeds ([`common_seeds`]) that no optimization used, so
+//! differences between controllers and perturbations are not Monte-Carlo noise between seed sets.
+
+pub mod figures;
+pub mod paper;
+pub mod runs;
+pub mod tables;
+
+use crate::optimizer::replicate_seed;
+use serde_json::{Map, Value};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What to produce.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Target {
+    Table2,
+    Table3,
+    Table4,
+    Figures,
+    All,
+}
+
+impl std::str::FromStr for Target {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "table2" => Ok(Target::Table2),
+            "table3" => Ok(Target::Table3),
+            "table4" => Ok(Target::Table4),
+            "figures" => Ok(Target::Figures),
+            "all" => Ok(Target::All),
+            other => Err(format!(
+                "unknown target '{other}', expected table2, table3, table4, figures or all"
+            )),
+        }
+    }
+}
+
+/// The settings of a reproduction.
+#[derive(Clone, Debug)]
+pub struct Settings {
+    /// Independent runs per (optimizer, controller); the paper: 30.
+    pub runs: usize,
+    pub out: PathBuf,
+    /// Threads running optimizations (one optimization per thread).
+    pub workers: usize,
+    /// Microgrid config overrides (`--set`), e.g. `fo_integral = "integer_times_ora"`.
+    pub sets: Map<String, Value>,
+    /// Evaluations per run (paper: 150).
+    pub budget: usize,
+    /// Initial SLHD points of the kriging rows (paper: 50).
+    pub initial: usize,
+    /// Realizations per evaluation (paper: 10).
+    pub repeats: usize,
+    /// Realizations of every re-evaluation (Table 3's fresh J, Table 4); at least 10.
+    pub realizations: usize,
+    /// Controllers to run ("pid", "fopid").
+    pub controllers: Vec<&'static str>,
+}
+
+/// A reproduction's failure: bad settings (exit 2) or a failure while working (exit 1).
+#[derive(Debug)]
+pub enum ReproduceError {
+    Usage(String),
+    Run(String),
+}
+
+impl std::fmt::Display for ReproduceError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ReproduceError::Usage(m) | ReproduceError::Run(m) => f.write_str(m),
+        }
+    }
+}
+
+/// The common seeds of every re-evaluation: replicates of a run seed no optimization uses
+/// (optimizations use 1..=runs).
+pub fn common_seeds(n: usize) -> Vec<u64> {
+    const BASE: u64 = 0x7265_7072_6f64_7563; // "reproduc"
+    (0..n as u64).map(|r| replicate_seed(BASE, 0, r)).collect()
+}
+
+/// Writes a file through a temporary name and a rename, so an interrupted reproduction never
+/// leaves a truncated run file that would later be read as finished.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReproduceError> {
+    let err = |e: std::io::Error| ReproduceError::Run(format!("{}: {e}", path.display()));
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(err)?;
+    }
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(err)?;
+    std::fs::rename(&tmp, path).map_err(err)
+}
+
+/// The 1-, 5- and 15-minute load averages (Linux), for the timing record.
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .ok()
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// Runs a reproduction and returns the summary document printed on stdout.
+pub fn reproduce(target: Target, settings: &Settings) -> Result<Value, ReproduceError> {
+    faer::set_global_parallelism(faer::Par::Seq);
+    let started = Instant::now();
+    let load_start = load_average();
+    // Validate the microgrid config before any work.
+    for c in &settings.controllers {
+        runs::microgrid_config(settings, c)?;
+    }
+    let rows: Vec<runs::Row> = match target {
+        Target::Table4 => runs::ROWS
+            .iter()
+            .filter(|r| r.id == "spline")
+            .copied()
+            .collect(),
+        _ => runs::ROWS.to_vec(),
+    };
+    let (all_runs, computed) = runs::ensure_runs(settings, &rows, &settings.controllers)?;
+    let runs_wall = started.elapsed().as_secs_f64();
+    let mut files = Vec::new();
+    let out = &settings.out;
+    let mut write = |name: &str, text: &str| -> Result<(), ReproduceError> {
+        write_atomic(&out.join(name), text.as_bytes())?;
+        files.push(name.to_string());
+        Ok(())
+    };
+    let want = |t: Target| target == t || target == Target::All;
+    let t2 = tables::table2(settings, &all_runs);
+    if want(Target::Table2) {
+        write("table2.md", &t2.markdown)?;
+        write("table2.csv", &t2.csv)?;
+    }
+    if want(Target::Table3) {
+        let t = tables::table3(settings, &all_runs)?;
+        write("table3.md", &t.markdown)?;
+        write("table3.csv", &t.csv)?;
+    }
+    let mut t4 = None;
+    if want(Target::Table4) {
+        let t = tables::table4(settings, &all_runs)?;
+        write("table4.md", &t.markdown)?;
+        write("table4.csv", &t.csv)?;
+        t4 = Some(t);
+    }
+    let mut fig_facts = None;
+    if want(Target::Figures) {
+        let (figs, facts) = figures::all(settings, &all_runs)?;
+        for (name, svg) in figs {
+            write(&name, &svg)?;
+        }
+        write("limiters.md", &facts.limiters_markdown)?;
+        write("limiters.csv", &facts.limiters_csv)?;
+        fig_facts = Some(facts);
+    }
+    if target == Target::All {
+        let claims = tables::claims(&t2, t4.as_ref(), fig_facts.as_ref());
+        write("claims.md", &claims)?;
+    }
+    let wall = started.elapsed().as_secs_f64();
+    let timing = format!(
+        "| quantity | value |\n|---|---|\n| command target | {target:?} |\n| runs per row | {} |\n| budget / initial / repeats | {} / {} / {} |\n| threads | {} |\n| runs computed / reused | {} / {} |\n| wall time of the runs | {:.1} s |\n| total wall time | {:.1} s |\n| load average at start | {} |\n| load average at end | {} |\n| microgrid --set | {} |\n",
+        settings.runs,
+        settings.budget,
+        settings.initial,
+        settings.repeats,
+        settings.workers,
+        computed,
+        all_runs.len() - computed,
+        runs_wall,
+        wall,
+        load_start,
+        load_average(),
+        if settings.sets.is_empty() {
+            "(none)".to_string()
+        } else {
+            Value::Object(settings.sets.clone()).to_string()
+        }
+    );
+    write("timing.md", &timing)?;
+    eprintln!(
+        "reproduce: wrote {} files in {} ({wall:.1} s)",
+        files.len(),
+        out.display()
+    );
+    Ok(serde_json::json!({
+        "out_dir": out.display().to_string(),
+        "files": files,
+        "runs": all_runs.len(),
+        "runs_computed": computed,
+        "wall_time": wall,
+        "runs_wall_time": runs_wall,
+    }))
+}
+
+/// Replaces, in a Markdown document, the text between `<!-- include: NAME -->` and
+/// `<!-- end include -->` with the file NAME of the output folder, so the document's numbers
+/// are the command's output rather than hand copies. Returns how many blocks were replaced.
+pub fn update_document(doc: &Path, out: &Path) -> Result<usize, ReproduceError> {
+    let err = |p: &Path, e: std::io::Error| ReproduceError::Run(format!("{}: {e}", p.display()));
+    let text = std::fs::read_to_string(doc).map_err(|e| err(doc, e))?;
+    let mut result = String::with_capacity(text.len());
+    let mut rest = text.as_str();
+    let mut count = 0;
+    const OPEN: &str = "<!-- include: ";
+    const END: &str = "<!-- end include -->";
+    while let Some(i) = rest.find(OPEN) {
+        let after = &rest[i + OPEN.len()..];
+        let Some(close) = after.find("-->") else {
+            break;
+        };
+        let name = after[..close].trim();
+        let body_start = i + OPEN.len() + close + 3;
+        let Some(end) = rest[body_start..].find(END) else {
+            return Err(ReproduceError::Run(format!(
+                "{}: include of {name} has no '{END}'",
+                doc.display()
+            )));
+        };
+        let path = out.join(name);
+        let content = std::fs::read_to_string(&path).map_err(|e| err(&path, e))?;
+        result.push_str(&rest[..body_start]);
+        result.push('\n');
+        result.push_str(content.trim_end());
+        result.push('\n');
+        result.push_str(END);
+        rest = &rest[body_start + end + END.len()..];
+        count += 1;
+    }
+    result.push_str(rest);
+    write_atomic(doc, result.as_bytes())?;
+    Ok(count)
+}
+
+/// A number with 4 significant digits, in fixed notation where that stays readable.
+pub fn fmt_sig(v: f64) -> String {
+    if !v.is_finite() {
+        return format!("{v}");
+    }
+    if v == 0.0 {
+        return "0".into();
+    }
+    let mag = v.abs().log10().floor() as i32;
+    if (-4..5).contains(&mag) {
+        let decimals = (3 - mag).max(0) as usize;
+        format!("{v:.decimals$}")
+    } else {
+        format!("{v:.3e}")
+    }
+}
+
+/// Minimum, mean, sample standard deviation (n − 1) and median.
+pub fn stats(values: &[f64]) -> (f64, f64, f64, f64) {
+    let n = values.len();
+    if n == 0 {
+        return (f64::NAN, f64::NAN, f64::NAN, f64::NAN);
+    }
+    let min = values.iter().copied().fold(f64::INFINITY, f64::min);
+    let mean = values.iter().sum::<f64>() / n as f64;
+    let var = if n > 1 {
+        values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64
+    } else {
+        0.0
+    };
+    (min, mean, var.sqrt(), median(values))
+}
+
+pub fn median(values: &[f64]) -> f64 {
+    let mut v: Vec<f64> = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    match n {
+        0 => f64::NAN,
+        _ if n % 2 == 1 => v[n / 2],
+        _ => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}

@@ -1,0 +1,470 @@
+//! Tables 2–4 (Markdown + CSV, each beside the paper's values) and the checks of the paper's
+//! claims, all computed from the stored runs and from re-evaluations on the common seeds.
+
+use super::figures::FigureFacts;
+use super::paper::{self, PaperStats};
+use super::runs::{mean_of, microgrid_config, Row, RunRecord, ROWS};
+use super::{common_seeds, fmt_sig, stats, ReproduceError, Settings};
+use serde_json::Value;
+
+/// A rendered table.
+pub struct Table {
+    pub markdown: String,
+    pub csv: String,
+}
+
+/// One row of Table 2.
+#[derive(Clone, Debug)]
+pub struct Table2Row {
+    pub row: Row,
+    pub controller: &'static str,
+    pub runs: usize,
+    pub j_min: f64,
+    pub mean: f64,
+    pub std: f64,
+    pub median: f64,
+    /// Runs whose best trial had at least one blown-up realization.
+    pub unstable_best: usize,
+    pub paper: Option<PaperStats>,
+}
+
+pub struct Table2 {
+    pub rows: Vec<Table2Row>,
+    pub markdown: String,
+    pub csv: String,
+}
+
+fn opt_num(v: Option<f64>) -> String {
+    v.map_or(String::new(), fmt_sig)
+}
+
+/// The runs of one (row, controller), in run order.
+pub fn runs_of<'a>(runs: &'a [RunRecord], row: &str, controller: &str) -> Vec<&'a RunRecord> {
+    runs.iter()
+        .filter(|r| r.row == row && r.controller == controller)
+        .collect()
+}
+
+/// The best run (lowest best J) of a (row, controller).
+pub fn best_run<'a>(runs: &'a [RunRecord], row: &str, controller: &str) -> Option<&'a RunRecord> {
+    runs_of(runs, row, controller)
+        .into_iter()
+        .filter(|r| r.best_y.is_some())
+        .min_by(|a, b| {
+            a.best_y
+                .unwrap_or(f64::INFINITY)
+                .total_cmp(&b.best_y.unwrap_or(f64::INFINITY))
+        })
+}
+
+/// Table 2: J_min, mean, std (n − 1) and median of the best J found over the runs.
+pub fn table2(settings: &Settings, runs: &[RunRecord]) -> Table2 {
+    let mut rows = Vec::new();
+    for row in ROWS.iter() {
+        for &c in &settings.controllers {
+            let rs = runs_of(runs, row.id, c);
+            if rs.is_empty() {
+                continue;
+            }
+            let best: Vec<f64> = rs.iter().filter_map(|r| r.best_y).collect();
+            let (j_min, mean, std, median) = stats(&best);
+            rows.push(Table2Row {
+                row: *row,
+                controller: c,
+                runs: rs.len(),
+                j_min,
+                mean,
+                std,
+                median,
+                unstable_best: rs
+                    .iter()
+                    .filter(|r| r.best_outputs.get(4).is_some_and(|u| *u > 0.0))
+                    .count(),
+                paper: paper::table2(row.id, c),
+            });
+        }
+    }
+    let mut md = format!(
+        "Best J found in each of {} runs ({} evaluations, {} realizations each); paper values from Pan & Das 2015, Table 2 (30 runs).\n\n",
+        settings.runs, settings.budget, settings.repeats
+    );
+    md.push_str("| optimizer | controller | J_min | mean | std | median | runs with unstable best | paper J_min | paper mean | paper std |\n");
+    md.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
+    let mut csv = String::from(
+        "optimizer,controller,runs,J_min,mean,std,median,unstable_best,paper_J_min,paper_mean,paper_std\n",
+    );
+    for r in &rows {
+        let p = r.paper;
+        md.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            r.row.label,
+            r.controller.to_uppercase(),
+            fmt_sig(r.j_min),
+            fmt_sig(r.mean),
+            fmt_sig(r.std),
+            fmt_sig(r.median),
+            r.unstable_best,
+            opt_num(p.map(|p| p.j_min)),
+            opt_num(p.map(|p| p.mean)),
+            opt_num(p.map(|p| p.std)),
+        ));
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{}\n",
+            r.row.label,
+            r.controller,
+            r.runs,
+            r.j_min,
+            r.mean,
+            r.std,
+            r.median,
+            r.unstable_best,
+            p.map_or(String::new(), |p| p.j_min.to_string()),
+            p.map_or(String::new(), |p| p.mean.to_string()),
+            p.map_or(String::new(), |p| p.std.to_string()),
+        ));
+    }
+    Table2 {
+        rows,
+        markdown: md,
+        csv,
+    }
+}
+
+const NAMES: [&str; 5] = ["Kp", "Ki", "Kd", "lambda", "mu"];
+
+/// Table 3: the best parameters of each row, with the J found (the 10-realization mean of the
+/// optimization) and the J re-evaluated on the common seeds (free of the selection bias of
+/// taking the minimum of noisy values).
+pub fn table3(settings: &Settings, runs: &[RunRecord]) -> Result<Table, ReproduceError> {
+    let seeds = common_seeds(settings.realizations);
+    let mut md = format!(
+        "Best parameters of each row (the best of its runs). J found: the mean over the {} realizations the optimizer saw; J fresh: the mean over {} common realizations no optimization used. Paper values from Pan & Das 2015, Table 3.\n\n",
+        settings.repeats, settings.realizations
+    );
+    md.push_str("| optimizer | controller | seed | Kp | Ki | Kd | λ | μ | J found | J fresh | paper Kp | paper Ki | paper Kd | paper λ | paper μ |\n");
+    md.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    let mut csv = String::from("optimizer,controller,seed,Kp,Ki,Kd,lambda,mu,J_found,J_fresh,paper_Kp,paper_Ki,paper_Kd,paper_lambda,paper_mu\n");
+    for row in ROWS.iter() {
+        for &c in &settings.controllers {
+            let Some(best) = best_run(runs, row.id, c) else {
+                continue;
+            };
+            let cfg = microgrid_config(settings, c)?;
+            let fresh = mean_of(&cfg, &best.best_x, &seeds).map_err(ReproduceError::Run)?[0];
+            let cell = |v: Option<&f64>| v.map_or("–".to_string(), |v| format!("{v:.3}"));
+            let p = paper::table3(row.id, c);
+            let xs: Vec<String> = (0..5).map(|i| cell(best.best_x.get(i))).collect();
+            let ps: Vec<String> = (0..5).map(|i| cell(p.and_then(|p| p.get(i)))).collect();
+            md.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} | {} |\n",
+                row.label,
+                c.to_uppercase(),
+                best.seed,
+                xs.join(" | "),
+                opt_num(best.best_y),
+                fmt_sig(fresh),
+                ps.join(" | ")
+            ));
+            let raw = |v: Option<&f64>| v.map_or(String::new(), |v| v.to_string());
+            let xr: Vec<String> = (0..5).map(|i| raw(best.best_x.get(i))).collect();
+            let pr: Vec<String> = (0..5).map(|i| raw(p.and_then(|p| p.get(i)))).collect();
+            csv.push_str(&format!(
+                "{},{},{},{},{},{},{}\n",
+                row.label,
+                c,
+                best.seed,
+                xr.join(","),
+                best.best_y.map_or(String::new(), |v| v.to_string()),
+                fresh,
+                pr.join(",")
+            ));
+        }
+    }
+    let _ = NAMES;
+    Ok(Table { markdown: md, csv })
+}
+
+/// One controller's row of Table 4.
+#[derive(Clone, Debug)]
+pub struct Table4Row {
+    pub label: &'static str,
+    pub fraction: f64,
+    pub controller: &'static str,
+    pub nominal: f64,
+    pub increase: f64,
+    pub decrease: f64,
+    pub paper: (f64, f64),
+    pub paper_nominal: f64,
+}
+
+impl Table4Row {
+    /// Whether our change from nominal has the paper's sign, for the increase and the decrease.
+    pub fn directions_match(&self) -> (bool, bool) {
+        let same = |ours: f64, theirs: f64| {
+            (ours - self.nominal).signum() == (theirs - self.paper_nominal).signum()
+        };
+        (
+            same(self.increase, self.paper.0),
+            same(self.decrease, self.paper.1),
+        )
+    }
+}
+
+pub struct Table4 {
+    pub rows: Vec<Table4Row>,
+    pub markdown: String,
+    pub csv: String,
+}
+
+/// The microgrid config of a controller with one key scaled by `factor`.
+pub fn perturbed_config(
+    settings: &Settings,
+    controller: &str,
+    key: &str,
+    factor: f64,
+) -> Result<krigopt_microgrid::Config, ReproduceError> {
+    let base = microgrid_config(settings, controller)?;
+    let mut doc = base.to_json_value();
+    let nominal = doc[key]
+        .as_f64()
+        .ok_or_else(|| ReproduceError::Run(format!("microgrid config has no number `{key}`")))?;
+    doc[key] = Value::from(nominal * factor);
+    krigopt_microgrid::Config::from_json_value(doc)
+        .map_err(|e| ReproduceError::Run(format!("{key} × {factor}: {e}")))
+}
+
+/// The best spline design of a controller (the controllers of Table 4 and the figures).
+pub fn spline_best(runs: &[RunRecord], controller: &str) -> Result<Vec<f64>, ReproduceError> {
+    best_run(runs, "spline", controller)
+        .map(|r| r.best_x.clone())
+        .ok_or_else(|| ReproduceError::Run(format!("no successful spline {controller} run")))
+}
+
+/// Table 4: the best spline PID and FOPID under each ± perturbation, expected J over the
+/// common seeds (the same seeds for nominal and perturbed, so the differences are the
+/// parameter's effect, not sampling noise).
+pub fn table4(settings: &Settings, runs: &[RunRecord]) -> Result<Table4, ReproduceError> {
+    let seeds = common_seeds(settings.realizations);
+    let mut rows = Vec::new();
+    for p in paper::TABLE4.iter() {
+        for &c in &settings.controllers {
+            let x = spline_best(runs, c)?;
+            let j = |factor: f64| -> Result<f64, ReproduceError> {
+                let cfg = perturbed_config(settings, c, p.key, factor)?;
+                Ok(mean_of(&cfg, &x, &seeds).map_err(ReproduceError::Run)?[0])
+            };
+            let (paper_pair, paper_nominal) = if c == "pid" {
+                (p.paper_pid, paper::NOMINAL_PID)
+            } else {
+                (p.paper_fopid, paper::NOMINAL_FOPID)
+            };
+            rows.push(Table4Row {
+                label: p.label,
+                fraction: p.fraction,
+                controller: c,
+                nominal: j(1.0)?,
+                increase: j(1.0 + p.fraction)?,
+                decrease: j(1.0 - p.fraction)?,
+                paper: paper_pair,
+                paper_nominal,
+            });
+        }
+    }
+    let mut md = format!(
+        "Best spline controllers (Table 3) under each perturbation; J is the mean over {} common realizations. An unstable realization counts as J = unstable_penalty. Direction: whether J moves away from nominal in the paper's direction (paper nominal: PID {}, FOPID {}). Paper values from Pan & Das 2015, Table 4.\n\n",
+        settings.realizations,
+        paper::NOMINAL_PID,
+        paper::NOMINAL_FOPID
+    );
+    md.push_str("| parameter | ± | controller | J nominal | J increase | J decrease | paper J increase | paper J decrease | direction (inc / dec) |\n");
+    md.push_str("|---|---|---|---|---|---|---|---|---|\n");
+    let mut csv = String::from("parameter,perturbation,controller,J_nominal,J_increase,J_decrease,paper_J_increase,paper_J_decrease,direction_increase,direction_decrease\n");
+    let mark = |b: bool| if b { "same" } else { "differs" };
+    for r in &rows {
+        let (di, dd) = r.directions_match();
+        md.push_str(&format!(
+            "| {} | {}% | {} | {} | {} | {} | {} | {} | {} / {} |\n",
+            r.label,
+            r.fraction * 100.0,
+            r.controller.to_uppercase(),
+            fmt_sig(r.nominal),
+            fmt_sig(r.increase),
+            fmt_sig(r.decrease),
+            fmt_sig(r.paper.0),
+            fmt_sig(r.paper.1),
+            mark(di),
+            mark(dd)
+        ));
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{}\n",
+            r.label,
+            r.fraction,
+            r.controller,
+            r.nominal,
+            r.increase,
+            r.decrease,
+            r.paper.0,
+            r.paper.1,
+            mark(di),
+            mark(dd)
+        ));
+    }
+    Ok(Table4 {
+        rows,
+        markdown: md,
+        csv,
+    })
+}
+
+fn verdict(ok: bool) -> &'static str {
+    if ok {
+        "**holds**"
+    } else {
+        "**does not hold**"
+    }
+}
+
+/// The paper's claims, each as a check on this reproduction's numbers with its result.
+pub fn claims(t2: &Table2, t4: Option<&Table4>, figs: Option<&FigureFacts>) -> String {
+    let mut md = String::from("| claim (paper) | check | result |\n|---|---|---|\n");
+    let get = |row: &str, c: &str| {
+        t2.rows
+            .iter()
+            .find(|r| r.row.id == row && r.controller == c)
+    };
+    // 1. FOPID ≤ PID under every optimizer.
+    let mut detail = Vec::new();
+    let mut all_min = true;
+    let mut all_mean = true;
+    for row in ROWS.iter() {
+        if let (Some(p), Some(f)) = (get(row.id, "pid"), get(row.id, "fopid")) {
+            let ok_min = f.j_min <= p.j_min;
+            let ok_mean = f.mean <= p.mean;
+            all_min &= ok_min;
+            all_mean &= ok_mean;
+            detail.push(format!(
+                "{}: J_min {} vs {}, mean {} vs {}",
+                row.label,
+                fmt_sig(f.j_min),
+                fmt_sig(p.j_min),
+                fmt_sig(f.mean),
+                fmt_sig(p.mean)
+            ));
+        }
+    }
+    if !detail.is_empty() {
+        md.push_str(&format!(
+            "| FOPID outperforms PID with every optimizer | FOPID J_min ≤ PID J_min and FOPID mean ≤ PID mean for every row (FOPID vs PID: {}) | J_min: {}; mean: {} |\n",
+            detail.join("; "),
+            verdict(all_min),
+            verdict(all_mean)
+        ));
+    }
+    // 2. Kriging mean and std below the GA's.
+    for c in ["pid", "fopid"] {
+        let Some(ga) = get("ga", c) else { continue };
+        let mut ok = true;
+        let mut worse = Vec::new();
+        for id in ["exp", "gauss", "lin", "spherical", "spline"] {
+            if let Some(k) = get(id, c) {
+                let good = k.mean < ga.mean && k.std < ga.std;
+                ok &= good;
+                if !good {
+                    worse.push(k.row.label);
+                }
+            }
+        }
+        md.push_str(&format!(
+            "| kriging mean and std are far below the GA's ({}) | mean and std of every kriging row < GA's (GA mean {}, std {}, runs with unstable best {}) | {}{} |\n",
+            c.to_uppercase(),
+            fmt_sig(ga.mean),
+            fmt_sig(ga.std),
+            ga.unstable_best,
+            verdict(ok),
+            if worse.is_empty() { String::new() } else { format!(" (not for {})", worse.join(", ")) }
+        ));
+    }
+    // 3. Spline best, or within noise of the best kriging row.
+    for c in ["pid", "fopid"] {
+        let kriging: Vec<&Table2Row> = ["exp", "gauss", "lin", "spherical", "spline"]
+            .iter()
+            .filter_map(|id| get(id, c))
+            .collect();
+        let (Some(spline), Some(best)) = (
+            get("spline", c),
+            kriging.iter().min_by(|a, b| a.mean.total_cmp(&b.mean)),
+        ) else {
+            continue;
+        };
+        let se = ((spline.std.powi(2) + best.std.powi(2)) / spline.runs.max(1) as f64).sqrt();
+        let within = spline.mean - best.mean <= 2.0 * se;
+        let best_min = kriging
+            .iter()
+            .min_by(|a, b| a.j_min.total_cmp(&b.j_min))
+            .map_or("", |r| r.row.label);
+        md.push_str(&format!(
+            "| spline correlation gives the best result ({}) | spline mean best J ≤ lowest kriging mean + 2 standard errors (spline {}, lowest {} by {}, 2 SE = {}); lowest J_min: {} | {} |\n",
+            c.to_uppercase(),
+            fmt_sig(spline.mean),
+            fmt_sig(best.mean),
+            best.row.label,
+            fmt_sig(2.0 * se),
+            best_min,
+            verdict(within)
+        ));
+    }
+    // 4. Table 4's directions.
+    if let Some(t4) = t4 {
+        let mut same = 0;
+        let mut total = 0;
+        let mut inc_worse = 0;
+        for r in &t4.rows {
+            let (a, b) = r.directions_match();
+            same += a as usize + b as usize;
+            total += 2;
+            if r.increase > r.decrease {
+                inc_worse += 1;
+            }
+        }
+        md.push_str(&format!(
+            "| Table 4: J moves in the paper's direction under each perturbation | sign of J − J_nominal equals the paper's, per parameter, direction and controller | {same} of {total} agree ({}) |\n",
+            verdict(same * 4 >= total * 3)
+        ));
+        md.push_str(&format!(
+            "| an increase of a parameter is more detrimental than an equal decrease in most cases | J increase > J decrease | {inc_worse} of {} rows ({}) |\n",
+            t4.rows.len(),
+            verdict(inc_worse * 2 > t4.rows.len())
+        ));
+        let worst = |c: &str| {
+            t4.rows
+                .iter()
+                .filter(|r| r.controller == c)
+                .map(|r| r.increase.max(r.decrease) / r.nominal)
+                .fold(0.0f64, f64::max)
+        };
+        let (wp, wf) = (worst("pid"), worst("fopid"));
+        md.push_str(&format!(
+            "| PID is less robust than FOPID | largest J_perturbed / J_nominal: PID {} vs FOPID {} | {} |\n",
+            fmt_sig(wp),
+            fmt_sig(wf),
+            verdict(wp > wf)
+        ));
+    }
+    // 5. Switching transients about every 10 s.
+    if let Some(f) = figs {
+        for s in &f.switching {
+            if s.mode != "min_on" {
+                continue;
+            }
+            let ok = s.median_interval.is_some_and(|m| (9.5..=12.0).contains(&m));
+            md.push_str(&format!(
+                "| switching transients after almost every 10 s (min_on, {}) | median time between switch-on events in 9.5–12 s ({} switch-ons in 0–220 s, median interval {} s) | {} |\n",
+                s.controller.to_uppercase(),
+                s.switch_ons,
+                s.median_interval.map_or("–".into(), fmt_sig),
+                verdict(ok)
+            ));
+        }
+    }
+    md
+}
