@@ -1,0 +1,540 @@
+"""A Python client for ``krigopt serve`` (PROTOCOL.md, "serve"), standard library only.
+
+Start a server and drive it::
+
+    from krigopt_client import Client
+
+    with Client.start(["--space", "space.toml", "--budget", "40"]) as k:
+        k.initialize()
+        while True:
+            batch = k.ask(4)
+            for t in batch.trials:
+                k.tell(t.trial, my_objective(t.x))
+            if batch.done:
+                break
+        print(k.best())
+
+Design notes (why it is built this way):
+
+* Every read has a time limit. Responses are read on a background thread and handed over
+  through a queue, so a server that hangs raises :class:`ServerTimeout` and a server that dies
+  raises :class:`ServerDied` (with its exit status and the tail of its stderr) instead of
+  blocking the caller forever.
+* The server's stderr is drained on its own thread. A chatty server would otherwise block once
+  the pipe buffer (about 64 KiB) fills, and the last lines are what explains a crash.
+* Each protocol error code has its own exception class (all subclasses of
+  :class:`KrigoptError`), so callers can ``except UnknownTrial`` rather than compare numbers.
+* Non-finite floats are sent as ``null`` (``json.dumps`` would write the non-JSON ``NaN``);
+  the server treats a non-finite objective as a failed trial.
+
+Python >= 3.9.
+"""
+
+from __future__ import annotations
+
+import collections
+import json
+import math
+import os
+import queue
+import subprocess
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import IO, Any, Deque, Dict, Iterable, List, Mapping, Optional, Sequence, Type, Union
+
+__all__ = [
+    "Client",
+    "Trial",
+    "AskResult",
+    "KrigoptError",
+    "ParseError",
+    "InvalidRequest",
+    "MethodNotFound",
+    "InvalidParams",
+    "InternalError",
+    "UnsupportedVersion",
+    "UnknownTrial",
+    "AlreadyTold",
+    "ServerDied",
+    "ServerTimeout",
+    "ProtocolViolation",
+    "default_binary",
+]
+
+PROTOCOL_VERSIONS = (1,)
+DEFAULT_TIMEOUT = 120.0
+STDERR_TAIL_LINES = 40
+
+
+# ------------------------------------------------------------------------------------------
+# Errors
+# ------------------------------------------------------------------------------------------
+
+
+class KrigoptError(Exception):
+    """Base class of every error this client raises.
+
+    ``code`` is the JSON-RPC error code for errors the server answered with, else ``None``.
+    """
+
+    code: Optional[int] = None
+
+    def __init__(self, message: str, *, code: Optional[int] = None, data: Any = None) -> None:
+        super().__init__(message)
+        self.message = message
+        if code is not None:
+            self.code = code
+        self.data = data
+
+
+class ParseError(KrigoptError):
+    """-32700: the server could not parse the line as JSON."""
+
+    code = -32700
+
+
+class InvalidRequest(KrigoptError):
+    """-32600: valid JSON that is not a JSON-RPC request."""
+
+    code = -32600
+
+
+class MethodNotFound(KrigoptError):
+    """-32601: no such method (``evaluate`` without ``--plugin`` too)."""
+
+    code = -32601
+
+
+class InvalidParams(KrigoptError):
+    """-32602: a param is missing or wrong; the message names it."""
+
+    code = -32602
+
+
+class InternalError(KrigoptError):
+    """-32603: the request was fine but the server failed (e.g. a checkpoint not written)."""
+
+    code = -32603
+
+
+class UnsupportedVersion(KrigoptError):
+    """-32001: no common protocol version; ``data["supported"]`` lists the server's."""
+
+    code = -32001
+
+
+class UnknownTrial(KrigoptError):
+    """-32002: the trial number was never handed out."""
+
+    code = -32002
+
+
+class AlreadyTold(KrigoptError):
+    """-32003: the trial already has a result."""
+
+    code = -32003
+
+
+class ServerDied(KrigoptError):
+    """The server process ended (or closed its stdout) while a response was awaited."""
+
+    def __init__(self, message: str, *, returncode: Optional[int], stderr_tail: str) -> None:
+        super().__init__(message)
+        self.returncode = returncode
+        self.stderr_tail = stderr_tail
+
+
+class ServerTimeout(KrigoptError):
+    """No response within the time limit; the server may still be running."""
+
+    def __init__(self, message: str, *, stderr_tail: str) -> None:
+        super().__init__(message)
+        self.stderr_tail = stderr_tail
+
+
+class ProtocolViolation(KrigoptError):
+    """The server wrote something that is not a valid response."""
+
+
+ERROR_CLASSES: Dict[int, Type[KrigoptError]] = {
+    cls.code: cls  # type: ignore[misc]
+    for cls in (
+        ParseError,
+        InvalidRequest,
+        MethodNotFound,
+        InvalidParams,
+        InternalError,
+        UnsupportedVersion,
+        UnknownTrial,
+        AlreadyTold,
+    )
+}
+
+
+def error_from_response(error: Mapping[str, Any]) -> KrigoptError:
+    """The exception for a JSON-RPC error object (unknown codes get the base class)."""
+    code = error.get("code")
+    message = str(error.get("message", "error"))
+    cls = ERROR_CLASSES.get(code, KrigoptError) if isinstance(code, int) else KrigoptError
+    return cls(f"{message} (code {code})", code=code if isinstance(code, int) else None,
+               data=error.get("data"))
+
+
+# ------------------------------------------------------------------------------------------
+# Results
+# ------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Trial:
+    """A point to evaluate: its trial number, coordinates (user units) and seed."""
+
+    trial: int
+    x: List[float]
+    seed: int
+
+
+@dataclass(frozen=True)
+class AskResult:
+    """What ``ask`` returns; ``done`` means no further trial will be handed out."""
+
+    trials: List[Trial] = field(default_factory=list)
+    done: bool = False
+
+
+def _finite_or_none(v: Any) -> Any:
+    """Replaces non-finite floats (recursively) by None: the protocol spells them null."""
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _finite_or_none(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_finite_or_none(x) for x in v]
+    return v
+
+
+def default_binary() -> str:
+    """``$KRIGOPT_BIN``, else ``target/debug/krigopt`` of the repository this file is in,
+    else ``krigopt`` on ``PATH``."""
+    env = os.environ.get("KRIGOPT_BIN")
+    if env:
+        return env
+    here = os.path.dirname(os.path.abspath(__file__))
+    local = os.path.normpath(os.path.join(here, "..", "..", "target", "debug", "krigopt"))
+    return local if os.path.exists(local) else "krigopt"
+
+
+_EOF = object()
+
+
+# ------------------------------------------------------------------------------------------
+# Client
+# ------------------------------------------------------------------------------------------
+
+
+class Client:
+    """A session with one ``krigopt serve`` process (or any pair of streams speaking it)."""
+
+    def __init__(
+        self,
+        reader: IO[bytes],
+        writer: IO[bytes],
+        *,
+        process: Optional[subprocess.Popen] = None,
+        stderr: Optional[IO[bytes]] = None,
+        timeout: float = DEFAULT_TIMEOUT,
+    ) -> None:
+        """Attaches to ``reader`` (the server's stdout) and ``writer`` (its stdin).
+
+        Use :meth:`start` to spawn a server; this constructor is for a server started some
+        other way (ssh, a scheduler). ``process``, when given, supplies the exit status in
+        errors; ``stderr``, when given, is drained and its tail kept for error messages.
+        """
+        self._reader = reader
+        self._writer = writer
+        self._process = process
+        self.timeout = timeout
+        self._next_id = 1
+        self._lines: "queue.Queue[Any]" = queue.Queue()
+        self._stash: Dict[Any, Dict[str, Any]] = {}
+        self._stderr_tail: Deque[str] = collections.deque(maxlen=STDERR_TAIL_LINES)
+        self._stderr_lock = threading.Lock()
+        self._eof = False
+        self._write_lock = threading.Lock()
+        self._closed = False
+        self._stdout_thread = threading.Thread(
+            target=self._pump_stdout, name="krigopt-stdout", daemon=True
+        )
+        self._stdout_thread.start()
+        self._stderr_thread: Optional[threading.Thread] = None
+        if stderr is not None:
+            self._stderr_thread = threading.Thread(
+                target=self._pump_stderr, args=(stderr,), name="krigopt-stderr", daemon=True
+            )
+            self._stderr_thread.start()
+
+    @classmethod
+    def start(
+        cls,
+        args: Sequence[str] = (),
+        *,
+        binary: Optional[str] = None,
+        timeout: float = DEFAULT_TIMEOUT,
+        cwd: Optional[str] = None,
+        env: Optional[Mapping[str, str]] = None,
+    ) -> "Client":
+        """Spawns ``BINARY serve ARGS...`` (binary: :func:`default_binary`)."""
+        exe = binary or default_binary()
+        proc = subprocess.Popen(
+            [exe, "serve", *args],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            cwd=cwd,
+            env=dict(env) if env is not None else None,
+        )
+        assert proc.stdin is not None and proc.stdout is not None and proc.stderr is not None
+        return cls(proc.stdout, proc.stdin, process=proc, stderr=proc.stderr, timeout=timeout)
+
+    # -- plumbing ---------------------------------------------------------------------------
+
+    def _pump_stdout(self) -> None:
+        try:
+            for raw in self._reader:
+                self._lines.put(raw)
+        except (OSError, ValueError):
+            pass
+        finally:
+            self._lines.put(_EOF)
+
+    def _pump_stderr(self, stream: IO[bytes]) -> None:
+        try:
+            for raw in stream:
+                with self._stderr_lock:
+                    self._stderr_tail.append(raw.decode("utf-8", "replace").rstrip("\n"))
+        except (OSError, ValueError):
+            pass
+
+    @property
+    def process(self) -> Optional[subprocess.Popen]:
+        """The server process, when this client started it."""
+        return self._process
+
+    def stderr_tail(self) -> str:
+        """The last lines the server wrote to stderr (when its stderr is drained here)."""
+        with self._stderr_lock:
+            return "\n".join(self._stderr_tail)
+
+    def _died(self, what: str) -> ServerDied:
+        code: Optional[int] = None
+        if self._process is not None:
+            try:
+                code = self._process.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                code = None
+        if self._stderr_thread is not None:
+            # The pipe closes when the process exits; let the drain thread reach it.
+            self._stderr_thread.join(timeout=2.0)
+        tail = self.stderr_tail()
+        status = "still running" if code is None and self._process is not None else (
+            f"exit status {code}" if code is not None else "exit status unknown")
+        msg = f"krigopt serve is gone ({what}; {status})"
+        if tail:
+            msg += "\n--- last stderr lines:\n" + tail
+        return ServerDied(msg, returncode=code, stderr_tail=tail)
+
+    def send_line(self, line: str) -> None:
+        """Writes one raw line (no newline needed) to the server; for tests and debugging."""
+        data = (line.rstrip("\n") + "\n").encode("utf-8")
+        with self._write_lock:
+            try:
+                self._writer.write(data)
+                self._writer.flush()
+            except (BrokenPipeError, OSError, ValueError) as e:
+                raise self._died(f"writing the request failed: {e}") from None
+
+    def read_response(self, expect_id: Any = None, timeout: Optional[float] = None) -> Dict[str, Any]:
+        """The next response (the one with ``expect_id`` when given; others are kept for
+        later). Raises :class:`ServerTimeout` or :class:`ServerDied`, never blocks for good."""
+        if expect_id is not None and expect_id in self._stash:
+            return self._stash.pop(expect_id)
+        limit = self.timeout if timeout is None else timeout
+        deadline = time.monotonic() + limit
+        while True:
+            if self._eof:
+                raise self._died("its stdout closed")
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise ServerTimeout(
+                    f"no response from krigopt serve within {limit:g} s",
+                    stderr_tail=self.stderr_tail(),
+                )
+            try:
+                raw = self._lines.get(timeout=remaining)
+            except queue.Empty:
+                continue
+            if raw is _EOF:
+                self._eof = True
+                continue
+            try:
+                msg = json.loads(raw)
+            except ValueError as e:
+                raise ProtocolViolation(f"not JSON on the server's stdout ({e}): {raw[:200]!r}")
+            if not isinstance(msg, dict) or ("result" not in msg and "error" not in msg):
+                raise ProtocolViolation(f"not a response: {str(msg)[:200]}")
+            rid = msg.get("id")
+            if expect_id is None or rid == expect_id or rid is None:
+                return msg
+            self._stash[rid] = msg
+
+    def call(self, method: str, params: Optional[Mapping[str, Any]] = None,
+             timeout: Optional[float] = None) -> Any:
+        """Sends one request and returns its result; an error response raises the exception
+        class of its code."""
+        if self._closed:
+            raise KrigoptError("the client is closed")
+        rid = self._next_id
+        self._next_id += 1
+        req: Dict[str, Any] = {"jsonrpc": "2.0", "id": rid, "method": method}
+        if params is not None:
+            req["params"] = _finite_or_none(dict(params))
+        self.send_line(json.dumps(req, allow_nan=False, separators=(",", ":")))
+        resp = self.read_response(rid, timeout)
+        if "error" in resp:
+            err = resp["error"]
+            raise error_from_response(err if isinstance(err, dict) else {"message": str(err)})
+        return resp.get("result")
+
+    def call_raw(self, line: str, timeout: Optional[float] = None) -> Any:
+        """Sends a raw line and returns the next response's result (raising on an error)."""
+        self.send_line(line)
+        resp = self.read_response(None, timeout)
+        if "error" in resp:
+            raise error_from_response(resp["error"])
+        return resp.get("result")
+
+    # -- methods ----------------------------------------------------------------------------
+
+    def initialize(self, versions: Iterable[int] = PROTOCOL_VERSIONS, name: str = "krigopt_client",
+                   version: str = "1.0") -> Dict[str, Any]:
+        """Negotiates the protocol version; returns the problem, budget, strategy and seed."""
+        return self.call("initialize", {
+            "protocol": {"versions": list(versions)},
+            "client": {"name": name, "version": version},
+        })
+
+    def ask(self, n: int = 1) -> AskResult:
+        """Up to ``n`` new trials (fewer when the budget is spent; then ``done`` is true)."""
+        r = self.call("ask", {"n": n})
+        trials = [Trial(int(t["trial"]), [float(v) for v in t["x"]], int(t["seed"]))
+                  for t in r.get("trials", [])]
+        return AskResult(trials, bool(r.get("done", False)))
+
+    def tell(
+        self,
+        trial: Union[int, Trial],
+        y: Optional[float] = None,
+        *,
+        failure: Optional[str] = None,
+        outputs: Optional[Mapping[str, float]] = None,
+    ) -> Dict[str, Any]:
+        """Tells one result: ``tell(7, 0.5)``, or a failure ``tell(7, failure="diverged")``.
+        A non-finite ``y`` is recorded as a failure ("non-finite objective")."""
+        return self.call("tell", self._result(trial, y, failure, outputs))
+
+    def tell_many(self, results: Iterable[Mapping[str, Any]]) -> Dict[str, Any]:
+        """Tells several results at once (all or nothing): each a dict like
+        ``{"trial": 7, "y": 0.5}`` or ``{"x": [...], "y": 0.5}``."""
+        return self.call("tell", {"results": [dict(r) for r in results]})
+
+    def tell_point(self, x: Sequence[float], y: Optional[float] = None, *,
+                   failure: Optional[str] = None,
+                   outputs: Optional[Mapping[str, float]] = None) -> Dict[str, Any]:
+        """Tells a point that was never asked (warm start); it gets the next trial number."""
+        p = self._result(None, y, failure, outputs)
+        p["x"] = [float(v) for v in x]
+        return self.call("tell", p)
+
+    @staticmethod
+    def _result(trial: Union[int, Trial, None], y: Optional[float], failure: Optional[str],
+                outputs: Optional[Mapping[str, float]]) -> Dict[str, Any]:
+        p: Dict[str, Any] = {}
+        if trial is not None:
+            p["trial"] = trial.trial if isinstance(trial, Trial) else int(trial)
+        if failure is not None:
+            p.update({"y": None, "status": "failed", "message": failure})
+        else:
+            p["y"] = None if y is None else float(y)
+        if outputs:
+            p["outputs"] = {k: float(v) for k, v in outputs.items()}
+        return p
+
+    def best(self) -> Optional[Dict[str, Any]]:
+        """``{"trial","x","y","evaluations"}`` of the best result, or None."""
+        return self.call("best", {})
+
+    def status(self) -> Dict[str, Any]:
+        """Evaluations, failures, pending trials, budget, phase and the current model."""
+        return self.call("status", {})
+
+    def checkpoint(self, path: str) -> Dict[str, Any]:
+        """Has the server write its state to ``path`` (resume with ``serve --resume PATH``)."""
+        return self.call("checkpoint", {"path": str(path)})
+
+    def evaluate(self, x: Sequence[float], trial: int = 0, seed: int = 0,
+                 replicate: int = 0) -> Dict[str, Any]:
+        """Evaluates ``x`` with the server's plugin (``serve --plugin``); does not tell."""
+        return self.call("evaluate", {"trial": trial, "replicate": replicate,
+                                      "x": [float(v) for v in x], "seed": seed})
+
+    def shutdown(self) -> None:
+        """Announces the end of the session (the server exits at EOF)."""
+        self.call("shutdown", {})
+
+    def close(self, timeout: float = 10.0) -> Optional[int]:
+        """Sends ``shutdown`` if the server is alive, closes its stdin and waits for it to
+        exit (killing it after ``timeout`` seconds). Returns the exit status. Safe to call
+        again and after the server died."""
+        if self._closed:
+            return self._process.returncode if self._process is not None else None
+        alive = self._process is None or self._process.poll() is None
+        if alive and not self._eof:
+            try:
+                self.call("shutdown", {}, timeout=timeout)
+            except KrigoptError:
+                pass
+        self._closed = True
+        try:
+            self._writer.close()
+        except OSError:
+            pass
+        if self._process is None:
+            return None
+        try:
+            code = self._process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self._process.kill()
+            code = self._process.wait()
+        self._release()
+        return code
+
+    def _release(self) -> None:
+        """Closes the pipes once the server is gone (their threads have reached EOF)."""
+        self._stdout_thread.join(timeout=2.0)
+        if self._stderr_thread is not None:
+            self._stderr_thread.join(timeout=2.0)
+        streams = [self._writer, self._reader]
+        if self._process is not None and self._process.stderr is not None:
+            streams.append(self._process.stderr)
+        for s in streams:
+            try:
+                s.close()
+            except (OSError, ValueError):
+                pass
+
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()

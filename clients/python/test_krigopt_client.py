@@ -1,0 +1,194 @@
+"""Tests of krigopt_client against a real ``krigopt serve``.
+
+Run: ``python3 -m unittest -v clients/python/test_krigopt_client.py`` (binary: ``$KRIGOPT_BIN``,
+else ``target/debug/krigopt``). The ask-latency measurement prints its numbers.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import statistics
+import sys
+import tempfile
+import time
+import unittest
+from typing import List, Sequence
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import krigopt_client as kc  # noqa: E402
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+BINARY = os.environ.get("KRIGOPT_BIN") or os.path.normpath(
+    os.path.join(HERE, "..", "..", "target", "debug", "krigopt"))
+
+SPACE = """[[problem.inputs]]
+name = "x0"
+lower = -5.0
+upper = 10.0
+
+[[problem.inputs]]
+name = "x1"
+lower = 0.0
+upper = 15.0
+"""
+
+
+def branin(x: Sequence[float]) -> float:
+    b, c, t = 5.1 / (4 * math.pi ** 2), 5 / math.pi, 1 / (8 * math.pi)
+    return (x[1] - b * x[0] ** 2 + c * x[0] - 6) ** 2 + 10 * (1 - t) * math.cos(x[0]) + 10
+
+
+@unittest.skipUnless(os.path.exists(BINARY), f"krigopt binary not found at {BINARY}; "
+                     "build it (cargo build -p krigopt) or set KRIGOPT_BIN")
+class ClientTest(unittest.TestCase):
+    def setUp(self) -> None:
+        self.tmp = tempfile.TemporaryDirectory()
+        self.space = os.path.join(self.tmp.name, "space.toml")
+        with open(self.space, "w") as f:
+            f.write(SPACE)
+
+    def tearDown(self) -> None:
+        self.tmp.cleanup()
+
+    def start(self, *extra: str, timeout: float = 60.0) -> kc.Client:
+        c = kc.Client.start(["--space", self.space, *extra], binary=BINARY, timeout=timeout)
+        self.addCleanup(self._cleanup, c)
+        return c
+
+    @staticmethod
+    def _cleanup(c: kc.Client) -> None:
+        p = c.process
+        if p is not None and p.poll() is None:
+            p.kill()
+            p.wait()
+        c.close()
+
+    def test_session(self) -> None:
+        c = self.start("--budget", "20")
+        init = c.initialize()
+        self.assertEqual(init["protocol"]["version"], 1)
+        self.assertEqual([i["name"] for i in init["problem"]["inputs"]], ["x0", "x1"])
+        self.assertEqual(init["budget"], 20)
+        batch = c.ask(2)
+        self.assertEqual([t.trial for t in batch.trials], [0, 1])
+        self.assertFalse(batch.done)
+        r = c.tell(batch.trials[1], 12.5, outputs={"ise": 0.1})
+        self.assertEqual(r["evaluations"], 1)
+        self.assertEqual(r["best"]["trial"], 1)
+        r = c.tell(0, float("nan"))  # a failure, sent as null
+        self.assertEqual(c.status()["failed"], 1)
+        r = c.tell_point([1.0, 2.0], 30.0)
+        self.assertEqual(r["evaluations"], 3)
+        b = c.best()
+        self.assertEqual(b["y"], 12.5)
+        path = os.path.join(self.tmp.name, "state.bin")
+        self.assertEqual(c.checkpoint(path)["path"], path)
+        self.assertTrue(os.path.exists(path))
+        self.assertEqual(c.close(), 0)
+        self.assertIn("best y = 12.5", c.stderr_tail())
+
+    def test_each_error_code_has_its_class(self) -> None:
+        c = self.start("--budget", "10")
+        with self.assertRaises(kc.ParseError) as e:
+            c.call_raw("{oops")
+        self.assertEqual(e.exception.code, -32700)
+        with self.assertRaises(kc.InvalidRequest):
+            c.call_raw("[1, 2]")
+        with self.assertRaises(kc.MethodNotFound):
+            c.call("frobnicate", {})
+        with self.assertRaises(kc.MethodNotFound):
+            c.evaluate([0.0, 0.0])
+        with self.assertRaises(kc.InvalidParams) as e:
+            c.ask(0)
+        self.assertIn("n:", e.exception.message)
+        with self.assertRaises(kc.InvalidParams) as e:
+            c.tell_point([1.0], 2.0)
+        self.assertIn("x has 1 values, the problem has 2 inputs", str(e.exception))
+        with self.assertRaises(kc.InternalError):
+            c.checkpoint(os.path.join(self.tmp.name, "no", "such", "dir", "s.bin"))
+        with self.assertRaises(kc.UnsupportedVersion) as e:
+            c.initialize(versions=[2, 3])
+        self.assertEqual(e.exception.data, {"supported": [1]})
+        with self.assertRaises(kc.UnknownTrial):
+            c.tell(99, 1.0)
+        t = c.ask().trials[0]
+        c.tell(t, 1.0)
+        with self.assertRaises(kc.AlreadyTold):
+            c.tell(t, 1.0)
+        for cls in (kc.ParseError, kc.InvalidRequest, kc.MethodNotFound, kc.InvalidParams,
+                    kc.InternalError, kc.UnsupportedVersion, kc.UnknownTrial, kc.AlreadyTold,
+                    kc.ServerDied, kc.ServerTimeout):
+            self.assertTrue(issubclass(cls, kc.KrigoptError))
+        # Still alive after all of that.
+        self.assertEqual(c.status()["evaluations"], 1)
+        self.assertEqual(c.close(), 0)
+
+    def test_killed_server_raises_with_status_instead_of_hanging(self) -> None:
+        c = self.start("--budget", "10")
+        c.initialize()
+        c.ask(1)
+        assert c.process is not None
+        os.kill(c.process.pid, signal.SIGKILL)
+        t0 = time.monotonic()
+        with self.assertRaises(kc.ServerDied) as e:
+            c.tell(0, 1.0)
+            c.status()
+        self.assertLess(time.monotonic() - t0, 10.0)
+        self.assertEqual(e.exception.returncode, -signal.SIGKILL)
+        self.assertIn("exit status -9", str(e.exception))
+
+    def test_bad_flags_report_exit_status_and_stderr(self) -> None:
+        c = kc.Client.start(["--space", os.path.join(self.tmp.name, "missing.toml")],
+                            binary=BINARY, timeout=30.0)
+        self.addCleanup(self._cleanup, c)
+        with self.assertRaises(kc.ServerDied) as e:
+            c.initialize()
+        self.assertEqual(e.exception.returncode, 2)
+        self.assertIn("missing.toml", e.exception.stderr_tail)
+
+    def test_hung_server_times_out(self) -> None:
+        c = self.start("--budget", "10", timeout=1.0)
+        c.initialize()
+        assert c.process is not None
+        os.kill(c.process.pid, signal.SIGSTOP)
+        try:
+            t0 = time.monotonic()
+            with self.assertRaises(kc.ServerTimeout):
+                c.status()
+            self.assertLess(time.monotonic() - t0, 5.0)
+        finally:
+            os.kill(c.process.pid, signal.SIGCONT)
+
+    def test_ask_latency_at_150_evaluations(self) -> None:
+        c = self.start("--budget", "150")
+        c.initialize()
+        latencies: List[float] = []
+        t = c.ask().trials[0]
+        while True:
+            t0 = time.perf_counter()
+            c.tell(t, branin(t.x))
+            batch = c.ask()
+            latencies.append(time.perf_counter() - t0)
+            if not batch.trials:
+                break
+            t = batch.trials[0]
+        st = c.status()
+        self.assertEqual(st["evaluations"], 150)
+        self.assertEqual(st["phase"], "done")
+        best = c.best()
+        self.assertLess(best["y"], 0.5)
+        # The last 20 tell→ask round trips are the ones with about 150 points in the model.
+        tail = latencies[-21:-1]
+        print(f"\nask latency (tell sent -> next ask answered), {len(latencies)} rounds: "
+              f"median {statistics.median(latencies) * 1e3:.1f} ms over the run, "
+              f"median {statistics.median(tail) * 1e3:.1f} ms / max {max(tail) * 1e3:.1f} ms "
+              f"over the last 20 (130-150 evaluations); best y = {best['y']:.4f}",
+              file=sys.stderr)
+        self.assertEqual(c.close(), 0)
+
+
+if __name__ == "__main__":
+    unittest.main()
