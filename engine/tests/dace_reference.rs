@@ -357,3 +357,23 @@ fn test_data_generator_reproduces_the_reference_designs() {
         assert!((a - b).abs() <= 1e-14 * b.abs().max(1.0), "{a} vs {b}");
     }
 }
+
+#[test]
+fn parallel_batch_prediction_equals_sequential() {
+    let set = load("dace_b_sinquad5_d5_n50.json");
+    let data = TrainingSet::new(&set.x, &set.y, set.dim).unwrap();
+    let spec = KrigingSpec::default();
+    let (model, _) = fit(
+        &data,
+        &spec,
+        &ThetaChoice::Fixed(vec![0.3, 0.5, 0.7, 0.9, 1.1]),
+    )
+    .unwrap();
+    let many = krigopt::testdata::sinquad5_dataset(10, 1000, 9).x_test;
+    let (mut y1, mut m1) = (vec![0.0; 1000], vec![0.0; 1000]);
+    let (mut y2, mut m2) = (vec![0.0; 1000], vec![0.0; 1000]);
+    model.predict_batch(&many, &mut y1, Some(&mut m1), &mut Default::default());
+    model.predict_batch_parallel(&many, &mut y2, Some(&mut m2), 3);
+    assert_eq!(y1, y2);
+    assert_eq!(m1, m2);
+}

@@ -6,7 +6,7 @@
 //! time per adaptive step.
 
 use super::Failure;
-use crate::kriging::Correlation;
+use crate::kriging::{Correlation, Regression};
 use crate::optimizer::{Optimizer, OptimizerConfig, Outcome, StrategyConfig};
 use crate::space::{Dimension, Space};
 use crate::strategy::candidate::CandidateSettings;
@@ -102,6 +102,17 @@ pub fn run(
         s.surrogate.correlation = c;
         StrategyConfig::Candidate(s)
     };
+    let nugget = |c: Correlation, r: Regression| {
+        let mut s = CandidateSettings::default();
+        s.surrogate.correlation = c;
+        s.surrogate.regression = r;
+        s.surrogate.nugget = crate::kriging::Nugget::Fitted {
+            initial: 1e-6,
+            lower: 1e-10,
+            upper: 1.0,
+        };
+        StrategyConfig::Candidate(s)
+    };
     let strategies: Vec<(String, StrategyConfig)> = vec![
         (
             "candidate (default, gauss)".into(),
@@ -113,15 +124,12 @@ pub fn run(
         ),
         ("candidate, spline".into(), with_corr(Correlation::Spline)),
         ("candidate, exp".into(), with_corr(Correlation::Exp)),
-        ("candidate, fitted nugget".into(), {
-            let mut s = CandidateSettings::default();
-            s.surrogate.nugget = crate::kriging::Nugget::Fitted {
-                initial: 1e-6,
-                lower: 1e-10,
-                upper: 1.0,
-            };
-            StrategyConfig::Candidate(s)
-        }),
+        ("candidate, fitted nugget".into(), nugget(Correlation::Gauss, Regression::Constant)),
+        ("candidate, fitted nugget, exp".into(), nugget(Correlation::Exp, Regression::Constant)),
+        (
+            "candidate, fitted nugget, quadratic".into(),
+            nugget(Correlation::Gauss, Regression::Quadratic),
+        ),
         ("candidate, 2 theta starts".into(), {
             let mut s = CandidateSettings::default();
             s.surrogate.extra_starts = 1;

@@ -631,7 +631,25 @@ pub fn fit(
                          initial {initial}, lower {lower}, upper {upper}"
                     )));
                 }
-                t0.push(initial);
+                // boxmin's multiplicative steps cover a factor of a few per round, too little
+                // for a nugget that may sit anywhere in [lower, upper]: first scan 13
+                // log-spaced values at theta0 (plus the given initial) and start from the best.
+                let mut best = (f64::INFINITY, initial);
+                let steps = 12;
+                for k in 0..=steps + 1 {
+                    let nu = if k > steps {
+                        initial
+                    } else {
+                        (lower.ln() + (upper.ln() - lower.ln()) * k as f64 / steps as f64).exp()
+                    };
+                    let mut p = t0.clone();
+                    p.push(nu);
+                    let v = lik.psi(&p)?;
+                    if v < best.0 {
+                        best = (v, nu);
+                    }
+                }
+                t0.push(best.1);
                 lo.push(lower);
                 up.push(upper);
             }

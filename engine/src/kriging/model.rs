@@ -150,6 +150,45 @@ impl KrigingModel {
         }
     }
 
+    /// [`KrigingModel::predict_batch`] split over `threads` scoped threads (each with its own
+    /// workspace). For large batches outside the optimizer's worker pool, e.g. `krigopt fit`.
+    pub fn predict_batch_parallel(
+        &self,
+        x: &[f64],
+        y: &mut [f64],
+        mse: Option<&mut [f64]>,
+        threads: usize,
+    ) {
+        let rows = y.len();
+        let threads = threads.clamp(1, rows.div_ceil(BLOCK).max(1));
+        if threads == 1 {
+            self.predict_batch(x, y, mse, &mut PredictWorkspace::default());
+            return;
+        }
+        let chunk = rows.div_ceil(threads);
+        let d = self.dim;
+        std::thread::scope(|scope| match mse {
+            Some(m) => {
+                for ((yc, mc), xc) in y
+                    .chunks_mut(chunk)
+                    .zip(m.chunks_mut(chunk))
+                    .zip(x.chunks(chunk * d))
+                {
+                    scope.spawn(move || {
+                        self.predict_batch(xc, yc, Some(mc), &mut PredictWorkspace::default())
+                    });
+                }
+            }
+            None => {
+                for (yc, xc) in y.chunks_mut(chunk).zip(x.chunks(chunk * d)) {
+                    scope.spawn(move || {
+                        self.predict_batch(xc, yc, None, &mut PredictWorkspace::default())
+                    });
+                }
+            }
+        });
+    }
+
     /// Overwrites `f` with `u = G⁻ᵀ(F̃ᵀr̃ − f)`.
     fn solve_u(&self, rt: &[f64], f: &mut [f64]) {
         let (n, p) = (self.n, self.n_terms());
