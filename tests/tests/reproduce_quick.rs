@@ -1,0 +1,195 @@
+//! `krigopt reproduce all` in quick mode (2 runs, 60 evaluations of 2 realizations, 20 SLHD
+//! points): every table has all its rows, every figure is a well-formed, titled SVG, a rerun
+//! reuses every stored run and writes the same tables, and a stored run equals what
+//! `krigopt run --plugin microgrid` does with the same flags and seed (the reproduction simulates
+//! in-process; this pins it to the plugin path bit for bit).
+
+use krigopt_tests::{describe, krigopt_bin, plugin_cdylib, scratch_dir};
+use std::path::Path;
+use std::process::{Command, Output, Stdio};
+use std::time::Instant;
+
+const QUICK: [&str; 12] = [
+    "--runs",
+    "2",
+    "--budget",
+    "60",
+    "--initial",
+    "20",
+    "--repeats",
+    "2",
+    "--realizations",
+    "10",
+    "--workers",
+    "2",
+];
+
+fn krigopt_with_plugins(args: &[&str]) -> Output {
+    let plugin = plugin_cdylib("krigopt-microgrid");
+    let dir = plugin.parent().expect("plugin folder").to_path_buf();
+    Command::new(krigopt_bin())
+        .args(args)
+        .env("KRIGOPT_PLUGIN_PATH", dir)
+        .stdin(Stdio::null())
+        .output()
+        .expect("run krigopt")
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Data rows of a Markdown table (lines starting with '|', minus header and separator).
+fn md_rows(text: &str) -> Vec<&str> {
+    let lines: Vec<&str> = text.lines().filter(|l| l.starts_with('|')).collect();
+    lines.into_iter().skip(2).collect()
+}
+
+fn check_svg(path: &Path, title: &str) {
+    let svg = read(path);
+    let name = path.display();
+    assert!(svg.starts_with("<svg"), "{name} does not start with <svg");
+    assert!(svg.trim_end().ends_with("</svg>"), "{name} is not closed");
+    assert_eq!(
+        svg.matches("<svg").count(),
+        svg.matches("</svg>").count(),
+        "{name}: unbalanced <svg> elements"
+    );
+    assert!(svg.contains(title), "{name} has no title '{title}'");
+    assert!(svg.contains("<polyline"), "{name} draws no line");
+}
+
+#[test]
+fn quick_reproduction_writes_complete_tables_and_figures_and_resumes() {
+    let out = scratch_dir("reproduce-quick");
+    let out_s = out.to_str().expect("utf-8 path").to_string();
+    let mut args = vec!["reproduce", "all", "--out", &out_s];
+    args.extend(QUICK);
+    // Build the binary and the plugin before timing the reproduction itself.
+    let _ = (krigopt_bin(), plugin_cdylib("krigopt-microgrid"));
+    let started = Instant::now();
+    let first = krigopt_with_plugins(&args);
+    let first_time = started.elapsed().as_secs_f64();
+    assert!(first.status.success(), "{}", describe(&first));
+    let summary: serde_json::Value =
+        serde_json::from_slice(&first.stdout).expect("summary JSON on stdout");
+    assert_eq!(summary["runs"], 28, "7 optimizers x 2 controllers x 2 runs");
+    assert_eq!(summary["runs_computed"], 28);
+    eprintln!("quick reproduction: {first_time:.1} s");
+
+    let t2 = read(&out.join("table2.md"));
+    assert_eq!(md_rows(&t2).len(), 14, "{t2}");
+    for label in [
+        "Exponential",
+        "Gaussian",
+        "Linear",
+        "Sphere",
+        "Spline",
+        "GA",
+        "krigopt default",
+    ] {
+        assert_eq!(
+            md_rows(&t2)
+                .iter()
+                .filter(|r| r.starts_with(&format!("| {label}")))
+                .count(),
+            2,
+            "{label} PID and FOPID rows in\n{t2}"
+        );
+    }
+    let csv = read(&out.join("table2.csv"));
+    let header: Vec<&str> = csv.lines().next().unwrap_or("").split(',').collect();
+    for col in [
+        "optimizer",
+        "controller",
+        "J_min",
+        "mean",
+        "std",
+        "paper_J_min",
+        "paper_mean",
+        "paper_std",
+    ] {
+        assert!(header.contains(&col), "table2.csv lacks {col}: {header:?}");
+    }
+    assert_eq!(csv.lines().count(), 15, "{csv}");
+    // The paper's spline FOPID values sit beside ours.
+    assert!(
+        csv.contains("Spline,fopid,2,") && csv.contains(",0.00382,0.00604,0.0023"),
+        "{csv}"
+    );
+    assert_eq!(md_rows(&read(&out.join("table3.md"))).len(), 14);
+    assert_eq!(read(&out.join("table3.csv")).lines().count(), 15);
+    assert_eq!(
+        md_rows(&read(&out.join("table4.md"))).len(),
+        16,
+        "8 parameters x 2"
+    );
+    assert_eq!(read(&out.join("table4.csv")).lines().count(), 17);
+    let claims = read(&out.join("claims.md"));
+    assert!(
+        claims.contains("switching transients") && claims.contains("Table 4"),
+        "{claims}"
+    );
+
+    for n in 4..=13 {
+        check_svg(&out.join(format!("fig{n:02}.svg")), &format!("Fig. {n} —"));
+    }
+
+    // A rerun reuses every stored run and reproduces the tables exactly.
+    let second = krigopt_with_plugins(&args);
+    assert!(second.status.success(), "{}", describe(&second));
+    let summary: serde_json::Value = serde_json::from_slice(&second.stdout).expect("JSON");
+    assert_eq!(summary["runs_computed"], 0, "{}", describe(&second));
+    assert_eq!(read(&out.join("table2.csv")), csv);
+
+    // The stored spline PID run, seed 1, equals `krigopt run` through the plugin.
+    let run_out = out.join("krigopt-run");
+    let run_s = run_out.to_str().expect("utf-8").to_string();
+    let run = krigopt_with_plugins(&[
+        "run",
+        "--plugin",
+        "microgrid",
+        "--set",
+        "controller=pid",
+        "--strategy",
+        "candidate",
+        "--preset",
+        "paper",
+        "--correlation",
+        "spline",
+        "--initial",
+        "20",
+        "--budget",
+        "60",
+        "--repeats",
+        "2",
+        "--seed",
+        "1",
+        "--workers",
+        "2",
+        "--out",
+        &run_s,
+        "--quiet",
+        "--progress",
+        "never",
+    ]);
+    assert!(run.status.success(), "{}", describe(&run));
+    let via_run: serde_json::Value = serde_json::from_slice(&run.stdout).expect("summary");
+    let stored: serde_json::Value =
+        serde_json::from_str(&read(&out.join("runs/spline/pid/seed001.json"))).expect("run JSON");
+    assert_eq!(via_run["best"]["y"], stored["best_y"], "best J differs");
+    assert_eq!(via_run["best"]["x"], stored["best_x"], "best x differs");
+
+    // Usage errors exit 2 and name the flag.
+    let bad = krigopt_with_plugins(&[
+        "reproduce",
+        "all",
+        "--set",
+        "controller=pid",
+        "--out",
+        &out_s,
+    ]);
+    assert_eq!(bad.status.code(), Some(2), "{}", describe(&bad));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--controllers"));
+    let _ = std::fs::remove_dir_all(&out);
+}
