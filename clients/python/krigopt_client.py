@@ -297,6 +297,19 @@ class Client:
         assert proc.stdin is not None and proc.stdout is not None and proc.stderr is not None
         return cls(proc.stdout, proc.stdin, process=proc, stderr=proc.stderr, timeout=timeout)
 
+    @classmethod
+    def attach(
+        cls,
+        reader: IO[bytes],
+        writer: IO[bytes],
+        *,
+        stderr: Optional[IO[bytes]] = None,
+        timeout: float = DEFAULT_TIMEOUT,
+    ) -> "Client":
+        """Attaches to a server started elsewhere: ``reader`` is its stdout, ``writer`` its
+        stdin (binary streams, e.g. of ``ssh host krigopt serve ...``)."""
+        return cls(reader, writer, stderr=stderr, timeout=timeout)
+
     # -- plumbing ---------------------------------------------------------------------------
 
     def _pump_stdout(self) -> None:
@@ -440,7 +453,8 @@ class Client:
         outputs: Optional[Mapping[str, float]] = None,
     ) -> Dict[str, Any]:
         """Tells one result: ``tell(7, 0.5)``, or a failure ``tell(7, failure="diverged")``.
-        A non-finite ``y`` is recorded as a failure ("non-finite objective")."""
+        A non-finite ``y`` (NaN, inf) is recorded as a failure ("non-finite objective");
+        ``y=None`` without ``failure`` raises ValueError."""
         return self.call("tell", self._result(trial, y, failure, outputs))
 
     def tell_many(self, results: Iterable[Mapping[str, Any]]) -> Dict[str, Any]:
@@ -464,8 +478,12 @@ class Client:
             p["trial"] = trial.trial if isinstance(trial, Trial) else int(trial)
         if failure is not None:
             p.update({"y": None, "status": "failed", "message": failure})
+        elif y is None:
+            # Almost always a bug in the caller (a forgotten return value); say so here rather
+            # than have the server record a "non-finite objective" failure.
+            raise ValueError("tell needs y (a number) or failure='message'")
         else:
-            p["y"] = None if y is None else float(y)
+            p["y"] = float(y)
         if outputs:
             p["outputs"] = {k: float(v) for k, v in outputs.items()}
         return p

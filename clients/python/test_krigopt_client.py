@@ -80,6 +80,8 @@ class ClientTest(unittest.TestCase):
         self.assertEqual(r["best"]["trial"], 1)
         r = c.tell(0, float("nan"))  # a failure, sent as null
         self.assertEqual(c.status()["failed"], 1)
+        with self.assertRaises(ValueError):
+            c.tell(5)
         r = c.tell_point([1.0, 2.0], 30.0)
         self.assertEqual(r["evaluations"], 3)
         b = c.best()
