@@ -341,12 +341,16 @@ impl Server {
             .is_some_and(|t| t.status == Status::Pending)
     }
 
-    /// Checks one `tell` entry; `prefix` locates it in the request (`results[2].`).
-    fn check_item(&self, value: &Value, prefix: &str) -> Result<Checked, RpcError> {
+    /// Checks one `tell` entry; `index` locates it in `results` (messages then start with
+    /// `results[2].y:` for a field, `results[2]:` for the entry).
+    fn check_item(&self, value: &Value, index: Option<usize>) -> Result<Checked, RpcError> {
+        let prefix = index.map_or(String::new(), |i| format!("results[{i}]."));
+        let entry = index.map_or(String::new(), |i| format!("results[{i}]: "));
+        let prefix = prefix.as_str();
         let at = |m: String| RpcError::invalid_params(format!("{prefix}{m}"));
         if !value.is_object() {
-            return Err(at(format!(
-                "expected an object like {{\"trial\":7,\"y\":0.5}}, found {}",
+            return Err(RpcError::invalid_params(format!(
+                "{entry}expected an object like {{\"trial\":7,\"y\":0.5}}, found {}",
                 kind(value)
             )));
         }
@@ -386,9 +390,9 @@ impl Server {
                 let t = self
                     .optimizer
                     .trial(trial)
-                    .ok_or_else(|| tell_error(prefix, TellError::UnknownTrial { trial, asked }))?;
+                    .ok_or_else(|| tell_error(&entry, TellError::UnknownTrial { trial, asked }))?;
                 if t.status != Status::Pending {
-                    return Err(tell_error(prefix, TellError::AlreadyTold(trial)));
+                    return Err(tell_error(&entry, TellError::AlreadyTold(trial)));
                 }
                 if let Some(x) = x {
                     let same = x.len() == t.x.len()
@@ -447,19 +451,18 @@ impl Server {
             }
             let mut seen = HashSet::new();
             for (i, v) in list.iter().enumerate() {
-                let prefix = format!("results[{i}].");
-                let c = self.check_item(v, &prefix)?;
+                let c = self.check_item(v, Some(i))?;
                 if let Target::Trial(t) = c.target {
                     if !seen.insert(t) {
                         return Err(RpcError::already_told(format!(
-                            "{prefix}trial {t} appears twice in this request"
+                            "results[{i}]: trial {t} appears twice in this request"
                         )));
                     }
                 }
                 items.push(c);
             }
         } else {
-            items.push(self.check_item(&req.params, "")?);
+            items.push(self.check_item(&req.params, None)?);
         }
         let accepted = items.len();
         let mut records = Vec::with_capacity(accepted);

@@ -377,6 +377,30 @@ fn every_error_code_and_the_server_reads_on() {
 
     // -32002 / -32003.
     s.err("tell", json!({"trial": 7, "y": 1.0}), -32002);
+    let e = s.err(
+        "tell",
+        json!({"results": [{"trial": 0, "y": 1}, {"trial": 8, "y": 2}]}),
+        -32002,
+    );
+    assert!(
+        e["message"]
+            .as_str()
+            .unwrap()
+            .starts_with("results[1]: unknown trial 8"),
+        "{e}"
+    );
+    let e = s.err(
+        "tell",
+        json!({"results": [{"trial": 0, "y": 1}, 5]}),
+        -32602,
+    );
+    assert!(
+        e["message"]
+            .as_str()
+            .unwrap()
+            .starts_with("results[1]: expected an object"),
+        "{e}"
+    );
     s.ok("tell", json!({"trial": 0, "y": 3.0}));
     let e = s.err("tell", json!({"trial": 0, "y": 3.0}), -32003);
     assert_eq!(e["message"], "trial 0 was already told");
