@@ -84,6 +84,8 @@ pub struct Server {
 }
 
 /// One entry of `tell`: `{"trial":7,"y":0.1}`, a failure, or a warm-start point `{"x":..}`.
+/// Unknown fields are refused (as in every params type here): a typo such as `"yy"` or
+/// `"output"` would otherwise be dropped silently and the result recorded without it.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct TellItem {
