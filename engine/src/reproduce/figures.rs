@@ -119,10 +119,10 @@ fn switch_on_times(tr: &Trace) -> Vec<f64> {
 
 /// Convergence statistics over runs: for each evaluation k, (mean, median, best, worst) of
 /// the best J so far.
-fn convergence(runs: &[&RunRecord]) -> [Vec<(f64, f64)>; 4] {
+fn convergence(runs: &[&RunRecord]) -> StatCurves {
     let curves: Vec<Vec<Option<f64>>> = runs.iter().map(|r| r.best_so_far()).collect();
     let len = curves.iter().map(Vec::len).max().unwrap_or(0);
-    let mut out: [Vec<(f64, f64)>; 4] = Default::default();
+    let mut out: StatCurves = Default::default();
     for k in 0..len {
         let v: Vec<f64> = curves
             .iter()
@@ -144,6 +144,9 @@ fn convergence(runs: &[&RunRecord]) -> [Vec<(f64, f64)>; 4] {
 }
 
 const STAT_NAMES: [&str; 4] = ["mean", "median", "best", "worst"];
+
+/// One curve per statistic of [`STAT_NAMES`].
+type StatCurves = [Vec<(f64, f64)>; 4];
 
 /// Every figure (file name, SVG) and the measured facts.
 pub fn all(
@@ -254,7 +257,7 @@ pub fn all(
         if !ctrls.contains(&c) {
             continue;
         }
-        let per_row: Vec<(&str, [Vec<(f64, f64)>; 4])> = ROWS
+        let per_row: Vec<(&str, StatCurves)> = ROWS
             .iter()
             .filter(|r| r.id != "ga")
             .map(|r| (r.label, convergence(&runs_of(runs, r.id, c))))

@@ -167,13 +167,18 @@ pub fn reproduce(target: Target, settings: &Settings) -> Result<Value, Reproduce
         write("limiters.csv", &facts.limiters_csv)?;
         fig_facts = Some(facts);
     }
-    if target == Target::All {
+    if want(Target::Table2) {
+        // With `table2` alone only the Table 2 claims can be checked.
         let claims = tables::claims(&t2, t4.as_ref(), fig_facts.as_ref());
         write("claims.md", &claims)?;
     }
     let wall = started.elapsed().as_secs_f64();
     let timing = format!(
-        "| quantity | value |\n|---|---|\n| command target | {target:?} |\n| runs per row | {} |\n| budget / initial / repeats | {} / {} / {} |\n| threads | {} |\n| runs computed / reused | {} / {} |\n| wall time of the runs | {:.1} s |\n| total wall time | {:.1} s |\n| load average at start | {} |\n| load average at end | {} |\n| microgrid --set | {} |\n",
+        "| quantity | value |\n|---|---|\n| command | `{}` |\n| command target | {target:?} |\n| runs per row | {} |\n| budget / initial / repeats | {} / {} / {} |\n| threads | {} |\n| runs computed / reused | {} / {} |\n| wall time of the runs | {:.1} s |\n| total wall time | {:.1} s |\n| load average at start | {} |\n| load average at end | {} |\n| microgrid --set | {} |\n",
+        std::iter::once("krigopt".to_string())
+            .chain(std::env::args().skip(1))
+            .collect::<Vec<_>>()
+            .join(" "),
         settings.runs,
         settings.budget,
         settings.initial,
@@ -191,7 +196,12 @@ pub fn reproduce(target: Target, settings: &Settings) -> Result<Value, Reproduce
             Value::Object(settings.sets.clone()).to_string()
         }
     );
-    write("timing.md", &timing)?;
+    // `timing.md` records the last invocation that computed runs, so a rerun that only reuses
+    // stored runs (e.g. to refresh a document) does not overwrite the real cost.
+    write("timing_last.md", &timing)?;
+    if computed > 0 || !out.join("timing.md").exists() {
+        write("timing.md", &timing)?;
+    }
     eprintln!(
         "reproduce: wrote {} files in {} ({wall:.1} s)",
         files.len(),

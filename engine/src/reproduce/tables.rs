@@ -130,57 +130,57 @@ pub fn table2(settings: &Settings, runs: &[RunRecord]) -> Table2 {
     }
 }
 
-const NAMES: [&str; 5] = ["Kp", "Ki", "Kd", "lambda", "mu"];
-
 /// Table 3: the best parameters of each row, with the J found (the 10-realization mean of the
 /// optimization) and the J re-evaluated on the common seeds (free of the selection bias of
 /// taking the minimum of noisy values).
 pub fn table3(settings: &Settings, runs: &[RunRecord]) -> Result<Table, ReproduceError> {
     let seeds = common_seeds(settings.realizations);
     let mut md = format!(
-        "Best parameters of each row (the best of its runs). J found: the mean over the {} realizations the optimizer saw; J fresh: the mean over {} common realizations no optimization used. Paper values from Pan & Das 2015, Table 3.\n\n",
+        "Best parameters of each row (the best of its runs). J found: the mean over the {} realizations the optimizer saw; J fresh: the mean over {} common realizations no optimization used; unstable fresh: the share of those that blew up (each counts as J = unstable_penalty). Paper values from Pan & Das 2015, Table 3.\n\n",
         settings.repeats, settings.realizations
     );
-    md.push_str("| optimizer | controller | seed | Kp | Ki | Kd | λ | μ | J found | J fresh | paper Kp | paper Ki | paper Kd | paper λ | paper μ |\n");
-    md.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
-    let mut csv = String::from("optimizer,controller,seed,Kp,Ki,Kd,lambda,mu,J_found,J_fresh,paper_Kp,paper_Ki,paper_Kd,paper_lambda,paper_mu\n");
+    md.push_str("| optimizer | controller | seed | Kp | Ki | Kd | λ | μ | J found | J fresh | unstable fresh | paper Kp | paper Ki | paper Kd | paper λ | paper μ |\n");
+    md.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    let mut csv = String::from("optimizer,controller,seed,Kp,Ki,Kd,lambda,mu,J_found,J_fresh,unstable_fresh,paper_Kp,paper_Ki,paper_Kd,paper_lambda,paper_mu\n");
     for row in ROWS.iter() {
         for &c in &settings.controllers {
             let Some(best) = best_run(runs, row.id, c) else {
                 continue;
             };
             let cfg = microgrid_config(settings, c)?;
-            let fresh = mean_of(&cfg, &best.best_x, &seeds).map_err(ReproduceError::Run)?[0];
+            let fresh_out = mean_of(&cfg, &best.best_x, &seeds).map_err(ReproduceError::Run)?;
+            let (fresh, unstable) = (fresh_out[0], fresh_out[4]);
             let cell = |v: Option<&f64>| v.map_or("–".to_string(), |v| format!("{v:.3}"));
             let p = paper::table3(row.id, c);
             let xs: Vec<String> = (0..5).map(|i| cell(best.best_x.get(i))).collect();
             let ps: Vec<String> = (0..5).map(|i| cell(p.and_then(|p| p.get(i)))).collect();
             md.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {} | {} |\n",
+                "| {} | {} | {} | {} | {} | {} | {:.0}% | {} |\n",
                 row.label,
                 c.to_uppercase(),
                 best.seed,
                 xs.join(" | "),
                 opt_num(best.best_y),
                 fmt_sig(fresh),
+                unstable * 100.0,
                 ps.join(" | ")
             ));
             let raw = |v: Option<&f64>| v.map_or(String::new(), |v| v.to_string());
             let xr: Vec<String> = (0..5).map(|i| raw(best.best_x.get(i))).collect();
             let pr: Vec<String> = (0..5).map(|i| raw(p.and_then(|p| p.get(i)))).collect();
             csv.push_str(&format!(
-                "{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{}\n",
                 row.label,
                 c,
                 best.seed,
                 xr.join(","),
                 best.best_y.map_or(String::new(), |v| v.to_string()),
                 fresh,
+                unstable,
                 pr.join(",")
             ));
         }
     }
-    let _ = NAMES;
     Ok(Table { markdown: md, csv })
 }
 
@@ -197,15 +197,40 @@ pub struct Table4Row {
     pub paper_nominal: f64,
 }
 
+/// How our change of J from nominal compares with the paper's.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Direction {
+    Same,
+    Differs,
+    /// |ΔJ| below 0.1 % of nominal: no direction to compare.
+    Flat,
+}
+
+impl Direction {
+    pub fn name(self) -> &'static str {
+        match self {
+            Direction::Same => "same",
+            Direction::Differs => "differs",
+            Direction::Flat => "flat",
+        }
+    }
+}
+
 impl Table4Row {
-    /// Whether our change from nominal has the paper's sign, for the increase and the decrease.
-    pub fn directions_match(&self) -> (bool, bool) {
-        let same = |ours: f64, theirs: f64| {
-            (ours - self.nominal).signum() == (theirs - self.paper_nominal).signum()
+    /// Our direction of change against the paper's, for the increase and the decrease.
+    pub fn directions(&self) -> (Direction, Direction) {
+        let cmp = |ours: f64, theirs: f64| {
+            if (ours - self.nominal).abs() < 1e-3 * self.nominal.abs() {
+                Direction::Flat
+            } else if (ours - self.nominal).signum() == (theirs - self.paper_nominal).signum() {
+                Direction::Same
+            } else {
+                Direction::Differs
+            }
         };
         (
-            same(self.increase, self.paper.0),
-            same(self.decrease, self.paper.1),
+            cmp(self.increase, self.paper.0),
+            cmp(self.decrease, self.paper.1),
         )
     }
 }
@@ -279,9 +304,9 @@ pub fn table4(settings: &Settings, runs: &[RunRecord]) -> Result<Table4, Reprodu
     md.push_str("| parameter | ± | controller | J nominal | J increase | J decrease | paper J increase | paper J decrease | direction (inc / dec) |\n");
     md.push_str("|---|---|---|---|---|---|---|---|---|\n");
     let mut csv = String::from("parameter,perturbation,controller,J_nominal,J_increase,J_decrease,paper_J_increase,paper_J_decrease,direction_increase,direction_decrease\n");
-    let mark = |b: bool| if b { "same" } else { "differs" };
+    let mark = |d: Direction| d.name();
     for r in &rows {
-        let (di, dd) = r.directions_match();
+        let (di, dd) = r.directions();
         md.push_str(&format!(
             "| {} | {}% | {} | {} | {} | {} | {} | {} | {} / {} |\n",
             r.label,
@@ -415,19 +440,29 @@ pub fn claims(t2: &Table2, t4: Option<&Table4>, figs: Option<&FigureFacts>) -> S
     }
     // 4. Table 4's directions.
     if let Some(t4) = t4 {
-        let mut same = 0;
-        let mut total = 0;
+        let (mut same, mut flat, mut total) = (0, 0, 0);
+        let mut differs = Vec::new();
         let mut inc_worse = 0;
         for r in &t4.rows {
-            let (a, b) = r.directions_match();
-            same += a as usize + b as usize;
-            total += 2;
+            let (a, b) = r.directions();
+            for (d, word) in [(a, "+"), (b, "−")] {
+                total += 1;
+                match d {
+                    Direction::Same => same += 1,
+                    Direction::Flat => flat += 1,
+                    Direction::Differs => {
+                        differs.push(format!("{}{word} {}", r.label, r.controller.to_uppercase()))
+                    }
+                }
+            }
             if r.increase > r.decrease {
                 inc_worse += 1;
             }
         }
         md.push_str(&format!(
-            "| Table 4: J moves in the paper's direction under each perturbation | sign of J − J_nominal equals the paper's, per parameter, direction and controller | {same} of {total} agree ({}) |\n",
+            "| Table 4: J moves in the paper's direction under each perturbation | sign of J − J_nominal equals the paper's, per parameter, direction and controller (flat: change below 0.1 % of nominal) | {same} of {total} agree, {flat} flat, {} differ{} ({}) |\n",
+            differs.len(),
+            if differs.is_empty() { String::new() } else { format!(": {}", differs.join(", ")) },
             verdict(same * 4 >= total * 3)
         ));
         md.push_str(&format!(
