@@ -357,8 +357,14 @@ pub fn all(
                 switch_ons: ons.len(),
                 median_interval: (!intervals.is_empty()).then(|| median(&intervals)),
             });
-            df.push((name(c), window(&tr, &tr.df, 95.0, 160.0)));
-            power.push((name(c), window(&tr, &sum(&tr.p_fc, &tr.p_deg), 95.0, 160.0)));
+            // Chattering switches every few steps: a 1 s window shows it; min_on needs ~60 s.
+            let (t0, t1) = if mode == "min_on" {
+                (95.0, 160.0)
+            } else {
+                (100.0, 101.0)
+            };
+            df.push((name(c), window(&tr, &tr.df, t0, t1)));
+            power.push((name(c), window(&tr, &sum(&tr.p_fc, &tr.p_deg), t0, t1)));
         }
         panels.push(chart(
             &format!("Δf, switching = {mode}"),
@@ -384,27 +390,39 @@ pub fn all(
         ),
     ));
 
-    // Fig. 13: limiter activity in nominal operation.
+    // Fig. 13: limiter activity, nominal and with min_on switching. Under switching only the
+    // storage units are shown: the FC and DEG traces are gated after their limiters, so their
+    // differences there are disconnections, not limiter rates.
     let mut panels = Vec::new();
     let mut md = format!(
-        "Share of the steps in (100, {t_end}] s at which a unit's output is rate-limited (|ΔP| = rate·dt) or saturated (at a bound), nominal model, best spline controllers, one common realization.\n\n| unit | controller | rate-limited | saturated |\n|---|---|---|---|\n"
+        "Share of the steps in (100, {t_end}] s at which a unit's output is rate-limited (|ΔP| = rate·dt) or saturated (at a bound), best spline controllers, one common realization.\n\n| unit | switching | controller | rate-limited | saturated |\n|---|---|---|---|---|\n"
     );
-    let mut csv = String::from("unit,controller,rate_limited_fraction,saturated_fraction\n");
+    let mut csv =
+        String::from("unit,switching,controller,rate_limited_fraction,saturated_fraction\n");
     let mut full = Vec::new();
-    for (c, cfg, x) in &designs {
-        full.push((*c, cfg.clone(), traced(cfg, x, seed, 1)?));
+    for mode in ["off", "min_on"] {
+        for (c, cfg, x) in &designs {
+            let mut doc = cfg.to_json_value();
+            doc["switching"] = Value::String(mode.into());
+            let cfg =
+                Config::from_json_value(doc).map_err(|e| ReproduceError::Run(e.to_string()))?;
+            let tr = traced(&cfg, x, seed, 1)?;
+            full.push((mode, *c, cfg, tr));
+        }
     }
     type Pick = fn(&Trace) -> &Vec<f64>;
-    let units: [(&str, Pick, &str); 4] = [
-        ("FESS", |t| &t.p_fess, "fess"),
-        ("BESS", |t| &t.p_bess, "bess"),
-        ("FC", |t| &t.p_fc, "fc"),
-        ("DEG", |t| &t.p_deg, "deg"),
+    let units: [(&str, Pick, &str, &str); 6] = [
+        ("FESS", |t| &t.p_fess, "fess", "off"),
+        ("BESS", |t| &t.p_bess, "bess", "off"),
+        ("FC", |t| &t.p_fc, "fc", "off"),
+        ("DEG", |t| &t.p_deg, "deg", "off"),
+        ("FESS", |t| &t.p_fess, "fess", "min_on"),
+        ("BESS", |t| &t.p_bess, "bess", "min_on"),
     ];
-    for (unit, pick, key) in units {
+    for (unit, pick, key, mode) in units {
         let mut series = Vec::new();
         let mut r_max = f64::NAN;
-        for (c, cfg, tr) in &full {
+        for (_, c, cfg, tr) in full.iter().filter(|f| f.0 == mode) {
             let doc = cfg.to_json_value();
             let num = |k: String| doc[&k].as_f64().unwrap_or(f64::NAN);
             let (r, lo, hi) = (
@@ -431,18 +449,21 @@ pub fn all(
             let fr = limited as f64 / rates.len().max(1) as f64;
             let fs = sat as f64 / in_window.len().max(1) as f64;
             md.push_str(&format!(
-                "| {unit} | {} | {:.1}% | {:.1}% |\n",
+                "| {unit} | {mode} | {} | {:.1}% | {:.1}% |\n",
                 name(c),
                 fr * 100.0,
                 fs * 100.0
             ));
-            csv.push_str(&format!("{unit},{c},{fr},{fs}\n"));
+            csv.push_str(&format!("{unit},{mode},{c},{fr},{fs}\n"));
         }
         let span = |v: f64| vec![(100.0, v), (160.0, v)];
         series.push(("+rate limit".into(), span(r_max)));
         series.push(("−rate limit".into(), span(-r_max)));
         panels.push(chart(
-            &format!("{unit}: dP/dt (limit ±{} pu/s)", fmt_sig(r_max)),
+            &format!(
+                "{unit}: dP/dt, switching = {mode} (limit ±{} pu/s)",
+                fmt_sig(r_max)
+            ),
             "time (s)",
             "dP/dt (pu/s)",
             series,
