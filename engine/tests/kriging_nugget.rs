@@ -42,6 +42,7 @@ fn fitted_nugget_smooths_noise() {
         initial: 1e-6,
         lower: 1e-10,
         upper: 1.0,
+        scan: true,
     });
     assert!(
         nu > 1e-3,

@@ -270,6 +270,7 @@ fn parse_nugget(text: Option<&str>) -> Result<Nugget, Failure> {
             initial: 1e-6,
             lower: 1e-10,
             upper: 1.0,
+            scan: true,
         }),
         Some(v) => match v.parse::<f64>() {
             Ok(x) if x.is_finite() && x >= 0.0 => Ok(Nugget::Fixed { value: x }),

@@ -129,12 +129,6 @@ impl StrategySection {
             .design
             .parse()
             .map_err(|e| usage(format!("--design / [strategy] design: {e}")))?;
-        let surrogate = SurrogateSettings {
-            regression,
-            correlation,
-            y_transform,
-            ..SurrogateSettings::default()
-        };
         let candidate = match self.preset.as_str() {
             "default" => CandidateSettings::default(),
             "paper" => CandidateSettings::paper(),
@@ -143,6 +137,14 @@ impl StrategySection {
                 "--preset / [strategy] preset: unknown preset '{other}', expected default or paper"
             )))
             }
+        };
+        // The preset decides the kriging details the flags do not name (the paper: DACE's
+        // nugget only); the flags decide trend, correlation and output transform.
+        let surrogate = SurrogateSettings {
+            regression,
+            correlation,
+            y_transform,
+            ..candidate.surrogate.clone()
         };
         let strategy = match self.strategy.as_str() {
             "candidate" => StrategyConfig::Candidate(CandidateSettings {

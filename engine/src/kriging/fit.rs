@@ -35,10 +35,14 @@ pub enum Nugget {
     /// A fixed extra nugget (in units of the normalised process variance), for noisy data.
     Fixed { value: f64 },
     /// The nugget is a parameter of the likelihood, searched with theta within the bounds.
+    /// With `scan`, 13 log-spaced values are tried first and boxmin starts from the best (for
+    /// noisy data, where the nugget may be anywhere in the range); without it boxmin refines
+    /// `initial` locally (a small jitter the likelihood adjusts, as the strategies use).
     Fitted {
         initial: f64,
         lower: f64,
         upper: f64,
+        scan: bool,
     },
 }
 
@@ -623,6 +627,7 @@ pub fn fit(
                 initial,
                 lower,
                 upper,
+                scan,
             } = spec.nugget
             {
                 if !(lower > 0.0 && lower <= upper && initial > 0.0) {
@@ -635,8 +640,8 @@ pub fn fit(
                 // for a nugget that may sit anywhere in [lower, upper]: first scan 13
                 // log-spaced values at theta0 (plus the given initial) and start from the best.
                 let mut best = (f64::INFINITY, initial);
-                let steps = 12;
-                for k in 0..=steps + 1 {
+                let steps = if scan { 12 } else { 0 };
+                for k in (0..=steps + 1).filter(|&k| scan || k > steps) {
                     let nu = if k > steps {
                         initial
                     } else {

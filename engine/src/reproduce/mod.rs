@@ -217,41 +217,41 @@ pub fn reproduce(target: Target, settings: &Settings) -> Result<Value, Reproduce
     }))
 }
 
-/// Replaces, in a Markdown document, the text between `<!-- include: NAME -->` and
-/// `<!-- end include -->` with the file NAME of the output folder, so the document's numbers
-/// are the command's output rather than hand copies. Returns how many blocks were replaced.
+/// Replaces, in a Markdown document, the lines between a line `<!-- include: NAME -->` and the
+/// next line `<!-- end include -->` with the file NAME of the output folder, so the document's
+/// numbers are the command's output rather than hand copies. Markers count only as whole lines,
+/// so prose can mention them. Returns how many blocks were replaced.
 pub fn update_document(doc: &Path, out: &Path) -> Result<usize, ReproduceError> {
+    const OPEN: &str = "<!-- include: ";
+    const END: &str = "<!-- end include -->";
     let err = |p: &Path, e: std::io::Error| ReproduceError::Run(format!("{}: {e}", p.display()));
     let text = std::fs::read_to_string(doc).map_err(|e| err(doc, e))?;
     let mut result = String::with_capacity(text.len());
-    let mut rest = text.as_str();
+    let mut lines = text.lines().enumerate();
     let mut count = 0;
-    const OPEN: &str = "<!-- include: ";
-    const END: &str = "<!-- end include -->";
-    while let Some(i) = rest.find(OPEN) {
-        let after = &rest[i + OPEN.len()..];
-        let Some(close) = after.find("-->") else {
-            break;
-        };
-        let name = after[..close].trim();
-        let body_start = i + OPEN.len() + close + 3;
-        let Some(end) = rest[body_start..].find(END) else {
-            return Err(ReproduceError::Run(format!(
-                "{}: include of {name} has no '{END}'",
-                doc.display()
-            )));
-        };
-        let path = out.join(name);
-        let content = std::fs::read_to_string(&path).map_err(|e| err(&path, e))?;
-        result.push_str(&rest[..body_start]);
+    while let Some((n, line)) = lines.next() {
+        result.push_str(line);
         result.push('\n');
+        let t = line.trim();
+        let Some(name) = t.strip_prefix(OPEN).and_then(|r| r.strip_suffix("-->")) else {
+            continue;
+        };
+        let path = out.join(name.trim());
+        let content = std::fs::read_to_string(&path).map_err(|e| err(&path, e))?;
         result.push_str(content.trim_end());
         result.push('\n');
+        if !lines.any(|(_, l)| l.trim() == END) {
+            return Err(ReproduceError::Run(format!(
+                "{}:{}: include of {} has no '{END}' line",
+                doc.display(),
+                n + 1,
+                name.trim()
+            )));
+        }
         result.push_str(END);
-        rest = &rest[body_start + end + END.len()..];
+        result.push('\n');
         count += 1;
     }
-    result.push_str(rest);
     write_atomic(doc, result.as_bytes())?;
     Ok(count)
 }
@@ -297,5 +297,82 @@ pub fn median(values: &[f64]) -> f64 {
         0 => f64::NAN,
         _ if n % 2 == 1 => v[n / 2],
         _ => 0.5 * (v[n / 2 - 1] + v[n / 2]),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn numbers_keep_four_significant_digits() {
+        assert_eq!(fmt_sig(0.013916), "0.01392");
+        assert_eq!(fmt_sig(6.95936), "6.959");
+        assert_eq!(fmt_sig(27.77352), "27.77");
+        assert_eq!(fmt_sig(3.5e-6), "3.500e-6");
+        assert_eq!(fmt_sig(0.0), "0");
+    }
+
+    #[test]
+    fn stats_use_the_sample_deviation() {
+        let (min, mean, std, med) = stats(&[1.0, 2.0, 3.0, 10.0]);
+        assert_eq!((min, mean, med), (1.0, 4.0, 2.5));
+        assert!((std - (38.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert!(stats(&[]).0.is_nan());
+    }
+
+    #[test]
+    fn common_seeds_are_not_run_seeds() {
+        let s = common_seeds(50);
+        assert_eq!(s.len(), 50);
+        for r in 0..30 {
+            for t in 0..150 {
+                assert!(!s.contains(&replicate_seed(r + 1, t, 0)));
+            }
+        }
+    }
+
+    #[test]
+    fn documents_get_the_included_files_and_prose_markers_are_left_alone() {
+        let dir = std::env::temp_dir().join(format!("krigopt-doc-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("t.md"), "| a |\n|---|\n| 1 |\n").unwrap();
+        let doc = dir.join("DOC.md");
+        let text = "Intro with `<!-- include: FILE -->` in prose.\n<!-- include: t.md -->\nold\n<!-- end include -->\ntail\n";
+        std::fs::write(&doc, text).unwrap();
+        assert_eq!(update_document(&doc, &dir).unwrap(), 1);
+        let got = std::fs::read_to_string(&doc).unwrap();
+        assert_eq!(
+            got,
+            "Intro with `<!-- include: FILE -->` in prose.\n<!-- include: t.md -->\n| a |\n|---|\n| 1 |\n<!-- end include -->\ntail\n"
+        );
+        // Idempotent.
+        assert_eq!(update_document(&doc, &dir).unwrap(), 1);
+        assert_eq!(std::fs::read_to_string(&doc).unwrap(), got);
+        std::fs::write(&doc, "<!-- include: t.md -->\nno end\n").unwrap();
+        assert!(update_document(&doc, &dir).is_err());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn composed_figures_are_one_titled_svg() {
+        let panel = crate::report::line_chart_svg(
+            "p",
+            "x",
+            "y",
+            &[crate::report::Series {
+                label: "s",
+                points: vec![(0.0, 1.0), (1.0, 2.0)],
+                color: crate::report::PALETTE[0],
+            }],
+            false,
+        )
+        .unwrap();
+        let svg = figures::compose("Fig. 99 — A & B", &[panel.clone(), panel], 2);
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+        assert_eq!(svg.matches("<svg").count(), 3);
+        assert_eq!(svg.matches("</svg>").count(), 3);
+        assert!(svg.contains("Fig. 99 — A &amp; B"));
+        assert!(svg.contains("<svg x=\"800\" y=\"40\""));
     }
 }

@@ -77,10 +77,15 @@ impl Default for CandidateSettings {
 
 impl CandidateSettings {
     /// Pan & Das as written: perturbed plus uniform candidates, the paper's P.
+    /// DACE's kriging exactly (no jitter), as the paper used it.
     pub fn paper() -> Self {
         CandidateSettings {
             uniform_per_dim: 500,
             perturbation: Perturbation::Paper,
+            surrogate: SurrogateSettings {
+                nugget: crate::kriging::Nugget::Dace,
+                ..SurrogateSettings::default()
+            },
             ..Default::default()
         }
     }

@@ -89,13 +89,22 @@ pub struct SurrogateSettings {
 }
 
 impl Default for SurrogateSettings {
-    /// DESIGN.md defaults: gauss, constant trend, theta refitted by boxmin from 1 in
-    /// [1e-3, 1e2] at every step, median capping.
+    /// DESIGN.md defaults — gauss, constant trend, theta refitted by boxmin from 1 in
+    /// [1e-3, 1e2] at every step, median capping — plus one departure measured with
+    /// `krigopt bench strategies`: a small nugget (1e-6 of the process variance) that boxmin
+    /// refines with theta. DACE's `(10+m)·eps` leaves gauss correlation matrices so
+    /// ill-conditioned that the likelihood, and so theta, is dominated by rounding; with the
+    /// jitter, ackley5 and rastrigin5 improved markedly at no cost elsewhere.
     fn default() -> Self {
         SurrogateSettings {
             regression: Regression::Constant,
             correlation: Correlation::Gauss,
-            nugget: Nugget::Dace,
+            nugget: Nugget::Fitted {
+                initial: 1e-6,
+                lower: 1e-10,
+                upper: 1.0,
+                scan: false,
+            },
             y_transform: YTransform::MedianCap,
             theta0: 1.0,
             theta_lower: 1e-3,
