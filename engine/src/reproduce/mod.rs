@@ -317,7 +317,7 @@ mod tests {
     fn stats_use_the_sample_deviation() {
         let (min, mean, std, med) = stats(&[1.0, 2.0, 3.0, 10.0]);
         assert_eq!((min, mean, med), (1.0, 4.0, 2.5));
-        assert!((std - (38.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        assert!((std - (50.0f64 / 3.0).sqrt()).abs() < 1e-12);
         assert!(stats(&[]).0.is_nan());
     }
 
