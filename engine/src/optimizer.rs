@@ -240,6 +240,15 @@ impl Optimizer {
         self.trials.get(id as usize)
     }
 
+    /// How many points the strategy proposes best at once: a whole generation for the GA
+    /// (it cannot breed before one is scored), otherwise None.
+    pub fn natural_batch(&self) -> Option<usize> {
+        match &self.strategy {
+            StrategyState::Ga(g) => Some(g.settings().population_size),
+            _ => None,
+        }
+    }
+
     /// Design points not handed out yet.
     pub fn design_remaining(&self) -> usize {
         self.design_queue.len()

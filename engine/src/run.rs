@@ -220,7 +220,7 @@ fn next_asks(opt: &mut Optimizer, batch: usize) -> Vec<Asked> {
     let n = if opt.phase() == Phase::InitialDesign {
         opt.design_remaining().max(1)
     } else {
-        batch.max(1)
+        opt.natural_batch().unwrap_or(batch).max(1)
     };
     opt.ask(n)
 }
