@@ -170,7 +170,10 @@ pub fn all(
     let tr = traced(cfg0, x0, seed, 10)?;
     let title = "Fig. 4 — One realization of the generated and demand powers";
     let panel = chart(
-        title,
+        &format!(
+            "wind, PV and load powers (each noise draw held {} s)",
+            cfg0.noise_hold
+        ),
         "time (s)",
         "power (pu)",
         vec![
