@@ -244,7 +244,19 @@ fn worker(
             trial: job.trial,
             replicate: job.replicate as u32,
         };
-        let outcome = instance.evaluate_ctx(&job.x, job.seed, &ctx);
+        // A panicking evaluator (a bug in a built-in or host) must not lose the job: the main
+        // loop waits for every replicate. It becomes a failed evaluation and a fresh instance.
+        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            instance.evaluate_ctx(&job.x, job.seed, &ctx)
+        }))
+        .unwrap_or_else(|p| {
+            let msg = p
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| p.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".into());
+            Err(EvalError::Fatal(format!("the evaluator panicked: {msg}")))
+        });
         if matches!(outcome, Err(EvalError::Fatal(_))) {
             // The instance is unusable: replace it (the failed evaluation stays failed).
             if let Ok(fresh) = factory.create() {

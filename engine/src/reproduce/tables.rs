@@ -136,12 +136,12 @@ pub fn table2(settings: &Settings, runs: &[RunRecord]) -> Table2 {
 pub fn table3(settings: &Settings, runs: &[RunRecord]) -> Result<Table, ReproduceError> {
     let seeds = common_seeds(settings.realizations);
     let mut md = format!(
-        "Best parameters of each row (the best of its runs). J found: the mean over the {} realizations the optimizer saw; J fresh: the mean over {} common realizations no optimization used; unstable fresh: the share of those that blew up (each counts as J = unstable_penalty). Paper values from Pan & Das 2015, Table 3.\n\n",
-        settings.repeats, settings.realizations
+        "Best parameters of each row (the best of its runs). J found: the mean over the {} realizations the optimizer saw; J fresh: the mean over {} common realizations no optimization used; unstable fresh: the share of those that blew up (each counts as J = unstable_penalty); paper's J here: the paper's parameters simulated on this model, same {} realizations. Paper values from Pan & Das 2015, Table 3.\n\n",
+        settings.repeats, settings.realizations, settings.realizations
     );
-    md.push_str("| optimizer | controller | seed | Kp | Ki | Kd | λ | μ | J found | J fresh | unstable fresh | paper Kp | paper Ki | paper Kd | paper λ | paper μ |\n");
-    md.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
-    let mut csv = String::from("optimizer,controller,seed,Kp,Ki,Kd,lambda,mu,J_found,J_fresh,unstable_fresh,paper_Kp,paper_Ki,paper_Kd,paper_lambda,paper_mu\n");
+    md.push_str("| optimizer | controller | seed | Kp | Ki | Kd | λ | μ | J found | J fresh | unstable fresh | paper Kp | paper Ki | paper Kd | paper λ | paper μ | paper's J here |\n");
+    md.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    let mut csv = String::from("optimizer,controller,seed,Kp,Ki,Kd,lambda,mu,J_found,J_fresh,unstable_fresh,paper_Kp,paper_Ki,paper_Kd,paper_lambda,paper_mu,paper_params_J_here\n");
     for row in ROWS.iter() {
         for &c in &settings.controllers {
             let Some(best) = best_run(runs, row.id, c) else {
@@ -154,8 +154,12 @@ pub fn table3(settings: &Settings, runs: &[RunRecord]) -> Result<Table, Reproduc
             let p = paper::table3(row.id, c);
             let xs: Vec<String> = (0..5).map(|i| cell(best.best_x.get(i))).collect();
             let ps: Vec<String> = (0..5).map(|i| cell(p.and_then(|p| p.get(i)))).collect();
+            let paper_here = match p {
+                Some(px) => Some(mean_of(&cfg, px, &seeds).map_err(ReproduceError::Run)?[0]),
+                None => None,
+            };
             md.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {} | {:.0}% | {} |\n",
+                "| {} | {} | {} | {} | {} | {} | {:.0}% | {} | {} |\n",
                 row.label,
                 c.to_uppercase(),
                 best.seed,
@@ -163,13 +167,14 @@ pub fn table3(settings: &Settings, runs: &[RunRecord]) -> Result<Table, Reproduc
                 opt_num(best.best_y),
                 fmt_sig(fresh),
                 unstable * 100.0,
-                ps.join(" | ")
+                ps.join(" | "),
+                paper_here.map_or("–".into(), fmt_sig)
             ));
             let raw = |v: Option<&f64>| v.map_or(String::new(), |v| v.to_string());
             let xr: Vec<String> = (0..5).map(|i| raw(best.best_x.get(i))).collect();
             let pr: Vec<String> = (0..5).map(|i| raw(p.and_then(|p| p.get(i)))).collect();
             csv.push_str(&format!(
-                "{},{},{},{},{},{},{},{}\n",
+                "{},{},{},{},{},{},{},{},{}\n",
                 row.label,
                 c,
                 best.seed,
@@ -177,7 +182,8 @@ pub fn table3(settings: &Settings, runs: &[RunRecord]) -> Result<Table, Reproduc
                 best.best_y.map_or(String::new(), |v| v.to_string()),
                 fresh,
                 unstable,
-                pr.join(",")
+                pr.join(","),
+                paper_here.map_or(String::new(), |v| v.to_string())
             ));
         }
     }
