@@ -193,3 +193,67 @@ fn quick_reproduction_writes_complete_tables_and_figures_and_resumes() {
     assert!(String::from_utf8_lossy(&bad.stderr).contains("--controllers"));
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// A reproduction killed mid-way keeps its finished runs; the rerun computes only the rest.
+#[test]
+fn killed_reproduction_resumes_from_its_finished_runs() {
+    let out = scratch_dir("reproduce-kill");
+    let out_s = out.to_str().expect("utf-8 path").to_string();
+    let args = [
+        "reproduce",
+        "table4",
+        "--controllers",
+        "pid",
+        "--runs",
+        "4",
+        "--budget",
+        "60",
+        "--initial",
+        "20",
+        "--repeats",
+        "2",
+        "--realizations",
+        "10",
+        "--workers",
+        "1",
+        "--out",
+        &out_s,
+    ];
+    let plugin_dir = plugin_cdylib("krigopt-microgrid")
+        .parent()
+        .expect("plugin folder")
+        .to_path_buf();
+    let mut child = Command::new(krigopt_bin())
+        .args(args)
+        .env("KRIGOPT_PLUGIN_PATH", &plugin_dir)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start krigopt");
+    let runs_dir = out.join("runs/spline/pid");
+    let finished = || -> usize {
+        std::fs::read_dir(&runs_dir)
+            .map(|d| {
+                d.filter_map(Result::ok)
+                    .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
+                    .count()
+            })
+            .unwrap_or(0)
+    };
+    let deadline = Instant::now() + std::time::Duration::from_secs(60);
+    while finished() == 0 && Instant::now() < deadline {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    let kept = finished();
+    assert!(kept >= 1, "no run finished before the deadline");
+    let again = krigopt_with_plugins(&args);
+    assert!(again.status.success(), "{}", describe(&again));
+    let summary: serde_json::Value = serde_json::from_slice(&again.stdout).expect("JSON");
+    assert_eq!(summary["runs"], 4);
+    assert_eq!(summary["runs_computed"], 4 - kept as u64, "kept {kept}");
+    assert_eq!(md_rows(&read(&out.join("table4.md"))).len(), 8);
+    let _ = std::fs::remove_dir_all(&out);
+}
