@@ -316,7 +316,7 @@ fn load_valid(path: &Path, key: &Value) -> Option<RunRecord> {
 }
 
 /// All runs of the given rows and controllers: stored ones reused, the rest computed on
-/// `settings.workers` threads (longest jobs first), each saved as soon as it finishes.
+/// `settings.workers` threads (seed by seed, longest first within a seed), each saved as soon as it finishes.
 /// Returns the runs in (row, controller, run) order and how many were computed.
 pub fn ensure_runs(
     settings: &Settings,
@@ -366,7 +366,9 @@ pub fn ensure_runs(
     }
     let reused = slots.iter().filter(|s| s.is_some()).count();
     let total = slots.len();
-    jobs.sort_by_key(|j| std::cmp::Reverse(j.cost));
+    // Seed by seed (so an interrupted reproduction holds complete rows for the first seeds and
+    // can be finished with a smaller --runs), longest jobs first within a seed.
+    jobs.sort_by_key(|j| (j.seed, std::cmp::Reverse(j.cost)));
     let computed = jobs.len();
     if computed > 0 {
         eprintln!(
