@@ -466,13 +466,13 @@ pub fn claims(t2: &Table2, t4: Option<&Table4>, figs: Option<&FigureFacts>) -> S
             }
         }
         md.push_str(&format!(
-            "| Table 4: J moves in the paper's direction under each perturbation | sign of J − J_nominal equals the paper's, per parameter, direction and controller (flat: change below 0.1 % of nominal) | {same} of {total} agree, {flat} flat, {} differ{} ({}) |\n",
+            "| Table 4: J moves in the paper's direction under each perturbation | sign of J − J_nominal equals the paper's, per parameter, direction and controller; holds if at least 3 in 4 agree (flat: change below 0.1 % of nominal) | {same} of {total} agree, {flat} flat, {} differ{} ({}) |\n",
             differs.len(),
             if differs.is_empty() { String::new() } else { format!(": {}", differs.join(", ")) },
             verdict(same * 4 >= total * 3)
         ));
         md.push_str(&format!(
-            "| an increase of a parameter is more detrimental than an equal decrease in most cases | J increase > J decrease | {inc_worse} of {} rows ({}) |\n",
+            "| an increase of a parameter is more detrimental than an equal decrease in most cases | J increase > J decrease in more than half of the rows | {inc_worse} of {} rows ({}) |\n",
             t4.rows.len(),
             verdict(inc_worse * 2 > t4.rows.len())
         ));
