@@ -266,13 +266,22 @@ pub fn all(
             .map(|r| (r.label, convergence(&runs_of(runs, r.id, c))))
             .collect();
         let mut panels = Vec::new();
+        // Every kriging row starts from the same SLHD (same seed), so the curves coincide over
+        // the design; drawing only the adaptive phase keeps the axis on the differences.
+        let from = settings.initial.min(settings.budget.saturating_sub(1)) as f64;
         for (s, stat) in STAT_NAMES.iter().enumerate() {
             let series = per_row
                 .iter()
-                .map(|(label, curves)| (label.to_string(), curves[s].clone()))
+                .map(|(label, curves)| {
+                    let pts = curves[s].iter().copied().filter(|p| p.0 >= from).collect();
+                    (label.to_string(), pts)
+                })
                 .collect();
             panels.push(chart(
-                &format!("{stat} of {} runs", settings.runs),
+                &format!(
+                    "{stat} of {} runs (from the end of the {}-point design)",
+                    settings.runs, settings.initial
+                ),
                 "evaluations",
                 "best J so far (Hz²·s)",
                 series,
