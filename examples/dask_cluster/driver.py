@@ -148,6 +148,7 @@ class Stats:
     dispatch: List[float] = field(default_factory=list)  # result arrived -> next submitted
     ask: List[float] = field(default_factory=list)       # the ask call alone
     tell: List[float] = field(default_factory=list)      # the tell call alone
+    gather: List[float] = field(default_factory=list)    # fetching a result from its worker
 
 
 def _ms(values: List[float]) -> Optional[Dict[str, float]]:
@@ -213,7 +214,7 @@ class Driver:
             fut = self.dask.submit(krigopt_eval_objective, t.x, t.trial, t.seed, self.run_seed,
                                    a.worker_krigopt or a.krigopt, a.plugin, extra,
                                    a.eval_timeout, key=key, pure=False)
-        self.in_flight[fut.key] = (t, attempt)
+        self.in_flight[key] = (t, attempt)
         self.ac.add(fut)
 
     def refill(self) -> None:
@@ -277,24 +278,28 @@ class Driver:
 
     def collect(self, fut: Future) -> None:
         """Handles one finished future: tell it, or re-submit it once if its worker was lost."""
-        t, attempt = self.in_flight.pop(fut.key)
+        t, attempt = self.in_flight.pop(str(fut.key))
+        lost: Optional[BaseException] = None
+        t0 = time.perf_counter()
         try:
             r = fut.result(timeout=self.args.gather_timeout)
+            self.stats.gather.append(time.perf_counter() - t0)
             cause = "ok" if r.get("status") == "ok" else "model"
         except LOST + (TimeoutError,) as e:
-            fut.release()
-            if attempt == 0:
-                print(f"driver: trial {t.trial} lost with its worker ({type(e).__name__}); "
-                      "re-submitting it once", file=sys.stderr)
-                self.stats.resubmitted.append(t.trial)
-                self.submit(t, attempt + 1)
-                return
+            lost = e
             r = {"status": "failed", "message": f"worker lost twice ({type(e).__name__}: {e})"}
             cause = "lost"
         except Exception as e:  # the objective raised: a failed trial, not a crash
             r = {"status": "failed", "message": f"{type(e).__name__}: {e}"}
             cause = "exception"
-        fut.release()
+        finally:
+            fut.release()
+        if lost is not None and attempt == 0:
+            print(f"driver: trial {t.trial} lost with its worker ({type(lost).__name__}); "
+                  "re-submitting it once", file=sys.stderr)
+            self.stats.resubmitted.append(t.trial)
+            self.submit(t, attempt + 1)
+            return
         self.record(t, r, attempts=attempt + 1, cause=cause)
 
     # -- fault injection (tests) --------------------------------------------------------
@@ -308,7 +313,8 @@ class Driver:
         if not processing:
             return  # nothing running right now; try again after the next result
         worker, keys = sorted(processing.items())[0]
-        trials = sorted(self.in_flight[k][0].trial for k in keys if k in self.in_flight)
+        trials = sorted(self.in_flight[str(k)][0].trial for k in keys
+                        if str(k) in self.in_flight)
         print(f"driver: killing worker {worker} (running trials {trials})", file=sys.stderr)
         self.dask.run(os._exit, 1, workers=[worker], on_error="ignore")
         self.stats.killed.append({"worker": worker, "after": self.stats.told, "trials": trials})
@@ -437,7 +443,8 @@ def main(argv: List[str]) -> int:
         "best": best, "evaluations": status["evaluations"], "failed": status["failed"],
         "pending": status["pending"], "told": s.told, "resubmitted": s.resubmitted,
         "replayed": s.replayed, "killed_workers": s.killed, "checkpoints": s.checkpoints,
-        "latency": {"dispatch": _ms(s.dispatch), "ask": _ms(s.ask), "tell": _ms(s.tell)},
+        "latency": {"dispatch": _ms(s.dispatch), "gather": _ms(s.gather), "tell": _ms(s.tell),
+                    "ask": _ms(s.ask)},
     }))
     return 0
 
