@@ -113,6 +113,19 @@ fn load_average() -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
+/// The CPU model (Linux), for the timing record.
+fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split_once(':'))
+                .map(|(_, v)| v.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown".into())
+}
+
 /// Runs a reproduction and returns the summary document printed on stdout.
 pub fn reproduce(target: Target, settings: &Settings) -> Result<Value, ReproduceError> {
     faer::set_global_parallelism(faer::Par::Seq);
@@ -174,7 +187,7 @@ pub fn reproduce(target: Target, settings: &Settings) -> Result<Value, Reproduce
     }
     let wall = started.elapsed().as_secs_f64();
     let timing = format!(
-        "| quantity | value |\n|---|---|\n| command | `{}` |\n| command target | {target:?} |\n| runs per row | {} |\n| budget / initial / repeats | {} / {} / {} |\n| threads | {} |\n| runs computed / reused | {} / {} |\n| wall time of the runs | {:.1} s |\n| total wall time | {:.1} s |\n| load average at start | {} |\n| load average at end | {} |\n| microgrid --set | {} |\n",
+        "| quantity | value |\n|---|---|\n| command | `{}` |\n| command target | {target:?} |\n| runs per row | {} |\n| budget / initial / repeats | {} / {} / {} |\n| threads (cores available) | {} ({}) |\n| CPU | {} |\n| runs computed / reused | {} / {} |\n| wall time of the runs | {:.1} s |\n| total wall time | {:.1} s |\n| load average at start | {} |\n| load average at end | {} |\n| microgrid --set | {} |\n",
         std::iter::once("krigopt".to_string())
             .chain(std::env::args().skip(1))
             .collect::<Vec<_>>()
@@ -184,6 +197,8 @@ pub fn reproduce(target: Target, settings: &Settings) -> Result<Value, Reproduce
         settings.initial,
         settings.repeats,
         settings.workers,
+        std::thread::available_parallelism().map_or(0, |n| n.get()),
+        cpu_model(),
         computed,
         all_runs.len() - computed,
         runs_wall,
