@@ -16,6 +16,7 @@
 use std::fmt;
 use std::str::FromStr;
 
+use crate::sampling::shuffle;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -333,15 +334,6 @@ pub fn min_pairwise_distance(s: &[Vec<f64>]) -> f64 {
 
 fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
-}
-
-/// Fisher–Yates shuffle driven by the caller's generator (written out rather than taken from
-/// `rand::seq` so the exact draw sequence, and hence every design, is fixed by this file).
-fn shuffle<T>(v: &mut [T], rng: &mut ChaCha8Rng) {
-    for i in (1..v.len()).rev() {
-        let j = rng.random_range(0..=i);
-        v.swap(i, j);
-    }
 }
 
 #[cfg(test)]

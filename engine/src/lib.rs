@@ -12,6 +12,7 @@ pub mod optimizer;
 pub mod report;
 pub mod reproduce;
 pub mod run;
+pub mod sampling;
 pub mod serve;
 pub mod space;
 pub mod strategy;

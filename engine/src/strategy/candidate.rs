@@ -12,8 +12,9 @@
 //! success the strategy asks for a restart from a fresh design.
 
 use super::surrogate::{Surrogate, SurrogateSettings};
-use super::{normal, Evaluated, ProposalContext};
+use super::{Evaluated, ProposalContext};
 use crate::kriging::PredictWorkspace;
+use crate::sampling::standard_normal as normal;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};

@@ -8,8 +8,9 @@
 
 use super::candidate::min_distance;
 use super::surrogate::{Surrogate, SurrogateSettings};
-use super::{normal, ProposalContext};
+use super::ProposalContext;
 use crate::kriging::PredictWorkspace;
+use crate::sampling::standard_normal as normal;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};

@@ -36,13 +36,3 @@ pub struct ProposalContext<'a> {
     /// The total budget (None: unbounded).
     pub budget: Option<usize>,
 }
-
-/// A standard normal deviate (Box–Muller transform; one of the pair is used so that the number
-/// of uniform draws per deviate is fixed, which keeps streams easy to reason about).
-pub(crate) fn normal(rng: &mut rand_chacha::ChaCha8Rng) -> f64 {
-    use rand::Rng;
-    // 1 − u ∈ (0, 1] keeps the logarithm finite.
-    let u1 = 1.0 - rng.random::<f64>();
-    let u2 = rng.random::<f64>();
-    (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
-}
