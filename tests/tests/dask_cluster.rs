@@ -200,6 +200,10 @@ fn dask_driver_survives_a_lost_worker_and_tells_every_trial_once() {
         describe(&o)
     );
 
+    // Checkpointed every 10 results and at the end.
+    assert!(dir.join("state.bin").is_file(), "{}", describe(&o));
+    assert!(v["checkpoints"].as_u64() >= Some(4), "{}", describe(&o));
+
     // Branin's minimum is 0.397887.
     let y = v["best"]["y"].as_f64().expect("best y");
     assert!(
