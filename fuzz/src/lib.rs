@@ -161,7 +161,8 @@ fn config_file_class(data: &[u8]) -> u64 {
                 class.add(&check_config(Path::new("fuzz.toml"), &v));
             }
         }
-        Err(e) => class.add(&format!("toml {}", e.message())),
+        // Not the message: TOML errors are too varied to be a useful novelty signal.
+        Err(_) => class.add("toml error"),
     }
     if let Ok(v) = serde_json::from_str::<Value>(text) {
         class.add(&check_config(Path::new("fuzz.json"), &v));
@@ -483,6 +484,7 @@ pub struct SmokeReport {
 pub fn smoke(name: &str, duration: std::time::Duration, seed: u64) -> SmokeReport {
     let f = target(name).unwrap_or_else(|| panic!("unknown target {name}; known: {TARGETS:?}"));
     let mut pool = seeds(name);
+    let n_seeds = pool.len();
     let mut seen = std::collections::HashSet::new();
     let mut report = SmokeReport::default();
     let mut rng = Rng(seed | 1);
@@ -513,7 +515,14 @@ pub fn smoke(name: &str, duration: std::time::Duration, seed: u64) -> SmokeRepor
         let input = match queue.pop() {
             Some(i) => i,
             None => {
-                let base = pool[rng.below(pool.len())].clone();
+                // Half the time a committed seed: the pool fills with near-junk, the seeds
+                // hold the structure worth mutating.
+                let from = if rng.below(2) == 0 {
+                    n_seeds
+                } else {
+                    pool.len()
+                };
+                let base = pool[rng.below(from)].clone();
                 mutate(&mut rng, &base, &pool)
             }
         };

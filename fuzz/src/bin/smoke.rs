@@ -5,13 +5,17 @@
 //! `artifacts/<target>/smoke-crash-<n>` for replay with the cargo-fuzz target. Exit status 1
 //! when something panicked.
 
-use krigopt_fuzz::{smoke, TARGETS};
+use krigopt_fuzz::{smoke, target, TARGETS};
 use std::path::Path;
 use std::time::Duration;
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let usage = "usage: smoke protocol_line|config_file|checkpoint|all SECONDS [SEED]";
+    let usage = "usage: smoke protocol_line|config_file|checkpoint|all SECONDS [SEED]\n       \
+                 smoke replay TARGET FILE...";
+    if args.first().map(String::as_str) == Some("replay") {
+        replay(&args[1..], usage);
+    }
     let (Some(which), Some(secs)) = (args.first(), args.get(1)) else {
         eprintln!("{usage}");
         std::process::exit(2);
@@ -63,4 +67,24 @@ fn main() {
     if failed {
         std::process::exit(1);
     }
+}
+
+/// Runs TARGET once on each FILE (a panic shows as usual and ends the process with 101).
+fn replay(args: &[String], usage: &str) -> ! {
+    let Some(f) = args.first().and_then(|t| target(t)) else {
+        eprintln!("{usage}");
+        std::process::exit(2);
+    };
+    for file in &args[1..] {
+        let data = match std::fs::read(file) {
+            Ok(d) => d,
+            Err(e) => {
+                eprintln!("{file}: {e}");
+                std::process::exit(2);
+            }
+        };
+        f(&data);
+        println!("{file}: ok");
+    }
+    std::process::exit(0);
 }
