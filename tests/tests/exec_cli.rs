@@ -370,3 +370,38 @@ fn exec_command_that_exits_at_once_is_a_clear_error() {
         );
     }
 }
+
+/// `eval` through an exec worker: the worker starts, answers, and is shut down (the command
+/// returns at once); with noise, replicates differ and `y` is their mean.
+#[test]
+fn eval_through_an_exec_worker() {
+    if !have("python3") {
+        return;
+    }
+    let out = run_timed(
+        &[
+            "eval",
+            "--exec",
+            "python3 examples/python_exec/evaluator.py",
+            "--set",
+            "noise=0.1",
+            "--repeats",
+            "2",
+            "--x",
+            "3.141592653589793,2.275",
+        ],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    let doc = stdout_json(&out);
+    let ys: Vec<f64> = doc["replicates"]
+        .as_array()
+        .expect("replicates")
+        .iter()
+        .map(|r| r["y"].as_f64().expect("replicate y"))
+        .collect();
+    assert_eq!(ys.len(), 2);
+    assert_ne!(ys[0], ys[1], "noise drawn from distinct seeds");
+    let mean = doc["y"].as_f64().expect("y");
+    assert!((mean - (ys[0] + ys[1]) / 2.0).abs() < 1e-12, "{doc:#}");
+}
