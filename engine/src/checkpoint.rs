@@ -127,12 +127,9 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8], path: &Path) -> Result<T, Check
             expected: sum,
         });
     }
-    let config = bincode::config::standard().with_limit::<{ 1 << 32 }>();
-    let (state, used) = bincode::serde::decode_from_slice(payload, config).map_err(|e| {
-        CheckpointError::Decode {
-            path: p(),
-            message: e.to_string(),
-        }
+    let (state, used) = decode_payload(payload).map_err(|e| CheckpointError::Decode {
+        path: p(),
+        message: e.to_string(),
     })?;
     if used != payload.len() {
         return Err(CheckpointError::Decode {
@@ -141,6 +138,29 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8], path: &Path) -> Result<T, Check
         });
     }
     Ok(state)
+}
+
+/// bincode with an allocation limit close to the payload's size: a crafted length prefix
+/// (a string "of 4 GB" in a 600-byte file, found by fuzzing) must not allocate more than the
+/// file could hold. bincode takes the limit as a const generic, hence the ladder (each rung 4×
+/// the previous, so the limit is at most 4× the payload, and at least 4 KiB).
+fn decode_payload<T: DeserializeOwned>(
+    payload: &[u8],
+) -> Result<(T, usize), bincode::error::DecodeError> {
+    use bincode::config::standard;
+    use bincode::serde::decode_from_slice;
+    match payload.len() {
+        0..=0x1000 => decode_from_slice(payload, standard().with_limit::<0x1000>()),
+        0..=0x4000 => decode_from_slice(payload, standard().with_limit::<0x4000>()),
+        0..=0x1_0000 => decode_from_slice(payload, standard().with_limit::<0x1_0000>()),
+        0..=0x4_0000 => decode_from_slice(payload, standard().with_limit::<0x4_0000>()),
+        0..=0x10_0000 => decode_from_slice(payload, standard().with_limit::<0x10_0000>()),
+        0..=0x40_0000 => decode_from_slice(payload, standard().with_limit::<0x40_0000>()),
+        0..=0x100_0000 => decode_from_slice(payload, standard().with_limit::<0x100_0000>()),
+        0..=0x400_0000 => decode_from_slice(payload, standard().with_limit::<0x400_0000>()),
+        0..=0x1000_0000 => decode_from_slice(payload, standard().with_limit::<0x1000_0000>()),
+        _ => decode_from_slice(payload, standard().with_limit::<{ 1 << 32 }>()),
+    }
 }
 
 /// Writes `state` to `path` atomically (temp file, fsync, rename).
@@ -221,6 +241,27 @@ mod tests {
         assert!(e.contains("bad magic"), "{e}");
         let e = decode::<S>(&bytes[..10], p).unwrap_err().to_string();
         assert!(e.contains("truncated"), "{e}");
+    }
+
+    #[test]
+    fn a_crafted_length_prefix_does_not_allocate_beyond_the_payload() {
+        // A valid envelope around a payload that claims a 4 GB string: a decode error, fast.
+        let mut payload = vec![0u8; 16];
+        payload[0] = 252; // bincode varint tag for a u32 length
+        payload[1..5].copy_from_slice(&4_054_446_505u32.to_le_bytes());
+        let mut bytes = Vec::new();
+        bytes.extend_from_slice(&MAGIC);
+        bytes.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
+        bytes.extend_from_slice(&(payload.len() as u64).to_le_bytes());
+        bytes.extend_from_slice(&fnv1a(&payload).to_le_bytes());
+        bytes.extend_from_slice(&payload);
+        let e = decode::<String>(&bytes, Path::new("x.bin"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("does not decode") && e.contains("LimitExceeded"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -104,7 +104,9 @@ impl EvaluatorArgs {
     pub fn timeout(&self, file: &FileConfig) -> Result<Option<Duration>, Failure> {
         match self.eval_timeout.or(file.run.eval_timeout) {
             None => Ok(None),
-            Some(s) if s.is_finite() && s > 0.0 => Ok(Some(Duration::from_secs_f64(s))),
+            Some(s) if s.is_finite() && s > 0.0 => Duration::try_from_secs_f64(s)
+                .map(Some)
+                .map_err(|_| Failure::Usage(format!("--eval-timeout {s}: too large"))),
             Some(s) => Err(Failure::Usage(format!(
                 "--eval-timeout {s}: expected a positive number of seconds"
             ))),
