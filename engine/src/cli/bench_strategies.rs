@@ -125,13 +125,19 @@ pub fn run(
         ),
         ("candidate, spline".into(), with_corr(Correlation::Spline)),
         ("candidate, exp".into(), with_corr(Correlation::Exp)),
-        ("candidate, fitted nugget".into(), nugget(Correlation::Gauss, Regression::Constant)),
+        (
+            "candidate, fitted nugget".into(),
+            nugget(Correlation::Gauss, Regression::Constant),
+        ),
         ("candidate, jitter 1e-6".into(), {
             let mut s = CandidateSettings::default();
             s.surrogate.nugget = crate::kriging::Nugget::Fixed { value: 1e-6 };
             StrategyConfig::Candidate(s)
         }),
-        ("candidate, fitted nugget, exp".into(), nugget(Correlation::Exp, Regression::Constant)),
+        (
+            "candidate, fitted nugget, exp".into(),
+            nugget(Correlation::Exp, Regression::Constant),
+        ),
         (
             "candidate, fitted nugget, quadratic".into(),
             nugget(Correlation::Gauss, Regression::Quadratic),
