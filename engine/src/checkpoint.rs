@@ -150,15 +150,19 @@ fn decode_payload<T: DeserializeOwned>(
     use bincode::config::standard;
     use bincode::serde::decode_from_slice;
     match payload.len() {
-        0..=0x1000 => decode_from_slice(payload, standard().with_limit::<0x1000>()),
-        0..=0x4000 => decode_from_slice(payload, standard().with_limit::<0x4000>()),
-        0..=0x1_0000 => decode_from_slice(payload, standard().with_limit::<0x1_0000>()),
-        0..=0x4_0000 => decode_from_slice(payload, standard().with_limit::<0x4_0000>()),
-        0..=0x10_0000 => decode_from_slice(payload, standard().with_limit::<0x10_0000>()),
-        0..=0x40_0000 => decode_from_slice(payload, standard().with_limit::<0x40_0000>()),
-        0..=0x100_0000 => decode_from_slice(payload, standard().with_limit::<0x100_0000>()),
-        0..=0x400_0000 => decode_from_slice(payload, standard().with_limit::<0x400_0000>()),
-        0..=0x1000_0000 => decode_from_slice(payload, standard().with_limit::<0x1000_0000>()),
+        ..=0x1000 => decode_from_slice(payload, standard().with_limit::<0x1000>()),
+        0x1001..=0x4000 => decode_from_slice(payload, standard().with_limit::<0x4000>()),
+        0x4001..=0x1_0000 => decode_from_slice(payload, standard().with_limit::<0x1_0000>()),
+        0x1_0001..=0x4_0000 => decode_from_slice(payload, standard().with_limit::<0x4_0000>()),
+        0x4_0001..=0x10_0000 => decode_from_slice(payload, standard().with_limit::<0x10_0000>()),
+        0x10_0001..=0x40_0000 => decode_from_slice(payload, standard().with_limit::<0x40_0000>()),
+        0x40_0001..=0x100_0000 => decode_from_slice(payload, standard().with_limit::<0x100_0000>()),
+        0x100_0001..=0x400_0000 => {
+            decode_from_slice(payload, standard().with_limit::<0x400_0000>())
+        }
+        0x400_0001..=0x1000_0000 => {
+            decode_from_slice(payload, standard().with_limit::<0x1000_0000>())
+        }
         _ => decode_from_slice(payload, standard().with_limit::<{ 1 << 32 }>()),
     }
 }

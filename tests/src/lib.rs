@@ -12,6 +12,7 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::sync::{Mutex, OnceLock};
+use std::time::{Duration, Instant};
 
 pub fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -119,4 +120,147 @@ pub fn describe(out: &Output) -> String {
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     )
+}
+
+/// Runs `cmd` to completion in its own process group with both pipes drained on threads (a
+/// chatty child never blocks on a full pipe); after `limit` the whole group is killed and the
+/// test fails with the child's stderr, so a hang fails instead of blocking the suite.
+pub fn run_with_limit(cmd: &mut Command, limit: Duration) -> Output {
+    use std::io::Read;
+    use std::os::unix::process::CommandExt;
+    cmd.process_group(0);
+    let mut child = cmd
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn the command under test");
+    let mut out = child.stdout.take().expect("stdout");
+    let mut err = child.stderr.take().expect("stderr");
+    let t_out = std::thread::spawn(move || {
+        let mut v = Vec::new();
+        let _ = out.read_to_end(&mut v);
+        v
+    });
+    let t_err = std::thread::spawn(move || {
+        let mut v = Vec::new();
+        let _ = err.read_to_end(&mut v);
+        v
+    });
+    let deadline = Instant::now() + limit;
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait for the child") {
+            break s;
+        }
+        if Instant::now() > deadline {
+            let _ = Command::new("kill")
+                .args(["-KILL", &format!("-{}", child.id())])
+                .status();
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!(
+                "{cmd:?} did not finish within {limit:?}; stderr:\n{}",
+                String::from_utf8_lossy(&t_err.join().unwrap_or_default())
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    Output {
+        status,
+        stdout: t_out.join().unwrap_or_default(),
+        stderr: t_err.join().unwrap_or_default(),
+    }
+}
+
+/// `krigopt ARGS` from the workspace root (so the examples' relative paths work), with extra
+/// environment variables, under [`run_with_limit`].
+pub fn krigopt_timed(args: &[&str], env: &[(&str, &str)], limit: Duration) -> Output {
+    let mut cmd = Command::new(krigopt_bin());
+    cmd.args(args)
+        .current_dir(workspace_root())
+        .env("RUST_BACKTRACE", "0");
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    run_with_limit(&mut cmd, limit)
+}
+
+/// The one JSON document a command printed on stdout.
+pub fn stdout_json(out: &Output) -> serde_json::Value {
+    serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("stdout is not one JSON document ({e}):\n{}", describe(out)))
+}
+
+pub fn stderr_text(out: &Output) -> String {
+    String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// The `"kind":"result"` records of a run folder's journal.
+pub fn journal_results(dir: &Path) -> Vec<serde_json::Value> {
+    let text = std::fs::read_to_string(dir.join("journal.jsonl")).expect("journal.jsonl");
+    text.lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).expect("journal line is JSON"))
+        .filter(|v| v["kind"] == "result")
+        .collect()
+}
+
+/// Whether `program --version` runs.
+pub fn have(program: &str) -> bool {
+    Command::new(program)
+        .arg("--version")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+pub fn path_str(p: &Path) -> &str {
+    p.to_str().expect("UTF-8 path")
+}
+
+/// `$CC`, else gcc or cc if one runs.
+pub fn c_compiler() -> Option<String> {
+    if let Ok(cc) = std::env::var("CC") {
+        return Some(cc);
+    }
+    ["gcc", "cc"]
+        .into_iter()
+        .find(|c| have(c))
+        .map(str::to_owned)
+}
+
+/// Compiles C `src` into the shared library `dir/file` against the plugin header (C99,
+/// -Wall -Wextra). None, after printing why, when no C compiler is installed.
+pub fn compile_c_plugin(dir: &Path, file: &str, src: &str) -> Option<PathBuf> {
+    let Some(cc) = c_compiler() else {
+        eprintln!("SKIPPED: no C compiler (gcc/cc, or set CC) to build {file}");
+        return None;
+    };
+    let src_path = dir.join(format!("{file}.c"));
+    std::fs::write(&src_path, src).expect("write C source");
+    let so = dir.join(file);
+    let out = Command::new(&cc)
+        .args([
+            "-shared", "-fPIC", "-O1", "-std=c99", "-Wall", "-Wextra", "-I",
+        ])
+        .arg(workspace_root().join("plugins/include"))
+        .arg("-o")
+        .arg(&so)
+        .arg(&src_path)
+        .arg("-lm")
+        .output()
+        .expect("run the C compiler");
+    assert!(
+        out.status.success(),
+        "{cc} failed on {file}:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Some(so)
+}
+
+/// The example C plugin `examples/c_plugin/cquad.c`, compiled into `dir`.
+pub fn cquad(dir: &Path) -> Option<PathBuf> {
+    let src = std::fs::read_to_string(workspace_root().join("examples/c_plugin/cquad.c"))
+        .expect("examples/c_plugin/cquad.c");
+    compile_c_plugin(dir, "libkrigopt_cquad.so", &src)
 }

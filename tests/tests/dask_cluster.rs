@@ -7,11 +7,10 @@
 //! `dask[distributed]`). Without it, `python3` is used if it can `import distributed`; else the
 //! test prints a SKIPPED line and passes.
 
-use krigopt_tests::{describe, krigopt_bin, scratch_dir, workspace_root};
+use krigopt_tests::{describe, krigopt_bin, run_with_limit, scratch_dir, workspace_root};
 use serde_json::Value;
 use std::collections::BTreeMap;
-use std::io::Read;
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const BUDGET: u64 = 40;
@@ -36,57 +35,6 @@ fn dask_python() -> Option<String> {
              KRIGOPT_DASK_PYTHON to its python)"
         );
         None
-    }
-}
-
-/// Runs `cmd` in its own process group, killing the whole group (driver, Dask scheduler,
-/// nannies, workers, krigopt serve) if it is still running after `limit`.
-fn run_with_limit(cmd: &mut Command, limit: Duration) -> Output {
-    #[cfg(unix)]
-    {
-        use std::os::unix::process::CommandExt;
-        cmd.process_group(0);
-    }
-    let mut child = cmd
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn the Dask driver");
-    let mut out = child.stdout.take().expect("stdout");
-    let mut err = child.stderr.take().expect("stderr");
-    let t_out = std::thread::spawn(move || {
-        let mut v = Vec::new();
-        let _ = out.read_to_end(&mut v);
-        v
-    });
-    let t_err = std::thread::spawn(move || {
-        let mut v = Vec::new();
-        let _ = err.read_to_end(&mut v);
-        v
-    });
-    let deadline = Instant::now() + limit;
-    let status = loop {
-        if let Some(s) = child.try_wait().expect("wait") {
-            break s;
-        }
-        if Instant::now() > deadline {
-            let _ = Command::new("kill")
-                .args(["-KILL", &format!("-{}", child.id())])
-                .status();
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!(
-                "the Dask driver timed out after {limit:?}; stderr:\n{}",
-                String::from_utf8_lossy(&t_err.join().unwrap_or_default())
-            );
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    Output {
-        status,
-        stdout: t_out.join().unwrap_or_default(),
-        stderr: t_err.join().unwrap_or_default(),
     }
 }
 

@@ -2,71 +2,13 @@
 //! their seeds, failures (exit 1 with the JSON still printed) and bad `--x` (exit 2 naming the
 //! flag and what was expected). Every child runs under a deadline.
 
-use krigopt_tests::{krigopt_bin, plugin_cdylib, workspace_root};
+use krigopt_tests::{describe, krigopt_timed, plugin_cdylib, stderr_text, stdout_json};
 use serde_json::Value;
-use std::io::Read;
-use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Output;
 
-/// Runs `krigopt ARGS`, killing it after 60 s.
+/// `krigopt ARGS` from the workspace root, killed after 60 s.
 fn run_timed(args: &[&str]) -> Output {
-    let limit = Duration::from_secs(60);
-    let mut child = Command::new(krigopt_bin())
-        .args(args)
-        .current_dir(workspace_root())
-        .env("RUST_BACKTRACE", "0")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start krigopt");
-    let mut so = child.stdout.take().expect("stdout");
-    let mut se = child.stderr.take().expect("stderr");
-    let t_out = std::thread::spawn(move || {
-        let mut b = Vec::new();
-        let _ = so.read_to_end(&mut b);
-        b
-    });
-    let t_err = std::thread::spawn(move || {
-        let mut b = Vec::new();
-        let _ = se.read_to_end(&mut b);
-        b
-    });
-    let deadline = Instant::now() + limit;
-    let status = loop {
-        if let Some(s) = child.try_wait().expect("wait for krigopt") {
-            break s;
-        }
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("krigopt {args:?} did not finish within {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    Output {
-        status,
-        stdout: t_out.join().unwrap_or_default(),
-        stderr: t_err.join().unwrap_or_default(),
-    }
-}
-
-fn show(out: &Output) -> String {
-    format!(
-        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
-}
-
-fn stdout_json(out: &Output) -> Value {
-    serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("stdout is not one JSON document ({e}):\n{}", show(out)))
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
+    krigopt_timed(args, &[], std::time::Duration::from_secs(60))
 }
 
 /// Branin's global minimum, 5/(4π) · ... = 0.397887357729738 at (−π, 12.275).
@@ -81,7 +23,7 @@ fn branin_at_its_minimum_gives_the_analytic_value() {
         "--x",
         "-3.141592653589793,12.275",
     ]);
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     let doc = stdout_json(&out);
     let y = doc["y"].as_f64().expect("y");
     assert!((y - BRANIN_MIN).abs() < 1e-9, "y = {y}");
@@ -105,7 +47,7 @@ fn branin_at_its_minimum_gives_the_analytic_value() {
         "branin",
         "--x=-3.141592653589793, 12.275",
     ]);
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     assert_eq!(stdout_json(&out)["y"].as_f64(), Some(y));
 }
 
@@ -125,7 +67,7 @@ fn repeats_list_replicates_with_distinct_seeds_that_depend_on_the_seed() {
             "--seed",
             seed,
         ]);
-        assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+        assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
         let doc = stdout_json(&out);
         let reps = doc["replicates"].as_array().expect("replicates").clone();
         assert_eq!(reps.len(), 3, "{doc:#}");
@@ -162,8 +104,8 @@ fn wrong_x_is_a_usage_error_naming_the_flag() {
         let mut args = vec!["eval", "--builtin", "branin"];
         args.extend_from_slice(extra);
         let out = run_timed(&args);
-        assert_eq!(out.status.code(), Some(2), "{args:?}:\n{}", show(&out));
-        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}:\n{}", describe(&out));
+        let err = stderr_text(&out);
         for n in *needles {
             assert!(err.contains(n), "{args:?}: {n:?} missing from {err}");
         }
@@ -171,8 +113,8 @@ fn wrong_x_is_a_usage_error_naming_the_flag() {
     }
     // No --x at all: clap's usage error, also exit 2.
     let out = run_timed(&["eval", "--builtin", "branin"]);
-    assert_eq!(out.status.code(), Some(2), "{}", show(&out));
-    assert!(stderr(&out).contains("--x"), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    assert!(stderr_text(&out).contains("--x"), "{}", describe(&out));
 }
 
 #[test]
@@ -189,7 +131,7 @@ fn a_failed_evaluation_exits_1_and_still_prints_the_document() {
         "--x",
         "1,2",
     ]);
-    assert_eq!(out.status.code(), Some(1), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(1), "{}", describe(&out));
     let doc = stdout_json(&out);
     assert_eq!(doc["status"], "failed");
     assert!(doc["y"].is_null());
@@ -205,7 +147,11 @@ fn a_failed_evaluation_exits_1_and_still_prints_the_document() {
             .as_str()
             .is_some_and(|m| m.contains("requested failure")));
     }
-    assert!(stderr(&out).contains("requested failure"), "{}", show(&out));
+    assert!(
+        stderr_text(&out).contains("requested failure"),
+        "{}",
+        describe(&out)
+    );
 
     // A panic (KRIGOPT_FATAL) is a failure too; the instance is recreated for the next
     // replicate, which fails the same way.
@@ -220,7 +166,7 @@ fn a_failed_evaluation_exits_1_and_still_prints_the_document() {
         "--x",
         "1,2",
     ]);
-    assert_eq!(out.status.code(), Some(1), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(1), "{}", describe(&out));
     let doc = stdout_json(&out);
     assert_eq!(doc["replicates"].as_array().map(Vec::len), Some(2));
     assert!(
@@ -238,7 +184,7 @@ fn a_failed_evaluation_exits_1_and_still_prints_the_document() {
         "--x",
         "1,2",
     ]);
-    assert_eq!(out.status.code(), Some(1), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(1), "{}", describe(&out));
     let doc = stdout_json(&out);
     assert!(
         doc["message"]
@@ -264,7 +210,7 @@ fn repeats_default_comes_from_the_config_file() {
         "--x",
         "0,0",
     ]);
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     let doc = stdout_json(&out);
     assert_eq!(
         doc["replicates"].as_array().map(Vec::len),
@@ -294,6 +240,10 @@ fn repeats_default_comes_from_the_config_file() {
         "--repeats",
         "0",
     ]);
-    assert_eq!(out.status.code(), Some(2), "{}", show(&out));
-    assert!(stderr(&out).contains("--repeats"), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    assert!(
+        stderr_text(&out).contains("--repeats"),
+        "{}",
+        describe(&out)
+    );
 }

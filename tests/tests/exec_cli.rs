@@ -7,95 +7,16 @@
 //! Every child runs under a deadline ([`run_timed`]); tests that need python3 print
 //! `SKIPPED: ...` and pass when it is missing.
 
-use krigopt_tests::{krigopt_bin, scratch_dir, workspace_root};
+use krigopt_tests::{
+    describe, have, journal_results, krigopt_timed, path_str, scratch_dir, stdout_json,
+};
 use serde_json::Value;
-use std::io::Read;
-use std::path::Path;
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-/// Runs `krigopt ARGS` from the workspace root (so the examples' relative paths work), killing
-/// it after `limit`.
+/// `krigopt ARGS` from the workspace root, killed after `limit`.
 fn run_timed(args: &[&str], limit: Duration) -> Output {
-    let mut child = Command::new(krigopt_bin())
-        .args(args)
-        .current_dir(workspace_root())
-        .env("RUST_BACKTRACE", "0")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start krigopt");
-    // Drain both pipes on their own threads so a chatty child never blocks on a full pipe.
-    let mut so = child.stdout.take().expect("stdout");
-    let mut se = child.stderr.take().expect("stderr");
-    let t_out = std::thread::spawn(move || {
-        let mut b = Vec::new();
-        let _ = so.read_to_end(&mut b);
-        b
-    });
-    let t_err = std::thread::spawn(move || {
-        let mut b = Vec::new();
-        let _ = se.read_to_end(&mut b);
-        b
-    });
-    let deadline = Instant::now() + limit;
-    let status = loop {
-        if let Some(s) = child.try_wait().expect("wait for krigopt") {
-            break s;
-        }
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("krigopt {args:?} did not finish within {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    Output {
-        status,
-        stdout: t_out.join().unwrap_or_default(),
-        stderr: t_err.join().unwrap_or_default(),
-    }
-}
-
-fn show(out: &Output) -> String {
-    format!(
-        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
-}
-
-fn stdout_json(out: &Output) -> Value {
-    serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("stdout is not one JSON document ({e}):\n{}", show(out)))
-}
-
-/// The journal's `"kind":"result"` records.
-fn results(dir: &Path) -> Vec<Value> {
-    let text = std::fs::read_to_string(dir.join("journal.jsonl")).expect("journal.jsonl");
-    text.lines()
-        .map(|l| serde_json::from_str::<Value>(l).expect("journal line is JSON"))
-        .filter(|v| v["kind"] == "result")
-        .collect()
-}
-
-fn have(program: &str) -> bool {
-    let ok = Command::new(program)
-        .arg("--version")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .status()
-        .is_ok_and(|s| s.success());
-    if !ok {
-        eprintln!("SKIPPED: {program} is not installed");
-    }
-    ok
-}
-
-fn path_str(p: &Path) -> &str {
-    p.to_str().expect("UTF-8 path")
+    krigopt_timed(args, &[], limit)
 }
 
 const LIMIT: Duration = Duration::from_secs(60);
@@ -122,7 +43,7 @@ fn python_worker_finds_the_branin_minimum() {
         ],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     let summary = stdout_json(&out);
     let best = summary["best"]["y"].as_f64().expect("best y");
     assert!(
@@ -130,7 +51,7 @@ fn python_worker_finds_the_branin_minimum() {
         "best {best}, branin's minimum is 0.397887:\n{summary:#}"
     );
     assert_eq!(summary["evaluations"], 30);
-    let records = results(&out_dir);
+    let records = journal_results(&out_dir);
     assert_eq!(records.len(), 30);
     assert!(records.iter().all(|r| r["status"] == "ok"), "{records:#?}");
 }
@@ -172,14 +93,14 @@ fn faulty_worker_every_fault_is_a_journaled_failure_and_the_run_completes() {
         ],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     assert!(
         started.elapsed() < Duration::from_secs(30),
         "took {:?}",
         started.elapsed()
     );
     let summary = stdout_json(&out);
-    let records = results(&out_dir);
+    let records = journal_results(&out_dir);
     assert_eq!(records.len(), 30, "every trial is journaled");
     let trials: std::collections::BTreeSet<u64> =
         records.iter().filter_map(|r| r["trial"].as_u64()).collect();
@@ -287,14 +208,14 @@ fn oneshot_shell_evaluator_with_a_problem_file() {
         ],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     let summary = stdout_json(&out);
     let best = summary["best"]["y"].as_f64().expect("best y");
     assert!(
         best < 0.05,
         "best {best}; the minimum is 0 at (1, 1):\n{summary:#}"
     );
-    assert_eq!(results(&out_dir).len(), 30);
+    assert_eq!(journal_results(&out_dir).len(), 30);
 
     // The same evaluator through `eval`: (a, b) = (2, -1) gives 1 + 4.
     let out = run_timed(
@@ -309,7 +230,7 @@ fn oneshot_shell_evaluator_with_a_problem_file() {
         ],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     assert_eq!(stdout_json(&out)["y"].as_f64(), Some(5.0));
 
     // Without the problem file a one-shot evaluator has no inputs: a usage error saying so.
@@ -326,11 +247,11 @@ fn oneshot_shell_evaluator_with_a_problem_file() {
         ],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(2), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
     assert!(
         String::from_utf8_lossy(&out.stderr).contains("problem.inputs"),
         "{}",
-        show(&out)
+        describe(&out)
     );
 }
 
@@ -356,7 +277,7 @@ fn exec_command_that_exits_at_once_is_a_clear_error() {
             ],
             LIMIT,
         );
-        assert_eq!(out.status.code(), Some(2), "{cmd}:\n{}", show(&out));
+        assert_eq!(out.status.code(), Some(2), "{cmd}:\n{}", describe(&out));
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(err.contains("--exec") && err.contains(cmd), "{cmd}: {err}");
         assert!(
@@ -366,7 +287,7 @@ fn exec_command_that_exits_at_once_is_a_clear_error() {
         assert!(
             out.stdout.is_empty(),
             "{cmd}: nothing on stdout:\n{}",
-            show(&out)
+            describe(&out)
         );
     }
 }
@@ -392,7 +313,7 @@ fn eval_through_an_exec_worker() {
         ],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     let doc = stdout_json(&out);
     let ys: Vec<f64> = doc["replicates"]
         .as_array()

@@ -8,144 +8,21 @@
 //! stalling the suite. Tests that need a C compiler print `SKIPPED: ...` and pass when none
 //! exists.
 
-use krigopt_tests::{krigopt_bin, plugin_cdylib, scratch_dir, workspace_root};
+use krigopt_tests::{
+    compile_c_plugin, cquad, describe, journal_results, krigopt_bin, krigopt_timed, path_str,
+    plugin_cdylib, scratch_dir, stderr_text, stdout_json,
+};
 use serde_json::Value;
-use std::io::Read;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::path::Path;
+use std::process::Output;
+use std::time::Duration;
 
-/// Runs `krigopt ARGS` with extra environment variables, killing it after `limit`.
+/// `krigopt ARGS` from the workspace root with extra environment, killed after `limit`.
 fn run_timed(args: &[&str], env: &[(&str, &str)], limit: Duration) -> Output {
-    let mut cmd = Command::new(krigopt_bin());
-    cmd.args(args)
-        .current_dir(workspace_root())
-        .env("RUST_BACKTRACE", "0")
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped());
-    for (k, v) in env {
-        cmd.env(k, v);
-    }
-    let mut child = cmd.spawn().expect("start krigopt");
-    // Drain both pipes on their own threads so a chatty child never blocks on a full pipe.
-    let mut so = child.stdout.take().expect("stdout");
-    let mut se = child.stderr.take().expect("stderr");
-    let t_out = std::thread::spawn(move || {
-        let mut b = Vec::new();
-        let _ = so.read_to_end(&mut b);
-        b
-    });
-    let t_err = std::thread::spawn(move || {
-        let mut b = Vec::new();
-        let _ = se.read_to_end(&mut b);
-        b
-    });
-    let deadline = Instant::now() + limit;
-    let status = loop {
-        if let Some(s) = child.try_wait().expect("wait for krigopt") {
-            break s;
-        }
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            let _ = child.wait();
-            let err = t_err.join().unwrap_or_default();
-            panic!(
-                "krigopt {args:?} did not finish within {limit:?}; stderr:\n{}",
-                String::from_utf8_lossy(&err)
-            );
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    Output {
-        status,
-        stdout: t_out.join().unwrap_or_default(),
-        stderr: t_err.join().unwrap_or_default(),
-    }
-}
-
-fn show(out: &Output) -> String {
-    format!(
-        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    )
-}
-
-fn stdout_json(out: &Output) -> Value {
-    serde_json::from_slice(&out.stdout)
-        .unwrap_or_else(|e| panic!("stdout is not one JSON document ({e}):\n{}", show(out)))
-}
-
-fn stderr(out: &Output) -> String {
-    String::from_utf8_lossy(&out.stderr).into_owned()
-}
-
-/// The journal's `"kind":"result"` records of a run folder.
-fn results(dir: &Path) -> Vec<Value> {
-    let text = std::fs::read_to_string(dir.join("journal.jsonl")).expect("journal.jsonl");
-    text.lines()
-        .map(|l| serde_json::from_str::<Value>(l).expect("journal line is JSON"))
-        .filter(|v| v["kind"] == "result")
-        .collect()
+    krigopt_timed(args, env, limit)
 }
 
 const LIMIT: Duration = Duration::from_secs(60);
-
-fn c_compiler() -> Option<String> {
-    if let Ok(cc) = std::env::var("CC") {
-        return Some(cc);
-    }
-    ["gcc", "cc"]
-        .into_iter()
-        .find(|c| {
-            Command::new(c)
-                .arg("--version")
-                .output()
-                .is_ok_and(|o| o.status.success())
-        })
-        .map(str::to_owned)
-}
-
-/// Compiles C `src` into `dir/file` (a shared library) against the plugin header. None, after
-/// printing why, when no C compiler is installed.
-fn compile_c(dir: &Path, file: &str, src: &str) -> Option<PathBuf> {
-    let Some(cc) = c_compiler() else {
-        eprintln!("SKIPPED: no C compiler (gcc/cc, or set CC) to build {file}");
-        return None;
-    };
-    let src_path = dir.join(format!("{file}.c"));
-    std::fs::write(&src_path, src).expect("write C source");
-    let so = dir.join(file);
-    let out = Command::new(&cc)
-        .args([
-            "-shared", "-fPIC", "-O1", "-std=c99", "-Wall", "-Wextra", "-I",
-        ])
-        .arg(workspace_root().join("plugins/include"))
-        .arg("-o")
-        .arg(&so)
-        .arg(&src_path)
-        .arg("-lm")
-        .output()
-        .expect("run the C compiler");
-    assert!(
-        out.status.success(),
-        "{cc} failed on {file}:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    Some(so)
-}
-
-fn cquad(dir: &Path) -> Option<PathBuf> {
-    let src = std::fs::read_to_string(workspace_root().join("examples/c_plugin/cquad.c"))
-        .expect("examples/c_plugin/cquad.c");
-    compile_c(dir, "libkrigopt_cquad.so", &src)
-}
-
-fn path_str(p: &Path) -> &str {
-    p.to_str().expect("UTF-8 path")
-}
 
 #[test]
 fn testfns_info_shows_abi_flags_and_description() {
@@ -161,7 +38,7 @@ fn testfns_info_shows_abi_flags_and_description() {
         &[],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     let doc = stdout_json(&out);
     assert_eq!(doc["abi"], "1.0");
     assert_eq!(doc["name"], "testfns");
@@ -176,7 +53,7 @@ fn testfns_info_shows_abi_flags_and_description() {
     assert_eq!(doc["problem"]["inputs"].as_array().map(Vec::len), Some(6));
     assert_eq!(doc["problem"]["config"]["function"], "hartmann6");
     // The human summary on stderr.
-    let err = stderr(&out);
+    let err = stderr_text(&out);
     assert!(
         err.contains("abi:") && err.contains("1.0") && err.contains("flags:"),
         "{err}"
@@ -188,8 +65,8 @@ fn testfns_info_shows_abi_flags_and_description() {
         &[],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(2), "{}", show(&out));
-    assert!(stderr(&out).contains("functon"), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    assert!(stderr_text(&out).contains("functon"), "{}", describe(&out));
 }
 
 #[test]
@@ -215,7 +92,7 @@ fn testfns_run_finds_the_branin_minimum() {
         &[],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     let summary = stdout_json(&out);
     let best = summary["best"]["y"].as_f64().expect("best y");
     assert!(
@@ -227,7 +104,7 @@ fn testfns_run_finds_the_branin_minimum() {
         "best {best} is below the global minimum"
     );
     assert_eq!(summary["evaluations"], 40, "{summary:#}");
-    assert_eq!(results(&out_dir).len(), 40);
+    assert_eq!(journal_results(&out_dir).len(), 40);
 }
 
 #[test]
@@ -251,7 +128,7 @@ fn c_plugin_runs_and_evaluates() {
         &[],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     let summary = stdout_json(&out);
     let best = summary["best"]["y"].as_f64().expect("best y");
     assert!(
@@ -264,7 +141,7 @@ fn c_plugin_runs_and_evaluates() {
         &[],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     let doc = stdout_json(&out);
     assert_eq!(doc["y"].as_f64(), Some(5.0), "{doc:#}");
     assert_eq!(doc["outputs"]["f_exact"].as_f64(), Some(5.0), "{doc:#}");
@@ -276,8 +153,8 @@ fn c_plugin_runs_and_evaluates() {
         &[],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(2), "{}", show(&out));
-    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    let err = stderr_text(&out);
     assert!(
         err.contains("--x") && err.contains("expected 3") && err.contains("found 2"),
         "{err}"
@@ -313,8 +190,8 @@ fn eval_reproduces_a_run_trial_of_a_stochastic_plugin() {
         &[],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
-    let records = results(&out_dir);
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
+    let records = journal_results(&out_dir);
     let rec = records
         .iter()
         .find(|r| r["trial"] == 3)
@@ -345,7 +222,7 @@ fn eval_reproduces_a_run_trial_of_a_stochastic_plugin() {
         &[],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     let doc = stdout_json(&out);
     let y = doc["y"].as_f64().expect("y");
     let want = rec["y"].as_f64().expect("journal y");
@@ -420,7 +297,7 @@ fn broken_libraries_are_usage_errors_naming_the_file() {
         ),
     ];
     // The template itself is valid: the same source with nothing broken loads and evaluates.
-    let Some(good) = compile_c(
+    let Some(good) = compile_c_plugin(
         &dir,
         "libgood.so",
         &c_plugin_source("krigopt_plugin_entry_v1", "1", GOOD_DESCRIBE),
@@ -432,11 +309,11 @@ fn broken_libraries_are_usage_errors_naming_the_file() {
         &[],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     assert_eq!(stdout_json(&out)["y"].as_f64(), Some(0.25));
 
     for (file, src, expected) in cases {
-        let Some(so) = compile_c(&dir, file, &src) else {
+        let Some(so) = compile_c_plugin(&dir, file, &src) else {
             return;
         };
         for args in [
@@ -453,9 +330,9 @@ fn broken_libraries_are_usage_errors_naming_the_file() {
                 out.status.code(),
                 Some(2),
                 "{file} {args:?}:\n{}",
-                show(&out)
+                describe(&out)
             );
-            let err = stderr(&out);
+            let err = stderr_text(&out);
             assert!(
                 err.contains(path_str(&so)),
                 "{file}: the message must name the file:\n{err}"
@@ -496,7 +373,7 @@ fn discovery_by_name_through_krigopt_plugin_path() {
         &env,
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     let doc = stdout_json(&out);
     let canonical = copy.canonicalize().expect("canonical copy");
     assert_eq!(doc["path"].as_str(), canonical.to_str(), "{doc:#}");
@@ -516,12 +393,12 @@ fn discovery_by_name_through_krigopt_plugin_path() {
         &env,
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     assert_eq!(stdout_json(&out)["y"].as_f64(), Some(5.0));
 
     // `plugin list` finds it; a same-named plugin later in the search order is shadowed.
     let out = run_timed(&["plugin", "list"], &env, LIMIT);
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     let doc = stdout_json(&out);
     let listed = doc["plugins"].as_array().expect("plugins");
     let first = listed
@@ -545,13 +422,13 @@ fn discovery_by_name_through_krigopt_plugin_path() {
             .nth(1)
             .expect("the copy next to the binary");
         assert_eq!(later["shadowed_by"].as_str(), canonical.to_str(), "{doc:#}");
-        assert!(stderr(&out).contains("shadowed"), "{}", show(&out));
+        assert!(stderr_text(&out).contains("shadowed"), "{}", describe(&out));
     }
 
     // A name found nowhere lists every directory searched.
     let out = run_timed(&["plugin", "info", "no_such_plugin"], &env, LIMIT);
-    assert_eq!(out.status.code(), Some(2), "{}", show(&out));
-    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    let err = stderr_text(&out);
     for d in [&empty, &plugins, &exe_dir] {
         let d = std::path::absolute(d).expect("absolute");
         assert!(
@@ -595,9 +472,9 @@ fn panicking_plugin_fails_trials_and_the_run_completes() {
         &[],
         LIMIT,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", show(&out));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     let summary = stdout_json(&out);
-    let records = results(&out_dir);
+    let records = journal_results(&out_dir);
     assert_eq!(records.len(), budget, "every trial is journaled");
     let failed: Vec<&Value> = records.iter().filter(|r| r["status"] == "failed").collect();
     assert!(

@@ -1,11 +1,10 @@
 //! The Python side of `krigopt serve`: the asynchronous example driver and the client's own
 //! unit tests, run against the real binary. Skipped, with a message, when `python3` is absent.
 
-use krigopt_tests::{krigopt_bin, workspace_root};
+use krigopt_tests::{describe, krigopt_bin, run_with_limit, workspace_root};
 use serde_json::Value;
-use std::io::Read;
-use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 fn have_python() -> bool {
     let ok = Command::new("python3")
@@ -18,57 +17,6 @@ fn have_python() -> bool {
         eprintln!("SKIPPED: python3 is not installed; the Python serve tests did not run");
     }
     ok
-}
-
-/// Runs a command to completion, killing it after `limit` (a hang fails the test).
-fn run_with_limit(cmd: &mut Command, limit: Duration) -> Output {
-    let mut child = cmd
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn python3");
-    let mut out = child.stdout.take().expect("stdout");
-    let mut err = child.stderr.take().expect("stderr");
-    let t_out = std::thread::spawn(move || {
-        let mut v = Vec::new();
-        let _ = out.read_to_end(&mut v);
-        v
-    });
-    let t_err = std::thread::spawn(move || {
-        let mut v = Vec::new();
-        let _ = err.read_to_end(&mut v);
-        v
-    });
-    let deadline = Instant::now() + limit;
-    let status = loop {
-        if let Some(s) = child.try_wait().expect("wait") {
-            break s;
-        }
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!(
-                "timed out after {limit:?}; stderr:\n{}",
-                String::from_utf8_lossy(&t_err.join().unwrap_or_default())
-            );
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
-    Output {
-        status,
-        stdout: t_out.join().unwrap_or_default(),
-        stderr: t_err.join().unwrap_or_default(),
-    }
-}
-
-fn show(o: &Output) -> String {
-    format!(
-        "status {:?}\n--- stdout\n{}\n--- stderr\n{}",
-        o.status.code(),
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
 }
 
 #[test]
@@ -86,20 +34,20 @@ fn python_driver_runs_asynchronously_to_the_budget() {
             .args(["--budget", "40", "--q", "4"]),
         Duration::from_secs(300),
     );
-    assert!(o.status.success(), "{}", show(&o));
+    assert!(o.status.success(), "{}", describe(&o));
     let stdout = String::from_utf8_lossy(&o.stdout);
     let last = stdout.lines().last().unwrap_or_default();
-    let v: Value = serde_json::from_str(last).unwrap_or_else(|e| panic!("{e}: {}", show(&o)));
-    assert_eq!(v["evaluations"], 40, "{}", show(&o));
+    let v: Value = serde_json::from_str(last).unwrap_or_else(|e| panic!("{e}: {}", describe(&o)));
+    assert_eq!(v["evaluations"], 40, "{}", describe(&o));
     let y = v["best"]["y"].as_f64().expect("best y");
     assert!(
         y < 2.0,
         "branin best {y} after 40 evaluations: {}",
-        show(&o)
+        describe(&o)
     );
     // Asynchronous: some result was told while other points were pending.
     let stderr = String::from_utf8_lossy(&o.stderr);
-    assert!(stderr.contains("3 pending"), "{}", show(&o));
+    assert!(stderr.contains("3 pending"), "{}", describe(&o));
 }
 
 #[test]
@@ -121,8 +69,8 @@ fn python_client_unit_tests_pass() {
         Duration::from_secs(300),
     );
     let stderr = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{}", show(&o));
-    assert!(!stderr.contains("skipped"), "{}", show(&o));
+    assert!(o.status.success(), "{}", describe(&o));
+    assert!(!stderr.contains("skipped"), "{}", describe(&o));
     if let Some(line) = stderr.lines().find(|l| l.contains("ask latency")) {
         eprintln!("{line}");
     }
