@@ -140,29 +140,23 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8], path: &Path) -> Result<T, Check
     Ok(state)
 }
 
-/// bincode with an allocation limit close to the payload's size: a crafted length prefix
-/// (a string "of 4 GB" in a 600-byte file, found by fuzzing) must not allocate more than the
-/// file could hold. bincode takes the limit as a const generic, hence the ladder (each rung 4×
-/// the previous, so the limit is at most 4× the payload, and at least 4 KiB).
+/// bincode with an allocation limit tied to the payload's size: a crafted length prefix (a
+/// string "of 4 GB" in a 600-byte file, found by fuzzing) must not allocate far more than the
+/// file could hold. bincode claims `len × size_of::<T>()` for a container before reading it,
+/// and decoded structs are larger than their varint encoding, so the limit is 64× the payload
+/// (rounded up to the next rung; bincode takes it as a const generic, hence the ladder).
 fn decode_payload<T: DeserializeOwned>(
     payload: &[u8],
 ) -> Result<(T, usize), bincode::error::DecodeError> {
     use bincode::config::standard;
     use bincode::serde::decode_from_slice;
     match payload.len() {
-        ..=0x1000 => decode_from_slice(payload, standard().with_limit::<0x1000>()),
-        0x1001..=0x4000 => decode_from_slice(payload, standard().with_limit::<0x4000>()),
-        0x4001..=0x1_0000 => decode_from_slice(payload, standard().with_limit::<0x1_0000>()),
-        0x1_0001..=0x4_0000 => decode_from_slice(payload, standard().with_limit::<0x4_0000>()),
-        0x4_0001..=0x10_0000 => decode_from_slice(payload, standard().with_limit::<0x10_0000>()),
-        0x10_0001..=0x40_0000 => decode_from_slice(payload, standard().with_limit::<0x40_0000>()),
-        0x40_0001..=0x100_0000 => decode_from_slice(payload, standard().with_limit::<0x100_0000>()),
-        0x100_0001..=0x400_0000 => {
-            decode_from_slice(payload, standard().with_limit::<0x400_0000>())
-        }
-        0x400_0001..=0x1000_0000 => {
-            decode_from_slice(payload, standard().with_limit::<0x1000_0000>())
-        }
+        ..=0x1000 => decode_from_slice(payload, standard().with_limit::<0x4_0000>()),
+        0x1001..=0x4000 => decode_from_slice(payload, standard().with_limit::<0x10_0000>()),
+        0x4001..=0x1_0000 => decode_from_slice(payload, standard().with_limit::<0x40_0000>()),
+        0x1_0001..=0x4_0000 => decode_from_slice(payload, standard().with_limit::<0x100_0000>()),
+        0x4_0001..=0x10_0000 => decode_from_slice(payload, standard().with_limit::<0x400_0000>()),
+        0x10_0001..=0x40_0000 => decode_from_slice(payload, standard().with_limit::<0x1000_0000>()),
         _ => decode_from_slice(payload, standard().with_limit::<{ 1 << 32 }>()),
     }
 }
@@ -266,6 +260,33 @@ mod tests {
             e.contains("does not decode") && e.contains("LimitExceeded"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn optimizer_states_of_every_size_round_trip() {
+        use crate::optimizer::{Optimizer, OptimizerConfig, Outcome, StrategyConfig};
+        use crate::space::Space;
+        let space = Space::from_bounds(&[(0.0, 1.0); 5]).unwrap();
+        let config = OptimizerConfig {
+            initial: 0,
+            budget: None,
+            design: crate::design::Design::Slhd,
+            design_best_of: 1,
+            strategy: StrategyConfig::Random,
+            seed: 3,
+        };
+        let mut opt = Optimizer::new(space, config).unwrap();
+        for n in 1..=600 {
+            for a in opt.ask(1) {
+                let y = a.x.iter().sum::<f64>();
+                opt.tell(a.trial, Outcome::Value(y)).unwrap();
+            }
+            if n % 37 == 0 || n == 600 {
+                let bytes = encode(&opt).unwrap();
+                let back: Optimizer = decode(&bytes, Path::new("c.bin")).unwrap();
+                assert_eq!(encode(&back).unwrap(), bytes, "{n} trials");
+            }
+        }
     }
 
     #[test]
