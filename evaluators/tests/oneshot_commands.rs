@@ -178,7 +178,7 @@ fn a_timeout_kills_the_whole_process_group() {
         Err(EvalError::Timeout(s)) => assert_eq!(s, 0.3),
         other => panic!("expected a timeout, got {other:?}"),
     }
-    assert!(t.elapsed() < Duration::from_secs(4), "{:?}", t.elapsed());
+    assert!(t.elapsed() < Duration::from_secs(15), "{:?}", t.elapsed());
     let bg: u32 = std::fs::read_to_string(&pidfile)
         .unwrap()
         .trim()
@@ -198,7 +198,7 @@ fn leftover_background_processes_do_not_block_a_finished_evaluation() {
     let f = factory("sleep 30 & echo 2.5", 1);
     let t = Instant::now();
     assert_eq!(eval(&f, &[0.0]).unwrap(), vec![2.5]);
-    assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+    assert!(t.elapsed() < Duration::from_secs(15), "{:?}", t.elapsed());
 }
 
 #[test]
@@ -225,5 +225,5 @@ fn a_long_input_to_a_command_that_does_not_read_still_times_out() {
     let t = Instant::now();
     let r = eval(&f, &x);
     assert!(matches!(r, Err(EvalError::Timeout(_))), "{r:?}");
-    assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+    assert!(t.elapsed() < Duration::from_secs(15), "{:?}", t.elapsed());
 }

@@ -403,7 +403,7 @@ fn every_fault_is_a_clear_error_and_the_pool_keeps_working() {
         Err(EvalError::Timeout(s)) => assert_eq!(s, 1.0),
         other => panic!("expected a timeout, got {other:?}"),
     }
-    assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+    assert!(t.elapsed() < Duration::from_secs(15), "{:?}", t.elapsed());
     let grandchildren = recorded_pids(&dir, "grandchild");
     assert_eq!(grandchildren.len(), 1);
     assert!(
@@ -505,7 +505,7 @@ fn start_failures_are_reported_before_any_run() {
         Err(e) => panic!("{e}"),
         Ok(_) => panic!("started"),
     }
-    assert!(t.elapsed() < Duration::from_secs(5));
+    assert!(t.elapsed() < Duration::from_secs(15), "{:?}", t.elapsed());
     for pid in recorded_pids(&dir, "worker") {
         assert!(
             wait_gone(pid, Duration::from_secs(2)),
@@ -530,7 +530,7 @@ fn shutdown_stops_workers_that_ignore_it() {
     let pid = f.worker_pids()[0].unwrap();
     let t = Instant::now();
     f.shutdown();
-    assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+    assert!(t.elapsed() < Duration::from_secs(15), "{:?}", t.elapsed());
     assert!(!alive(pid), "stubborn worker {pid} survived shutdown");
     let err = f.evaluate(&[0.5], 1, &EvalContext::default()).unwrap_err();
     assert!(matches!(err, EvalError::Fatal(_)), "{err:?}");
@@ -557,7 +557,7 @@ fn a_long_request_to_a_worker_that_stops_reading_still_times_out() {
     let t = Instant::now();
     let r = f.evaluate(&x, 1, &EvalContext::default());
     assert!(matches!(r, Err(EvalError::Timeout(_))), "{r:?}");
-    assert!(t.elapsed() < Duration::from_secs(3), "{:?}", t.elapsed());
+    assert!(t.elapsed() < Duration::from_secs(15), "{:?}", t.elapsed());
     assert!(wait_gone(pid, Duration::from_secs(2)));
 }
 

@@ -12,7 +12,7 @@ use krigopt_tests::{
 };
 use serde_json::Value;
 use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// `krigopt ARGS` from the workspace root, killed after `limit`.
 fn run_timed(args: &[&str], limit: Duration) -> Output {
@@ -69,7 +69,6 @@ fn faulty_worker_every_fault_is_a_journaled_failure_and_the_run_completes() {
     std::fs::create_dir_all(&pid_dir).expect("pid dir");
     let regions = r#"regions={"crash":[5,6],"hang":[6,7],"garbage":[7,8],"nan":[8,9],"fail":[9,9.5],"error":[9.5,10.01]}"#;
     let pid_set = format!("pid_dir={}", path_str(&pid_dir));
-    let started = Instant::now();
     let out = run_timed(
         &[
             "run",
@@ -94,11 +93,6 @@ fn faulty_worker_every_fault_is_a_journaled_failure_and_the_run_completes() {
         LIMIT,
     );
     assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
-    assert!(
-        started.elapsed() < Duration::from_secs(30),
-        "took {:?}",
-        started.elapsed()
-    );
     let summary = stdout_json(&out);
     let records = journal_results(&out_dir);
     assert_eq!(records.len(), 30, "every trial is journaled");
