@@ -129,7 +129,7 @@ impl Correlation {
     #[inline(always)]
     pub fn factor(self, xi: f64) -> f64 {
         match self {
-            Correlation::Exp => fastexp::exp(-xi),
+            Correlation::Exp => fastexp::exp_inline(-xi),
             Correlation::Lin => (1.0 - xi).max(0.0),
             Correlation::Spherical => {
                 let z = xi.min(1.0);
@@ -151,11 +151,11 @@ impl Correlation {
             }
             Correlation::Matern32 => {
                 let a = SQRT3 * xi;
-                (1.0 + a) * fastexp::exp(-a)
+                (1.0 + a) * fastexp::exp_inline(-a)
             }
             Correlation::Matern52 => {
                 let a = SQRT5 * xi;
-                (1.0 + a + a * a / 3.0) * fastexp::exp(-a)
+                (1.0 + a + a * a / 3.0) * fastexp::exp_inline(-a)
             }
             // Not product-of-ξ families; callers use `value` for these.
             Correlation::Gauss | Correlation::ExpG => f64::NAN,
@@ -166,7 +166,7 @@ impl Correlation {
     #[inline]
     pub fn factor_derivative(self, xi: f64) -> f64 {
         match self {
-            Correlation::Exp => -fastexp::exp(-xi),
+            Correlation::Exp => -fastexp::exp_inline(-xi),
             // DACE's `corrlin` returns −θ·sign(d) here even where the factor is clipped at 0,
             // which is not the derivative of max(0, 1 − ξ); we return the true derivative.
             Correlation::Lin => {
@@ -202,12 +202,12 @@ impl Correlation {
             }
             Correlation::Matern32 => {
                 // d/dξ (1 + a) e^{−a}, a = √3 ξ: −3 ξ e^{−a}
-                -3.0 * xi * fastexp::exp(-SQRT3 * xi)
+                -3.0 * xi * fastexp::exp_inline(-SQRT3 * xi)
             }
             Correlation::Matern52 => {
                 // d/dξ (1 + a + a²/3) e^{−a}, a = √5 ξ: −(5/3) ξ (1 + a) e^{−a}
                 let a = SQRT5 * xi;
-                -(5.0 / 3.0) * xi * (1.0 + a) * fastexp::exp(-a)
+                -(5.0 / 3.0) * xi * (1.0 + a) * fastexp::exp_inline(-a)
             }
             Correlation::Gauss | Correlation::ExpG => f64::NAN,
         }
@@ -307,14 +307,33 @@ impl Correlation {
     ) {
         #[cfg(target_arch = "x86_64")]
         {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the CPU supports the features the copy is compiled for.
+                unsafe { self.fill_columns_avx512(th, dim, out, column) };
+                return;
+            }
             if std::arch::is_x86_feature_detected!("avx2")
                 && std::arch::is_x86_feature_detected!("fma")
             {
-                // SAFETY: the CPU supports the features the copy is compiled for.
+                // SAFETY: as above.
                 unsafe { self.fill_columns_avx2(th, dim, out, column) };
                 return;
             }
         }
+        self.fill_columns_generic(th, dim, out, column)
+    }
+
+    /// The same loops compiled for AVX-512 (eight lanes; the exp polynomial is the bulk of the
+    /// work, so twice the lanes is nearly twice the speed).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,fma")]
+    unsafe fn fill_columns_avx512<'c>(
+        self,
+        th: &[f64],
+        dim: usize,
+        out: &mut [f64],
+        column: impl Fn(usize) -> (f64, &'c [f64]),
+    ) {
         self.fill_columns_generic(th, dim, out, column)
     }
 
@@ -340,6 +359,12 @@ impl Correlation {
     ) {
         debug_assert_eq!(th.len(), self.n_params(dim));
         match self {
+            Correlation::Gauss if dim <= FUSED_MAX_DIM => {
+                fused_exp_of_sum(th, dim, out, column, |t, d| t * (d * d))
+            }
+            Correlation::Exp if dim <= FUSED_MAX_DIM => {
+                fused_exp_of_sum(th, dim, out, column, |t, d| t * d.abs())
+            }
             Correlation::Gauss => {
                 out.fill(0.0);
                 for k in 0..dim {
@@ -350,7 +375,7 @@ impl Correlation {
                     }
                 }
                 for o in out.iter_mut() {
-                    *o = fastexp::exp(-*o);
+                    *o = fastexp::exp_inline(-*o);
                 }
             }
             Correlation::Exp => {
@@ -362,7 +387,7 @@ impl Correlation {
                     }
                 }
                 for o in out.iter_mut() {
-                    *o = fastexp::exp(-*o);
+                    *o = fastexp::exp_inline(-*o);
                 }
             }
             Correlation::ExpG => {
@@ -375,7 +400,7 @@ impl Correlation {
                     }
                 }
                 for o in out.iter_mut() {
-                    *o = fastexp::exp(-*o);
+                    *o = fastexp::exp_inline(-*o);
                 }
             }
             _ => {
@@ -388,6 +413,55 @@ impl Correlation {
                 }
             }
         }
+    }
+}
+
+/// Inputs up to which [`fused_exp_of_sum`] keeps the column slices on the stack.
+const FUSED_MAX_DIM: usize = 16;
+/// Pairs processed together by [`fused_exp_of_sum`]: one AVX-512 register, two AVX2 ones.
+const LANES: usize = 8;
+
+/// `out[q] = exp(−Σ_k term(θ_k, shift_k − col_k[q]))` for the exp-of-a-sum families, a block
+/// of [`LANES`] pairs at a time: the partial sums stay in registers across the inputs and each
+/// value is stored once, instead of one read-modify-write pass over `out` per input. The sum
+/// runs over k in increasing order from 0, as in [`Correlation::value`], so both agree to the
+/// bit.
+#[inline(always)]
+fn fused_exp_of_sum<'c>(
+    th: &[f64],
+    dim: usize,
+    out: &mut [f64],
+    column: impl Fn(usize) -> (f64, &'c [f64]),
+    term: impl Fn(f64, f64) -> f64,
+) {
+    let len = out.len();
+    let mut cols: [(f64, &[f64]); FUSED_MAX_DIM] = [(0.0, &[]); FUSED_MAX_DIM];
+    for (k, c) in cols.iter_mut().enumerate().take(dim) {
+        let (shift, col) = column(k);
+        *c = (shift, &col[..len]);
+    }
+    let cols = &cols[..dim];
+    let th = &th[..dim];
+    let full = len - len % LANES;
+    for (b, block) in out[..full].chunks_exact_mut(LANES).enumerate() {
+        let q = b * LANES;
+        let mut acc = [0.0; LANES];
+        for (&t, &(shift, col)) in th.iter().zip(cols) {
+            let c: &[f64; LANES] = col[q..q + LANES].try_into().expect("LANES values");
+            for i in 0..LANES {
+                acc[i] += term(t, shift - c[i]);
+            }
+        }
+        for i in 0..LANES {
+            block[i] = fastexp::exp_inline(-acc[i]);
+        }
+    }
+    for q in full..len {
+        let mut acc = 0.0;
+        for (&t, &(shift, col)) in th.iter().zip(cols) {
+            acc += term(t, shift - col[q]);
+        }
+        out[q] = fastexp::exp_inline(-acc);
     }
 }
 

@@ -346,11 +346,12 @@ impl<'a> Likelihood<'a> {
         let corr_model = self.spec.correlation;
 
         // R: pair correlations into the strict lower triangle, 1 + nugget on the diagonal.
+        // One fill over all pairs (long runs keep the fill's SIMD blocks full), then a copy per
+        // column: the pairs (k, l > k) are consecutive for each k.
         let (diffs, n_pairs) = (&self.diffs, self.n_pairs);
         corr_model.fill_columns(theta, dim, &mut self.corr, |j| {
             (0.0, &diffs[j * n_pairs..(j + 1) * n_pairs])
         });
-        // Pairs (k, l > k) are consecutive for each k: column k below the diagonal.
         let mu = dace_nugget(n) + extra;
         let mut q = 0;
         for k in 0..n {
