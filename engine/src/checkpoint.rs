@@ -21,7 +21,8 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 pub const MAGIC: [u8; 8] = *b"KRIGOPTC";
-pub const FORMAT_VERSION: u32 = 1;
+/// 2: the candidate strategy's state remembers the theta of its last full search.
+pub const FORMAT_VERSION: u32 = 2;
 const HEADER: usize = 8 + 4 + 8 + 8;
 /// Refuse absurd payload sizes before allocating (a corrupt length field).
 const MAX_PAYLOAD: u64 = 1 << 32;
@@ -234,7 +235,10 @@ mod tests {
         let mut v = bytes.clone();
         v[8] = 9;
         let e = decode::<S>(&v, p).unwrap_err().to_string();
-        assert!(e.contains("version 9") && e.contains("version 1"), "{e}");
+        assert!(
+            e.contains("version 9") && e.contains(&format!("version {FORMAT_VERSION}")),
+            "{e}"
+        );
         let e = decode::<S>(b"hello world", p).unwrap_err().to_string();
         assert!(e.contains("bad magic"), "{e}");
         let e = decode::<S>(&bytes[..10], p).unwrap_err().to_string();

@@ -43,18 +43,30 @@ pub struct BenchArgs {
     /// `strategies`: only these problems (comma-separated).
     #[arg(long)]
     pub problems: Option<String>,
+    /// `strategies`: the first seed (seeds first_seed .. first_seed + seeds − 1).
+    #[arg(long, default_value_t = 1)]
+    pub first_seed: u64,
+    /// `strategies`: add a row of the default candidate strategy with this setting changed
+    /// (KEY=VALUE, dotted path into the settings' JSON, JSON value; repeatable), e.g.
+    /// `--tweak surrogate.theta_refit_growth=0 --tweak perturbed_per_dim=500`.
+    #[arg(long)]
+    pub tweak: Vec<String>,
 }
 
 pub fn run(args: &BenchArgs) -> Result<(), Failure> {
     match args.name {
         BenchName::Kriging => kriging(args),
         BenchName::Step => step(args),
-        BenchName::Strategies => super::bench_strategies::run(
-            args.seeds,
-            args.budget,
-            args.only.as_deref(),
-            args.problems.as_deref(),
-        ),
+        BenchName::Strategies => {
+            super::bench_strategies::run(&super::bench_strategies::StrategiesArgs {
+                seeds: args.seeds,
+                first_seed: args.first_seed,
+                budget: args.budget,
+                filter: args.only.as_deref(),
+                problems: args.problems.as_deref(),
+                tweaks: &args.tweak,
+            })
+        }
     }
 }
 
@@ -178,24 +190,27 @@ fn write_data(
     Ok(())
 }
 
-/// One adaptive step of the default candidate strategy at n = 150 told points in 5-D:
-/// the theta refit (boxmin, ~55 likelihood evaluations), scoring 500·d candidates, and the
-/// whole `ask(1)`, single-threaded.
+/// One adaptive step of the default candidate strategy at n = 150 told points in 5-D,
+/// single-threaded: the step that searches theta (boxmin, ~60 likelihood evaluations), the
+/// typical step that refits at the remembered theta (one Cholesky), their parts, and the mean
+/// over whole 150-evaluation runs of the 5-D test problems (where searches happen only when the
+/// data has grown by `theta_refit_growth` since the last one).
 fn step(args: &BenchArgs) -> Result<(), Failure> {
     use crate::optimizer::{Optimizer, OptimizerConfig, Outcome, StrategyConfig};
     use crate::space::Space;
     use crate::strategy::candidate::CandidateSettings;
-    use crate::strategy::surrogate::SurrogateSettings;
+    let run_err = |e: String| Failure::Run(e);
     let n = 150;
     let data = sinquad5_dataset(n, 1, 5);
     let space = Space::from_bounds(&crate::testdata::SINQUAD5_BOUNDS)
         .map_err(|e| Failure::Run(e.to_string()))?;
+    let settings = CandidateSettings::default();
     let config = OptimizerConfig {
         initial: 0,
         budget: None,
         design: crate::design::Design::Slhd,
         design_best_of: 1,
-        strategy: StrategyConfig::Candidate(CandidateSettings::default()),
+        strategy: StrategyConfig::Candidate(settings.clone()),
         seed: 1,
     };
     let mut opt = Optimizer::new(space.clone(), config).map_err(|e| Failure::Run(e.to_string()))?;
@@ -204,13 +219,6 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
         let x = &data.x[i * 5..(i + 1) * 5];
         opt.tell_new(x, Outcome::Value(data.y[i]))
             .map_err(|e| Failure::Run(e.to_string()))?;
-    }
-    while opt.design_remaining() > 0 {
-        for a in opt.ask(opt.design_remaining()) {
-            let y = crate::testdata::sinquad5(&a.x);
-            opt.tell(a.trial, Outcome::Value(y))
-                .map_err(|e| Failure::Run(e.to_string()))?;
-        }
     }
     let told = opt.evaluations();
     let u: Vec<Vec<f64>> = opt.trials().iter().map(|t| t.u.clone()).collect();
@@ -222,35 +230,108 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
             _ => f64::NAN,
         })
         .collect();
-    let surrogate = SurrogateSettings::default();
-    let fit_ms = median_ms(args.repeats, || {
+    let surrogate = &settings.surrogate;
+    // Parts: the theta search + GLS, and the refit at a remembered theta.
+    let search_ms = median_ms(args.repeats, || {
         let _ = surrogate.fit(&u, &y, 1);
     });
-    let step_ms = median_ms(args.repeats, || {
-        let mut o = opt.clone();
-        let _ = o.ask(1);
+    let mut memory = None;
+    surrogate
+        .fit_with_memory(&u, &y, 1, &mut memory)
+        .map_err(|e| run_err(e.to_string()))?;
+    let fixed_ms = median_ms(args.repeats, || {
+        let mut m = memory.clone();
+        let _ = surrogate.fit_with_memory(&u, &y, 1, &mut m);
     });
+    // Whole ask(1): the first step after the warm start searches theta; the next one (n + 1
+    // observations, below the growth threshold) reuses it. The clone is not timed.
+    let ask_ms = |o: &Optimizer| {
+        let mut t: Vec<f64> = (0..args.repeats.max(1))
+            .map(|_| {
+                let mut c = o.clone();
+                let s = Instant::now();
+                std::hint::black_box(c.ask(1));
+                s.elapsed().as_secs_f64() * 1e3
+            })
+            .collect();
+        t.sort_by(f64::total_cmp);
+        t[t.len() / 2]
+    };
+    let searched_of = |o: &Optimizer| {
+        o.trials()
+            .last()
+            .is_some_and(|t| t.diagnostics.contains("\"theta_searched\":true"))
+    };
+    let search_step_ms = ask_ms(&opt);
+    let mut probe = opt.clone();
+    let a = probe.ask(1);
+    let first_searched = searched_of(&probe);
+    for t in a {
+        let v = crate::testdata::sinquad5(&t.x);
+        probe
+            .tell(t.trial, Outcome::Value(v))
+            .map_err(|e| Failure::Run(e.to_string()))?;
+    }
+    let fixed_step_ms = ask_ms(&probe);
+    probe.ask(1);
+    let second_searched = searched_of(&probe);
+    if !first_searched || second_searched {
+        return Err(Failure::Run(format!(
+            "bench step: expected a searching step then a fixed-theta step, found searched = \
+             {first_searched}, {second_searched}"
+        )));
+    }
     let chol_ms = cholesky_baseline_ms(told, args.repeats);
-    println!("one adaptive step of the default candidate strategy, d = 5, {told} observations,");
+    let n_cands = settings.perturbed_per_dim * 5 + settings.uniform_per_dim * 5;
+
+    // Whole runs: mean engine time per adaptive step.
+    let problems = ["ackley", "rastrigin", "rosenbrock"];
+    let run_seeds = 1..=3u64;
+    let strategy = StrategyConfig::Candidate(settings.clone());
+    let (mut secs, mut steps, mut searches) = (0.0, 0, 0);
+    for p in problems {
+        for seed in run_seeds.clone() {
+            let r = super::bench_strategies::one_run(p, &strategy, 150, seed).map_err(run_err)?;
+            secs += r.ask_seconds;
+            steps += r.steps;
+            searches += r.searches;
+        }
+    }
+    let mean_ms = secs * 1e3 / steps.max(1) as f64;
+
+    println!("adaptive steps of the default candidate strategy, d = 5, single-threaded;");
     println!(
-        "single-threaded; median of {} runs; baseline: one faer Cholesky at n = {told}.\n",
+        "median of {} runs; ratios to one faer Cholesky at n = {told} in the same run.",
         args.repeats
     );
-    println!("| part | ms | × Cholesky |");
+    println!(
+        "theta is searched (boxmin from theta0) when the data has grown by {}% since the last",
+        surrogate.theta_refit_growth * 100.0
+    );
+    println!("search, and otherwise refitted at the last searched theta.\n");
+    println!("| part, n = {told} | ms | × Cholesky |");
     println!("|---|---|---|");
-    println!(
-        "| theta refit (boxmin) + GLS | {fit_ms:.2} | {:.0}× |",
-        fit_ms / chol_ms
+    let row = |name: &str, ms: f64| {
+        println!("| {name} | {ms:.3} | {:.1}× |", ms / chol_ms);
+    };
+    row("theta search (boxmin) + GLS", search_ms);
+    row(
+        "refit at the remembered theta (one Cholesky) + GLS",
+        fixed_ms,
     );
-    println!(
-        "| candidate scoring (2500 candidates) | {:.2} | {:.0}× |",
-        step_ms - fit_ms,
-        (step_ms - fit_ms) / chol_ms
+    row(
+        &format!("candidate generation + scoring ({n_cands} candidates)"),
+        fixed_step_ms - fixed_ms,
     );
-    println!(
-        "| whole ask(1) | {step_ms:.2} | {:.0}× |",
-        step_ms / chol_ms
+    row("whole ask(1), step that searches theta", search_step_ms);
+    row("whole ask(1), typical step (theta reused)", fixed_step_ms);
+    row(
+        &format!(
+            "mean ask(1) over whole 150-evaluation runs ({}, seeds 1–3; {searches} of {steps} steps searched)",
+            problems.join(", ")
+        ),
+        mean_ms,
     );
-    println!("| Cholesky baseline | {chol_ms:.3} | 1× |");
+    row("Cholesky baseline", chol_ms);
     Ok(())
 }

@@ -25,13 +25,26 @@ pub const PYSOT: [(&str, f64); 5] = [
     ("rosenbrock", 10.3),
 ];
 
-/// One run: best value found and engine seconds spent in `ask` after the design.
+/// What one run measured.
+#[derive(Clone, Copy, Debug)]
+pub struct RunStats {
+    /// Best value found.
+    pub best: f64,
+    /// Engine seconds spent in `ask` after the first design.
+    pub ask_seconds: f64,
+    /// Adaptive points asked.
+    pub steps: usize,
+    /// Adaptive steps whose diagnostics say theta was searched.
+    pub searches: usize,
+}
+
+/// One run of `budget` evaluations, one point per step.
 pub fn one_run(
     problem: &str,
     strategy: &StrategyConfig,
     budget: usize,
     seed: u64,
-) -> Result<(f64, f64, usize), String> {
+) -> Result<RunStats, String> {
     let factory = builtin(problem, None).map_err(|e| e.to_string())?;
     let mut eval = factory.create().map_err(|e| e.to_string())?;
     let p = factory.problem();
@@ -82,7 +95,39 @@ pub fn one_run(
             _ => None,
         })
         .unwrap_or(f64::NAN);
-    Ok((best, ask_time, steps))
+    let searches = opt
+        .trials()
+        .iter()
+        .filter(|t| t.diagnostics.contains("\"theta_searched\":true"))
+        .count();
+    Ok(RunStats {
+        best,
+        ask_seconds: ask_time,
+        steps,
+        searches,
+    })
+}
+
+/// The default candidate settings with `key=value` overrides (dotted paths into the settings'
+/// JSON form, values in JSON, e.g. `surrogate.theta_refit_growth=0` or `sigmas=[0.2,0.1]`).
+pub fn tweaked_default(tweaks: &[String]) -> Result<CandidateSettings, Failure> {
+    let mut v = serde_json::to_value(CandidateSettings::default())
+        .map_err(|e| Failure::Run(e.to_string()))?;
+    for t in tweaks {
+        let (path, value) = t
+            .split_once('=')
+            .ok_or_else(|| Failure::Usage(format!("--tweak {t}: expected KEY=VALUE")))?;
+        let value: serde_json::Value = serde_json::from_str(value)
+            .unwrap_or_else(|_| serde_json::Value::String(value.to_string()));
+        let mut slot = &mut v;
+        for key in path.split('.') {
+            slot = slot
+                .get_mut(key)
+                .ok_or_else(|| Failure::Usage(format!("--tweak {t}: no setting '{key}'")))?;
+        }
+        *slot = value;
+    }
+    serde_json::from_value(v).map_err(|e| Failure::Usage(format!("--tweak: {e}")))
 }
 
 fn quantile(sorted: &[f64], q: f64) -> f64 {
@@ -91,12 +136,21 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
 }
 
-pub fn run(
-    seeds: usize,
-    budget: usize,
-    filter: Option<&str>,
-    problems: Option<&str>,
-) -> Result<(), Failure> {
+/// What `bench strategies` runs.
+pub struct StrategiesArgs<'a> {
+    pub seeds: usize,
+    pub first_seed: u64,
+    pub budget: usize,
+    /// Only strategies whose name contains this text.
+    pub filter: Option<&'a str>,
+    /// Only these problems (comma-separated).
+    pub problems: Option<&'a str>,
+    /// Overrides of the default candidate settings: adds a row "candidate, tweaked".
+    pub tweaks: &'a [String],
+}
+
+pub fn run(args: &StrategiesArgs<'_>) -> Result<(), Failure> {
+    let (seeds, budget, filter, problems) = (args.seeds, args.budget, args.filter, args.problems);
     let with_corr = |c: Correlation| {
         let mut s = CandidateSettings::default();
         s.surrogate.correlation = c;
@@ -151,11 +205,31 @@ pub fn run(
             "candidate --preset paper".into(),
             StrategyConfig::Candidate(CandidateSettings::paper()),
         ),
+        ("candidate, search theta every step".into(), {
+            let mut s = CandidateSettings::default();
+            s.surrogate.theta_refit_growth = 0.0;
+            StrategyConfig::Candidate(s)
+        }),
         ("ei".into(), StrategyConfig::Ei(EiSettings::default())),
         ("ga".into(), StrategyConfig::Ga(GaSettings::default())),
         ("random".into(), StrategyConfig::Random),
     ];
-    println!("best value after {budget} evaluations, median [q25, q75] over {seeds} seeds");
+    let mut strategies = strategies;
+    if !args.tweaks.is_empty() {
+        let s = tweaked_default(args.tweaks)?;
+        strategies.insert(
+            0,
+            (
+                format!("candidate, tweaked: {}", args.tweaks.join(" ")),
+                StrategyConfig::Candidate(s),
+            ),
+        );
+    }
+    let last_seed = args.first_seed + seeds as u64 - 1;
+    println!(
+        "best value after {budget} evaluations, median [q25, q75] over seeds {}–{last_seed}",
+        args.first_seed
+    );
     println!("(SLHD of 2(d+1) points; pySOT column: pySOT 0.3 best median at 150 evaluations)\n");
     print!("| strategy |");
     for (p, _) in PYSOT {
@@ -185,11 +259,11 @@ pub fn run(
                 continue;
             }
             let mut bests = Vec::with_capacity(seeds);
-            for seed in 1..=seeds as u64 {
-                let (b, t, s) = one_run(problem, strategy, budget, seed).map_err(Failure::Run)?;
-                bests.push(b);
-                time += t;
-                steps += s;
+            for seed in args.first_seed..=last_seed {
+                let r = one_run(problem, strategy, budget, seed).map_err(Failure::Run)?;
+                bests.push(r.best);
+                time += r.ask_seconds;
+                steps += r.steps;
             }
             bests.sort_by(f64::total_cmp);
             print!(

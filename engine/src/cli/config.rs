@@ -37,6 +37,7 @@ pub struct KrigingTable {
     pub correlation: Option<String>,
     pub regression: Option<String>,
     pub y_transform: Option<String>,
+    pub theta_refit_growth: Option<f64>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -67,7 +68,12 @@ const TABLES: &[&str] = &["problem", "strategy", "kriging", "run", "evaluator"];
 const PROBLEM_KEYS: &[&str] = &["inputs", "outputs"];
 const INPUT_KEYS: &[&str] = &["name", "lower", "upper"];
 const STRATEGY_KEYS: &[&str] = &["name", "preset", "initial", "budget", "design", "seed"];
-const KRIGING_KEYS: &[&str] = &["correlation", "regression", "y_transform"];
+const KRIGING_KEYS: &[&str] = &[
+    "correlation",
+    "regression",
+    "y_transform",
+    "theta_refit_growth",
+];
 const RUN_KEYS: &[&str] = &[
     "plugin",
     "exec",

@@ -30,6 +30,10 @@ pub struct StrategyArgs {
     /// Output transform before the kriging fit: none | median-cap | log [default: median-cap]
     #[arg(long)]
     pub y_transform: Option<String>,
+    /// Data growth (fraction) since the last full theta search that triggers a new one; in
+    /// between, kriging is refitted at the last theta. 0 searches at every step [default: 0.1].
+    #[arg(long)]
+    pub theta_refit_growth: Option<f64>,
     /// Points of the initial design [default: the evaluator's run_defaults, else 2(d+1)].
     #[arg(long)]
     pub initial: Option<usize>,
@@ -60,6 +64,7 @@ pub struct StrategySection {
     pub correlation: String,
     pub regression: String,
     pub y_transform: String,
+    pub theta_refit_growth: f64,
     pub initial: usize,
     pub budget: usize,
     pub design: String,
@@ -95,6 +100,10 @@ impl StrategyArgs {
                 .or_else(|| k.regression.clone())
                 .unwrap_or_else(|| "constant".into()),
             y_transform: pick(&self.y_transform, &k.y_transform, "median-cap"),
+            theta_refit_growth: self
+                .theta_refit_growth
+                .or(k.theta_refit_growth)
+                .unwrap_or(SurrogateSettings::default().theta_refit_growth),
             initial: self
                 .initial
                 .or(s.initial)
@@ -125,6 +134,12 @@ impl StrategySection {
             .y_transform
             .parse()
             .map_err(|e| usage(format!("--y-transform / [kriging] y_transform: {e}")))?;
+        if !(self.theta_refit_growth.is_finite() && self.theta_refit_growth >= 0.0) {
+            return Err(usage(format!(
+                "--theta-refit-growth / [kriging] theta_refit_growth: expected a number >= 0, found {}",
+                self.theta_refit_growth
+            )));
+        }
         let design: Design = self
             .design
             .parse()
@@ -144,6 +159,7 @@ impl StrategySection {
             regression,
             correlation,
             y_transform,
+            theta_refit_growth: self.theta_refit_growth,
             ..candidate.surrogate.clone()
         };
         let strategy = match self.strategy.as_str() {

@@ -44,8 +44,8 @@ pub struct ServeArgs {
         long,
         value_name = "FILE",
         conflicts_with_all = [
-            "strategy", "correlation", "preset", "regression", "y_transform", "initial",
-            "budget", "design", "seed",
+            "strategy", "correlation", "preset", "regression", "y_transform",
+            "theta_refit_growth", "initial", "budget", "design", "seed",
         ]
     )]
     pub resume: Option<PathBuf>,

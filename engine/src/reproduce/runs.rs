@@ -157,6 +157,8 @@ pub fn optimizer_config(
         correlation: row.correlation.into(),
         regression: "constant".into(),
         y_transform: "median-cap".into(),
+        theta_refit_growth: crate::strategy::surrogate::SurrogateSettings::default()
+            .theta_refit_growth,
         initial: settings.initial,
         budget: settings.budget,
         design: "slhd".into(),

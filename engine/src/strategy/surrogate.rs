@@ -86,6 +86,25 @@ pub struct SurrogateSettings {
     pub theta_lower: f64,
     pub theta_upper: f64,
     pub extra_starts: usize,
+    /// Growth of the data (fraction of the observations at the last full theta search) that
+    /// triggers a new full search; in between, the model is refitted at the last theta and
+    /// nugget (one Cholesky instead of ~60 likelihood evaluations). 0 searches at every fit.
+    /// Used by the candidate strategy ([`ThetaMemory`]); a single `fit` always searches.
+    #[serde(default = "default_theta_refit_growth")]
+    pub theta_refit_growth: f64,
+}
+
+fn default_theta_refit_growth() -> f64 {
+    SurrogateSettings::default().theta_refit_growth
+}
+
+/// The theta (and nugget) of the last full search and the number of observations it saw.
+/// Part of the strategy state, so it is checkpointed and a resumed run reuses the same theta.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ThetaMemory {
+    pub n: usize,
+    pub theta: Vec<f64>,
+    pub nugget: f64,
 }
 
 impl Default for SurrogateSettings {
@@ -110,6 +129,7 @@ impl Default for SurrogateSettings {
             theta_lower: 1e-3,
             theta_upper: 1e2,
             extra_starts: 0,
+            theta_refit_growth: 0.1,
         }
     }
 }
@@ -121,6 +141,8 @@ pub struct Surrogate {
     pub psi: f64,
     /// Number of observations used (successful trials + believer points).
     pub n_obs: usize,
+    /// Whether theta was searched for this model (false: refitted at a remembered theta).
+    pub searched: bool,
 }
 
 impl SurrogateSettings {
@@ -176,6 +198,81 @@ impl SurrogateSettings {
             theta: report.theta.clone(),
             psi: report.psi,
             n_obs: x.len(),
+            searched: true,
+            model,
+        }))
+    }
+
+    /// Whether a fit on `n` observations should search theta, given the last search.
+    /// A smaller data set than at the last search (a new cycle) always searches.
+    pub fn needs_search(&self, memory: Option<&ThetaMemory>, n: usize) -> bool {
+        match memory {
+            None => true,
+            Some(m) => {
+                self.theta_refit_growth <= 0.0 || n < m.n || n >= m.n + self.growth_to_search(m.n)
+            }
+        }
+    }
+
+    /// New observations after a search on `n` that trigger the next one:
+    /// `ceil(growth·n)`, at least 1.
+    pub fn growth_to_search(&self, n: usize) -> usize {
+        ((n as f64 * self.theta_refit_growth - 1e-9).ceil() as usize).max(1)
+    }
+
+    /// [`fit`](Self::fit) with theta reuse: searches theta only when
+    /// [`needs_search`](Self::needs_search) says so (and then updates `memory`); otherwise
+    /// refits at the remembered theta and nugget, falling back to a search if that fails.
+    pub fn fit_with_memory(
+        &self,
+        x: &[Vec<f64>],
+        y: &[f64],
+        seed: u64,
+        memory: &mut Option<ThetaMemory>,
+    ) -> Result<Option<Surrogate>, KrigingError> {
+        if let Some(m) = memory.as_ref() {
+            if !self.needs_search(Some(m), x.len()) {
+                if let Ok(Some(s)) = self.fit_fixed(x, y, m) {
+                    return Ok(Some(s));
+                }
+            }
+        }
+        let fitted = self.fit(x, y, seed)?;
+        if let Some(s) = &fitted {
+            *memory = Some(ThetaMemory {
+                n: x.len(),
+                theta: s.theta.clone(),
+                nugget: s.model.nugget,
+            });
+        }
+        Ok(fitted)
+    }
+
+    /// The model at the remembered theta and nugget (no search).
+    fn fit_fixed(
+        &self,
+        x: &[Vec<f64>],
+        y: &[f64],
+        memory: &ThetaMemory,
+    ) -> Result<Option<Surrogate>, KrigingError> {
+        let dim = match x.first() {
+            Some(r) => r.len(),
+            None => return Ok(None),
+        };
+        if x.len() < self.regression.n_terms(dim).max(2) {
+            return Ok(None);
+        }
+        let yt = self.y_transform.apply(y);
+        let flat: Vec<f64> = x.iter().flatten().copied().collect();
+        let data = TrainingSet::new(&flat, &yt, dim)?;
+        let mut spec = self.spec();
+        spec.nugget = fixed_nugget(memory.nugget);
+        let (model, report) = fit(&data, &spec, &ThetaChoice::Fixed(memory.theta.clone()))?;
+        Ok(Some(Surrogate {
+            theta: report.theta,
+            psi: report.psi,
+            n_obs: x.len(),
+            searched: false,
             model,
         }))
     }
@@ -192,26 +289,71 @@ impl SurrogateSettings {
         let flat: Vec<f64> = x.iter().flatten().copied().collect();
         let data = TrainingSet::new(&flat, &yt, dim)?;
         let mut spec = self.spec();
-        spec.nugget = if base.model.nugget > 0.0 {
-            Nugget::Fixed {
-                value: base.model.nugget,
-            }
-        } else {
-            Nugget::Dace
-        };
+        spec.nugget = fixed_nugget(base.model.nugget);
         let (model, report) = fit(&data, &spec, &ThetaChoice::Fixed(base.theta.clone()))?;
         Ok(Surrogate {
             theta: report.theta,
             psi: report.psi,
             n_obs: x.len(),
+            searched: base.searched,
             model,
         })
+    }
+}
+
+/// A fitted nugget kept fixed (0 means DACE's own regularisation only).
+fn fixed_nugget(value: f64) -> Nugget {
+    if value > 0.0 {
+        Nugget::Fixed { value }
+    } else {
+        Nugget::Dace
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn theta_is_searched_when_the_data_grows_or_shrinks() {
+        let s = SurrogateSettings::default();
+        assert_eq!(s.theta_refit_growth, 0.1);
+        let m = ThetaMemory {
+            n: 100,
+            theta: vec![1.0; 2],
+            nugget: 1e-6,
+        };
+        assert!(s.needs_search(None, 12));
+        assert!(!s.needs_search(Some(&m), 100));
+        assert!(!s.needs_search(Some(&m), 109));
+        assert!(s.needs_search(Some(&m), 110));
+        assert!(s.needs_search(Some(&m), 99), "a new cycle searches");
+        let every = SurrogateSettings {
+            theta_refit_growth: 0.0,
+            ..s.clone()
+        };
+        assert!(every.needs_search(Some(&m), 100));
+        // Reuse refits at the remembered theta and nugget; a search updates the memory.
+        let x: Vec<Vec<f64>> = (0..12)
+            .map(|i| vec![(i as f64 * 0.37) % 1.0, (i as f64 * 0.61) % 1.0])
+            .collect();
+        let y: Vec<f64> = x.iter().map(|r| r[0] * r[0] + 2.0 * r[1]).collect();
+        let mut memory = None;
+        let a = s.fit_with_memory(&x, &y, 1, &mut memory).unwrap().unwrap();
+        assert!(a.searched);
+        let mem = memory.clone().unwrap();
+        assert_eq!((mem.n, &mem.theta), (12, &a.theta));
+        let b = s
+            .fit_with_memory(&x[..11], &y[..11], 1, &mut memory)
+            .unwrap()
+            .unwrap();
+        assert!(b.searched, "fewer points than at the last search");
+        let mut memory = Some(mem.clone());
+        let c = s.fit_with_memory(&x, &y, 1, &mut memory).unwrap().unwrap();
+        assert!(!c.searched);
+        assert_eq!(c.theta, mem.theta);
+        assert_eq!(memory, Some(mem));
+    }
 
     #[test]
     fn median_cap_and_log() {
