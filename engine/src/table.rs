@@ -3,7 +3,6 @@
 //! Small on purpose: krigopt's files are plain numeric tables, and a parse error must name the
 //! file, the 1-based line and column, and what was found, which a tiny parser does best.
 
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 /// A parsed numeric table.
@@ -139,18 +138,20 @@ impl Table {
     }
 }
 
-/// Writes a numeric table as CSV. Floats use Rust's shortest round-trip representation, so a
-/// value read back is bit-identical.
+/// Writes a numeric table as CSV. Floats use the shortest representation that reads back
+/// bit-identical (zmij's Schubfach/yy algorithm: `0.1`, `1e-7`, `NaN`, `inf`), several times
+/// faster than `std::fmt`, which matters for `krigopt fit`'s thousands of predictions.
 pub fn write_csv(header: &[&str], rows: usize, value: impl Fn(usize, usize) -> f64) -> String {
     let mut out = String::with_capacity(rows * header.len() * 20);
     out.push_str(&header.join(","));
     out.push('\n');
+    let mut buffer = zmij::Buffer::new();
     for i in 0..rows {
         for j in 0..header.len() {
             if j > 0 {
                 out.push(',');
             }
-            let _ = write!(out, "{}", value(i, j));
+            out.push_str(buffer.format(value(i, j)));
         }
         out.push('\n');
     }
@@ -202,11 +203,35 @@ mod tests {
             -2.5e-300,
             123_456_789.123_456_78,
             f64::MIN_POSITIVE,
+            5e-324,
+            -0.0,
+            1e-7,
+            1e21,
+            f64::MAX,
         ];
+        // Plus 20,000 finite values with pseudo-random bit patterns (every exponent range).
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut vals: Vec<f64> = vals.to_vec();
+        while vals.len() < 20_000 {
+            state = state
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1);
+            let v = f64::from_bits(state);
+            if v.is_finite() {
+                vals.push(v);
+            }
+        }
         let text = write_csv(&["v"], vals.len(), |i, _| vals[i]);
         let t = Table::parse(&text, p(), false).unwrap();
+        assert_eq!(t.rows, vals.len());
         for (a, b) in t.column(0).iter().zip(&vals) {
-            assert_eq!(a.to_bits(), b.to_bits());
+            assert_eq!(a.to_bits(), b.to_bits(), "{b:e}");
         }
+        // Non-finite values are written the way the reader accepts them.
+        let odd = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
+        let text = write_csv(&["v"], 3, |i, _| odd[i]);
+        let t = Table::parse(&text, p(), true).unwrap();
+        assert!(t.values[0].is_nan());
+        assert_eq!(&t.values[1..], &odd[1..]);
     }
 }

@@ -3,7 +3,8 @@
 
 use krigopt::kriging::boxmin::StepKind;
 use krigopt::kriging::{
-    fit, Correlation, KrigingSpec, Nugget, Regression, ThetaChoice, ThetaSearch, TrainingSet,
+    fit, fit_with, Correlation, FitOptions, KrigingSpec, Nugget, Regression, ThetaChoice,
+    ThetaSearch, TrainingSet,
 };
 use serde_json::Value;
 use std::path::PathBuf;
@@ -273,16 +274,32 @@ fn boxmin_follows_dace_step_for_step() {
             extra_starts: 0,
             seed: 0,
         };
-        for (label, case) in cases(&set) {
+        // Sequentially, and with boxmin's paired evaluations on two threads: same path.
+        for (threads, (label, case)) in [1, 2]
+            .into_iter()
+            .flat_map(|t| cases(&set).into_iter().map(move |c| (t, c)))
+        {
+            let tag = format!("{label} (threads {threads})");
             let block = &case["fitted"];
             let spec = spec_of(&case);
             let data = TrainingSet::new(&set.x, &set.y, set.dim).unwrap();
-            let (_model, report) = fit(&data, &spec, &ThetaChoice::Search(search.clone())).unwrap();
+            let (_model, report) = fit_with(
+                &data,
+                &spec,
+                &ThetaChoice::Search(search.clone()),
+                FitOptions { threads },
+            )
+            .unwrap();
+            assert_eq!(
+                report.evaluations,
+                block["nv"].as_u64().unwrap() as usize + 1,
+                "{tag}: evaluations reported (the search's, plus the final GLS)"
+            );
             let perf = matrix_of(&block["perf"]);
             assert_eq!(
                 report.history.len(),
                 perf.len(),
-                "{label}: number of likelihood evaluations"
+                "{tag}: number of likelihood evaluations"
             );
             assert_eq!(report.history.len(), block["nv"].as_u64().unwrap() as usize);
             for (step, row) in report.history.iter().zip(&perf) {
@@ -290,25 +307,25 @@ fn boxmin_follows_dace_step_for_step() {
                 for k in 0..d {
                     assert!(
                         rel(step.params[k], row[k], row[k]) < 1e-8,
-                        "{label}: theta path {:?} vs {:?}",
+                        "{tag}: theta path {:?} vs {:?}",
                         step.params,
                         &row[..d]
                     );
                 }
-                assert!(rel(step.value, row[d], row[d]) < 1e-8, "{label}: psi path");
-                assert_eq!(step.dace_code(), row[d + 1] as i32, "{label}: step type");
+                assert!(rel(step.value, row[d], row[d]) < 1e-8, "{tag}: psi path");
+                assert_eq!(step.dace_code(), row[d + 1] as i32, "{tag}: step type");
             }
             assert_eq!(report.history[0].kind, StepKind::Start);
             let theta_ref = vec_of(&block["theta"]);
             for k in 0..set.dim {
                 assert!(
                     rel(report.theta[k], theta_ref[k], theta_ref[k]) < 1e-8,
-                    "{label}: theta {:?} vs {theta_ref:?}",
+                    "{tag}: theta {:?} vs {theta_ref:?}",
                     report.theta
                 );
             }
             let psi_ref = block["psi"].as_f64().unwrap();
-            assert!(report.psi <= psi_ref * (1.0 + 1e-8), "{label}: psi");
+            assert!(report.psi <= psi_ref * (1.0 + 1e-8), "{tag}: psi");
             // And at the fitted theta, the whole model matches DACE too.
             check_block(
                 &set,

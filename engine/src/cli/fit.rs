@@ -3,7 +3,7 @@
 use super::values::{float_list, FloatList};
 use super::Failure;
 use crate::kriging::{
-    fit, Correlation, KrigingError, KrigingSpec, Nugget, PredictWorkspace, Regression, ThetaChoice,
+    fit_with, Correlation, FitOptions, KrigingError, KrigingSpec, Nugget, Regression, ThetaChoice,
     ThetaSearch, TrainingSet,
 };
 use crate::table::{write_csv, Table};
@@ -48,9 +48,19 @@ pub struct FitArgs {
     /// with theta in [1e-10, 1].
     #[arg(long, value_name = "VALUE|fit")]
     pub nugget: Option<String>,
+    /// Threads for the theta search and the predictions (default: 2 where the machine has two
+    /// cores or more, else 1). The results do not depend on it.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    pub threads: Option<u32>,
     /// Write the prediction CSV here instead of stdout.
     #[arg(long, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
+}
+
+/// Two threads where there are two cores: the theta search pairs its evaluations on two
+/// threads and gains nothing from more ([`crate::kriging::concurrent`]).
+fn default_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get().min(2))
 }
 
 fn parse_regression(s: &str) -> Result<Regression, String> {
@@ -104,7 +114,9 @@ pub fn run(args: &FitArgs) -> Result<(), Failure> {
     check_lengths(&choice, n_params, spec.correlation, dim)?;
 
     let data = TrainingSet::new(&x, &y, dim).map_err(|e| locate(e, &train, &args.train))?;
-    let (model, report) = fit(&data, &spec, &choice).map_err(|e| locate(e, &train, &args.train))?;
+    let threads = args.threads.map_or_else(default_threads, |t| t as usize);
+    let (model, report) = fit_with(&data, &spec, &choice, FitOptions { threads })
+        .map_err(|e| locate(e, &train, &args.train))?;
     let fitted_at = started.elapsed();
 
     let m = predict.rows;
@@ -113,12 +125,7 @@ pub fn run(args: &FitArgs) -> Result<(), Failure> {
         .collect();
     let mut yp = vec![0.0; m];
     let mut mse = vec![0.0; m];
-    model.predict_batch(
-        &px,
-        &mut yp,
-        Some(&mut mse),
-        &mut PredictWorkspace::default(),
-    );
+    model.predict_batch_parallel(&px, &mut yp, Some(&mut mse), threads);
 
     let mut header: Vec<&str> = predict.header[..dim].iter().map(String::as_str).collect();
     header.extend(["y", "mse"]);

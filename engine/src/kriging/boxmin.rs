@@ -53,16 +53,46 @@ pub struct BoxminResult {
     pub history: Vec<Step>,
 }
 
+/// What boxmin minimises. Any `FnMut(&[f64]) -> f64` is one.
+///
+/// Where the search will need one of two points, or two in a row, it asks for both with
+/// [`Objective::pair`] so that an implementation with two workspaces can evaluate them on two
+/// cores at once (the likelihood does, for `krigopt fit`). The search then uses the values in
+/// exactly the order and with exactly the comparisons of the sequential search, so the path and
+/// the recorded history are DACE's whatever the objective does; a value it turns out not to need
+/// is dropped.
+pub trait Objective {
+    /// The value at `t`, `+inf` where undefined.
+    fn value(&mut self, t: &[f64]) -> f64;
+
+    /// Whether [`Objective::pair`] evaluates concurrently (the search only asks for speculative
+    /// values when it does).
+    fn concurrent(&self) -> bool {
+        false
+    }
+
+    /// The values at `a` and `b`.
+    fn pair(&mut self, a: &[f64], b: &[f64]) -> (f64, f64) {
+        (self.value(a), self.value(b))
+    }
+}
+
+impl<F: FnMut(&[f64]) -> f64> Objective for F {
+    fn value(&mut self, t: &[f64]) -> f64 {
+        self(t)
+    }
+}
+
 /// Minimises `objective` over `lower ≤ t ≤ upper` from `t0`. The objective returns `+inf` where
 /// it is undefined (DACE's "bad parameter region"); the caller decides what an infinite final
 /// value means.
 ///
 /// Preconditions (checked by the caller): equal lengths, `0 < lower ≤ upper`, finite values.
-pub fn boxmin(
+pub fn boxmin<O: Objective + ?Sized>(
     t0: &[f64],
     lower: &[f64],
     upper: &[f64],
-    mut objective: impl FnMut(&[f64]) -> f64,
+    objective: &mut O,
 ) -> BoxminResult {
     let mut s = Search {
         lo: lower.to_vec(),
@@ -70,7 +100,7 @@ pub fn boxmin(
         delta: Vec::new(),
         free: Vec::new(),
         history: Vec::new(),
-        objective: &mut objective,
+        objective,
     };
     let (mut t, mut f) = s.start(t0);
     if f.is_finite() {
@@ -89,7 +119,7 @@ pub fn boxmin(
     }
 }
 
-struct Search<'a, F: FnMut(&[f64]) -> f64> {
+struct Search<'a, F: Objective + ?Sized> {
     lo: Vec<f64>,
     up: Vec<f64>,
     /// The multiplicative step factors Δ_j (DACE's `itpar.D`).
@@ -101,16 +131,21 @@ struct Search<'a, F: FnMut(&[f64]) -> f64> {
     objective: &'a mut F,
 }
 
-impl<F: FnMut(&[f64]) -> f64> Search<'_, F> {
+impl<F: Objective + ?Sized> Search<'_, F> {
     fn eval(&mut self, t: &[f64], kind: StepKind) -> f64 {
-        let v = (self.objective)(t);
+        let v = self.objective.value(t);
+        self.record(t, v, kind);
+        v
+    }
+
+    /// Adds an evaluation (made now or earlier, speculatively) to the history.
+    fn record(&mut self, t: &[f64], v: f64, kind: StepKind) {
         self.history.push(Step {
             params: t.to_vec(),
             value: v,
             kind,
             improved: true,
         });
-        v
     }
 
     fn mark_no_improvement(&mut self) {
@@ -190,7 +225,8 @@ impl<F: FnMut(&[f64]) -> f64> Search<'_, F> {
     }
 
     /// DACE `explore`: try each free coordinate up by Δ_j (or, at a bound, by √Δ_j inwards),
-    /// then down by Δ_j; keep strict improvements.
+    /// then down by Δ_j; keep strict improvements. With a concurrent objective the down step
+    /// is evaluated together with the up step and dropped if the up step succeeds.
     fn explore(&mut self, t: &mut Vec<f64>, f: &mut f64) {
         for k in 0..self.free.len() {
             let j = self.free[k];
@@ -207,17 +243,32 @@ impl<F: FnMut(&[f64]) -> f64> Search<'_, F> {
                 at_bound = false;
                 tt[j] = self.up[j].min(t[j] * dd);
             }
-            let ff = self.eval(&tt, StepKind::Explore);
+            let down = (!at_bound).then(|| {
+                let mut td = t.clone();
+                td[j] = self.lo[j].max(t[j] / dd);
+                td
+            });
+            let (ff, down_value) = match &down {
+                Some(td) if self.objective.concurrent() => {
+                    let (a, b) = self.objective.pair(&tt, td);
+                    (a, Some(b))
+                }
+                _ => (self.objective.value(&tt), None),
+            };
+            self.record(&tt, ff, StepKind::Explore);
             if ff < *f {
                 *t = tt;
                 *f = ff;
             } else {
                 self.mark_no_improvement();
-                if !at_bound {
-                    tt[j] = self.lo[j].max(t[j] / dd);
-                    let ff = self.eval(&tt, StepKind::Explore);
+                if let Some(td) = down {
+                    let ff = match down_value {
+                        Some(v) => v,
+                        None => self.objective.value(&td),
+                    };
+                    self.record(&td, ff, StepKind::Explore);
                     if ff < *f {
-                        *t = tt;
+                        *t = td;
                         *f = ff;
                     } else {
                         self.mark_no_improvement();
@@ -229,7 +280,8 @@ impl<F: FnMut(&[f64]) -> f64> Search<'_, F> {
 
     /// DACE `move`: repeat the round's change `v = t/th`, squaring it after each success, until
     /// it fails or reaches a bound; then rotate the factors and take their fourth root (or fifth
-    /// root when nothing moved).
+    /// root when nothing moved). With a concurrent objective each step is evaluated together
+    /// with the one that would follow it on success.
     fn pattern_move(&mut self, th: &[f64], t: &mut Vec<f64>, f: &mut f64) {
         let p = t.len();
         let mut v: Vec<f64> = t.iter().zip(th).map(|(a, b)| a / b).collect();
@@ -237,13 +289,33 @@ impl<F: FnMut(&[f64]) -> f64> Search<'_, F> {
             self.rotate_delta(0.2);
             return;
         }
+        let step = |s: &Self, t: &[f64], v: &[f64]| -> Vec<f64> {
+            (0..p)
+                .map(|j| s.up[j].min(s.lo[j].max(t[j] * v[j])))
+                .collect()
+        };
+        let at_bound = |s: &Self, tt: &[f64]| (0..p).any(|j| tt[j] == s.lo[j] || tt[j] == s.up[j]);
+        // The next step's point and value when it was evaluated ahead.
+        let mut ahead: Option<(Vec<f64>, f64)> = None;
         loop {
-            let tt: Vec<f64> = (0..p)
-                .map(|j| self.up[j].min(self.lo[j].max(t[j] * v[j])))
-                .collect();
-            let ff = self.eval(&tt, StepKind::Move);
+            let tt = step(self, t, &v);
+            let hit_bound = at_bound(self, &tt);
+            let ff = match ahead.take() {
+                Some((pt, value)) => {
+                    debug_assert_eq!(pt, tt);
+                    value
+                }
+                None if !hit_bound && self.objective.concurrent() => {
+                    let v2: Vec<f64> = v.iter().map(|x| x * x).collect();
+                    let next = step(self, &tt, &v2);
+                    let (a, b) = self.objective.pair(&tt, &next);
+                    ahead = Some((next, b));
+                    a
+                }
+                None => self.objective.value(&tt),
+            };
+            self.record(&tt, ff, StepKind::Move);
             let mut again = true;
-            let hit_bound = (0..p).any(|j| tt[j] == self.lo[j] || tt[j] == self.up[j]);
             if ff < *f {
                 *t = tt;
                 *f = ff;
@@ -278,7 +350,7 @@ mod tests {
     fn finds_the_minimum_of_a_log_quadratic_inside_the_box() {
         // psi(t) = Σ (ln t_j − ln c_j)²: minimum at c, inside [1e-3, 1e2].
         let c = [0.3f64, 4.0, 1.7];
-        let res = boxmin(&[1.0; 3], &[1e-3; 3], &[1e2; 3], |t| {
+        let res = boxmin(&[1.0; 3], &[1e-3; 3], &[1e2; 3], &mut |t: &[f64]| {
             t.iter()
                 .zip(&c)
                 .map(|(a, b)| (a.ln() - b.ln()).powi(2))
@@ -300,7 +372,7 @@ mod tests {
 
     #[test]
     fn first_explore_step_uses_dace_factor() {
-        let res = boxmin(&[1.0, 1.0], &[1e-3; 2], &[1e2; 2], |t| {
+        let res = boxmin(&[1.0, 1.0], &[1e-3; 2], &[1e2; 2], &mut |t: &[f64]| {
             (t[0] - 0.5).powi(2) + (t[1] - 2.0).powi(2)
         });
         // p = 2: Δ_1 = 2^(1/4); the first explore evaluation is t_1 · Δ_1.
@@ -310,9 +382,12 @@ mod tests {
 
     #[test]
     fn starting_values_outside_the_box_are_moved_inside() {
-        let res = boxmin(&[1e3, 1e-6, 5.0], &[1e-2; 3], &[10.0; 3], |t| {
-            t.iter().map(|x| (x.ln() - 1.0).powi(2)).sum()
-        });
+        let res = boxmin(
+            &[1e3, 1e-6, 5.0],
+            &[1e-2; 3],
+            &[10.0; 3],
+            &mut |t: &[f64]| t.iter().map(|x| (x.ln() - 1.0).powi(2)).sum(),
+        );
         let expected = (1e-2f64 * 10f64.powi(7)).powf(1.0 / 8.0);
         assert_eq!(res.history[0].params[0], expected);
         assert_eq!(res.history[0].params[1], expected);
@@ -321,7 +396,9 @@ mod tests {
 
     #[test]
     fn infinite_start_stops_at_once() {
-        let res = boxmin(&[1.0, 1.0], &[0.1; 2], &[10.0; 2], |_| f64::INFINITY);
+        let res = boxmin(&[1.0, 1.0], &[0.1; 2], &[10.0; 2], &mut |_: &[f64]| {
+            f64::INFINITY
+        });
         assert_eq!(res.history.len(), 1);
         assert!(res.value.is_infinite());
     }

@@ -9,7 +9,8 @@
 //! The [`Likelihood`] workspace holds every buffer the objective needs, allocated once per
 //! training set, so the ~50 evaluations of a theta search allocate nothing.
 
-use super::boxmin::{boxmin, Step};
+use super::boxmin::{boxmin, Objective, Step};
+use super::concurrent::with_paired_psi;
 use super::correlation::Correlation;
 use super::model::KrigingModel;
 use super::regression::Regression;
@@ -589,12 +590,38 @@ fn check_positive(name: &str, values: &[f64], n_params: usize) -> Result<(), Kri
     Ok(())
 }
 
+/// How much of the machine one fit may use.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct FitOptions {
+    /// Threads for the theta search: 1 is sequential; 2 or more evaluates boxmin's paired
+    /// points on two threads ([`super::concurrent`]), with the same result. The optimizer's
+    /// strategies use 1 (their workers already use the cores); `krigopt fit` uses 2 where
+    /// there are two cores.
+    pub threads: usize,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        FitOptions { threads: 1 }
+    }
+}
+
 /// Fits the model to `data`: GLS at a fixed theta, or boxmin (plus optional random starts)
-/// on ψ.
+/// on ψ. Sequential; see [`fit_with`].
 pub fn fit(
     data: &TrainingSet,
     spec: &KrigingSpec,
     theta: &ThetaChoice,
+) -> Result<(KrigingModel, FitReport), KrigingError> {
+    fit_with(data, spec, theta, FitOptions::default())
+}
+
+/// [`fit`] with [`FitOptions`]. The model and report do not depend on the options.
+pub fn fit_with(
+    data: &TrainingSet,
+    spec: &KrigingSpec,
+    theta: &ThetaChoice,
+    options: FitOptions,
 ) -> Result<(KrigingModel, FitReport), KrigingError> {
     let mut lik = Likelihood::new(data, spec)?;
     let n_theta = spec.correlation.n_params(data.dim);
@@ -659,7 +686,12 @@ pub fn fit(
                 lo.push(lower);
                 up.push(upper);
             }
-            let (params, history) = search_params(&mut lik, &t0, &lo, &up, search)?;
+            let evaluated_before_search = lik.evaluations;
+            let (params, history, searched) =
+                search_params(&mut lik, data, spec, &t0, &lo, &up, search, options.threads)?;
+            // With paired evaluations the helper's are not counted by `lik`: count what the
+            // sequential search evaluates, so the report does not depend on the threads.
+            lik.evaluations = evaluated_before_search + searched;
             (params, history)
         }
     };
@@ -680,44 +712,56 @@ pub fn fit(
 }
 
 /// boxmin from `t0`, then from `extra_starts` log-uniform random points; the lowest ψ wins
-/// (ties go to the earlier start, so `extra_starts = 0` is DACE exactly).
+/// (ties go to the earlier start, so `extra_starts = 0` is DACE exactly). Returns the best
+/// parameters, their history and the number of evaluations of all starts.
 fn search_params(
     lik: &mut Likelihood<'_>,
+    data: &TrainingSet,
+    spec: &KrigingSpec,
     t0: &[f64],
     lo: &[f64],
     up: &[f64],
     search: &ThetaSearch,
-) -> Result<(Vec<f64>, Vec<Step>), KrigingError> {
+    threads: usize,
+) -> Result<(Vec<f64>, Vec<Step>, usize), KrigingError> {
+    let run_all = |objective: &mut dyn Objective| {
+        let mut best = boxmin(t0, lo, up, objective);
+        let mut evaluated = best.history.len();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(search.seed);
+        for _ in 0..search.extra_starts {
+            let start: Vec<f64> = lo
+                .iter()
+                .zip(up)
+                .map(|(&l, &u)| (l.ln() + rng.random::<f64>() * (u.ln() - l.ln())).exp())
+                .collect();
+            let res = boxmin(&start, lo, up, objective);
+            evaluated += res.history.len();
+            if res.value < best.value {
+                best = res;
+            }
+        }
+        (best, evaluated)
+    };
     let mut fatal = None;
-    let mut run = |lik: &mut Likelihood<'_>, start: &[f64]| {
-        boxmin(start, lo, up, |t| match lik.psi(t) {
+    let (best, evaluated) = if threads >= 2 {
+        with_paired_psi(data, spec, lik, &mut fatal, run_all)
+    } else {
+        let mut sequential = |t: &[f64]| match lik.psi(t) {
             Ok(v) => v,
             Err(e) => {
                 fatal.get_or_insert(e);
                 f64::INFINITY
             }
-        })
+        };
+        run_all(&mut sequential)
     };
-    let mut best = run(lik, t0);
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(search.seed);
-    for _ in 0..search.extra_starts {
-        let start: Vec<f64> = lo
-            .iter()
-            .zip(up)
-            .map(|(&l, &u)| (l.ln() + rng.random::<f64>() * (u.ln() - l.ln())).exp())
-            .collect();
-        let res = run(lik, &start);
-        if res.value < best.value {
-            best = res;
-        }
-    }
     if let Some(e) = fatal {
         return Err(e);
     }
     if !best.value.is_finite() {
         return Err(KrigingError::BadParameterRegion { theta: best.params });
     }
-    Ok((best.params, best.history))
+    Ok((best.params, best.history, evaluated))
 }
 
 #[cfg(test)]

@@ -5,9 +5,11 @@
 //! - [`correlation`]: the product correlation families;
 //! - [`fit`]: normalisation, generalised least squares, the likelihood objective ψ(θ);
 //! - [`boxmin`]: DACE's pattern search for θ;
+//! - [`concurrent`]: the search's paired evaluations on two threads;
 //! - [`model`]: the fitted predictor, its MSE and their gradients.
 
 pub mod boxmin;
+pub mod concurrent;
 pub mod correlation;
 pub mod fastexp;
 pub mod fit;
@@ -15,7 +17,10 @@ pub mod model;
 pub mod regression;
 
 pub use correlation::Correlation;
-pub use fit::{fit, FitReport, KrigingSpec, Nugget, ThetaChoice, ThetaSearch, TrainingSet};
+pub use fit::{
+    fit, fit_with, FitOptions, FitReport, KrigingSpec, Nugget, ThetaChoice, ThetaSearch,
+    TrainingSet,
+};
 pub use model::{KrigingModel, PointPrediction, PredictWorkspace};
 pub use regression::Regression;
 

@@ -1,0 +1,175 @@
+//! ψ at two points at once, on two threads, for the theta search of a single large fit.
+//!
+//! A theta search is a chain of about fifty Cholesky factorisations, each too small (n of a
+//! few hundred) to split across cores profitably. boxmin, however, often knows the next two
+//! points it may need: the up and down steps of an explore, a pattern move and the move after
+//! it ([`super::boxmin::Objective::pair`]). [`PairedPsi`] evaluates the second of them on a
+//! helper thread with its own [`Likelihood`] workspace while the calling thread evaluates the
+//! first. The search path is unchanged (boxmin drops what it does not need), so the result is
+//! DACE's, only sooner: for `krigopt fit` at n = 150 about 60% of the sequential time.
+//!
+//! The hand-over is a spin-then-park handshake on one atomic: the helper spins a short while
+//! for the next request before it sleeps, because a futex wake-up costs a sizeable fraction of
+//! one evaluation (tens of µs on a virtual machine). If the helper has not picked the second
+//! point up by the time the caller has finished the first (a busy machine, where the helper
+//! waits for a core), the caller takes it back and evaluates it itself, so a loaded machine
+//! costs about the sequential time, not more. The helper lives only as long as the search.
+
+use super::boxmin::Objective;
+use super::fit::{KrigingSpec, Likelihood, TrainingSet};
+use super::KrigingError;
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::Mutex;
+use std::thread::Thread;
+
+const IDLE: u32 = 0;
+/// A point waits in the slot; whoever moves the state on first (helper: to BUSY, caller: back
+/// to IDLE) evaluates it.
+const REQUEST: u32 = 1;
+const BUSY: u32 = 2;
+const DONE: u32 = 3;
+const QUIT: u32 = 4;
+/// Spin iterations before a waiting thread parks (roughly 100 µs).
+const SPINS: u32 = 20_000;
+
+/// The state shared by the caller and the helper.
+struct Link {
+    state: AtomicU32,
+    /// The point to evaluate, then its value.
+    slot: Mutex<(Vec<f64>, Result<f64, KrigingError>)>,
+}
+
+impl Link {
+    /// Waits until `state` is one of `wanted`; returns it.
+    fn wait_for(&self, wanted: &[u32]) -> u32 {
+        let mut spins = 0;
+        loop {
+            let s = self.state.load(Ordering::Acquire);
+            if wanted.contains(&s) {
+                return s;
+            }
+            if spins < SPINS {
+                spins += 1;
+                std::hint::spin_loop();
+            } else {
+                // `unpark` before `park` is not lost: the token makes `park` return at once.
+                std::thread::park_timeout(std::time::Duration::from_millis(1));
+            }
+        }
+    }
+}
+
+/// An [`Objective`] over ψ that evaluates pairs on two threads. Fatal errors (a badly
+/// conditioned F) are kept in `fatal` and turn the value into `+inf`, as in the sequential path.
+pub struct PairedPsi<'a, 'd> {
+    lik: &'a mut Likelihood<'d>,
+    fatal: &'a mut Option<KrigingError>,
+    link: &'a Link,
+    helper: &'a Thread,
+}
+
+impl PairedPsi<'_, '_> {
+    fn keep(&mut self, r: Result<f64, KrigingError>) -> f64 {
+        r.unwrap_or_else(|e| {
+            self.fatal.get_or_insert(e);
+            f64::INFINITY
+        })
+    }
+}
+
+impl Objective for PairedPsi<'_, '_> {
+    fn value(&mut self, t: &[f64]) -> f64 {
+        let r = self.lik.psi(t);
+        self.keep(r)
+    }
+
+    fn concurrent(&self) -> bool {
+        true
+    }
+
+    fn pair(&mut self, a: &[f64], b: &[f64]) -> (f64, f64) {
+        {
+            let mut slot = self.link.slot.lock().unwrap_or_else(|e| e.into_inner());
+            slot.0.clear();
+            slot.0.extend_from_slice(b);
+        }
+        self.link.state.store(REQUEST, Ordering::Release);
+        self.helper.unpark();
+        let va = self.value(a);
+        let taken_back = self
+            .link
+            .state
+            .compare_exchange(REQUEST, IDLE, Ordering::AcqRel, Ordering::Acquire)
+            .is_ok();
+        if taken_back {
+            let vb = self.value(b);
+            return (va, vb);
+        }
+        self.link.wait_for(&[DONE]);
+        let rb = {
+            let mut slot = self.link.slot.lock().unwrap_or_else(|e| e.into_inner());
+            std::mem::replace(&mut slot.1, Ok(f64::INFINITY))
+        };
+        self.link.state.store(IDLE, Ordering::Release);
+        let vb = self.keep(rb);
+        (va, vb)
+    }
+}
+
+/// Runs `search` with a [`PairedPsi`] on `lik` and a helper thread holding a second workspace
+/// for the same data (built from the same data and spec as `lik`, so it cannot fail where `lik`
+/// did not; if it did, its error would come back as the fatal error of the search).
+pub fn with_paired_psi<R>(
+    data: &TrainingSet,
+    spec: &KrigingSpec,
+    lik: &mut Likelihood<'_>,
+    fatal: &mut Option<KrigingError>,
+    search: impl FnOnce(&mut dyn Objective) -> R,
+) -> R {
+    let link = Link {
+        state: AtomicU32::new(IDLE),
+        slot: Mutex::new((Vec::new(), Ok(f64::INFINITY))),
+    };
+    std::thread::scope(|scope| {
+        let caller = std::thread::current();
+        let link = &link;
+        let handle = scope.spawn(move || {
+            // The second workspace is built on the helper so the caller starts at once.
+            let mut second = Likelihood::new(data, spec);
+            loop {
+                if link.wait_for(&[REQUEST, QUIT]) == QUIT {
+                    return;
+                }
+                let claimed = link
+                    .state
+                    .compare_exchange(REQUEST, BUSY, Ordering::AcqRel, Ordering::Acquire)
+                    .is_ok();
+                if !claimed {
+                    continue; // the caller took it back
+                }
+                let mut slot = link.slot.lock().unwrap_or_else(|e| e.into_inner());
+                let value = match second.as_mut() {
+                    Ok(l) => l.psi(&slot.0),
+                    Err(e) => Err(e.clone()),
+                };
+                slot.1 = value;
+                drop(slot);
+                link.state.store(DONE, Ordering::Release);
+                caller.unpark();
+            }
+        });
+        let helper = handle.thread().clone();
+        let result = {
+            let mut objective = PairedPsi {
+                lik,
+                fatal,
+                link,
+                helper: &helper,
+            };
+            search(&mut objective)
+        };
+        link.state.store(QUIT, Ordering::Release);
+        helper.unpark();
+        result
+    })
+}
