@@ -90,19 +90,21 @@ impl Table {
             });
         }
         let cols = header.len();
-        let mut values = Vec::new();
+        // No per-row allocation: prediction files of thousands of rows are read on the
+        // critical path of `krigopt fit`.
+        let mut values = Vec::with_capacity(text.len() / 8);
         let mut rows = 0;
         let mut row_lines = Vec::new();
         for (line, l) in lines {
-            let cells: Vec<&str> = l.split(',').collect();
-            if cells.len() != cols {
+            let n_cells = l.bytes().filter(|&b| b == b',').count() + 1;
+            if n_cells != cols {
                 return Err(TableError::Line {
                     path: path.to_path_buf(),
                     line,
-                    message: format!("{} cells, but the header has {cols} columns", cells.len()),
+                    message: format!("{n_cells} cells, but the header has {cols} columns"),
                 });
             }
-            for (j, cell) in cells.iter().enumerate() {
+            for (j, cell) in l.split(',').enumerate() {
                 let cell = cell.trim();
                 let v: f64 = cell.parse().map_err(|_| TableError::Line {
                     path: path.to_path_buf(),
@@ -145,9 +147,21 @@ pub fn write_csv(header: &[&str], rows: usize, value: impl Fn(usize, usize) -> f
     let mut out = String::with_capacity(rows * header.len() * 20);
     out.push_str(&header.join(","));
     out.push('\n');
+    write_csv_rows(&mut out, header.len(), 0..rows, value);
+    out
+}
+
+/// Appends rows `rows` of a `cols`-column table to `out`, as [`write_csv`] writes them (so a
+/// table can be formatted in parts, on several threads).
+pub fn write_csv_rows(
+    out: &mut String,
+    cols: usize,
+    rows: std::ops::Range<usize>,
+    value: impl Fn(usize, usize) -> f64,
+) {
     let mut buffer = zmij::Buffer::new();
-    for i in 0..rows {
-        for j in 0..header.len() {
+    for i in rows {
+        for j in 0..cols {
             if j > 0 {
                 out.push(',');
             }
@@ -155,7 +169,6 @@ pub fn write_csv(header: &[&str], rows: usize, value: impl Fn(usize, usize) -> f
         }
         out.push('\n');
     }
-    out
 }
 
 #[cfg(test)]

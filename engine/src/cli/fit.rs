@@ -6,7 +6,7 @@ use crate::kriging::{
     fit_with, Correlation, FitOptions, KrigingError, KrigingSpec, Nugget, Regression, ThetaChoice,
     ThetaSearch, TrainingSet,
 };
-use crate::table::{write_csv, Table};
+use crate::table::{write_csv, write_csv_rows, Table};
 use clap::Args;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -57,6 +57,10 @@ pub struct FitArgs {
     pub out: Option<PathBuf>,
 }
 
+fn ms(d: std::time::Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
 /// Two threads where there are two cores: the theta search pairs its evaluations on two
 /// threads and gains nothing from more ([`crate::kriging::concurrent`]).
 fn default_threads() -> usize {
@@ -72,8 +76,34 @@ fn parse_correlation(s: &str) -> Result<Correlation, String> {
 }
 
 pub fn run(args: &FitArgs) -> Result<(), Failure> {
+    let threads = args.threads.map_or_else(default_threads, |t| t as usize);
+    std::thread::scope(|scope| {
+        // The prediction sites are not needed before the model is fitted: with a second thread
+        // they are read meanwhile (its work fills the gaps of the theta search).
+        let predict_reader = (threads >= 2).then(|| scope.spawn(|| read_table(&args.predict)));
+        run_with(args, threads, || match predict_reader {
+            Some(reader) => reader.join().unwrap_or_else(|_| {
+                Err(Failure::Run(format!(
+                    "{}: the reading thread failed",
+                    args.predict.display()
+                )))
+            }),
+            None => read_table(&args.predict),
+        })
+    })
+}
+
+fn read_table(path: &Path) -> Result<Table, Failure> {
+    Table::read(path, false).map_err(|e| Failure::Usage(e.to_string()))
+}
+
+fn run_with(
+    args: &FitArgs,
+    threads: usize,
+    predict_table: impl FnOnce() -> Result<Table, Failure>,
+) -> Result<(), Failure> {
     let started = Instant::now();
-    let train = Table::read(&args.train, false).map_err(|e| Failure::Usage(e.to_string()))?;
+    let train = read_table(&args.train)?;
     if train.cols() < 2 {
         return Err(Failure::Usage(format!(
             "{}: {} column(s); expected at least one input column and y last",
@@ -89,8 +119,6 @@ pub fn run(args: &FitArgs) -> Result<(), Failure> {
         x.extend_from_slice(&row[..dim]);
         y.push(row[dim]);
     }
-    let predict = Table::read(&args.predict, false).map_err(|e| Failure::Usage(e.to_string()))?;
-    let truth = check_predict_columns(&train, &predict, &args.predict)?;
 
     let spec = KrigingSpec {
         regression: args.regression,
@@ -113,10 +141,12 @@ pub fn run(args: &FitArgs) -> Result<(), Failure> {
     };
     check_lengths(&choice, n_params, spec.correlation, dim)?;
 
+    let read_at = started.elapsed();
     let data = TrainingSet::new(&x, &y, dim).map_err(|e| locate(e, &train, &args.train))?;
-    let threads = args.threads.map_or_else(default_threads, |t| t as usize);
     let (model, report) = fit_with(&data, &spec, &choice, FitOptions { threads })
         .map_err(|e| locate(e, &train, &args.train))?;
+    let predict = predict_table()?;
+    let truth = check_predict_columns(&train, &predict, &args.predict)?;
     let fitted_at = started.elapsed();
 
     let m = predict.rows;
@@ -126,19 +156,40 @@ pub fn run(args: &FitArgs) -> Result<(), Failure> {
     let mut yp = vec![0.0; m];
     let mut mse = vec![0.0; m];
     model.predict_batch_parallel(&px, &mut yp, Some(&mut mse), threads);
+    let predicted_at = started.elapsed();
 
     let mut header: Vec<&str> = predict.header[..dim].iter().map(String::as_str).collect();
     header.extend(["y", "mse"]);
-    let csv = write_csv(&header, m, |i, j| match j {
+    let cell = |i: usize, j: usize| match j {
         j if j < dim => px[i * dim + j],
         j if j == dim => yp[i],
         _ => mse[i],
-    });
+    };
+    let csv = if threads >= 2 && m >= 2 {
+        // Formatting 14,000 floats is a sizeable part of the job: half on each thread.
+        let half = m / 2;
+        std::thread::scope(|scope| {
+            let rest = scope.spawn(|| {
+                let mut part = String::with_capacity((m - half) * header.len() * 20);
+                write_csv_rows(&mut part, header.len(), half..m, cell);
+                part
+            });
+            let mut csv = write_csv(&header, half, cell);
+            let rest = rest
+                .join()
+                .map_err(|_| Failure::Run("the formatting thread failed".into()))?;
+            csv.push_str(&rest);
+            Ok::<_, Failure>(csv)
+        })?
+    } else {
+        write_csv(&header, m, cell)
+    };
     match &args.out {
         Some(path) => std::fs::write(path, csv)
             .map_err(|e| Failure::Run(format!("{}: cannot write: {e}", path.display())))?,
         None => print!("{csv}"),
     }
+    let written_at = started.elapsed();
 
     eprintln!(
         "kriging fit: {} sites, {} inputs, regression {}, correlation {}",
@@ -152,10 +203,13 @@ pub fn run(args: &FitArgs) -> Result<(), Failure> {
     eprintln!("sigma2 = {}", model.sigma2());
     eprintln!("psi    = {}", report.psi);
     eprintln!(
-        "likelihood evaluations: {}; fit {:.2} ms, total {:.2} ms",
+        "likelihood evaluations: {}; read {:.2} ms, fit {:.2} ms, predict {:.2} ms, write {:.2} \
+         ms ({threads} thread(s))",
         report.evaluations,
-        fitted_at.as_secs_f64() * 1e3,
-        started.elapsed().as_secs_f64() * 1e3
+        ms(read_at),
+        ms(fitted_at - read_at),
+        ms(predicted_at - fitted_at),
+        ms(written_at - predicted_at)
     );
     if let Some(col) = truth {
         let t = predict.column(col);

@@ -10,9 +10,12 @@
 //!
 //! The hand-over is a spin-then-park handshake on one atomic: the helper spins a short while
 //! for the next request before it sleeps, because a futex wake-up costs a sizeable fraction of
-//! one evaluation (tens of µs on a virtual machine). If the helper has not picked the second
-//! point up by the time the caller has finished the first (a busy machine, where the helper
-//! waits for a core), the caller takes it back and evaluates it itself, so a loaded machine
+//! one evaluation (tens of µs on a virtual machine). On a busy machine the helper may wait for
+//! a core, or lose it in the middle of an evaluation; the caller never waits long for it: if
+//! the helper has not picked the second point up by the time the caller has finished the
+//! first, the caller takes it back, and if the helper has picked it up but is not done a
+//! quarter of an evaluation later, the caller evaluates it too and drops the helper's value
+//! when it comes (pairs are evaluated on the caller alone until then). A loaded machine thus
 //! costs about the sequential time, not more. The helper lives only as long as the search.
 
 use super::boxmin::Objective;
@@ -29,8 +32,11 @@ const REQUEST: u32 = 1;
 const BUSY: u32 = 2;
 const DONE: u32 = 3;
 const QUIT: u32 = 4;
-/// Spin iterations before a waiting thread parks (roughly 100 µs).
-const SPINS: u32 = 20_000;
+/// Spin iterations before a waiting helper parks (some 20 µs: long enough to catch the next
+/// request of a search in progress, short enough not to hold a core the machine needs).
+const SPINS: u32 = 4_000;
+/// How long the caller waits for a busy helper, as a fraction of its own evaluation's time.
+const PATIENCE: f64 = 0.25;
 
 /// The state shared by the caller and the helper.
 struct Link {
@@ -88,31 +94,45 @@ impl Objective for PairedPsi<'_, '_> {
     }
 
     fn pair(&mut self, a: &[f64], b: &[f64]) -> (f64, f64) {
+        let link = self.link;
+        match link.state.load(Ordering::Acquire) {
+            // The value of a point given up on earlier: drop it.
+            DONE => link.state.store(IDLE, Ordering::Release),
+            // The helper is still on a point given up on: do without it this time.
+            BUSY => return (self.value(a), self.value(b)),
+            _ => {}
+        }
         {
-            let mut slot = self.link.slot.lock().unwrap_or_else(|e| e.into_inner());
+            let mut slot = link.slot.lock().unwrap_or_else(|e| e.into_inner());
             slot.0.clear();
             slot.0.extend_from_slice(b);
         }
-        self.link.state.store(REQUEST, Ordering::Release);
+        link.state.store(REQUEST, Ordering::Release);
         self.helper.unpark();
+        let started = std::time::Instant::now();
         let va = self.value(a);
-        let taken_back = self
-            .link
+        let own_time = started.elapsed();
+        let taken_back = link
             .state
             .compare_exchange(REQUEST, IDLE, Ordering::AcqRel, Ordering::Acquire)
             .is_ok();
         if taken_back {
-            let vb = self.value(b);
-            return (va, vb);
+            return (va, self.value(b));
         }
-        self.link.wait_for(&[DONE]);
+        // The helper has it: wait a little, then give up on it.
+        let deadline = std::time::Instant::now() + own_time.mul_f64(PATIENCE);
+        while link.state.load(Ordering::Acquire) != DONE {
+            if std::time::Instant::now() > deadline {
+                return (va, self.value(b));
+            }
+            std::hint::spin_loop();
+        }
         let rb = {
-            let mut slot = self.link.slot.lock().unwrap_or_else(|e| e.into_inner());
+            let mut slot = link.slot.lock().unwrap_or_else(|e| e.into_inner());
             std::mem::replace(&mut slot.1, Ok(f64::INFINITY))
         };
-        self.link.state.store(IDLE, Ordering::Release);
-        let vb = self.keep(rb);
-        (va, vb)
+        link.state.store(IDLE, Ordering::Release);
+        (va, self.keep(rb))
     }
 }
 
@@ -131,7 +151,6 @@ pub fn with_paired_psi<R>(
         slot: Mutex::new((Vec::new(), Ok(f64::INFINITY))),
     };
     std::thread::scope(|scope| {
-        let caller = std::thread::current();
         let link = &link;
         let handle = scope.spawn(move || {
             // The second workspace is built on the helper so the caller starts at once.
@@ -154,8 +173,14 @@ pub fn with_paired_psi<R>(
                 };
                 slot.1 = value;
                 drop(slot);
-                link.state.store(DONE, Ordering::Release);
-                caller.unpark();
+                // Not a plain store: the caller may have said QUIT meanwhile.
+                if link
+                    .state
+                    .compare_exchange(BUSY, DONE, Ordering::AcqRel, Ordering::Acquire)
+                    .is_err()
+                {
+                    return;
+                }
             }
         });
         let helper = handle.thread().clone();
