@@ -167,23 +167,33 @@ impl KrigingModel {
         }
         let chunk = rows.div_ceil(threads);
         let d = self.dim;
+        // The calling thread takes the first chunk itself: one thread fewer to start.
         std::thread::scope(|scope| match mse {
             Some(m) => {
-                for ((yc, mc), xc) in y
+                let mut parts = y
                     .chunks_mut(chunk)
                     .zip(m.chunks_mut(chunk))
-                    .zip(x.chunks(chunk * d))
-                {
+                    .zip(x.chunks(chunk * d));
+                let first = parts.next();
+                for ((yc, mc), xc) in parts {
                     scope.spawn(move || {
                         self.predict_batch(xc, yc, Some(mc), &mut PredictWorkspace::default())
                     });
                 }
+                if let Some(((yc, mc), xc)) = first {
+                    self.predict_batch(xc, yc, Some(mc), &mut PredictWorkspace::default());
+                }
             }
             None => {
-                for (yc, xc) in y.chunks_mut(chunk).zip(x.chunks(chunk * d)) {
+                let mut parts = y.chunks_mut(chunk).zip(x.chunks(chunk * d));
+                let first = parts.next();
+                for (yc, xc) in parts {
                     scope.spawn(move || {
                         self.predict_batch(xc, yc, None, &mut PredictWorkspace::default())
                     });
+                }
+                if let Some((yc, xc)) = first {
+                    self.predict_batch(xc, yc, None, &mut PredictWorkspace::default());
                 }
             }
         });
