@@ -232,8 +232,8 @@ pub struct Likelihood<'a> {
     p: usize,
     corr: Vec<f64>,
     r: Vec<f64>,
-    ft: Vec<f64>,
-    yt: Vec<f64>,
+    /// `[F̃ Ỹ]`, column-major n×(p+1).
+    fy: Vec<f64>,
     qr: Vec<f64>,
     qty: Vec<f64>,
     g: Vec<f64>,
@@ -294,8 +294,7 @@ impl<'a> Likelihood<'a> {
             p,
             corr: vec![0.0; n_pairs],
             r: vec![0.0; n * n],
-            ft: vec![0.0; n * p],
-            yt: vec![0.0; n],
+            fy: vec![0.0; n * (p + 1)],
             qr: vec![0.0; n * p],
             qty: vec![0.0; n],
             g: vec![0.0; p * p],
@@ -379,23 +378,19 @@ impl<'a> Likelihood<'a> {
         }
         let c = MatRef::from_column_major_slice(&self.r, n, n);
 
-        // F̃ = C⁻¹F and Ỹ = C⁻¹Y.
-        self.ft.copy_from_slice(&self.f);
+        // [F̃ Ỹ] = C⁻¹[F Y], one triangular solve for both.
+        self.fy[..n * p].copy_from_slice(&self.f);
+        self.fy[n * p..].copy_from_slice(&self.data.y);
         solve_lower_triangular_in_place(
             c,
-            MatMut::from_column_major_slice_mut(&mut self.ft, n, p),
+            MatMut::from_column_major_slice_mut(&mut self.fy, n, p + 1),
             Par::Seq,
         );
-        self.yt.copy_from_slice(&self.data.y);
-        solve_lower_triangular_in_place(
-            c,
-            MatMut::from_column_major_slice_mut(&mut self.yt, n, 1),
-            Par::Seq,
-        );
+        let (ft, yt) = self.fy.split_at(n * p);
 
         // Economy QR of F̃ (Householder), applied to Ỹ at the same time.
-        self.qr.copy_from_slice(&self.ft);
-        self.qty.copy_from_slice(&self.yt);
+        self.qr.copy_from_slice(ft);
+        self.qty.copy_from_slice(yt);
         householder_qr(&mut self.qr, n, p, &mut self.qty);
         for j in 0..p {
             for i in 0..p {
@@ -418,21 +413,17 @@ impl<'a> Likelihood<'a> {
         }
         // ρ = Ỹ − F̃β, σ² = ‖ρ‖²/m, ψ = σ²·Π diag(C)^(2/m) (DACE's own arithmetic).
         let mut ss = 0.0;
+        let (ft, yt) = self.fy.split_at(n * p);
         for i in 0..n {
-            let mut v = self.yt[i];
+            let mut v = yt[i];
             for j in 0..p {
-                v -= self.ft[j * n + i] * self.beta[j];
+                v -= ft[j * n + i] * self.beta[j];
             }
             self.rho[i] = v;
             ss += v * v;
         }
         let sigma2 = ss / n as f64;
-        let e = 2.0 / n as f64;
-        let mut det_root = 1.0;
-        for i in 0..n {
-            det_root *= self.r[i * n + i].powf(e);
-        }
-        Ok(Ok(sigma2 * det_root))
+        Ok(Ok(sigma2 * det_root(&self.r, n)))
     }
 
     fn f_rcond_value(&mut self) -> f64 {
@@ -489,7 +480,7 @@ impl<'a> Likelihood<'a> {
         }
         Ok(GlsFit {
             c: cmat,
-            ft: self.ft.clone(),
+            ft: self.fy[..self.data.n * self.p].to_vec(),
             g: self.g.clone(),
             beta: self.beta.clone(),
             gamma,
@@ -588,6 +579,30 @@ fn check_positive(name: &str, values: &[f64], n_params: usize) -> Result<(), Kri
         )));
     }
     Ok(())
+}
+
+/// `det(R)^(1/m) = Π diag(C)^(2/m)` from the Cholesky factor (column-major n×n). DACE raises
+/// each diagonal element to the power; here the product is formed first, with its power of two
+/// taken out every 16 factors so it can neither underflow nor overflow (C's diagonal lies in
+/// [√(10+m)ε, √2] for every nugget krigopt allows), and raised once: two `powf` instead of n,
+/// a few per cent of a ψ evaluation, with the same value to rounding.
+fn det_root(c: &[f64], n: usize) -> f64 {
+    let e = 2.0 / n as f64;
+    let mut mantissa = 1.0f64;
+    let mut exponent = 0i64;
+    for i in 0..n {
+        mantissa *= c[i * n + i];
+        if i % 16 == 15 || i == n - 1 {
+            if !mantissa.is_normal() {
+                // Outside the documented range: DACE's order of operations.
+                return (0..n).map(|i| c[i * n + i].powf(e)).product();
+            }
+            let bits = mantissa.to_bits();
+            exponent += ((bits >> 52) & 0x7ff) as i64 - 1023;
+            mantissa = f64::from_bits((bits & !(0x7ff << 52)) | (1023 << 52));
+        }
+    }
+    mantissa.powf(e) * (exponent as f64 * e).exp2()
 }
 
 /// How much of the machine one fit may use.
@@ -767,6 +782,31 @@ fn search_params(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn det_root_equals_the_product_of_powers() {
+        // Diagonals across the whole range C can have, including long runs of tiny pivots
+        // whose plain product would underflow.
+        for (n, lo, hi) in [
+            (1, 0.5, 0.5),
+            (7, 0.3, 1.2),
+            (150, 1e-7, 1.4),
+            (400, 1e-7, 1e-6),
+        ] {
+            let mut c = vec![0.0; n * n];
+            for i in 0..n {
+                let t = (i as f64 * 0.618_034).fract();
+                c[i * n + i] = lo * (hi / lo as f64).powf(t);
+            }
+            let e = 2.0 / n as f64;
+            let direct: f64 = (0..n).map(|i| c[i * n + i].powf(e)).product();
+            let got = det_root(&c, n);
+            assert!(
+                (got - direct).abs() <= 1e-13 * direct,
+                "n {n}: {got} vs {direct}"
+            );
+        }
+    }
 
     #[test]
     fn householder_qr_reproduces_the_matrix() {
