@@ -796,7 +796,7 @@ mod tests {
             let mut c = vec![0.0; n * n];
             for i in 0..n {
                 let t = (i as f64 * 0.618_034).fract();
-                c[i * n + i] = lo * (hi / lo as f64).powf(t);
+                c[i * n + i] = lo * (hi / lo).powf(t);
             }
             let e = 2.0 / n as f64;
             let direct: f64 = (0..n).map(|i| c[i * n + i].powf(e)).product();
