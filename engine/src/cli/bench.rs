@@ -4,7 +4,9 @@
 //! and is also given as a ratio to a baseline measured in the same run.
 
 use super::Failure;
-use crate::kriging::{fit, KrigingSpec, PredictWorkspace, ThetaChoice, ThetaSearch, TrainingSet};
+use crate::kriging::{
+    fit, fit_with, FitOptions, KrigingSpec, PredictWorkspace, ThetaChoice, ThetaSearch, TrainingSet,
+};
 use crate::table::write_csv;
 use crate::testdata::sinquad5_dataset;
 use clap::{Args, ValueEnum};
@@ -51,6 +53,9 @@ pub struct BenchArgs {
     /// `--tweak surrogate.theta_refit_growth=0 --tweak perturbed_per_dim=500`.
     #[arg(long)]
     pub tweak: Vec<String>,
+    /// `strategies`: also print each run's best value on stderr.
+    #[arg(long)]
+    pub per_seed: bool,
 }
 
 pub fn run(args: &BenchArgs) -> Result<(), Failure> {
@@ -65,6 +70,7 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
                 filter: args.only.as_deref(),
                 problems: args.problems.as_deref(),
                 tweaks: &args.tweak,
+                per_seed: args.per_seed,
             })
         }
     }
@@ -93,9 +99,9 @@ fn kriging(args: &BenchArgs) -> Result<(), Failure> {
         "baseline: one faer Cholesky (allocating, Par::Seq) of an n×n SPD matrix, same run.\n"
     );
     println!(
-        "| n | fit ms | ψ evals | µs per ψ | fit / Cholesky | predict+MSE ms | predict ms | µs per point (with MSE) | RMSE |"
+        "| n | fit ms | ψ evals | µs per ψ | fit / Cholesky | fit ms, 2 threads | predict+MSE ms | predict+MSE ms, 2 threads | predict ms | µs per point (with MSE) | RMSE |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for n in [50usize, 150, 400] {
         let data = sinquad5_dataset(n, N_TEST, 3);
         if let Some(dir) = &args.write_data {
@@ -111,11 +117,19 @@ fn kriging(args: &BenchArgs) -> Result<(), Failure> {
             let t = TrainingSet::new(&data.x, &data.y, 5).expect("validated above");
             let _ = fit(&t, &spec, &choice);
         });
+        // boxmin's paired evaluations on two threads (same result, see kriging::concurrent).
+        let fit2_ms = median_ms(args.repeats, || {
+            let t = TrainingSet::new(&data.x, &data.y, 5).expect("validated above");
+            let _ = fit_with(&t, &spec, &choice, FitOptions { threads: 2 });
+        });
         let mut ws = PredictWorkspace::default();
         let mut y = vec![0.0; N_TEST];
         let mut mse = vec![0.0; N_TEST];
         let pm_ms = median_ms(args.repeats, || {
             model.predict_batch(&data.x_test, &mut y, Some(&mut mse), &mut ws);
+        });
+        let pm2_ms = median_ms(args.repeats, || {
+            model.predict_batch_parallel(&data.x_test, &mut y, Some(&mut mse), 2);
         });
         let p_ms = median_ms(args.repeats, || {
             model.predict_batch(&data.x_test, &mut y, None, &mut ws);
@@ -131,7 +145,7 @@ fn kriging(args: &BenchArgs) -> Result<(), Failure> {
         let chol_ms = cholesky_baseline_ms(n, args.repeats);
         let evals = report.evaluations;
         println!(
-            "| {n} | {fit_ms:.2} | {evals} | {:.1} | {:.0}× | {pm_ms:.2} | {p_ms:.2} | {:.2} | {rmse:.4} |",
+            "| {n} | {fit_ms:.2} | {evals} | {:.1} | {:.0}× | {fit2_ms:.2} | {pm_ms:.2} | {pm2_ms:.2} | {p_ms:.2} | {:.2} | {rmse:.4} |",
             fit_ms * 1e3 / evals as f64,
             fit_ms / chol_ms,
             pm_ms * 1e3 / N_TEST as f64,

@@ -147,6 +147,8 @@ pub struct StrategiesArgs<'a> {
     pub problems: Option<&'a str>,
     /// Overrides of the default candidate settings: adds a row "candidate, tweaked".
     pub tweaks: &'a [String],
+    /// Also print every run's best value (and searches/steps) on stderr.
+    pub per_seed: bool,
 }
 
 pub fn run(args: &StrategiesArgs<'_>) -> Result<(), Failure> {
@@ -261,6 +263,12 @@ pub fn run(args: &StrategiesArgs<'_>) -> Result<(), Failure> {
             let mut bests = Vec::with_capacity(seeds);
             for seed in args.first_seed..=last_seed {
                 let r = one_run(problem, strategy, budget, seed).map_err(Failure::Run)?;
+                if args.per_seed {
+                    eprintln!(
+                        "{name} | {problem} | seed {seed} | best {} | theta searched at {} of {} steps",
+                        r.best, r.searches, r.steps
+                    );
+                }
                 bests.push(r.best);
                 time += r.ask_seconds;
                 steps += r.steps;

@@ -4,12 +4,16 @@
 //!
 //! Each proposal draws candidates around the best point of the current cycle (each coordinate
 //! perturbed with probability P by a Gaussian step whose standard deviation is drawn per
-//! coordinate from `scale·{0.2, 0.1, 0.05}`), optionally plus uniform candidates, and picks the
+//! coordinate from `scale·{0.2, 0.1, 0.05, 0.02, 0.01, 0.005}`; the paper: `{0.2, 0.1, 0.05}`),
+//! optionally plus uniform candidates, and picks the
 //! candidate with the lowest `w·V + (1−w)·D`: V the min–max scaled kriging prediction, D the
 //! min–max scaled negated distance to every evaluated, failed and pending point. The weight w
-//! cycles through `1, .75, .5, .25, 0`. The step scale doubles after 3 successes (improvement
-//! above `1e-3·|best|`) and halves after `max(5, d)` failures; after 5 halvings without a
-//! success the strategy asks for a restart from a fresh design.
+//! cycles through `1, .75, .5, .25, 0`; at w = 1 the choice is polished by a few gradient
+//! steps on the prediction. The step scale doubles after 3 successes (improvement above
+//! `1e-3·|best|`) and halves after `max(7, d)` failures (the paper: `max(5, d)`); after 4
+//! halvings without a success (the paper: 5) the strategy asks for a restart from a fresh
+//! design. Theta is searched only when the cycle's data has grown by `theta_refit_growth`
+//! since the last search; in between the model is refitted at that theta.
 
 use super::surrogate::{Surrogate, SurrogateSettings, ThetaMemory};
 use super::{Evaluated, ProposalContext};
@@ -46,30 +50,66 @@ pub struct CandidateSettings {
     /// Relative improvement that counts as a success.
     pub success_tolerance: f64,
     pub successes_to_expand: usize,
-    /// Failures before the step shrinks; None means max(5, d).
+    /// Failures before the step shrinks; None means max(min_failures_to_shrink, d).
     pub failures_to_shrink: Option<usize>,
+    /// The floor of the default failure tolerance (the paper: 5).
+    #[serde(default = "default_min_failures")]
+    pub min_failures_to_shrink: usize,
+
     /// Halvings without a success before a restart.
     pub shrinks_to_restart: usize,
     pub restarts: bool,
+    /// Projected-gradient steps on the kriging prediction that polish the chosen candidate at
+    /// the pure-exploitation weight (w = 1; the first step is the largest step size times the
+    /// scale, halved whenever it fails); 0 keeps the candidate as drawn.
+    #[serde(default)]
+    pub polish_steps: usize,
     /// Candidates closer than this (unit cube) to a known point are excluded.
     pub min_distance: f64,
     pub surrogate: SurrogateSettings,
 }
 
+fn default_min_failures() -> usize {
+    CandidateSettings::default().min_failures_to_shrink
+}
+
 impl Default for CandidateSettings {
-    /// DESIGN.md "default" (measured best in `notes/CANDIDATE_POINT_STUDY.md`).
+    /// DESIGN.md "default" (the prototype study's DYCORS-like configuration:
+    /// perturbations of the best point only, DYCORS probability, weights 1, .75, .5, .25, 0,
+    /// median capping, restarts), with these departures, each measured with
+    /// `krigopt bench strategies --first-seed S --seeds 10 --tweak ...` on seeds 1–40 (four
+    /// 10-seed blocks; medians of branin / hartmann6 / ackley5 / rastrigin5 / rosenbrock5, the
+    /// README has the tables):
+    ///
+    /// - **100·d candidates** instead of 500·d (pySOT's count; the study's C9 found them as
+    ///   good): no quality change beyond seed noise, the scoring 5x cheaper.
+    /// - **Six step sizes `{0.2, 0.1, 0.05, 0.02, 0.01, 0.005}` and 7 failures before a
+    ///   halving** (instead of three sizes and max(5, d)): the step stays large longer, so
+    ///   rastrigin5 keeps hopping between basins (blocks of the old settings 14.4 / 16.4 /
+    ///   15.9 / 13.4, new 9.95 / 9.45 / 14.4 / 6.97), while the small sizes keep ackley5's
+    ///   refinement (0.014 / 0.022 / 0.016 / 0.014; 10 failures or a 0.3 size gave ackley5
+    ///   0.035 to 0.09).
+    /// - **Polishing the w = 1 choice** by 20 projected-gradient steps on the prediction:
+    ///   runs in the global hartmann6 basin converge instead of stopping at −3.26 to −3.30
+    ///   (hartmann6 −3.3218 / −3.3223 / −3.3220 / −3.3223 with the above, −3.289 / −3.3223 /
+    ///   −3.2952 / −3.3223 without either), rosenbrock5 2.1 to 2.7 instead of 2.4 to 4.4.
+    ///   Alone (with the old step settings) it made rastrigin5 worse (22 / 18).
+    /// - **Restart after 4 halvings without success** instead of 5: a run stuck in hartmann6's
+    ///   local basin (−3.203) starts its next cycle ~7 evaluations earlier.
     fn default() -> Self {
         CandidateSettings {
             perturbed_per_dim: 100,
             uniform_per_dim: 0,
             perturbation: Perturbation::Dycors,
-            sigmas: vec![0.2, 0.1, 0.05],
+            sigmas: vec![0.2, 0.1, 0.05, 0.02, 0.01, 0.005],
             weights: vec![1.0, 0.75, 0.5, 0.25, 0.0],
             success_tolerance: 1e-3,
             successes_to_expand: 3,
             failures_to_shrink: None,
-            shrinks_to_restart: 5,
+            min_failures_to_shrink: 7,
+            shrinks_to_restart: 4,
             restarts: true,
+            polish_steps: 20,
             min_distance: 1e-3,
             surrogate: SurrogateSettings::default(),
         }
@@ -77,14 +117,22 @@ impl Default for CandidateSettings {
 }
 
 impl CandidateSettings {
-    /// Pan & Das as written: perturbed plus uniform candidates, the paper's P.
-    /// DACE's kriging exactly (no jitter), as the paper used it.
+    /// Pan & Das as written: 500·d perturbed plus 500·d uniform candidates, the paper's P,
+    /// MATSuMoTo's three step sizes and schedule (max(5, d) failures, restart after 5
+    /// halvings), no polishing, DACE's kriging exactly (no jitter) refitted by boxmin at every
+    /// step, as the paper used it.
     pub fn paper() -> Self {
         CandidateSettings {
+            perturbed_per_dim: 500,
             uniform_per_dim: 500,
             perturbation: Perturbation::Paper,
+            sigmas: vec![0.2, 0.1, 0.05],
+            min_failures_to_shrink: 5,
+            shrinks_to_restart: 5,
+            polish_steps: 0,
             surrogate: SurrogateSettings {
                 nugget: crate::kriging::Nugget::Dace,
+                theta_refit_growth: 0.0,
                 ..SurrogateSettings::default()
             },
             ..Default::default()
@@ -152,7 +200,9 @@ impl Candidate {
     }
 
     fn failures_to_shrink(&self) -> usize {
-        self.settings.failures_to_shrink.unwrap_or(self.dim.max(5))
+        self.settings
+            .failures_to_shrink
+            .unwrap_or(self.dim.max(self.settings.min_failures_to_shrink))
     }
 
     /// The perturbation probability for the next proposal.
@@ -294,7 +344,20 @@ impl Candidate {
                 }
                 None => (pick_farthest(&cands, &avoid, rng), f64::NAN),
             };
-            let x = cands[choice].clone();
+            let mut x = cands[choice].clone();
+            let mut predicted = predicted;
+            if let (Some(m), true) = (&model, w >= 1.0 && self.settings.polish_steps > 0) {
+                let first = self.scale * self.settings.sigmas.iter().copied().fold(0.0, f64::max);
+                (x, predicted) = polish(
+                    m,
+                    x,
+                    predicted,
+                    first,
+                    self.settings.polish_steps,
+                    &avoid,
+                    self.settings.min_distance,
+                );
+            }
             let diag = CandidateDiagnostics {
                 theta: model.as_ref().map(|m| m.theta.clone()).unwrap_or_default(),
                 psi: model.as_ref().map_or(f64::NAN, |m| m.psi),
@@ -335,13 +398,14 @@ impl Candidate {
         let n_pert = self.settings.perturbed_per_dim * d;
         let n_unif = self.settings.uniform_per_dim * d;
         let mut cands = Vec::with_capacity(n_pert + n_unif);
+        let scale = self.scale;
         for _ in 0..n_pert {
             let mut x = center.to_vec();
             let mut moved = false;
             for xj in x.iter_mut() {
                 if rng.random::<f64>() < p {
                     let s = self.settings.sigmas[rng.random_range(0..self.settings.sigmas.len())];
-                    *xj = (*xj + self.scale * s * normal(rng)).clamp(0.0, 1.0);
+                    *xj = (*xj + scale * s * normal(rng)).clamp(0.0, 1.0);
                     moved = true;
                 }
             }
@@ -349,7 +413,7 @@ impl Candidate {
                 // DYCORS: at least one coordinate is perturbed.
                 let j = rng.random_range(0..d);
                 let s = self.settings.sigmas[rng.random_range(0..self.settings.sigmas.len())];
-                x[j] = (x[j] + self.scale * s * normal(rng)).clamp(0.0, 1.0);
+                x[j] = (x[j] + scale * s * normal(rng)).clamp(0.0, 1.0);
             }
             cands.push(x);
         }
@@ -466,6 +530,38 @@ fn score_and_pick(
     (best, v[best])
 }
 
+/// Projected gradient descent on the prediction from `x` (step halves when it fails).
+fn polish(
+    m: &Surrogate,
+    mut x: Vec<f64>,
+    mut value: f64,
+    mut step: f64,
+    steps: usize,
+    avoid: &[Vec<f64>],
+    min_dist: f64,
+) -> (Vec<f64>, f64) {
+    for _ in 0..steps {
+        let g = m.model.predict_with_gradients(&x).dy;
+        let norm = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(norm > 0.0 && norm.is_finite()) {
+            break;
+        }
+        let trial: Vec<f64> = x
+            .iter()
+            .zip(&g)
+            .map(|(a, b)| (a - step * b / norm).clamp(0.0, 1.0))
+            .collect();
+        let v = m.model.predict(&trial);
+        if v < value && min_distance(&trial, avoid) >= min_dist {
+            x = trial;
+            value = v;
+        } else {
+            step *= 0.5;
+        }
+    }
+    (x, value)
+}
+
 /// Without a model (too few points), the candidate farthest from every known point.
 fn pick_farthest(cands: &[Vec<f64>], avoid: &[Vec<f64>], rng: &mut ChaCha8Rng) -> usize {
     if avoid.is_empty() {
@@ -510,7 +606,8 @@ mod tests {
 
     #[test]
     fn step_schedule_doubles_halves_and_asks_for_restart() {
-        let mut c = Candidate::new(CandidateSettings::default(), 2, 6);
+        // The paper's schedule: max(5, d) failures, restart after 5 halvings.
+        let mut c = Candidate::new(CandidateSettings::paper(), 2, 6);
         c.observe(0, Some(10.0));
         c.proposed = (1..200).collect();
         c.scale = 0.25;
@@ -533,6 +630,16 @@ mod tests {
         assert!(!c.wants_restart());
         assert_eq!(c.scale, 1.0);
         assert_eq!(c.cycle_best, None);
+        // The default: max(7, d) failures per halving, restart after 4 halvings.
+        let mut c = Candidate::new(CandidateSettings::default(), 2, 6);
+        c.proposed = (0..100).collect();
+        c.observe(0, Some(1.0));
+        for t in 1..28 {
+            c.observe(t, None);
+        }
+        assert_eq!((c.scale, c.wants_restart()), (0.125, false));
+        c.observe(28, None);
+        assert_eq!((c.scale, c.wants_restart()), (0.0625, true));
     }
 
     #[test]
