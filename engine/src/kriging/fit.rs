@@ -788,12 +788,12 @@ mod tests {
         // Diagonals across the whole range C can have, including long runs of tiny pivots
         // whose plain product would underflow.
         for (n, lo, hi) in [
-            (1, 0.5, 0.5),
+            (1, 0.5f64, 0.5f64),
             (7, 0.3, 1.2),
             (150, 1e-7, 1.4),
             (400, 1e-7, 1e-6),
         ] {
-            let mut c = vec![0.0; n * n];
+            let mut c = vec![0.0f64; n * n];
             for i in 0..n {
                 let t = (i as f64 * 0.618_034).fract();
                 c[i * n + i] = lo * (hi / lo).powf(t);
