@@ -207,6 +207,28 @@ pub fn run(args: &StrategiesArgs<'_>) -> Result<(), Failure> {
             "candidate --preset paper".into(),
             StrategyConfig::Candidate(CandidateSettings::paper()),
         ),
+        (
+            "candidate, previous schedule (3 sizes, max(5,d), 5 halvings, no polish)".into(),
+            StrategyConfig::Candidate(CandidateSettings {
+                sigmas: vec![0.2, 0.1, 0.05],
+                min_failures_to_shrink: 5,
+                shrinks_to_restart: 5,
+                polish_steps: 0,
+                ..Default::default()
+            }),
+        ),
+        (
+            "candidate, 500·d candidates".into(),
+            StrategyConfig::Candidate(CandidateSettings {
+                perturbed_per_dim: 500,
+                ..Default::default()
+            }),
+        ),
+        ("candidate, no median capping".into(), {
+            let mut s = CandidateSettings::default();
+            s.surrogate.y_transform = crate::strategy::surrogate::YTransform::None;
+            StrategyConfig::Candidate(s)
+        }),
         ("candidate, search theta every step".into(), {
             let mut s = CandidateSettings::default();
             s.surrogate.theta_refit_growth = 0.0;

@@ -85,7 +85,7 @@ impl Default for CandidateSettings {
     ///   good): no quality change beyond seed noise, the scoring 5x cheaper.
     /// - **Six step sizes `{0.2, 0.1, 0.05, 0.02, 0.01, 0.005}` and 7 failures before a
     ///   halving** (instead of three sizes and max(5, d)): the step stays large longer, so
-    ///   rastrigin5 keeps hopping between basins (blocks of the old settings 14.4 / 16.4 /
+    ///   rastrigin5 keeps hopping between basins (blocks of the old settings 15.4 / 16.4 /
     ///   15.9 / 13.4, new 9.95 / 9.45 / 14.4 / 6.97), while the small sizes keep ackley5's
     ///   refinement (0.014 / 0.022 / 0.016 / 0.014; 10 failures or a 0.3 size gave ackley5
     ///   0.035 to 0.09).
@@ -640,6 +640,33 @@ mod tests {
         assert_eq!((c.scale, c.wants_restart()), (0.125, false));
         c.observe(28, None);
         assert_eq!((c.scale, c.wants_restart()), (0.0625, true));
+    }
+
+    #[test]
+    fn polish_lowers_the_prediction_and_keeps_away_from_known_points() {
+        let x: Vec<Vec<f64>> = (0..30)
+            .map(|i| vec![(i as f64 * 0.37) % 1.0, (i as f64 * 0.61) % 1.0])
+            .collect();
+        let y: Vec<f64> = x
+            .iter()
+            .map(|r| (r[0] - 0.3).powi(2) + (r[1] - 0.6).powi(2))
+            .collect();
+        // No capping: (0.8, 0.1) lies above the median, where a capped model is flat.
+        let settings = SurrogateSettings {
+            y_transform: super::super::surrogate::YTransform::None,
+            ..SurrogateSettings::default()
+        };
+        let m = settings.fit(&x, &y, 1).unwrap().unwrap();
+        let start = vec![0.8, 0.1];
+        let v0 = m.model.predict(&start);
+        let (p, v) = polish(&m, start, v0, 0.2, 20, &x, 1e-3);
+        assert!(v < v0 && (v - m.model.predict(&p)).abs() < 1e-12);
+        assert!(p.iter().all(|c| (0.0..=1.0).contains(c)));
+        assert!(min_distance(&p, &x) >= 1e-3);
+        assert!(
+            (p[0] - 0.3).abs() < 0.1 && (p[1] - 0.6).abs() < 0.1,
+            "{p:?}"
+        );
     }
 
     #[test]

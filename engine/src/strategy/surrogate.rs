@@ -90,6 +90,11 @@ pub struct SurrogateSettings {
     /// triggers a new full search; in between, the model is refitted at the last theta and
     /// nugget (one Cholesky instead of ~60 likelihood evaluations). 0 searches at every fit.
     /// Used by the candidate strategy ([`ThetaMemory`]); a single `fit` always searches.
+    /// Default 0.1 (about 1 step in 5 searches in a 150-evaluation run): the mean step at
+    /// n ≤ 150, d = 5 falls from 1.6 to 0.6 ms, and `bench strategies` on seeds 1–20 shows no
+    /// loss against searching at every step (README, "Optimization quality"); 0.2 was no
+    /// different either. (Warm-starting boxmin from the last theta, by contrast, hurt ackley5
+    /// in the prototype study; here every search still starts from theta0.)
     #[serde(default = "default_theta_refit_growth")]
     pub theta_refit_growth: f64,
 }
@@ -108,8 +113,9 @@ pub struct ThetaMemory {
 }
 
 impl Default for SurrogateSettings {
-    /// DESIGN.md defaults — gauss, constant trend, theta refitted by boxmin from 1 in
-    /// [1e-3, 1e2] at every step, median capping — plus one departure measured with
+    /// DESIGN.md defaults — gauss, constant trend, theta fitted by boxmin from 1 in
+    /// [1e-3, 1e2] (searched again once the data has grown by 10%, see
+    /// `theta_refit_growth`), median capping — plus one departure measured with
     /// `krigopt bench strategies`: a small nugget (1e-6 of the process variance) that boxmin
     /// refines with theta. DACE's `(10+m)·eps` leaves gauss correlation matrices so
     /// ill-conditioned that the likelihood, and so theta, is dominated by rounding; with the
