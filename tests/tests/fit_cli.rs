@@ -162,6 +162,62 @@ fn fitted_theta_matches_dace_and_out_file_is_written() {
     assert_eq!(data.len(), 30);
 }
 
+#[test]
+fn one_and_two_threads_write_identical_predictions() {
+    // The 5-D reference set: boxmin pairs many evaluations there, so the paired search and the
+    // split predictions and formatting are all exercised.
+    let dir = scratch_dir("fit-threads");
+    let set = reference("dace_b_sinquad5_d5_n50.json");
+    let (train, _) = write_set(&dir, &set);
+    // 700 prediction sites (more than one block of 256, so the predictions are split too):
+    // midpoints and thirds between pairs of training sites.
+    let s = rows(&set["S"]);
+    let mut text = format!(
+        "{}\n",
+        (1..=s[0].len())
+            .map(|k| format!("x{k}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    );
+    for i in 0..700 {
+        let (a, b) = (&s[i % s.len()], &s[(i * 7 + 3) % s.len()]);
+        let w = [0.5, 1.0 / 3.0][i % 2];
+        let cells: Vec<String> = a
+            .iter()
+            .zip(b)
+            .map(|(p, q)| (w * p + (1.0 - w) * q).to_string())
+            .collect();
+        text.push_str(&(cells.join(",") + "\n"));
+    }
+    let predict = dir.join("predict700.csv");
+    std::fs::write(&predict, text).unwrap();
+    let mut outputs = Vec::new();
+    for threads in ["1", "2"] {
+        let out_csv = dir.join(format!("pred{threads}.csv"));
+        let out = krigopt(&[
+            "fit",
+            "--train",
+            train.to_str().unwrap(),
+            "--predict",
+            predict.to_str().unwrap(),
+            "--threads",
+            threads,
+            "--out",
+            out_csv.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", describe(&out));
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        let theta = stderr
+            .lines()
+            .find(|l| l.starts_with("theta"))
+            .map(str::to_owned);
+        outputs.push((std::fs::read(&out_csv).unwrap(), theta));
+    }
+    assert!(outputs[0].1.is_some());
+    assert_eq!(outputs[0].1, outputs[1].1, "theta");
+    assert!(outputs[0].0 == outputs[1].0, "prediction files differ");
+}
+
 /// Runs `fit` on the given training text and extra flags; expects exit 2 and returns stderr.
 fn fit_error(tag: &str, train: &str, predict: &str, flags: &[&str]) -> String {
     let dir = scratch_dir(tag);
