@@ -394,6 +394,53 @@ mod tests {
         assert!(res.params.iter().all(|&t| (1e-2..=10.0).contains(&t)));
     }
 
+    /// Claims to evaluate pairs concurrently (so the search asks ahead) but just evaluates them;
+    /// counts the evaluations.
+    struct Ahead<F: FnMut(&[f64]) -> f64> {
+        f: F,
+        evaluated: usize,
+    }
+
+    impl<F: FnMut(&[f64]) -> f64> Objective for Ahead<F> {
+        fn value(&mut self, t: &[f64]) -> f64 {
+            self.evaluated += 1;
+            (self.f)(t)
+        }
+        fn concurrent(&self) -> bool {
+            true
+        }
+    }
+
+    #[test]
+    fn asking_ahead_leaves_the_path_unchanged() {
+        // Objectives with interior minima, minima on the bounds, and a flat region.
+        let objectives: [fn(&[f64]) -> f64; 3] = [
+            |t| t.iter().map(|x| (x.ln() - 0.7).powi(2)).sum(),
+            |t| {
+                t.iter()
+                    .enumerate()
+                    .map(|(j, x)| x * (j as f64 + 1.0))
+                    .sum()
+            },
+            |t| (t[0].ln().sin() + t[1].ln().cos() * 0.5).max(-0.4) + 0.01 * t[2],
+        ];
+        let mut asked_ahead = false;
+        for (k, g) in objectives.iter().enumerate() {
+            for t0 in [[1.0, 1.0, 1.0], [50.0, 0.002, 3.0], [1e3, 1e-6, 5.0]] {
+                let (lo, up) = ([1e-3; 3], [1e2; 3]);
+                let plain = boxmin(&t0, &lo, &up, &mut |t: &[f64]| g(t));
+                let mut ahead = Ahead { f: g, evaluated: 0 };
+                let paired = boxmin(&t0, &lo, &up, &mut ahead);
+                assert_eq!(paired.history, plain.history, "objective {k} from {t0:?}");
+                assert_eq!(paired.params, plain.params);
+                assert!(ahead.evaluated >= plain.history.len());
+                asked_ahead |= ahead.evaluated > plain.history.len();
+            }
+        }
+        // Values were asked ahead and dropped, so the comparison above tested something.
+        assert!(asked_ahead);
+    }
+
     #[test]
     fn infinite_start_stops_at_once() {
         let res = boxmin(&[1.0, 1.0], &[0.1; 2], &[10.0; 2], &mut |_: &[f64]| {

@@ -184,17 +184,31 @@ pub fn with_paired_psi<R>(
             }
         });
         let helper = handle.thread().clone();
-        let result = {
-            let mut objective = PairedPsi {
-                lik,
-                fatal,
-                link,
-                helper: &helper,
-            };
-            search(&mut objective)
+        // Even if the search unwinds, the helper must hear QUIT, or the scope would wait for it
+        // forever.
+        let _quit = QuitOnDrop {
+            link,
+            helper: helper.clone(),
         };
-        link.state.store(QUIT, Ordering::Release);
-        helper.unpark();
-        result
+        let mut objective = PairedPsi {
+            lik,
+            fatal,
+            link,
+            helper: &helper,
+        };
+        search(&mut objective)
     })
+}
+
+/// Tells the helper to stop when dropped.
+struct QuitOnDrop<'l> {
+    link: &'l Link,
+    helper: Thread,
+}
+
+impl Drop for QuitOnDrop<'_> {
+    fn drop(&mut self) {
+        self.link.state.store(QUIT, Ordering::Release);
+        self.helper.unpark();
+    }
 }
