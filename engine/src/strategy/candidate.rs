@@ -533,33 +533,23 @@ fn score_and_pick(
 /// Projected gradient descent on the prediction from `x` (step halves when it fails).
 fn polish(
     m: &Surrogate,
-    mut x: Vec<f64>,
-    mut value: f64,
-    mut step: f64,
+    x: Vec<f64>,
+    value: f64,
+    step: f64,
     steps: usize,
     avoid: &[Vec<f64>],
     min_dist: f64,
 ) -> (Vec<f64>, f64) {
-    for _ in 0..steps {
-        let g = m.model.predict_with_gradients(&x).dy;
-        let norm = g.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if !(norm > 0.0 && norm.is_finite()) {
-            break;
-        }
-        let trial: Vec<f64> = x
-            .iter()
-            .zip(&g)
-            .map(|(a, b)| (a - step * b / norm).clamp(0.0, 1.0))
-            .collect();
-        let v = m.model.predict(&trial);
-        if v < value && min_distance(&trial, avoid) >= min_dist {
-            x = trial;
-            value = v;
-        } else {
-            step *= 0.5;
-        }
-    }
-    (x, value)
+    super::polish::projected_descent(
+        x,
+        value,
+        step,
+        steps,
+        avoid,
+        min_dist,
+        |x| m.model.predict_with_gradients(x).dy,
+        |x| m.model.predict(x),
+    )
 }
 
 /// Without a model (too few points), the candidate farthest from every known point.

@@ -223,30 +223,21 @@ impl ExpectedImprovement {
                 best = Some((i, l));
             }
         }
-        let (i, mut loss) = best.unwrap_or((0, f64::INFINITY));
-        let mut x = cands[i].clone();
+        let (i, loss) = best.unwrap_or((0, f64::INFINITY));
         // Polish with projected gradient steps (step halves when it fails to improve).
-        let mut step = 0.02;
-        for _ in 0..self.settings.refine_steps {
-            let g = acquisition_gradient(acq, m, &x, fmin);
-            let norm = g.iter().map(|v| v * v).sum::<f64>().sqrt();
-            if !(norm > 0.0 && norm.is_finite()) {
-                break;
-            }
-            let trial: Vec<f64> = x
-                .iter()
-                .zip(&g)
-                .map(|(a, b)| (a - step * b / norm).clamp(0.0, 1.0))
-                .collect();
-            let (ty, tm) = m.model.predict_with_mse(&trial);
-            let tl = acq.loss(ty, tm, fmin);
-            if tl < loss && min_distance(&trial, avoid) >= self.settings.min_distance {
-                x = trial;
-                loss = tl;
-            } else {
-                step *= 0.5;
-            }
-        }
+        let (x, loss) = super::polish::projected_descent(
+            cands[i].clone(),
+            loss,
+            0.02,
+            self.settings.refine_steps,
+            avoid,
+            self.settings.min_distance,
+            |x| acquisition_gradient(acq, m, x, fmin),
+            |x| {
+                let (ty, tm) = m.model.predict_with_mse(x);
+                acq.loss(ty, tm, fmin)
+            },
+        );
         let predicted = m.model.predict(&x);
         (x, loss, predicted)
     }

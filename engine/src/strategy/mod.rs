@@ -7,6 +7,7 @@
 pub mod candidate;
 pub mod ei;
 pub mod ga;
+pub mod polish;
 pub mod random;
 pub mod surrogate;
 
