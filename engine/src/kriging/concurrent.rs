@@ -6,7 +6,8 @@
 //! it ([`super::boxmin::Objective::pair`]). [`PairedPsi`] evaluates the second of them on a
 //! helper thread with its own [`Likelihood`] workspace while the calling thread evaluates the
 //! first. The search path is unchanged (boxmin drops what it does not need), so the result is
-//! DACE's, only sooner: for `krigopt fit` at n = 150 about 60% of the sequential time.
+//! DACE's, only sooner: at n = 150 the 57 evaluations take 32 evaluation times, and `bench
+//! kriging` measures the fit at about 65% of the sequential time (where both cores are free).
 //!
 //! The hand-over is a spin-then-park handshake on one atomic: the helper spins a short while
 //! for the next request before it sleeps, because a futex wake-up costs a sizeable fraction of
