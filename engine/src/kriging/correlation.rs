@@ -113,6 +113,17 @@ impl Correlation {
                 let theta_k = |k: usize| if theta.len() == 2 { theta[0] } else { theta[k] };
                 fastexp::exp(-(0..d.len()).fold(0.0, |s, k| s + theta_k(k) * d[k].abs().powf(p)))
             }
+            Correlation::Matern32 | Correlation::Matern52 => {
+                // Π (poly(a_k) e^(−a_k)) = Π poly(a_k) · e^(−Σ a_k): one exp, as in the fill.
+                let (c, poly) = self.matern_parts();
+                let (mut sum, mut prod) = (0.0, 1.0);
+                for k in 0..d.len() {
+                    let a = c * (th(k) * d[k].abs());
+                    sum += a;
+                    prod *= poly(a);
+                }
+                prod * fastexp::exp(-sum)
+            }
             _ => {
                 let mut r = 1.0;
                 for k in 0..d.len() {
@@ -120,6 +131,15 @@ impl Correlation {
                 }
                 r
             }
+        }
+    }
+
+    /// Matérn ν = 3/2 and 5/2 as `poly(a)·e^(−a)` with `a = c·θ|d|`: `c` and `poly`.
+    #[inline(always)]
+    fn matern_parts(self) -> (f64, fn(f64) -> f64) {
+        match self {
+            Correlation::Matern32 => (SQRT3, |a| 1.0 + a),
+            _ => (SQRT5, |a| 1.0 + a + a * a / 3.0),
         }
     }
 
@@ -365,6 +385,10 @@ impl Correlation {
             Correlation::Exp if dim <= FUSED_MAX_DIM => {
                 fused_exp_of_sum(th, dim, out, column, |t, d| t * d.abs())
             }
+            Correlation::Matern32 => fused_matern(th, dim, out, column, SQRT3, |a| 1.0 + a),
+            Correlation::Matern52 => {
+                fused_matern(th, dim, out, column, SQRT5, |a| 1.0 + a + a * a / 3.0)
+            }
             Correlation::Gauss => {
                 out.fill(0.0);
                 for k in 0..dim {
@@ -462,6 +486,67 @@ fn fused_exp_of_sum<'c>(
             acc += term(t, shift - col[q]);
         }
         out[q] = fastexp::exp_inline(-acc);
+    }
+}
+
+/// `out[q] = Π_k poly(a_k) · exp(−Σ_k a_k)`, `a_k = c·θ_k|shift_k − col_k[q]|`: the Matérn
+/// families with one exp per pair instead of one per input and pair (the same arithmetic, in
+/// the same order, as [`Correlation::value`]). Blocks of [`LANES`] pairs as in
+/// [`fused_exp_of_sum`]; more than [`FUSED_MAX_DIM`] inputs go pair by pair.
+#[inline(always)]
+fn fused_matern<'c>(
+    th: &[f64],
+    dim: usize,
+    out: &mut [f64],
+    column: impl Fn(usize) -> (f64, &'c [f64]),
+    c: f64,
+    poly: impl Fn(f64) -> f64,
+) {
+    let len = out.len();
+    if dim > FUSED_MAX_DIM {
+        let cols: Vec<(f64, &[f64])> = (0..dim).map(&column).collect();
+        for q in 0..len {
+            let (mut sum, mut prod) = (0.0, 1.0);
+            for (&t, &(shift, col)) in th.iter().zip(&cols) {
+                let a = c * (t * (shift - col[q]).abs());
+                sum += a;
+                prod *= poly(a);
+            }
+            out[q] = prod * fastexp::exp_inline(-sum);
+        }
+        return;
+    }
+    let mut cols: [(f64, &[f64]); FUSED_MAX_DIM] = [(0.0, &[]); FUSED_MAX_DIM];
+    for (k, slot) in cols.iter_mut().enumerate().take(dim) {
+        let (shift, col) = column(k);
+        *slot = (shift, &col[..len]);
+    }
+    let cols = &cols[..dim];
+    let th = &th[..dim];
+    let full = len - len % LANES;
+    for (b, block) in out[..full].chunks_exact_mut(LANES).enumerate() {
+        let q = b * LANES;
+        let (mut sum, mut prod) = ([0.0; LANES], [1.0; LANES]);
+        for (&t, &(shift, col)) in th.iter().zip(cols) {
+            let x: &[f64; LANES] = col[q..q + LANES].try_into().expect("LANES values");
+            for i in 0..LANES {
+                let a = c * (t * (shift - x[i]).abs());
+                sum[i] += a;
+                prod[i] *= poly(a);
+            }
+        }
+        for i in 0..LANES {
+            block[i] = prod[i] * fastexp::exp_inline(-sum[i]);
+        }
+    }
+    for q in full..len {
+        let (mut sum, mut prod) = (0.0, 1.0);
+        for (&t, &(shift, col)) in th.iter().zip(cols) {
+            let a = c * (t * (shift - col[q]).abs());
+            sum += a;
+            prod *= poly(a);
+        }
+        out[q] = prod * fastexp::exp_inline(-sum);
     }
 }
 
@@ -663,6 +748,30 @@ mod tests {
             c.fill_columns(&th, 2, &mut out, |k| (0.0, &cols[k]));
             for q in 0..4 {
                 let v = c.value(&th, &diffs[2 * q..2 * q + 2]);
+                assert_eq!(out[q].to_bits(), v.to_bits(), "{c} pair {q}");
+            }
+        }
+    }
+
+    #[test]
+    fn batch_fill_equals_pointwise_value_in_many_dimensions() {
+        // 18 inputs: past the fused fill's stack of 16 columns; 11 pairs: a block and a rest.
+        let dim = 18;
+        let diffs: Vec<f64> = (0..11 * dim)
+            .map(|i| ((i * 37 % 101) as f64 - 50.0) / 40.0)
+            .collect();
+        let cols: Vec<Vec<f64>> = (0..dim)
+            .map(|k| (0..11).map(|q| diffs[q * dim + k]).collect())
+            .collect();
+        for c in Correlation::ALL {
+            let mut th: Vec<f64> = (0..dim).map(|k| 0.05 + 0.01 * k as f64).collect();
+            if c == Correlation::ExpG {
+                th.push(1.5);
+            }
+            let mut out = [0.0; 11];
+            c.fill_columns(&th, dim, &mut out, |k| (0.0, &cols[k]));
+            for q in 0..11 {
+                let v = c.value(&th, &diffs[q * dim..(q + 1) * dim]);
                 assert_eq!(out[q].to_bits(), v.to_bits(), "{c} pair {q}");
             }
         }
