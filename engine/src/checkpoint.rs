@@ -22,7 +22,9 @@ use std::path::{Path, PathBuf};
 
 pub const MAGIC: [u8; 8] = *b"KRIGOPTC";
 /// 2: the candidate strategy's state remembers the theta of its last full search.
-pub const FORMAT_VERSION: u32 = 2;
+/// 3: the surrogate's alternative correlation families, the family kept with that theta, and
+/// the candidate strategy's failure count at wide steps and its adaptive budget.
+pub const FORMAT_VERSION: u32 = 3;
 const HEADER: usize = 8 + 4 + 8 + 8;
 /// Refuse absurd payload sizes before allocating (a corrupt length field).
 const MAX_PAYLOAD: u64 = 1 << 32;

@@ -38,6 +38,7 @@ pub struct KrigingTable {
     pub regression: Option<String>,
     pub y_transform: Option<String>,
     pub theta_refit_growth: Option<f64>,
+    pub alternative_correlations: Option<Vec<String>>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -73,6 +74,7 @@ const KRIGING_KEYS: &[&str] = &[
     "regression",
     "y_transform",
     "theta_refit_growth",
+    "alternative_correlations",
 ];
 const RUN_KEYS: &[&str] = &[
     "plugin",

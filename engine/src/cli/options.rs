@@ -18,7 +18,9 @@ pub struct StrategyArgs {
     /// candidate | ei | lcb | ga | random [default: candidate]
     #[arg(long)]
     pub strategy: Option<String>,
-    /// Correlation family [default: gauss; the paper preset keeps gauss unless given].
+    /// Correlation family [default: gauss, with matern52 fitted beside it and the more likely
+    /// model used (`[kriging] alternative_correlations`); naming a family here fits only it
+    /// unless that key is given; the paper preset: gauss alone].
     #[arg(long, value_parser = parse_correlation)]
     pub correlation: Option<Correlation>,
     /// default | paper (DESIGN.md, candidate-point strategy) [default: default]
@@ -65,6 +67,9 @@ pub struct StrategySection {
     pub regression: String,
     pub y_transform: String,
     pub theta_refit_growth: f64,
+    /// Families fitted beside `correlation`, the most likely model used (empty: only it).
+    #[serde(default)]
+    pub alternative_correlations: Vec<String>,
     pub initial: usize,
     pub budget: usize,
     pub design: String,
@@ -104,6 +109,12 @@ impl StrategyArgs {
                 .theta_refit_growth
                 .or(k.theta_refit_growth)
                 .unwrap_or(SurrogateSettings::default().theta_refit_growth),
+            // A named family is a choice: it is fitted alone unless alternatives are named too.
+            alternative_correlations: match &k.alternative_correlations {
+                Some(list) => list.clone(),
+                None if self.correlation.is_some() || k.correlation.is_some() => Vec::new(),
+                None => default_alternatives(&pick(&self.preset, &s.preset, "default")),
+            },
             initial: self
                 .initial
                 .or(s.initial)
@@ -116,6 +127,19 @@ impl StrategyArgs {
         // Validate every name now, with the flag or key it came from.
         section.optimizer_config()?;
         Ok(section)
+    }
+}
+
+/// The alternative families of a preset when none are configured: the default preset's
+/// (matern52), none for the paper's.
+pub fn default_alternatives(preset: &str) -> Vec<String> {
+    match preset {
+        "paper" => Vec::new(),
+        _ => SurrogateSettings::default()
+            .alternative_correlations
+            .iter()
+            .map(|c| c.name().to_string())
+            .collect(),
     }
 }
 
@@ -134,6 +158,12 @@ impl StrategySection {
             .y_transform
             .parse()
             .map_err(|e| usage(format!("--y-transform / [kriging] y_transform: {e}")))?;
+        let alternative_correlations = self
+            .alternative_correlations
+            .iter()
+            .map(|name| name.parse::<Correlation>())
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| usage(format!("[kriging] alternative_correlations: {e}")))?;
         if !(self.theta_refit_growth.is_finite() && self.theta_refit_growth >= 0.0) {
             return Err(usage(format!(
                 "--theta-refit-growth / [kriging] theta_refit_growth: expected a number >= 0, found {}",
@@ -160,6 +190,7 @@ impl StrategySection {
             correlation,
             y_transform,
             theta_refit_growth: self.theta_refit_growth,
+            alternative_correlations,
             ..candidate.surrogate.clone()
         };
         let strategy = match self.strategy.as_str() {

@@ -94,6 +94,7 @@ fn config_toml(e: &Effective, workers: usize, out: &Path) -> Result<String, Fail
         "kriging": {
             "correlation": s.correlation, "regression": s.regression, "y_transform": s.y_transform,
             "theta_refit_growth": s.theta_refit_growth,
+            "alternative_correlations": s.alternative_correlations,
         },
         "evaluator": Value::Object(e.options.clone()),
     });

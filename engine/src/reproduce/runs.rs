@@ -82,7 +82,7 @@ pub const ROWS: [Row; 7] = [
     },
     Row {
         id: "default",
-        label: "krigopt default (gauss)",
+        label: "krigopt default",
         strategy: "candidate",
         preset: "default",
         correlation: "gauss",
@@ -159,6 +159,8 @@ pub fn optimizer_config(
         y_transform: "median-cap".into(),
         theta_refit_growth: crate::strategy::surrogate::SurrogateSettings::default()
             .theta_refit_growth,
+        // The paper's rows fit their one family; the default row is `krigopt run` unflagged.
+        alternative_correlations: crate::cli::options::default_alternatives(row.preset),
         initial: settings.initial,
         budget: settings.budget,
         design: "slhd".into(),

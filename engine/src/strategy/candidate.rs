@@ -10,14 +10,15 @@
 //! min–max scaled negated distance to every evaluated, failed and pending point. The weight w
 //! cycles through `1, .75, .5, .25, 0`; at w = 1 the choice is polished by a few gradient
 //! steps on the prediction. The step scale doubles after 3 successes (improvement above
-//! `1e-3·|best|`) and halves after `max(7, d)` failures (the paper: `max(5, d)`); after 4
+//! `1e-3·|best|`) and halves after `max(7, d)` failures, 12 at the scales 1 and 1/2 (the
+//! paper: `max(5, d)` throughout); after 4
 //! halvings without a success (the paper: 5) the strategy asks for a restart from a fresh
 //! design. Theta is searched only when the cycle's data has grown by `theta_refit_growth`
 //! since the last search; in between the model is refitted at that theta.
 
 use super::surrogate::{Surrogate, SurrogateSettings, ThetaMemory};
 use super::{Evaluated, ProposalContext};
-use crate::kriging::PredictWorkspace;
+use crate::kriging::{Correlation, PredictWorkspace};
 use crate::sampling::standard_normal as normal;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
@@ -55,6 +56,15 @@ pub struct CandidateSettings {
     /// The floor of the default failure tolerance (the paper: 5).
     #[serde(default = "default_min_failures")]
     pub min_failures_to_shrink: usize,
+    /// Failures before a halving while the step scale is at least `wide_step_scale` (`None`:
+    /// the same count as at every scale). A longer stay at the largest steps lets a run hop
+    /// between basins before it starts to refine one. A count above the usual one is capped
+    /// at a tenth of the adaptive budget (so a 30-evaluation run refines as before).
+    #[serde(default)]
+    pub wide_step_failures: Option<usize>,
+    /// The smallest scale that counts as wide (0.5: the full step and its first halving).
+    #[serde(default = "default_wide_step_scale")]
+    pub wide_step_scale: f64,
 
     /// Halvings without a success before a restart.
     pub shrinks_to_restart: usize,
@@ -67,6 +77,10 @@ pub struct CandidateSettings {
     /// Candidates closer than this (unit cube) to a known point are excluded.
     pub min_distance: f64,
     pub surrogate: SurrogateSettings,
+}
+
+fn default_wide_step_scale() -> f64 {
+    CandidateSettings::default().wide_step_scale
 }
 
 fn default_min_failures() -> usize {
@@ -107,6 +121,8 @@ impl Default for CandidateSettings {
             successes_to_expand: 3,
             failures_to_shrink: None,
             min_failures_to_shrink: 7,
+            wide_step_failures: Some(12),
+            wide_step_scale: 0.5,
             shrinks_to_restart: 4,
             restarts: true,
             polish_steps: 20,
@@ -128,11 +144,13 @@ impl CandidateSettings {
             perturbation: Perturbation::Paper,
             sigmas: vec![0.2, 0.1, 0.05],
             min_failures_to_shrink: 5,
+            wide_step_failures: None,
             shrinks_to_restart: 5,
             polish_steps: 0,
             surrogate: SurrogateSettings {
                 nugget: crate::kriging::Nugget::Dace,
                 theta_refit_growth: 0.0,
+                alternative_correlations: Vec::new(),
                 ..SurrogateSettings::default()
             },
             ..Default::default()
@@ -162,11 +180,16 @@ pub struct Candidate {
     restarts_done: usize,
     /// Theta of the last full search (reused until the data grows by `theta_refit_growth`).
     theta_memory: Option<ThetaMemory>,
+    /// Evaluations after the initial design (None: unbounded), known from the first proposal.
+    adaptive_budget: Option<usize>,
 }
 
 /// What one proposal did, for the journal.
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct CandidateDiagnostics {
+    /// The correlation family of the model (the likelihood's choice among the surrogate's
+    /// families; None without a model).
+    pub correlation: Option<Correlation>,
     pub theta: Vec<f64>,
     pub psi: f64,
     pub weight: f64,
@@ -196,13 +219,26 @@ impl Candidate {
             cycle_best: None,
             restarts_done: 0,
             theta_memory: None,
+            adaptive_budget: None,
         }
     }
 
     fn failures_to_shrink(&self) -> usize {
-        self.settings
+        let usual = self
+            .settings
             .failures_to_shrink
-            .unwrap_or(self.dim.max(self.settings.min_failures_to_shrink))
+            .unwrap_or(self.dim.max(self.settings.min_failures_to_shrink));
+        let wide = self.scale >= self.settings.wide_step_scale;
+        match self.settings.wide_step_failures {
+            Some(f) if wide && f > usual => {
+                // At most a tenth of the adaptive budget: a short run has no room to hop
+                // between basins, it must refine.
+                let room = self.adaptive_budget.map_or(f, |b| b / 10);
+                f.min(room).max(usual)
+            }
+            Some(f) if wide => f,
+            _ => usual,
+        }
     }
 
     /// The perturbation probability for the next proposal.
@@ -300,6 +336,7 @@ impl Candidate {
         let mut avoid: Vec<Vec<f64>> = ctx.evaluated.iter().map(|e| e.x.clone()).collect();
         avoid.extend(ctx.pending.iter().cloned());
         let adaptive_budget = ctx.budget.map(|b| b.saturating_sub(self.design_size));
+        self.adaptive_budget = adaptive_budget;
 
         let seed = rng.random::<u64>();
         let fitted = self
@@ -359,6 +396,7 @@ impl Candidate {
                 );
             }
             let diag = CandidateDiagnostics {
+                correlation: model.as_ref().map(|m| m.model.correlation),
                 theta: model.as_ref().map(|m| m.theta.clone()).unwrap_or_default(),
                 psi: model.as_ref().map_or(f64::NAN, |m| m.psi),
                 weight: w,
@@ -620,16 +658,47 @@ mod tests {
         assert!(!c.wants_restart());
         assert_eq!(c.scale, 1.0);
         assert_eq!(c.cycle_best, None);
-        // The default: max(7, d) failures per halving, restart after 4 halvings.
+        // The default: 12 failures at the wide scales 1 and 1/2, then max(7, d) per
+        // halving, restart after 4 halvings: 12 + 12 + 7 + 7 = 38 failures.
         let mut c = Candidate::new(CandidateSettings::default(), 2, 6);
-        c.proposed = (0..100).collect();
+        c.proposed = (0..200).collect();
         c.observe(0, Some(1.0));
-        for t in 1..28 {
+        let mut t = 1;
+        let mut fail = |c: &mut Candidate, k: u64| {
+            for _ in 0..k {
+                c.observe(t, None);
+                t += 1;
+            }
+        };
+        fail(&mut c, 11);
+        assert_eq!(c.scale, 1.0);
+        fail(&mut c, 1);
+        assert_eq!(c.scale, 0.5);
+        fail(&mut c, 12);
+        assert_eq!(c.scale, 0.25);
+        fail(&mut c, 13);
+        assert_eq!((c.scale, c.wants_restart()), (0.125, false));
+        fail(&mut c, 1);
+        assert_eq!((c.scale, c.wants_restart()), (0.0625, true));
+        // A new cycle starts at the full step with the longer tolerance again.
+        c.restart(100);
+        c.proposed = (100..200).collect();
+        c.observe(100, Some(1.0));
+        for t in 101..112 {
             c.observe(t, None);
         }
-        assert_eq!((c.scale, c.wants_restart()), (0.125, false));
-        c.observe(28, None);
-        assert_eq!((c.scale, c.wants_restart()), (0.0625, true));
+        assert_eq!(c.scale, 1.0);
+        c.observe(112, None);
+        assert_eq!(c.scale, 0.5);
+        // In a 30-evaluation run (24 adaptive) the wide scales get the usual 7 failures.
+        let mut c = Candidate::new(CandidateSettings::default(), 2, 6);
+        c.adaptive_budget = Some(24);
+        c.proposed = (0..100).collect();
+        c.observe(0, Some(1.0));
+        for t in 1..8 {
+            c.observe(t, None);
+        }
+        assert_eq!(c.scale, 0.5);
     }
 
     #[test]

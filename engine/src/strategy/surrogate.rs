@@ -97,6 +97,14 @@ pub struct SurrogateSettings {
     /// in the prototype study; here every search still starts from theta0.)
     #[serde(default = "default_theta_refit_growth")]
     pub theta_refit_growth: f64,
+    /// Further correlation families fitted at every theta search beside `correlation`; the
+    /// model with the highest likelihood (lowest ψ, comparable because every family is fitted
+    /// to the same data with the same trend and nugget) is used, and kept with its theta until
+    /// the next search. Model selection by maximum likelihood: smooth objectives keep the
+    /// gauss model, rough ones (many local minima) get Matérn 5/2, which does not force
+    /// the infinitely smooth interpolant gauss does through their ripples.
+    #[serde(default)]
+    pub alternative_correlations: Vec<Correlation>,
 }
 
 fn default_theta_refit_growth() -> f64 {
@@ -107,6 +115,8 @@ fn default_theta_refit_growth() -> f64 {
 /// Part of the strategy state, so it is checkpointed and a resumed run reuses the same theta.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ThetaMemory {
+    /// The family the search chose (see `alternative_correlations`).
+    pub correlation: Correlation,
     pub n: usize,
     pub theta: Vec<f64>,
     pub nugget: f64,
@@ -136,6 +146,7 @@ impl Default for SurrogateSettings {
             theta_upper: 1e2,
             extra_starts: 0,
             theta_refit_growth: 0.1,
+            alternative_correlations: vec![Correlation::Matern52],
         }
     }
 }
@@ -152,21 +163,42 @@ pub struct Surrogate {
 }
 
 impl SurrogateSettings {
-    fn spec(&self) -> KrigingSpec {
+    fn spec_with(&self, correlation: Correlation) -> KrigingSpec {
         KrigingSpec {
             regression: self.regression,
-            correlation: self.correlation,
+            correlation,
             nugget: self.nugget.clone(),
         }
     }
 
-    /// Fits on `x` (unit cube, one row each) and raw `y`; returns None when there are too
-    /// few distinct points for the regression (the caller then explores without a model).
+    /// Fits on `x` (unit cube, one row each) and raw `y`, searching theta for `correlation`
+    /// and each of `alternative_correlations`, and returns the most likely model; None when
+    /// there are too few distinct points for the regression (the caller then explores
+    /// without a model).
     pub fn fit(
         &self,
         x: &[Vec<f64>],
         y: &[f64],
         seed: u64,
+    ) -> Result<Option<Surrogate>, KrigingError> {
+        let mut best = self.fit_family(x, y, seed, self.correlation)?;
+        for &family in &self.alternative_correlations {
+            // An alternative that cannot be fitted is skipped: the main family decides.
+            if let (Some(b), Ok(Some(c))) = (&best, self.fit_family(x, y, seed, family)) {
+                if c.psi < b.psi {
+                    best = Some(c);
+                }
+            }
+        }
+        Ok(best)
+    }
+
+    fn fit_family(
+        &self,
+        x: &[Vec<f64>],
+        y: &[f64],
+        seed: u64,
+        correlation: Correlation,
     ) -> Result<Option<Surrogate>, KrigingError> {
         let dim = match x.first() {
             Some(r) => r.len(),
@@ -179,7 +211,7 @@ impl SurrogateSettings {
         let yt = self.y_transform.apply(y);
         let flat: Vec<f64> = x.iter().flatten().copied().collect();
         let data = TrainingSet::new(&flat, &yt, dim)?;
-        let n_params = self.correlation.n_params(dim);
+        let n_params = correlation.n_params(dim);
         let search = ThetaSearch {
             theta0: vec![self.theta0; n_params],
             lower: vec![self.theta_lower; n_params],
@@ -187,14 +219,17 @@ impl SurrogateSettings {
             extra_starts: self.extra_starts,
             seed,
         };
-        let (model, report) = match fit(&data, &self.spec(), &ThetaChoice::Search(search)) {
+        let spec = self.spec_with(correlation);
+        let (model, report) = match fit(&data, &spec, &ThetaChoice::Search(search)) {
             Ok(r) => r,
             // A degenerate data set (all values equal after capping, nearly coincident points)
             // can leave the likelihood undefined everywhere; retry with a small nugget.
             Err(KrigingError::BadParameterRegion { .. })
             | Err(KrigingError::NotPositiveDefinite { .. }) => {
-                let mut spec = self.spec();
-                spec.nugget = Nugget::Fixed { value: 1e-8 };
+                let spec = KrigingSpec {
+                    nugget: Nugget::Fixed { value: 1e-8 },
+                    ..spec
+                };
                 let s = ThetaSearch::dace_default(n_params);
                 fit(&data, &spec, &ThetaChoice::Search(s))?
             }
@@ -246,6 +281,7 @@ impl SurrogateSettings {
         let fitted = self.fit(x, y, seed)?;
         if let Some(s) = &fitted {
             *memory = Some(ThetaMemory {
+                correlation: s.model.correlation,
                 n: x.len(),
                 theta: s.theta.clone(),
                 nugget: s.model.nugget,
@@ -271,7 +307,7 @@ impl SurrogateSettings {
         let yt = self.y_transform.apply(y);
         let flat: Vec<f64> = x.iter().flatten().copied().collect();
         let data = TrainingSet::new(&flat, &yt, dim)?;
-        let mut spec = self.spec();
+        let mut spec = self.spec_with(memory.correlation);
         spec.nugget = fixed_nugget(memory.nugget);
         let (model, report) = fit(&data, &spec, &ThetaChoice::Fixed(memory.theta.clone()))?;
         Ok(Some(Surrogate {
@@ -294,7 +330,7 @@ impl SurrogateSettings {
         let yt = self.y_transform.apply(y);
         let flat: Vec<f64> = x.iter().flatten().copied().collect();
         let data = TrainingSet::new(&flat, &yt, dim)?;
-        let mut spec = self.spec();
+        let mut spec = self.spec_with(base.model.correlation);
         spec.nugget = fixed_nugget(base.model.nugget);
         let (model, report) = fit(&data, &spec, &ThetaChoice::Fixed(base.theta.clone()))?;
         Ok(Surrogate {
@@ -325,6 +361,7 @@ mod tests {
         let s = SurrogateSettings::default();
         assert_eq!(s.theta_refit_growth, 0.1);
         let m = ThetaMemory {
+            correlation: Correlation::Gauss,
             n: 100,
             theta: vec![1.0; 2],
             nugget: 1e-6,
@@ -358,7 +395,55 @@ mod tests {
         let c = s.fit_with_memory(&x, &y, 1, &mut memory).unwrap().unwrap();
         assert!(!c.searched);
         assert_eq!(c.theta, mem.theta);
+        assert_eq!(c.model.correlation, mem.correlation);
         assert_eq!(memory, Some(mem));
+    }
+
+    /// The family choice is the likelihood's: the returned ψ is the lower of the two
+    /// single-family fits, for a smooth function and for one with kinks, and each family
+    /// wins once.
+    #[test]
+    fn the_most_likely_correlation_family_is_chosen() {
+        // No capping: it would put a kink into the smooth function.
+        let single = |c: Correlation| SurrogateSettings {
+            correlation: c,
+            alternative_correlations: Vec::new(),
+            y_transform: YTransform::None,
+            ..SurrogateSettings::default()
+        };
+        let both = SurrogateSettings {
+            alternative_correlations: vec![Correlation::Matern52],
+            ..single(Correlation::Gauss)
+        };
+        let x: Vec<Vec<f64>> = (0..40)
+            .map(|i| {
+                let t = i as f64;
+                vec![(t * 0.618_034) % 1.0, (t * 0.414_214 + 0.1) % 1.0]
+            })
+            .collect();
+        let smooth: Vec<f64> = x.iter().map(|r| (r[0] + 0.5 * r[1]).sin()).collect();
+        let rough: Vec<f64> = x
+            .iter()
+            .map(|r| (r[0] - 0.5).abs() + (r[1] - 0.3).abs())
+            .collect();
+        let mut winners = Vec::new();
+        for y in [&smooth, &rough] {
+            let g = single(Correlation::Gauss).fit(&x, y, 1).unwrap().unwrap();
+            let m = single(Correlation::Matern52)
+                .fit(&x, y, 1)
+                .unwrap()
+                .unwrap();
+            let chosen = both.fit(&x, y, 1).unwrap().unwrap();
+            assert_eq!(chosen.psi, g.psi.min(m.psi));
+            let expected = if m.psi < g.psi {
+                Correlation::Matern52
+            } else {
+                Correlation::Gauss
+            };
+            assert_eq!(chosen.model.correlation, expected);
+            winners.push(expected);
+        }
+        assert_eq!(winners, [Correlation::Gauss, Correlation::Matern52]);
     }
 
     #[test]
