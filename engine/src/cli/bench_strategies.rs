@@ -153,14 +153,17 @@ pub struct StrategiesArgs<'a> {
 
 pub fn run(args: &StrategiesArgs<'_>) -> Result<(), Failure> {
     let (seeds, budget, filter, problems) = (args.seeds, args.budget, args.filter, args.problems);
+    // A named family is fitted alone (no likelihood choice between families).
     let with_corr = |c: Correlation| {
         let mut s = CandidateSettings::default();
         s.surrogate.correlation = c;
+        s.surrogate.alternative_correlations.clear();
         StrategyConfig::Candidate(s)
     };
     let nugget = |c: Correlation, r: Regression| {
         let mut s = CandidateSettings::default();
         s.surrogate.correlation = c;
+        s.surrogate.alternative_correlations.clear();
         s.surrogate.regression = r;
         s.surrogate.nugget = crate::kriging::Nugget::Fitted {
             initial: 1e-6,
@@ -172,12 +175,27 @@ pub fn run(args: &StrategiesArgs<'_>) -> Result<(), Failure> {
     };
     let strategies: Vec<(String, StrategyConfig)> = vec![
         (
-            "candidate (default, gauss)".into(),
+            "candidate (default: gauss or matern52 by likelihood)".into(),
+            StrategyConfig::Candidate(CandidateSettings::default()),
+        ),
+        (
+            "candidate, gauss only".into(),
             with_corr(Correlation::Gauss),
         ),
         (
-            "candidate, matern52".into(),
+            "candidate, matern52 only".into(),
             with_corr(Correlation::Matern52),
+        ),
+        (
+            "candidate, previous default (gauss only, max(7, d) failures at every scale)".into(),
+            {
+                let mut s = CandidateSettings {
+                    wide_step_failures: None,
+                    ..Default::default()
+                };
+                s.surrogate.alternative_correlations.clear();
+                StrategyConfig::Candidate(s)
+            },
         ),
         ("candidate, spline".into(), with_corr(Correlation::Spline)),
         ("candidate, exp".into(), with_corr(Correlation::Exp)),
@@ -208,10 +226,11 @@ pub fn run(args: &StrategiesArgs<'_>) -> Result<(), Failure> {
             StrategyConfig::Candidate(CandidateSettings::paper()),
         ),
         (
-            "candidate, previous schedule (3 sizes, max(5,d), 5 halvings, no polish)".into(),
+            "candidate, older schedule (3 sizes, max(5,d), 5 halvings, no polish)".into(),
             StrategyConfig::Candidate(CandidateSettings {
                 sigmas: vec![0.2, 0.1, 0.05],
                 min_failures_to_shrink: 5,
+                wide_step_failures: None,
                 shrinks_to_restart: 5,
                 polish_steps: 0,
                 ..Default::default()

@@ -234,3 +234,66 @@ impl StrategySection {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::config::KrigingTable;
+
+    fn families(args: &StrategyArgs, kriging: KrigingTable) -> Result<Vec<Correlation>, String> {
+        let file = FileConfig {
+            kriging,
+            ..FileConfig::default()
+        };
+        let section = args
+            .resolve(&file, 3, &RunDefaults::default())
+            .map_err(|f| f.message().to_string())?;
+        match section.optimizer_config().map(|c| c.strategy) {
+            Ok(StrategyConfig::Candidate(c)) => Ok(c.surrogate.alternative_correlations),
+            _ => Err("not a candidate strategy".into()),
+        }
+    }
+
+    /// Matérn 5/2 is compared with gauss only when no family is named: a named family (flag
+    /// or key) is fitted alone, the paper preset fits one family, the key decides when given.
+    #[test]
+    fn alternative_families_follow_what_the_user_named() {
+        let none = StrategyArgs::default();
+        assert_eq!(
+            families(&none, KrigingTable::default()),
+            Ok(vec![Correlation::Matern52])
+        );
+        let flag = StrategyArgs {
+            correlation: Some(Correlation::Gauss),
+            ..StrategyArgs::default()
+        };
+        assert_eq!(families(&flag, KrigingTable::default()), Ok(vec![]));
+        let key = KrigingTable {
+            correlation: Some("exp".into()),
+            ..KrigingTable::default()
+        };
+        assert_eq!(families(&none, key), Ok(vec![]));
+        let paper = StrategyArgs {
+            preset: Some("paper".into()),
+            ..StrategyArgs::default()
+        };
+        assert_eq!(families(&paper, KrigingTable::default()), Ok(vec![]));
+        let listed = KrigingTable {
+            alternative_correlations: Some(vec!["matern32".into(), "exp".into()]),
+            ..KrigingTable::default()
+        };
+        assert_eq!(
+            families(&flag, listed),
+            Ok(vec![Correlation::Matern32, Correlation::Exp])
+        );
+        let bad = KrigingTable {
+            alternative_correlations: Some(vec!["maternn".into()]),
+            ..KrigingTable::default()
+        };
+        let e = families(&none, bad).unwrap_err();
+        assert!(
+            e.contains("[kriging] alternative_correlations") && e.contains("maternn"),
+            "{e}"
+        );
+    }
+}

@@ -110,6 +110,18 @@ impl Default for CandidateSettings {
     ///   Alone (with the old step settings) it made rastrigin5 worse (22 / 18).
     /// - **Restart after 4 halvings without success** instead of 5: a run stuck in hartmann6's
     ///   local basin (−3.203) starts its next cycle ~7 evaluations earlier.
+    /// - **12 failures per halving at the wide scales 1 and 1/2** (7 below), together with
+    ///   the surrogate's choice between gauss and Matérn 5/2 by likelihood
+    ///   ([`SurrogateSettings::alternative_correlations`]). Measured on 100-seed blocks,
+    ///   where a median moves far less than on 10 seeds (rastrigin5's 10-seed medians moved
+    ///   between 7 and 14 for one setting): rastrigin5 9.95 → 5.97 on seeds 1–100 and
+    ///   9.96 → 6.55 on seeds 101–200; ackley5 0.0172 → 0.0171 and 0.0217 → 0.0190;
+    ///   rosenbrock5 2.35 → 2.83 and 2.53 → 3.15; hartmann6 runs in the global basin 69 → 66
+    ///   and 69 → 69 of 100. Either change alone does less: Matérn 5/2 alone with 12 failures
+    ///   reaches rastrigin5 5.34 but leaves some rosenbrock5 runs above 100 (its 10-seed
+    ///   median on seeds 1–10 was 25); gauss alone with 12 to 15 failures, ackley5 0.07–0.11.
+    ///   The wide count is capped at a tenth of the adaptive budget, so short runs (30
+    ///   evaluations) refine as soon as before.
     fn default() -> Self {
         CandidateSettings {
             perturbed_per_dim: 100,
