@@ -552,16 +552,27 @@ impl Server {
             StrategyConfig::Ei(s) => &s.surrogate,
             StrategyConfig::Ga(_) | StrategyConfig::Random => return Value::Null,
         };
-        let theta = self
+        let diagnostics = self
             .optimizer
             .last_diagnostics()
-            .and_then(|d| serde_json::from_str::<Value>(d).ok())
+            .and_then(|d| serde_json::from_str::<Value>(d).ok());
+        let theta = diagnostics
+            .as_ref()
             .and_then(|d| d.get("theta").cloned())
             .filter(|t| t.as_array().is_some_and(|a| !a.is_empty()));
+        // The family the likelihood chose for that theta (one of the surrogate's families).
+        let correlation = diagnostics
+            .as_ref()
+            .and_then(|d| {
+                d.get("correlation")
+                    .and_then(Value::as_str)
+                    .map(String::from)
+            })
+            .unwrap_or_else(|| surrogate.correlation.name().to_string());
         match theta {
             Some(theta) => json!({
                 "regression": surrogate.regression.name(),
-                "correlation": surrogate.correlation.name(),
+                "correlation": correlation,
                 "theta": theta,
             }),
             None => Value::Null,

@@ -491,7 +491,11 @@ fn batch_ask_with_pending_points_tell_in_any_order_until_done() {
     assert_eq!(st["phase"], "adaptive");
     let model = &st["model"];
     assert_eq!(model["regression"], "constant", "{st}");
-    assert_eq!(model["correlation"], "gauss", "{st}");
+    // The default compares gauss with Matérn 5/2; the status names the one its theta is for.
+    assert!(
+        model["correlation"] == "gauss" || model["correlation"] == "matern52",
+        "{st}"
+    );
     assert_eq!(model["theta"].as_array().map(Vec::len), Some(2), "{st}");
     for i in 0..2 {
         s.ok(

@@ -164,6 +164,7 @@ impl ExpectedImprovement {
                 }
             };
             let diag = serde_json::json!({
+                "correlation": model.as_ref().map(|m| m.model.correlation),
                 "theta": model.as_ref().map(|m| m.theta.clone()),
                 "psi": model.as_ref().map(|m| m.psi),
                 "acquisition": loss,
