@@ -181,25 +181,6 @@ impl SurrogateSettings {
         y: &[f64],
         seed: u64,
     ) -> Result<Option<Surrogate>, KrigingError> {
-        let mut best = self.fit_family(x, y, seed, self.correlation)?;
-        for &family in &self.alternative_correlations {
-            // An alternative that cannot be fitted is skipped: the main family decides.
-            if let (Some(b), Ok(Some(c))) = (&best, self.fit_family(x, y, seed, family)) {
-                if c.psi < b.psi {
-                    best = Some(c);
-                }
-            }
-        }
-        Ok(best)
-    }
-
-    fn fit_family(
-        &self,
-        x: &[Vec<f64>],
-        y: &[f64],
-        seed: u64,
-        correlation: Correlation,
-    ) -> Result<Option<Surrogate>, KrigingError> {
         let dim = match x.first() {
             Some(r) => r.len(),
             None => return Ok(None),
@@ -211,6 +192,26 @@ impl SurrogateSettings {
         let yt = self.y_transform.apply(y);
         let flat: Vec<f64> = x.iter().flatten().copied().collect();
         let data = TrainingSet::new(&flat, &yt, dim)?;
+        let mut best = self.fit_family(&data, seed, self.correlation)?;
+        for &family in &self.alternative_correlations {
+            // An alternative that cannot be fitted is skipped: the main family decides.
+            if let Ok(c) = self.fit_family(&data, seed, family) {
+                if c.psi < best.psi {
+                    best = c;
+                }
+            }
+        }
+        Ok(Some(best))
+    }
+
+    /// The theta search of one correlation family on the (transformed) data.
+    fn fit_family(
+        &self,
+        data: &TrainingSet,
+        seed: u64,
+        correlation: Correlation,
+    ) -> Result<Surrogate, KrigingError> {
+        let dim = data.dim;
         let n_params = correlation.n_params(dim);
         let search = ThetaSearch {
             theta0: vec![self.theta0; n_params],
@@ -220,7 +221,7 @@ impl SurrogateSettings {
             seed,
         };
         let spec = self.spec_with(correlation);
-        let (model, report) = match fit(&data, &spec, &ThetaChoice::Search(search)) {
+        let (model, report) = match fit(data, &spec, &ThetaChoice::Search(search)) {
             Ok(r) => r,
             // A degenerate data set (all values equal after capping, nearly coincident points)
             // can leave the likelihood undefined everywhere; retry with a small nugget.
@@ -231,17 +232,17 @@ impl SurrogateSettings {
                     ..spec
                 };
                 let s = ThetaSearch::dace_default(n_params);
-                fit(&data, &spec, &ThetaChoice::Search(s))?
+                fit(data, &spec, &ThetaChoice::Search(s))?
             }
             Err(e) => return Err(e),
         };
-        Ok(Some(Surrogate {
+        Ok(Surrogate {
             theta: report.theta.clone(),
             psi: report.psi,
-            n_obs: x.len(),
+            n_obs: data.n,
             searched: true,
             model,
-        }))
+        })
     }
 
     /// Whether a fit on `n` observations should search theta, given the last search.
