@@ -145,9 +145,11 @@ fn run_with(
     let data = TrainingSet::new(&x, &y, dim).map_err(|e| locate(e, &train, &args.train))?;
     let (model, report) = fit_with(&data, &spec, &choice, FitOptions { threads })
         .map_err(|e| locate(e, &train, &args.train))?;
+    let fitted_at = started.elapsed();
     let predict = predict_table()?;
     let truth = check_predict_columns(&train, &predict, &args.predict)?;
-    let fitted_at = started.elapsed();
+    // Reading the predict file (or waiting for the thread that read it) counts as reading.
+    let predict_read_at = started.elapsed();
 
     let m = predict.rows;
     let px: Vec<f64> = (0..m)
@@ -206,9 +208,9 @@ fn run_with(
         "likelihood evaluations: {}; read {:.2} ms, fit {:.2} ms, predict {:.2} ms, write {:.2} \
          ms ({threads} thread(s))",
         report.evaluations,
-        ms(read_at),
+        ms(read_at + (predict_read_at - fitted_at)),
         ms(fitted_at - read_at),
-        ms(predicted_at - fitted_at),
+        ms(predicted_at - predict_read_at),
         ms(written_at - predicted_at)
     );
     if let Some(col) = truth {
