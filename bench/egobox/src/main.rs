@@ -41,7 +41,9 @@ fn run(train: &str, predict: &str) -> Result<(), String> {
     .map_err(|e| format!("fit: {e}"))?;
     let fitted = started.elapsed();
     let y = gp.predict(&xp).map_err(|e| format!("predict: {e}"))?;
-    let var = gp.predict_var(&xp).map_err(|e| format!("predict_var: {e}"))?;
+    let var = gp
+        .predict_var(&xp)
+        .map_err(|e| format!("predict_var: {e}"))?;
     let rmse = ((&y - &yp).mapv(|e| e * e).sum() / yp.len() as f64).sqrt();
     eprintln!(
         "fit {:.2} ms total {:.2} ms rmse {rmse} var0 {}",
