@@ -225,8 +225,12 @@ pub struct Likelihood<'a> {
     spec: KrigingSpec,
     n_pairs: usize,
     /// Normalised differences of every pair (k < l), input-major: `diffs[j·n_pairs + q]` is
-    /// input j of pair q, so the correlation loops run over contiguous memory.
+    /// input j of pair q, so the correlation loops run over contiguous memory. Computed at the
+    /// second evaluation: a fit at a fixed theta (the optimizer's refit at every step) has one,
+    /// which fills R from the sites directly and saves the n(n−1)/2·d array.
     diffs: Vec<f64>,
+    /// The normalised sites input-major (`sites_t[j·n + i]`), for the first evaluation's fill.
+    sites_t: Vec<f64>,
     /// F, column-major n×p.
     f: Vec<f64>,
     p: usize,
@@ -252,26 +256,13 @@ impl<'a> Likelihood<'a> {
         if p > n {
             return Err(KrigingError::TooFewSites { n, needed: p });
         }
-        let n_pairs = n * (n - 1) / 2;
-        let mut diffs = vec![0.0; n_pairs * dim];
-        let mut q = 0;
-        for k in 0..n {
-            for l in k + 1..n {
-                let (a, b) = (data.site(k), data.site(l));
-                let mut l1 = 0.0;
-                for j in 0..dim {
-                    diffs[j * n_pairs + q] = a[j] - b[j];
-                    l1 += (a[j] - b[j]).abs();
-                }
-                if l1 == 0.0 {
-                    return Err(KrigingError::DuplicateSites {
-                        first: k,
-                        second: l,
-                    });
-                }
-                q += 1;
-            }
+        if let Some((first, second)) = first_duplicate_pair(data) {
+            return Err(KrigingError::DuplicateSites { first, second });
         }
+        let n_pairs = n * (n - 1) / 2;
+        let sites_t: Vec<f64> = (0..dim)
+            .flat_map(|j| (0..n).map(move |i| data.s[i * dim + j]))
+            .collect();
         let mut f = vec![0.0; n * p];
         let mut row = vec![0.0; p];
         for i in 0..n {
@@ -289,10 +280,11 @@ impl<'a> Likelihood<'a> {
             data,
             spec: spec.clone(),
             n_pairs,
-            diffs,
+            diffs: Vec::new(),
             f,
             p,
-            corr: vec![0.0; n_pairs],
+            corr: Vec::new(),
+            sites_t,
             r: vec![0.0; n * n],
             fy: vec![0.0; n * (p + 1)],
             qr: vec![0.0; n * p],
@@ -346,22 +338,40 @@ impl<'a> Likelihood<'a> {
         let corr_model = self.spec.correlation;
 
         // R: pair correlations into the strict lower triangle, 1 + nugget on the diagonal.
-        // One fill over all pairs (long runs keep the fill's SIMD blocks full), then a copy per
-        // column: the pairs (k, l > k) are consecutive for each k.
-        let (diffs, n_pairs) = (&self.diffs, self.n_pairs);
-        corr_model.fill_columns(theta, dim, &mut self.corr, |j| {
-            (0.0, &diffs[j * n_pairs..(j + 1) * n_pairs])
-        });
         let mu = dace_nugget(n) + extra;
-        let mut q = 0;
-        for k in 0..n {
-            let len = n - k - 1;
-            let col = &mut self.r[k * n + k..(k + 1) * n];
-            col[0] = 1.0 + mu;
-            col[1..].copy_from_slice(&self.corr[q..q + len]);
-            q += len;
+        if self.diffs.is_empty() && self.evaluations == 1 {
+            // Column k straight from the sites. The fill sees x_k − x_l here and 0 − (x_k − x_l)
+            // from the pair array below; every family is even in the difference, so R is the
+            // same to the bit either way.
+            let sites_t = &self.sites_t;
+            for k in 0..n {
+                let col = &mut self.r[k * n + k..(k + 1) * n];
+                col[0] = 1.0 + mu;
+                corr_model.fill_columns(theta, dim, &mut col[1..], |j| {
+                    (sites_t[j * n + k], &sites_t[j * n + k + 1..(j + 1) * n])
+                });
+            }
+        } else {
+            // One fill over all pairs (long runs keep the fill's SIMD blocks full), then a
+            // copy per column: the pairs (k, l > k) are consecutive for each k.
+            if self.diffs.is_empty() {
+                self.diffs = pair_differences(&self.sites_t, n, dim);
+                self.corr = vec![0.0; self.n_pairs];
+            }
+            let (diffs, n_pairs) = (&self.diffs, self.n_pairs);
+            corr_model.fill_columns(theta, dim, &mut self.corr, |j| {
+                (0.0, &diffs[j * n_pairs..(j + 1) * n_pairs])
+            });
+            let mut q = 0;
+            for k in 0..n {
+                let len = n - k - 1;
+                let col = &mut self.r[k * n + k..(k + 1) * n];
+                col[0] = 1.0 + mu;
+                col[1..].copy_from_slice(&self.corr[q..q + len]);
+                q += len;
+            }
+            debug_assert_eq!(q, self.n_pairs);
         }
-        debug_assert_eq!(q, self.n_pairs);
 
         let stack = MemStack::new(&mut self.chol_mem);
         let r_mat = MatMut::from_column_major_slice_mut(&mut self.r, n, n);
@@ -445,8 +455,9 @@ impl<'a> Likelihood<'a> {
         v
     }
 
-    /// The full GLS fit at `params`, for the predictor.
-    pub fn gls(&mut self, params: &[f64]) -> Result<GlsFit, KrigingError> {
+    /// The full GLS fit at `params`, for the predictor. Consumes the workspace: its factor of
+    /// R and its F̃ become the fit's, instead of n² + n·p values copied.
+    pub fn into_gls(mut self, params: &[f64]) -> Result<GlsFit, KrigingError> {
         let psi = match self.evaluate(params)? {
             Ok(psi) => psi,
             Err(ObjectiveFailure::NotPositiveDefinite { pivot }) => {
@@ -471,7 +482,7 @@ impl<'a> Likelihood<'a> {
             Par::Seq,
         );
         let log_det_r = 2.0 * (0..n).map(|i| self.r[i * n + i].ln()).sum::<f64>();
-        let mut cmat = self.r.clone();
+        let mut cmat = std::mem::take(&mut self.r);
         // Keep only the lower triangle so the stored factor is unambiguous.
         for j in 0..n {
             for i in 0..j {
@@ -480,9 +491,12 @@ impl<'a> Likelihood<'a> {
         }
         Ok(GlsFit {
             c: cmat,
-            ft: self.fy[..self.data.n * self.p].to_vec(),
-            g: self.g.clone(),
-            beta: self.beta.clone(),
+            ft: {
+                self.fy.truncate(n * self.p);
+                self.fy
+            },
+            g: self.g,
+            beta: self.beta,
             gamma,
             sigma2: psi_sigma2(&self.rho),
             psi,
@@ -558,6 +572,28 @@ fn rcond_upper(g: &[f64], p: usize) -> f64 {
     } else {
         0.0
     }
+}
+
+/// The first pair (k < l, in the order k then l) of identical sites, which would make R
+/// singular whatever theta is.
+fn first_duplicate_pair(data: &TrainingSet) -> Option<(usize, usize)> {
+    let n = data.n;
+    (0..n).find_map(|k| {
+        let a = data.site(k);
+        (k + 1..n).find(|&l| data.site(l) == a).map(|l| (k, l))
+    })
+}
+
+/// The differences of every pair of sites (k < l), input-major, from input-major sites: row j
+/// holds `x_kj − x_lj` for the pairs in the order (0,1), (0,2), …, (1,2), ….
+fn pair_differences(sites_t: &[f64], n: usize, dim: usize) -> Vec<f64> {
+    let mut diffs = Vec::with_capacity(n * (n - 1) / 2 * dim);
+    for col in sites_t.chunks_exact(n).take(dim) {
+        for (k, &a) in col.iter().enumerate() {
+            diffs.extend(col[k + 1..].iter().map(|&b| a - b));
+        }
+    }
+    diffs
 }
 
 /// Validates theta (or search bounds) for `n_params` parameters.
@@ -710,16 +746,18 @@ pub fn fit_with(
             (params, history)
         }
     };
-    let gls = lik.gls(&params)?;
     let (theta, nugget) = {
         let (t, nu) = lik.split(&params);
         (t.to_vec(), nu)
     };
+    // The final GLS evaluation counts, as in DACE.
+    let evaluations = lik.evaluations + 1;
+    let gls = lik.into_gls(&params)?;
     let report = FitReport {
         theta: theta.clone(),
         nugget,
         psi: gls.psi,
-        evaluations: lik.evaluations,
+        evaluations,
         history,
     };
     let model = KrigingModel::new(data, spec, theta, nugget, gls);
@@ -872,5 +910,60 @@ mod tests {
         };
         let e = Likelihood::new(&t, &spec).err().unwrap();
         assert!(matches!(e, KrigingError::TooFewSites { n: 3, needed: 6 }));
+    }
+
+    #[test]
+    fn first_and_later_evaluations_fill_the_same_r() {
+        // The first evaluation fills R from the sites, later ones from the pair differences;
+        // ψ must not depend on which (the optimizer's refits use the first, searches the rest).
+        let dim = 3;
+        let x: Vec<f64> = (0..37 * dim)
+            .map(|i| ((i as f64 * 0.754_877_666).fract() - 0.3) * 4.0)
+            .collect();
+        let y: Vec<f64> = (0..37).map(|i| (i as f64 * 0.37).sin()).collect();
+        let data = TrainingSet::new(&x, &y, dim).unwrap();
+        for corr in [
+            Correlation::Exp,
+            Correlation::Gauss,
+            Correlation::Lin,
+            Correlation::Spherical,
+            Correlation::Spline,
+            Correlation::Cubic,
+            Correlation::ExpG,
+            Correlation::Matern32,
+            Correlation::Matern52,
+        ] {
+            let spec = KrigingSpec {
+                correlation: corr,
+                ..Default::default()
+            };
+            let mut params = vec![0.2, 0.3, 0.25];
+            if corr == Correlation::ExpG {
+                params.push(1.6);
+            }
+            let mut lik = Likelihood::new(&data, &spec).unwrap();
+            let first = lik.psi(&params).unwrap();
+            assert!(
+                lik.diffs.is_empty(),
+                "{corr}: pairs computed for one evaluation"
+            );
+            let r_first = lik.r.clone();
+            let second = lik.psi(&params).unwrap();
+            assert!(
+                !lik.diffs.is_empty(),
+                "{corr}: second evaluation without pairs"
+            );
+            assert!(first.is_finite(), "{corr}");
+            assert_eq!(
+                first.to_bits(),
+                second.to_bits(),
+                "{corr}: {first} vs {second}"
+            );
+            let n = data.n;
+            let lower_differs = (0..n)
+                .flat_map(|j| (j..n).map(move |i| j * n + i))
+                .any(|q| r_first[q].to_bits() != lik.r[q].to_bits());
+            assert!(!lower_differs, "{corr}: the Cholesky factors differ");
+        }
     }
 }
