@@ -53,15 +53,34 @@ impl Table {
     /// Reads a table from a file. Blank lines and lines starting with `#` are skipped.
     /// Non-finite cells (`nan`, `inf`) are parse errors unless `allow_non_finite`.
     pub fn read(path: &Path, allow_non_finite: bool) -> Result<Table, TableError> {
-        let text = std::fs::read_to_string(path).map_err(|source| TableError::Io {
+        let bytes = std::fs::read(path).map_err(|source| TableError::Io {
             path: path.to_path_buf(),
             source,
+        })?;
+        let text = String::from_utf8(bytes).map_err(|e| {
+            let valid = &e.as_bytes()[..e.utf8_error().valid_up_to()];
+            TableError::Line {
+                path: path.to_path_buf(),
+                line: valid.iter().filter(|&&b| b == b'\n').count() + 1,
+                message: "the text is not valid UTF-8 (save the file as UTF-8 or ASCII)".into(),
+            }
         })?;
         Self::parse(&text, path, allow_non_finite)
     }
 
     /// Parses CSV text; `path` is used in error messages only.
     pub fn parse(text: &str, path: &Path, allow_non_finite: bool) -> Result<Table, TableError> {
+        // A byte-order mark, as spreadsheet programs write, is not part of the first name.
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+        if text.contains('\r') && !text.contains('\n') && text.trim_end().contains('\r') {
+            return Err(TableError::Line {
+                path: path.to_path_buf(),
+                line: 1,
+                message: "the lines end with a lone carriage return (old Mac style); save the \
+                          file with LF or CRLF line endings"
+                    .into(),
+            });
+        }
         let mut lines = text
             .lines()
             .enumerate()
@@ -79,6 +98,21 @@ impl Table {
                 path: path.to_path_buf(),
                 line: hline,
                 message: format!("column {} of the header has no name", j + 1),
+            });
+        }
+        if let Some((j, k)) = (0..header.len())
+            .flat_map(|j| (j + 1..header.len()).map(move |k| (j, k)))
+            .find(|&(j, k)| header[j] == header[k])
+        {
+            return Err(TableError::Line {
+                path: path.to_path_buf(),
+                line: hline,
+                message: format!(
+                    "columns {} and {} of the header are both named '{}'",
+                    j + 1,
+                    k + 1,
+                    header[j]
+                ),
             });
         }
         if header.iter().all(|h| h.parse::<f64>().is_ok()) {

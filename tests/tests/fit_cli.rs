@@ -268,7 +268,10 @@ fn nan_and_non_numeric_cells_name_line_and_column() {
 #[test]
 fn too_few_rows_for_the_regression() {
     let e = fit_error("few", GOOD, PRED, &["--regression", "quadratic"]);
-    assert!(e.contains("5 data rows") && e.contains("at least 6"), "{e}");
+    assert!(
+        e.contains("5 data row(s)") && e.contains("at least 6"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -296,23 +299,208 @@ fn theta_of_wrong_length_and_reversed_bounds_name_the_flag() {
 }
 
 #[test]
-fn non_positive_definite_correlation_is_reported_not_a_panic() {
-    // DACE's generalised exponential does not restrict its exponent; above 2 the correlation
-    // is not positive definite, and on 80 scattered sites the Cholesky factorisation fails.
-    let mut train = String::from("a,b,y\n");
-    for i in 0..80 {
-        let (a, b) = ((i as f64 * 0.618034) % 1.0, (i as f64 * 0.414214) % 1.0);
-        train.push_str(&format!("{a},{b},{}\n", (6.0 * a).sin() + b));
-    }
+fn expg_exponent_beyond_two_is_rejected_naming_the_flag() {
+    // Above 2 the generalised exponential is not a correlation (R is not positive definite on
+    // scattered sites); DACE documents 0 < p ≤ 2 without checking it. The library's
+    // non-positive-definite error itself is tested in `kriging::fit` (no valid input reaches it
+    // through the CLI any more).
     let e = fit_error(
-        "npd",
-        &train,
+        "expg-fixed",
+        GOOD,
         PRED,
         &["--correlation", "expg", "--theta", "1,3"],
     );
     assert!(
-        e.contains("not positive definite") && e.contains("train.csv"),
+        e.contains("--theta") && e.contains("exponent") && e.contains("(0, 2]"),
         "{e}"
     );
+    let e = fit_error(
+        "expg-upper",
+        GOOD,
+        PRED,
+        &["--correlation", "expg", "--upper", "10"],
+    );
+    assert!(e.contains("--upper") && e.contains("exponent"), "{e}");
     assert!(!e.contains("panicked"), "{e}");
+}
+
+#[test]
+fn expg_search_keeps_the_exponent_in_its_domain() {
+    // The default upper bound of the exponent is 2, not theta's 1e2.
+    let dir = scratch_dir("fit-expg");
+    let mut train = String::from("a,b,y\n");
+    for i in 0..30 {
+        let (a, b) = ((i as f64 * 0.618034) % 1.0, (i as f64 * 0.414214) % 1.0);
+        train.push_str(&format!("{a},{b},{}\n", (6.0 * a).sin() + b));
+    }
+    let (tp, pp) = (dir.join("train.csv"), dir.join("predict.csv"));
+    std::fs::write(&tp, train).unwrap();
+    std::fs::write(&pp, PRED).unwrap();
+    let out = krigopt(&[
+        "fit",
+        "--train",
+        tp.to_str().unwrap(),
+        "--predict",
+        pp.to_str().unwrap(),
+        "--correlation",
+        "expg",
+        "--theta0",
+        "1,1.9",
+    ]);
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    let theta: Vec<f64> = err
+        .lines()
+        .find_map(|l| l.strip_prefix("theta  = "))
+        .expect("theta line")
+        .split(", ")
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert_eq!(theta.len(), 3, "{err}");
+    assert!(theta[2] > 0.0 && theta[2] <= 2.0, "exponent {}", theta[2]);
+}
+
+/// Runs `fit` on the given files and flags; expects success and returns stderr.
+fn fit_ok(tag: &str, train: &str, predict: &str, flags: &[&str]) -> (String, String) {
+    let dir = scratch_dir(tag);
+    let (tp, pp) = (dir.join("train.csv"), dir.join("predict.csv"));
+    std::fs::write(&tp, train).unwrap();
+    std::fs::write(&pp, predict).unwrap();
+    let mut args = vec![
+        "fit",
+        "--train",
+        tp.to_str().unwrap(),
+        "--predict",
+        pp.to_str().unwrap(),
+    ];
+    args.extend_from_slice(flags);
+    let out = krigopt(&args);
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
+    (
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn values_too_large_to_normalise_name_the_column() {
+    let e = fit_error(
+        "huge-x",
+        "a,b,y\n0,0,1\n1e308,0,2\n1.7e308,1,3\n",
+        PRED,
+        &[],
+    );
+    assert!(
+        e.contains("train.csv") && e.contains("column 1 ('a')") && e.contains("too large"),
+        "{e}"
+    );
+    let e = fit_error(
+        "huge-y",
+        "a,b,y\n0,0,1e308\n1,0,1.5e308\n0,1,3\n",
+        PRED,
+        &[],
+    );
+    assert!(
+        e.contains("column 3 ('y')") && e.contains("too large"),
+        "{e}"
+    );
+}
+
+#[test]
+fn header_problems_are_named() {
+    let e = fit_error("dup-header", "a,a,y\n0,0,1\n1,0,2\n0,1,3\n", PRED, &[]);
+    assert!(
+        e.contains("train.csv:1:") && e.contains("columns 1 and 2") && e.contains("'a'"),
+        "{e}"
+    );
+    let e = fit_error("cr-only", "a,b,y\r0,0,1\r1,0,2\r0,1,3\r", PRED, &[]);
+    assert!(e.contains("carriage return"), "{e}");
+    // A byte-order mark is not part of the first column's name, in either file.
+    let bom = format!("\u{feff}{GOOD}");
+    let (out, _) = fit_ok("bom", &bom, &format!("\u{feff}{PRED}"), &[]);
+    assert!(out.starts_with("a,b,y,mse\n"), "{out}");
+    fit_ok("bom-train", &bom, PRED, &[]);
+}
+
+#[test]
+fn non_utf8_file_names_the_line() {
+    let dir = scratch_dir("latin1");
+    let (tp, pp) = (dir.join("train.csv"), dir.join("predict.csv"));
+    std::fs::write(&tp, b"a,b,y\n0,0,1\n1,0,2\n0,1,3 \xe9\n").unwrap();
+    std::fs::write(&pp, PRED).unwrap();
+    let out = krigopt(&[
+        "fit",
+        "--train",
+        tp.to_str().unwrap(),
+        "--predict",
+        pp.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("train.csv:4:") && e.contains("UTF-8"), "{e}");
+}
+
+#[test]
+fn flag_combinations_and_negative_values_are_usage_errors() {
+    let e = fit_error(
+        "nugget-theta",
+        GOOD,
+        PRED,
+        &["--nugget", "fit", "--theta", "1"],
+    );
+    assert!(e.contains("--nugget fit") && e.contains("--theta"), "{e}");
+    // A negative value after a space is the flag's value, not an unknown flag.
+    let e = fit_error("negative", GOOD, PRED, &["--lower", "-1"]);
+    assert!(e.contains("--lower value 1 is -1"), "{e}");
+    // Too few rows: the regression's own minimum, not the two sites every fit needs.
+    let e = fit_error(
+        "one-row",
+        "a,b,y\n0,0,1\n",
+        PRED,
+        &["--regression", "linear"],
+    );
+    assert!(
+        e.contains("1 data row(s)") && e.contains("at least 3"),
+        "{e}"
+    );
+}
+
+#[test]
+fn constant_column_under_a_linear_trend_is_named() {
+    let e = fit_error(
+        "const-col",
+        "a,b,y\n0,5,1\n1,5,2\n0.3,5,3\n0.7,5,5\n",
+        "a,b\n0.3,5\n",
+        &["--regression", "linear"],
+    );
+    assert!(e.contains("'b'") && e.contains("constant"), "{e}");
+}
+
+#[test]
+fn unwritable_out_fails_before_the_fit_and_failures_leave_no_file() {
+    let dir = scratch_dir("out-missing");
+    let missing = dir.join("no-such-folder").join("o.csv");
+    let e = fit_error("out-bad", GOOD, PRED, &["--out", missing.to_str().unwrap()]);
+    assert!(e.contains("--out") && e.contains("cannot create"), "{e}");
+    let out = dir.join("o.csv");
+    fit_error(
+        "out-removed",
+        "a,b,y\n0,0,1\n1,nan,2\n0,1,3\n",
+        PRED,
+        &["--out", out.to_str().unwrap()],
+    );
+    assert!(!out.exists(), "a failed fit left {}", out.display());
+}
+
+#[test]
+fn nearly_coincident_sites_give_a_warning() {
+    // Two sites 1e-9 apart with different y: R is numerically singular, the GLS explodes.
+    let train = "a,b,y\n0,0,1\n1,0,2\n0,1,3\n1,1,5\n0.5,0.2,2\n0.5,0.200000001,-2\n";
+    let (_, err) = fit_ok("near-dup", train, PRED, &["--theta", "1"]);
+    assert!(
+        err.contains("warning") && err.contains("nearly singular"),
+        "{err}"
+    );
+    let (_, err) = fit_ok("healthy", GOOD, PRED, &["--theta", "1"]);
+    assert!(!err.contains("warning"), "{err}");
 }

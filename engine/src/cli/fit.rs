@@ -2,12 +2,14 @@
 
 use super::values::{float_list, FloatList};
 use super::Failure;
+use crate::kriging::fit::EXPG_MAX_POWER;
 use crate::kriging::{
     fit_with, Correlation, FitOptions, KrigingError, KrigingSpec, Nugget, Regression, ThetaChoice,
     ThetaSearch, TrainingSet,
 };
 use crate::table::{write_csv, write_csv_rows, Table};
 use clap::Args;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -27,16 +29,17 @@ pub struct FitArgs {
     #[arg(long, default_value = "gauss", value_parser = parse_correlation)]
     pub correlation: Correlation,
     /// Fixed theta (one value per input, or one for all): no likelihood search.
-    #[arg(long, value_name = "T1,...", value_parser = float_list, conflicts_with_all = ["theta0", "lower", "upper"])]
+    #[arg(long, value_name = "T1,...", value_parser = float_list, allow_hyphen_values = true, conflicts_with_all = ["theta0", "lower", "upper"])]
     pub theta: Option<FloatList>,
-    /// Start of the theta search (default 1 for every input).
-    #[arg(long, value_name = "T1,...", value_parser = float_list)]
+    /// Start of the theta search (default 1 for every input). A start outside [lower, upper]
+    /// is moved inside, as DACE's boxmin does.
+    #[arg(long, value_name = "T1,...", value_parser = float_list, allow_hyphen_values = true)]
     pub theta0: Option<FloatList>,
     /// Lower bounds of the theta search (default 1e-3).
-    #[arg(long, value_name = "L1,...", value_parser = float_list)]
+    #[arg(long, value_name = "L1,...", value_parser = float_list, allow_hyphen_values = true)]
     pub lower: Option<FloatList>,
-    /// Upper bounds of the theta search (default 1e2).
-    #[arg(long, value_name = "U1,...", value_parser = float_list)]
+    /// Upper bounds of the theta search (default 1e2; 2 for the expg exponent).
+    #[arg(long, value_name = "U1,...", value_parser = float_list, allow_hyphen_values = true)]
     pub upper: Option<FloatList>,
     /// Extra boxmin runs from random starts (0 = DACE exactly); the lowest psi wins.
     #[arg(long, default_value_t = 0)]
@@ -56,6 +59,10 @@ pub struct FitArgs {
     #[arg(long, value_name = "FILE.csv")]
     pub out: Option<PathBuf>,
 }
+
+/// σ² (in units of the variance of y) above which the model is reported as degenerate: a
+/// healthy fit has σ² of order one; a nearly singular R lets the GLS reach 10¹² and more.
+const DEGENERATE_SIGMA2: f64 = 1e6;
 
 fn ms(d: std::time::Duration) -> f64 {
     d.as_secs_f64() * 1e3
@@ -77,11 +84,22 @@ fn parse_correlation(s: &str) -> Result<Correlation, String> {
 
 pub fn run(args: &FitArgs) -> Result<(), Failure> {
     let threads = args.threads.map_or_else(default_threads, |t| t as usize);
-    std::thread::scope(|scope| {
+    // Created before the fit, so that a path that cannot be written fails at once instead of
+    // after the work; removed again if the job fails, so no partial file is left.
+    let mut out_file = match &args.out {
+        Some(path) => Some(std::fs::File::create(path).map_err(|e| {
+            Failure::Usage(format!(
+                "--out {}: cannot create the file: {e}",
+                path.display()
+            ))
+        })?),
+        None => None,
+    };
+    let result = std::thread::scope(|scope| {
         // The prediction sites are not needed before the model is fitted: with a second thread
         // they are read meanwhile (its work fills the gaps of the theta search).
         let predict_reader = (threads >= 2).then(|| scope.spawn(|| read_table(&args.predict)));
-        run_with(args, threads, || match predict_reader {
+        run_with(args, threads, out_file.as_mut(), || match predict_reader {
             Some(reader) => reader.join().unwrap_or_else(|_| {
                 Err(Failure::Run(format!(
                     "{}: the reading thread failed",
@@ -90,7 +108,11 @@ pub fn run(args: &FitArgs) -> Result<(), Failure> {
             }),
             None => read_table(&args.predict),
         })
-    })
+    });
+    if let (Err(_), Some(path)) = (&result, &args.out) {
+        let _ = std::fs::remove_file(path);
+    }
+    result
 }
 
 fn read_table(path: &Path) -> Result<Table, Failure> {
@@ -100,6 +122,7 @@ fn read_table(path: &Path) -> Result<Table, Failure> {
 fn run_with(
     args: &FitArgs,
     threads: usize,
+    out_file: Option<&mut std::fs::File>,
     predict_table: impl FnOnce() -> Result<Table, Failure>,
 ) -> Result<(), Failure> {
     let started = Instant::now();
@@ -125,11 +148,35 @@ fn run_with(
         correlation: args.correlation,
         nugget: parse_nugget(args.nugget.as_deref())?,
     };
+    if args.theta.is_some() && matches!(spec.nugget, Nugget::Fitted { .. }) {
+        return Err(Failure::Usage(
+            "--nugget fit searches the nugget together with theta, so it cannot be combined \
+             with --theta; give the nugget as a number, or search theta too"
+                .into(),
+        ));
+    }
+    let needed = spec.regression.n_terms(dim).max(2);
+    if train.rows < needed {
+        return Err(Failure::Usage(format!(
+            "{}: {} data row(s), but {} regression in {dim} inputs needs at least {needed}{}",
+            args.train.display(),
+            train.rows,
+            spec.regression,
+            if needed > 2 {
+                " (use a lower --regression degree or more data)"
+            } else {
+                ""
+            }
+        )));
+    }
     let n_params = spec.correlation.n_params(dim);
     let choice = match &args.theta {
         Some(t) => ThetaChoice::Fixed(t.0.clone()),
         None => {
-            let d = ThetaSearch::dace_default(n_params);
+            let mut d = ThetaSearch::dace_default(n_params);
+            if spec.correlation == Correlation::ExpG {
+                d.upper[n_params - 1] = EXPG_MAX_POWER;
+            }
             ThetaChoice::Search(ThetaSearch {
                 theta0: args.theta0.as_ref().map_or(d.theta0, |v| v.0.clone()),
                 lower: args.lower.as_ref().map_or(d.lower, |v| v.0.clone()),
@@ -186,10 +233,14 @@ fn run_with(
     } else {
         write_csv(&header, m, cell)
     };
-    match &args.out {
-        Some(path) => std::fs::write(path, csv)
+    match (out_file, &args.out) {
+        (Some(file), Some(path)) => file
+            .write_all(csv.as_bytes())
             .map_err(|e| Failure::Run(format!("{}: cannot write: {e}", path.display())))?,
-        None => print!("{csv}"),
+        _ => std::io::stdout()
+            .lock()
+            .write_all(csv.as_bytes())
+            .map_err(|e| Failure::Run(format!("cannot write the predictions to stdout: {e}")))?,
     }
     let written_at = started.elapsed();
 
@@ -198,6 +249,15 @@ fn run_with(
         train.rows, dim, spec.regression, spec.correlation
     );
     eprintln!("theta  = {}", join(&report.theta));
+    if model.gls.sigma2 > DEGENERATE_SIGMA2 {
+        eprintln!(
+            "warning: the fitted process variance is {} times the variance of y: the \
+             correlation matrix is nearly singular (sites nearly coincide, or theta is too small \
+             for their spacing) and the predictions are unreliable; try --nugget fit, or a \
+             larger --lower or --theta",
+            join(&[model.gls.sigma2])
+        );
+    }
     if report.nugget > 0.0 {
         eprintln!("nugget = {}", report.nugget);
     }
@@ -213,7 +273,7 @@ fn run_with(
         ms(predicted_at - predict_read_at),
         ms(written_at - predicted_at)
     );
-    if let Some(col) = truth {
+    if let (Some(col), true) = (truth, m > 0) {
         let t = predict.column(col);
         let rmse = (t.iter().zip(&yp).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / m as f64).sqrt();
         eprintln!("rmse against column '{}' = {rmse}", predict.header[col]);
@@ -279,9 +339,23 @@ fn check_lengths(
             )))
         }
     };
+    // The expg exponent (its last parameter) lives in (0, 2]; a bound beyond it was meant for
+    // theta (one value for all parameters) more often than for the exponent.
+    let exponent_in_range = |flag: &str, v: &[f64]| {
+        let p = corr.expand_theta(v, dim)[n_params - 1];
+        if corr != Correlation::ExpG || p <= EXPG_MAX_POWER {
+            return Ok(());
+        }
+        Err(Failure::Usage(format!(
+            "--{flag} gives the expg exponent (its last value) {p}, but the exponent must be in \
+             (0, 2]; give --{flag} as 2 values (theta, exponent) or {n_params} (one per input, \
+             then the exponent)"
+        )))
+    };
     match choice {
         ThetaChoice::Fixed(t) => {
             check("theta", t)?;
+            exponent_in_range("theta", t)?;
             if let Some(k) = t.iter().position(|v| *v <= 0.0) {
                 return Err(Failure::Usage(format!(
                     "--theta value {} is {}; theta must be > 0",
@@ -294,6 +368,9 @@ fn check_lengths(
             check("theta0", &s.theta0)?;
             check("lower", &s.lower)?;
             check("upper", &s.upper)?;
+            exponent_in_range("theta0", &s.theta0)?;
+            exponent_in_range("lower", &s.lower)?;
+            exponent_in_range("upper", &s.upper)?;
             let full = |v: &[f64]| corr.expand_theta(v, dim);
             let (lo, up, t0) = (full(&s.lower), full(&s.upper), full(&s.theta0));
             for k in 0..n_params {
@@ -365,18 +442,48 @@ fn locate(e: KrigingError, table: &Table, path: &Path) -> Failure {
             "{file}: {n} data rows, but the regression needs at least {needed} (use a lower \
              --regression degree or more data)"
         ),
+        KrigingError::Overflow { column } => {
+            let col = column.unwrap_or(table.cols() - 1);
+            format!(
+                "{file}: column {} ('{}'): the values are too large to normalise (their mean or \
+                 spread overflows a double); rescale the column",
+                col + 1,
+                table.header[col]
+            )
+        }
+        KrigingError::IllConditionedRegression => {
+            let dim = table.cols() - 1;
+            let constant: Vec<String> = (0..dim)
+                .filter(|&j| {
+                    let first = table.values[j];
+                    (0..table.rows).all(|i| table.row(i)[j] == first)
+                })
+                .map(|j| format!("'{}'", table.header[j]))
+                .collect();
+            if constant.is_empty() {
+                format!("{file}: {e}")
+            } else {
+                format!(
+                    "{file}: {e}; input column(s) {} are constant, which a linear or quadratic \
+                     trend cannot use (drop them or use --regression constant)",
+                    constant.join(", ")
+                )
+            }
+        }
         KrigingError::NotPositiveDefinite { .. }
         | KrigingError::IllConditionedFt { .. }
-        | KrigingError::IllConditionedRegression
         | KrigingError::BadParameterRegion { .. } => format!("{file}: {e}"),
         _ => e.to_string(),
     };
     Failure::Usage(msg)
 }
 
+/// The values, each in the shortest form that reads back bit-identical (`1e-300`, not 300
+/// digits).
 fn join(v: &[f64]) -> String {
+    let mut buffer = zmij::Buffer::new();
     v.iter()
-        .map(|x| x.to_string())
+        .map(|&x| buffer.format(x).to_string())
         .collect::<Vec<_>>()
         .join(", ")
 }

@@ -155,10 +155,16 @@ impl TrainingSet {
                 column: None,
             });
         }
-        let (mean_x, std_x): (Vec<f64>, Vec<f64>) = (0..dim)
-            .map(|k| mean_std((0..n).map(|i| x[i * dim + k])))
-            .unzip();
-        let (mean_y, std_y) = mean_std(y.iter().copied());
+        let mut mean_x = Vec::with_capacity(dim);
+        let mut std_x = Vec::with_capacity(dim);
+        for k in 0..dim {
+            let (m, sd) = mean_std((0..n).map(|i| x[i * dim + k]))
+                .ok_or(KrigingError::Overflow { column: Some(k) })?;
+            mean_x.push(m);
+            std_x.push(sd);
+        }
+        let (mean_y, std_y) =
+            mean_std(y.iter().copied()).ok_or(KrigingError::Overflow { column: None })?;
         let mut s = vec![0.0; n * dim];
         for i in 0..n {
             for k in 0..dim {
@@ -183,13 +189,17 @@ impl TrainingSet {
     }
 }
 
-/// Mean and n−1 standard deviation; a zero (or non-finite) spread becomes 1, as in DACE.
-fn mean_std(values: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
+/// Mean and n−1 standard deviation; a zero spread becomes 1, as in DACE. `None` when either
+/// overflows (values near the largest double), which no rescaling inside the fit can repair.
+fn mean_std(values: impl Iterator<Item = f64> + Clone) -> Option<(f64, f64)> {
     let n = values.clone().count() as f64;
     let mean = values.clone().sum::<f64>() / n;
     let var = values.map(|v| (v - mean) * (v - mean)).sum::<f64>() / (n - 1.0);
     let sd = var.sqrt();
-    (mean, if sd > 0.0 && sd.is_finite() { sd } else { 1.0 })
+    if !(mean.is_finite() && sd.is_finite()) {
+        return None;
+    }
+    Some((mean, if sd > 0.0 { sd } else { 1.0 }))
 }
 
 /// The pieces of a GLS fit at one theta: everything the predictor needs.
@@ -285,7 +295,7 @@ impl<'a> Likelihood<'a> {
             p,
             corr: Vec::new(),
             sites_t,
-            r: vec![0.0; n * n],
+            r: zeroed(n.checked_mul(n), n, "the correlation matrix")?,
             fy: vec![0.0; n * (p + 1)],
             qr: vec![0.0; n * p],
             qty: vec![0.0; n],
@@ -355,8 +365,9 @@ impl<'a> Likelihood<'a> {
             // One fill over all pairs (long runs keep the fill's SIMD blocks full), then a
             // copy per column: the pairs (k, l > k) are consecutive for each k.
             if self.diffs.is_empty() {
-                self.diffs = pair_differences(&self.sites_t, n, dim);
-                self.corr = vec![0.0; self.n_pairs];
+                self.corr = zeroed(Some(self.n_pairs), n, "the pair correlations")?;
+                self.diffs = zeroed(self.n_pairs.checked_mul(dim), n, "the pair differences")?;
+                pair_differences(&self.sites_t, n, &mut self.diffs);
             }
             let (diffs, n_pairs) = (&self.diffs, self.n_pairs);
             corr_model.fill_columns(theta, dim, &mut self.corr, |j| {
@@ -574,6 +585,10 @@ fn rcond_upper(g: &[f64], p: usize) -> f64 {
     }
 }
 
+/// The largest exponent of the `expg` family, `exp(−θ|d|^p)`: for p > 2 it is not a valid
+/// correlation (DACE's `correxpg` requires 0 < p ≤ 2).
+pub const EXPG_MAX_POWER: f64 = 2.0;
+
 /// The first pair (k < l, in the order k then l) of identical sites, which would make R
 /// singular whatever theta is.
 fn first_duplicate_pair(data: &TrainingSet) -> Option<(usize, usize)> {
@@ -585,15 +600,33 @@ fn first_duplicate_pair(data: &TrainingSet) -> Option<(usize, usize)> {
 }
 
 /// The differences of every pair of sites (k < l), input-major, from input-major sites: row j
-/// holds `x_kj − x_lj` for the pairs in the order (0,1), (0,2), …, (1,2), ….
-fn pair_differences(sites_t: &[f64], n: usize, dim: usize) -> Vec<f64> {
-    let mut diffs = Vec::with_capacity(n * (n - 1) / 2 * dim);
-    for col in sites_t.chunks_exact(n).take(dim) {
+/// of `diffs` gets `x_kj − x_lj` for the pairs in the order (0,1), (0,2), …, (1,2), ….
+fn pair_differences(sites_t: &[f64], n: usize, diffs: &mut [f64]) {
+    let mut q = 0;
+    for col in sites_t.chunks_exact(n) {
         for (k, &a) in col.iter().enumerate() {
-            diffs.extend(col[k + 1..].iter().map(|&b| a - b));
+            for (d, &b) in diffs[q..].iter_mut().zip(&col[k + 1..]) {
+                *d = a - b;
+            }
+            q += n - k - 1;
         }
     }
-    diffs
+}
+
+/// `len` zeros, or an error that says how much memory `n` sites need for `what` (instead of
+/// the abort of a failed allocation: `len` grows with n², and n comes from the user's file).
+fn zeroed(len: Option<usize>, n: usize, what: &str) -> Result<Vec<f64>, KrigingError> {
+    let too_large = |len: Option<usize>| {
+        let gb = len.map_or(f64::INFINITY, |l| l as f64 * 8.0 / 1e9);
+        KrigingError::Input(format!(
+            "{n} training sites need {gb:.1} GB for {what}, more memory than is available"
+        ))
+    };
+    let l = len.ok_or_else(|| too_large(len))?;
+    let mut v = Vec::new();
+    v.try_reserve_exact(l).map_err(|_| too_large(len))?;
+    v.resize(l, 0.0);
+    Ok(v)
 }
 
 /// Validates theta (or search bounds) for `n_params` parameters.
@@ -680,6 +713,13 @@ pub fn fit_with(
         ThetaChoice::Fixed(t) => {
             let t = spec.correlation.expand_theta(t, data.dim);
             check_positive("theta", &t, n_theta)?;
+            if spec.correlation == Correlation::ExpG && t[n_theta - 1] > EXPG_MAX_POWER {
+                return Err(KrigingError::Input(format!(
+                    "the expg exponent (the last theta value) is {}; it must be in (0, 2], \
+                     where the correlation is positive definite",
+                    t[n_theta - 1]
+                )));
+            }
             let mut params = t;
             if let Nugget::Fitted { initial, .. } = spec.nugget {
                 params.push(initial);
@@ -696,6 +736,19 @@ pub fn fit_with(
             check_positive("theta0", &t0, n_theta)?;
             check_positive("lower", &lo, n_theta)?;
             check_positive("upper", &up, n_theta)?;
+            if spec.correlation == Correlation::ExpG {
+                // The exponent's domain is (0, 2]: beyond it the correlation is not positive
+                // definite, so the search box ends there.
+                let k = n_theta - 1;
+                if lo[k] > EXPG_MAX_POWER {
+                    return Err(KrigingError::Input(format!(
+                        "the lower bound of the expg exponent (the last value) is {}; the \
+                         exponent must be in (0, 2]",
+                        lo[k]
+                    )));
+                }
+                up[k] = up[k].min(EXPG_MAX_POWER);
+            }
             if let Some(k) = (0..n_theta).find(|&k| lo[k] > up[k]) {
                 return Err(KrigingError::Input(format!(
                     "lower[{k}] = {} is greater than upper[{k}] = {}",
@@ -965,5 +1018,48 @@ mod tests {
                 .any(|q| r_first[q].to_bits() != lik.r[q].to_bits());
             assert!(!lower_differs, "{corr}: the Cholesky factors differ");
         }
+    }
+
+    #[test]
+    fn a_non_positive_definite_r_is_an_error_not_a_panic() {
+        // The generalised exponential with exponent 3 is not a correlation: on scattered sites
+        // the Cholesky factorisation fails. The search treats that as ψ = +inf; the final GLS
+        // reports it. (`fit_with` rejects such an exponent before getting here.)
+        let x: Vec<f64> = (0..80)
+            .flat_map(|i| {
+                let i = i as f64;
+                [(i * 0.618_034) % 1.0, (i * 0.414_214) % 1.0]
+            })
+            .collect();
+        let y: Vec<f64> = x.chunks(2).map(|p| (6.0 * p[0]).sin() + p[1]).collect();
+        let data = TrainingSet::new(&x, &y, 2).unwrap();
+        let spec = KrigingSpec {
+            correlation: Correlation::ExpG,
+            ..Default::default()
+        };
+        let params = [1.0, 1.0, 3.0];
+        let mut lik = Likelihood::new(&data, &spec).unwrap();
+        assert_eq!(lik.psi(&params).unwrap(), f64::INFINITY);
+        let e = Likelihood::new(&data, &spec)
+            .unwrap()
+            .into_gls(&params)
+            .expect_err("not positive definite");
+        assert!(matches!(e, KrigingError::NotPositiveDefinite { .. }), "{e}");
+        assert!(e.to_string().contains("not positive definite"), "{e}");
+        let e =
+            fit(&data, &spec, &ThetaChoice::Fixed(params.to_vec())).expect_err("exponent rejected");
+        assert!(e.to_string().contains("(0, 2]"), "{e}");
+    }
+
+    #[test]
+    fn overflowing_values_are_an_error() {
+        let x = [0.0, 1e308, 1.7e308, 1.0];
+        let e = TrainingSet::new(&x, &[1.0, 2.0], 2).expect_err("overflow");
+        assert!(
+            matches!(e, KrigingError::Overflow { column: Some(0) }),
+            "{e}"
+        );
+        let e = TrainingSet::new(&[0.0, 1.0], &[1e308, 1.5e308], 1).expect_err("overflow");
+        assert!(matches!(e, KrigingError::Overflow { column: None }), "{e}");
     }
 }

@@ -33,6 +33,8 @@ pub enum KrigingError {
     Input(String),
     #[error("value at row {row}{} is not a finite number", match column { Some(c) => format!(", column {c}"), None => " (y)".to_string() })]
     NonFinite { row: usize, column: Option<usize> },
+    #[error("the {} values are too large to normalise: their mean or spread overflows a double; rescale them", match column { Some(c) => format!("input {c}"), None => "y".to_string() })]
+    Overflow { column: Option<usize> },
     #[error("{n} training sites, but the regression needs at least {needed}")]
     TooFewSites { n: usize, needed: usize },
     #[error("training sites {first} and {second} are identical (duplicate sites are not allowed)")]
