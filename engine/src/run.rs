@@ -206,7 +206,7 @@ pub fn run(
             }
         }
         drop(job_tx);
-        progress.finish();
+        progress.finish(state.optimizer.evaluations(), best_y(&state.optimizer));
         let summary = summary(state, started, &opts.out_dir);
         Ok(summary)
     })
@@ -456,51 +456,101 @@ pub fn recover_from_journal(state: &mut RunState, journal_path: &Path) -> Result
     Ok(recovered)
 }
 
-/// Progress on stderr: an indicatif bar when wanted and possible.
+/// Progress on stderr: an indicatif bar on a terminal; with [`Progress::Always`] and stderr
+/// redirected (a log file, a batch system), one plain line every [`LINE_INTERVAL`] instead,
+/// since a bar redraws in place and indicatif draws nothing off a terminal.
 struct ProgressBar {
     bar: Option<indicatif::ProgressBar>,
+    lines: Option<ProgressLines>,
+}
+
+/// Minimum time between two progress lines off a terminal.
+const LINE_INTERVAL: std::time::Duration = std::time::Duration::from_secs(5);
+
+struct ProgressLines {
+    started: Instant,
+    budget: Option<usize>,
+    last: std::cell::Cell<Option<(Instant, usize)>>,
 }
 
 impl ProgressBar {
     fn new(mode: Progress, budget: Option<usize>) -> Self {
         use std::io::IsTerminal;
-        let show = match mode {
-            Progress::Never => false,
-            Progress::Always => true,
-            Progress::Auto => std::io::stderr().is_terminal(),
+        let terminal = std::io::stderr().is_terminal();
+        let none = ProgressBar {
+            bar: None,
+            lines: None,
         };
-        if !show {
-            return ProgressBar { bar: None };
+        match (mode, terminal) {
+            (Progress::Never, _) | (Progress::Auto, false) => return none,
+            (Progress::Always, false) => {
+                return ProgressBar {
+                    lines: Some(ProgressLines {
+                        started: Instant::now(),
+                        budget,
+                        last: std::cell::Cell::new(None),
+                    }),
+                    ..none
+                }
+            }
+            (_, true) => {}
         }
         let bar = match budget {
             Some(b) => indicatif::ProgressBar::new(b as u64),
             None => indicatif::ProgressBar::no_length(),
         };
-        if mode == Progress::Always {
-            bar.set_draw_target(indicatif::ProgressDrawTarget::stderr_with_hz(4));
-        }
+        bar.set_draw_target(indicatif::ProgressDrawTarget::stderr_with_hz(4));
         let style = indicatif::ProgressStyle::with_template(
             "{elapsed_precise} [{bar:30}] {pos}/{len} evaluations, {msg} (eta {eta})",
         )
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
         .progress_chars("=> ");
         bar.set_style(style);
-        ProgressBar { bar: Some(bar) }
+        ProgressBar {
+            bar: Some(bar),
+            ..none
+        }
     }
 
     fn set(&self, evaluations: usize, best: Option<f64>) {
+        let best = match best {
+            Some(y) => format!("best {y:.6e}"),
+            None => "no result yet".into(),
+        };
         if let Some(b) = &self.bar {
             b.set_position(evaluations as u64);
-            b.set_message(match best {
-                Some(y) => format!("best {y:.6e}"),
-                None => "no result yet".into(),
-            });
+            b.set_message(best);
+        } else if let Some(l) = &self.lines {
+            let now = Instant::now();
+            let due = match l.last.get() {
+                None => true,
+                Some((at, n)) => n != evaluations && now - at >= LINE_INTERVAL,
+            };
+            if due {
+                l.last.set(Some((now, evaluations)));
+                l.print(evaluations, &best);
+            }
         }
     }
 
-    fn finish(&self) {
+    fn finish(&self, evaluations: usize, best: Option<f64>) {
         if let Some(b) = &self.bar {
             b.finish();
+        } else if let Some(l) = &self.lines {
+            if l.last.get().map(|(_, n)| n) != Some(evaluations) {
+                let best = best.map_or("no result yet".into(), |y| format!("best {y:.6e}"));
+                l.print(evaluations, &best);
+            }
         }
+    }
+}
+
+impl ProgressLines {
+    fn print(&self, evaluations: usize, best: &str) {
+        let of = self.budget.map_or(String::new(), |b| format!("/{b}"));
+        eprintln!(
+            "progress: {evaluations}{of} evaluations, {best}, {:.1} s",
+            self.started.elapsed().as_secs_f64()
+        );
     }
 }

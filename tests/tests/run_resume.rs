@@ -302,3 +302,25 @@ fn run_writes_every_file_and_the_summary_on_stdout() {
         "{cfg}"
     );
 }
+
+#[test]
+fn progress_always_writes_lines_when_stderr_is_not_a_terminal() {
+    // The tests capture stderr, as a log file or a batch system would: a bar would draw
+    // nothing there, so `--progress always` prints plain lines.
+    let dir = scratch_dir("progress-lines");
+    let args = ["run", "--builtin", "branin", "--budget", "20", "--out"];
+    let mut with = args.to_vec();
+    with.extend([dir.to_str().unwrap(), "--progress", "always"]);
+    let out = krigopt(&with);
+    assert!(out.status.success(), "{}", describe(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("progress: 0/20 evaluations"), "{err}");
+    assert!(err.contains("progress: 20/20 evaluations, best "), "{err}");
+    // By default (auto) only a terminal gets progress.
+    let dir = scratch_dir("progress-auto");
+    let mut auto = args.to_vec();
+    auto.push(dir.to_str().unwrap());
+    let out = krigopt(&auto);
+    assert!(out.status.success(), "{}", describe(&out));
+    assert!(!String::from_utf8_lossy(&out.stderr).contains("progress:"));
+}

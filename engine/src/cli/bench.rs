@@ -328,7 +328,14 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
     let row = |name: &str, ms: f64| {
         println!("| {name} | {ms:.3} | {:.1}× |", ms / chol_ms);
     };
-    row("theta search (boxmin) + GLS", search_ms);
+    let families: Vec<&str> = std::iter::once(surrogate.correlation)
+        .chain(surrogate.alternative_correlations.iter().copied())
+        .map(|c| c.name())
+        .collect();
+    row(
+        &format!("theta search (boxmin) + GLS, {}", families.join(" and ")),
+        search_ms,
+    );
     row(
         "refit at the remembered theta (one Cholesky) + GLS",
         fixed_ms,

@@ -118,11 +118,16 @@ fn check_keys(
     where_: &str,
     table: &serde_json::Map<String, Value>,
     known: &[&str],
+    source: Option<&str>,
 ) -> Result<(), Failure> {
     for key in table.keys() {
         if !known.contains(&key.as_str()) {
+            let section = where_.trim_start_matches('[').trim_end_matches(']');
+            let line = source
+                .and_then(|text| toml_key_line(text, section, key))
+                .map_or(String::new(), |l| format!(":{l}"));
             return Err(Failure::Usage(format!(
-                "{}: unknown key '{key}' in {where_} (did you mean '{}'? known keys: {})",
+                "{}{line}: unknown key '{key}' in {where_} (did you mean '{}'? known keys: {})",
                 path.display(),
                 nearest(key, known),
                 known.join(", ")
@@ -147,16 +152,55 @@ fn table<'a>(
     }
 }
 
+/// Deserialises one table. serde_json's error does not say which key failed, so on error the
+/// keys are parsed one at a time (every field is optional) to name the culprit, with its line
+/// when the TOML text is at hand.
 fn typed<T: serde::de::DeserializeOwned + Default>(
     path: &Path,
     name: &str,
     t: Option<&serde_json::Map<String, Value>>,
+    source: Option<&str>,
 ) -> Result<T, Failure> {
-    match t {
-        None => Ok(T::default()),
-        Some(m) => serde_json::from_value(Value::Object(m.clone()))
-            .map_err(|e| Failure::Usage(format!("{}: in [{name}]: {e}", path.display()))),
+    let Some(m) = t else {
+        return Ok(T::default());
+    };
+    serde_json::from_value(Value::Object(m.clone())).map_err(|e| {
+        let culprit = m.iter().find_map(|(key, value)| {
+            let one = Value::Object([(key.clone(), value.clone())].into_iter().collect());
+            serde_json::from_value::<T>(one).err().map(|e| (key, e))
+        });
+        Failure::Usage(match culprit {
+            Some((key, e)) => {
+                let line = source
+                    .and_then(|text| toml_key_line(text, name, key))
+                    .map_or(String::new(), |l| format!(":{l}"));
+                format!("{}{line}: [{name}] {key}: {e}", path.display())
+            }
+            None => format!("{}: in [{name}]: {e}", path.display()),
+        })
+    })
+}
+
+/// The 1-based line of `key = …` inside `[table]` of a TOML text, if it is written that way.
+fn toml_key_line(text: &str, table: &str, key: &str) -> Option<usize> {
+    let mut current = "";
+    for (i, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if let Some(header) = line.strip_prefix('[') {
+            current = header
+                .trim_start_matches('[')
+                .split(']')
+                .next()
+                .unwrap_or("")
+                .trim();
+        } else if current == table {
+            let lhs = line.split('=').next().unwrap_or("").trim();
+            if line.contains('=') && lhs.trim_matches('"') == key {
+                return Some(i + 1);
+            }
+        }
     }
+    None
 }
 
 impl FileConfig {
@@ -173,20 +217,30 @@ impl FileConfig {
             serde_json::to_value(t)
                 .map_err(|e| Failure::Usage(format!("{}: {e}", path.display())))?
         };
-        Self::from_value(path, &root)
+        let toml_text = (!path.extension().is_some_and(|e| e == "json")).then_some(&*text);
+        Self::from_value_with_source(path, &root, toml_text)
     }
 
     pub fn from_value(path: &Path, root: &Value) -> Result<Self, Failure> {
+        Self::from_value_with_source(path, root, None)
+    }
+
+    /// [`FileConfig::from_value`] with the TOML text it came from, for line numbers.
+    fn from_value_with_source(
+        path: &Path,
+        root: &Value,
+        source: Option<&str>,
+    ) -> Result<Self, Failure> {
         let Value::Object(root) = root else {
             return Err(Failure::Usage(format!(
                 "{}: the configuration must be a table of tables",
                 path.display()
             )));
         };
-        check_keys(path, "the top level", root, TABLES)?;
+        check_keys(path, "the top level", root, TABLES, None)?;
         let problem = table(path, root, "problem")?;
         if let Some(p) = problem {
-            check_keys(path, "[problem]", p, PROBLEM_KEYS)?;
+            check_keys(path, "[problem]", p, PROBLEM_KEYS, source)?;
             if let Some(Value::Array(inputs)) = p.get("inputs") {
                 for (i, input) in inputs.iter().enumerate() {
                     if let Value::Object(m) = input {
@@ -195,31 +249,39 @@ impl FileConfig {
                             &format!("[[problem.inputs]] #{}", i + 1),
                             m,
                             INPUT_KEYS,
+                            None,
                         )?;
+                    }
+                    if let Err(e) = serde_json::from_value::<InputEntry>(input.clone()) {
+                        return Err(Failure::Usage(format!(
+                            "{}: [[problem.inputs]] #{}: {e}",
+                            path.display(),
+                            i + 1
+                        )));
                     }
                 }
             }
         }
         let strategy = table(path, root, "strategy")?;
         if let Some(t) = strategy {
-            check_keys(path, "[strategy]", t, STRATEGY_KEYS)?;
+            check_keys(path, "[strategy]", t, STRATEGY_KEYS, source)?;
         }
         let kriging = table(path, root, "kriging")?;
         if let Some(t) = kriging {
-            check_keys(path, "[kriging]", t, KRIGING_KEYS)?;
+            check_keys(path, "[kriging]", t, KRIGING_KEYS, source)?;
         }
         let run = table(path, root, "run")?;
         if let Some(t) = run {
-            check_keys(path, "[run]", t, RUN_KEYS)?;
+            check_keys(path, "[run]", t, RUN_KEYS, source)?;
         }
         Ok(FileConfig {
             problem: match problem {
-                Some(_) => Some(typed(path, "problem", problem)?),
+                Some(_) => Some(typed(path, "problem", problem, source)?),
                 None => None,
             },
-            strategy: typed(path, "strategy", strategy)?,
-            kriging: typed(path, "kriging", kriging)?,
-            run: typed(path, "run", run)?,
+            strategy: typed(path, "strategy", strategy, source)?,
+            kriging: typed(path, "kriging", kriging, source)?,
+            run: typed(path, "run", run, source)?,
             evaluator: table(path, root, "evaluator")?.cloned().unwrap_or_default(),
         })
     }
@@ -268,7 +330,33 @@ mod tests {
         assert!(FileConfig::from_value(p, &v)
             .unwrap_err()
             .message()
-            .contains("[strategy]"));
+            .contains("[strategy] budget: invalid type"));
+    }
+
+    #[test]
+    fn a_value_of_the_wrong_type_names_its_key_and_line() {
+        let dir = std::env::temp_dir().join(format!("krigopt-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("bad.toml");
+        let cases = [
+            ("[strategy]\nseed = 3\nbudget = \"ten\"\n", ":3: [strategy] budget:"),
+            ("[run]\n\n  workers = -1\n", ":3: [run] workers:"),
+            ("[strategy]\nbudget = 5\n[kriging]\ntheta_refit_growth = \"x\"\n", ":4: [kriging] theta_refit_growth:"),
+            ("[strategy]\nbudgt = 5\n", ":2: unknown key 'budgt'"),
+            (
+                "[[problem.inputs]]\nname = \"a\"\nlower = 0\nupper = 1\n[[problem.inputs]]\nname = \"b\"\nlower = \"x\"\nupper = 1\n",
+                "[[problem.inputs]] #2: invalid type",
+            ),
+        ];
+        for (text, expected) in cases {
+            std::fs::write(&path, text).unwrap();
+            let m = FileConfig::read(&path).unwrap_err().message().to_string();
+            assert!(
+                m.contains("bad.toml") && m.contains(expected),
+                "{text:?}: {m}"
+            );
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

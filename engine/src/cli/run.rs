@@ -18,7 +18,9 @@ use std::path::{Path, PathBuf};
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub enum ProgressArg {
+    /// A bar when stderr is a terminal, nothing otherwise.
     Auto,
+    /// A bar on a terminal; otherwise (a log file) a plain line every 5 s and at the end.
     Always,
     Never,
 }
@@ -52,6 +54,7 @@ pub struct RunArgs {
     /// No progress and no summary on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Progress on stderr.
     #[arg(long, value_enum, default_value = "auto")]
     pub progress: ProgressArg,
 }

@@ -384,8 +384,18 @@ impl Config {
                 )));
             }
         }
-        let cfg: Config = serde_json::from_value(value)
-            .map_err(|e| Error::Config(format!("bad config value: {e}")))?;
+        let cfg: Config = serde_json::from_value(value.clone()).map_err(|e| {
+            // serde_json does not say which key failed: find it by parsing the keys one at a
+            // time (every key has a default, so a one-key object fails only on its own value).
+            let culprit = map.iter().find_map(|(key, v)| {
+                let one =
+                    serde_json::Value::Object([(key.clone(), v.clone())].into_iter().collect());
+                serde_json::from_value::<Config>(one)
+                    .err()
+                    .map(|e| format!("config key `{key}` = {v}: {e}"))
+            });
+            Error::Config(culprit.unwrap_or_else(|| format!("bad config value: {e}")))
+        })?;
         cfg.validate()?;
         Ok(cfg)
     }

@@ -628,6 +628,17 @@ fn unknown_config_key_is_named_and_known_keys_listed() {
 }
 
 #[test]
+fn a_value_of_the_wrong_type_names_its_key() {
+    for (text, key) in [
+        (r#"{"controller": "pid", "T_fc": "abc"}"#, "`T_fc`"),
+        (r#"{"T_fc": 0.3, "controller": "xyz"}"#, "`controller`"),
+    ] {
+        let msg = Config::from_json_str(text).unwrap_err().to_string();
+        assert!(msg.contains(key), "{text}: {msg}");
+    }
+}
+
+#[test]
 fn describe_has_the_contract_shape() {
     let d = Config::default().describe();
     let names: Vec<&str> = d["inputs"]
