@@ -217,7 +217,10 @@ impl FileConfig {
             serde_json::to_value(t)
                 .map_err(|e| Failure::Usage(format!("{}: {e}", path.display())))?
         };
-        let toml_text = (!path.extension().is_some_and(|e| e == "json")).then_some(&*text);
+        let toml_text = path
+            .extension()
+            .is_none_or(|e| e != "json")
+            .then_some(&*text);
         Self::from_value_with_source(path, &root, toml_text)
     }
 
