@@ -95,19 +95,27 @@ pub fn run(args: &FitArgs) -> Result<(), Failure> {
         })?),
         None => None,
     };
+    let started = Instant::now();
     let result = std::thread::scope(|scope| {
         // The prediction sites are not needed before the model is fitted: with a second thread
-        // they are read meanwhile (its work fills the gaps of the theta search).
+        // they are read meanwhile (its work fills the gaps of the theta search), else first,
+        // so that a bad predict file fails before the fit rather than after it.
         let predict_reader = (threads >= 2).then(|| scope.spawn(|| read_table(&args.predict)));
-        run_with(args, threads, out_file.as_mut(), || match predict_reader {
-            Some(reader) => reader.join().unwrap_or_else(|_| {
+        let read_first = match predict_reader {
+            Some(_) => None,
+            None => Some(read_table(&args.predict)?),
+        };
+        let predict_table = || match (predict_reader, read_first) {
+            (Some(reader), _) => reader.join().unwrap_or_else(|_| {
                 Err(Failure::Run(format!(
                     "{}: the reading thread failed",
                     args.predict.display()
                 )))
             }),
-            None => read_table(&args.predict),
-        })
+            (None, Some(table)) => Ok(table),
+            (None, None) => read_table(&args.predict),
+        };
+        run_with(args, threads, started, out_file.as_mut(), predict_table)
     });
     if let (Err(_), Some(path)) = (&result, &args.out) {
         let _ = std::fs::remove_file(path);
@@ -119,13 +127,15 @@ fn read_table(path: &Path) -> Result<Table, Failure> {
     Table::read(path, false).map_err(|e| Failure::Usage(e.to_string()))
 }
 
+/// The job after the output file is open; `started` is when reading began (the predict file
+/// may already have been read).
 fn run_with(
     args: &FitArgs,
     threads: usize,
+    started: Instant,
     out_file: Option<&mut std::fs::File>,
     predict_table: impl FnOnce() -> Result<Table, Failure>,
 ) -> Result<(), Failure> {
-    let started = Instant::now();
     let train = read_table(&args.train)?;
     if train.cols() < 2 {
         return Err(Failure::Usage(format!(
