@@ -18,3 +18,4 @@ pub mod space;
 pub mod strategy;
 pub mod table;
 pub mod testdata;
+pub mod worker;

@@ -30,9 +30,9 @@ use crate::report::write_summary;
 use crate::run::{BestPoint, Summary, JOURNAL_FILE, SUMMARY_FILE};
 use krigopt_evaluators::protocol::{
     lenient_f64_option, method, negotiate_version, parse_params, run_server, EvaluateParams,
-    EvaluateResult, InitializeParams, Num, Request, RpcError, Software,
+    InitializeParams, Num, Request, RpcError, Software,
 };
-use krigopt_evaluators::{EvalContext, EvalError, Evaluator, EvaluatorFactory};
+use krigopt_evaluators::{Evaluator, EvaluatorFactory};
 use serde::Deserialize;
 use serde_json::{json, Map, Value};
 use std::collections::{BTreeMap, HashSet, VecDeque};
@@ -623,49 +623,7 @@ impl Server {
         let Some(factory) = &self.factory else {
             return Err(RpcError::method_not_found(method::EVALUATE));
         };
-        let outputs = factory.problem().outputs.clone();
-        if self.instance.is_none() {
-            let inst = factory
-                .create()
-                .map_err(|e| RpcError::internal(format!("cannot create the evaluator: {e}")))?;
-            self.instance = Some(inst);
-        }
-        let ctx = EvalContext {
-            trial: p.trial,
-            replicate: p.replicate,
-        };
-        let result = match &mut self.instance {
-            Some(inst) => inst.evaluate_ctx(&p.x, p.seed, &ctx),
-            None => Err(EvalError::Fatal("no evaluator instance".into())),
-        };
-        let result = match result {
-            Ok(values) => match values.first() {
-                Some(y) if y.is_finite() => EvaluateResult::Ok {
-                    y: *y,
-                    outputs: outputs
-                        .iter()
-                        .skip(1)
-                        .zip(values.iter().skip(1))
-                        .map(|(k, v)| (k.clone(), *v))
-                        .collect(),
-                },
-                Some(_) => EvaluateResult::Failed {
-                    message: "non-finite objective".into(),
-                },
-                None => EvaluateResult::Failed {
-                    message: "the evaluator returned no values".into(),
-                },
-            },
-            Err(e) => {
-                if matches!(e, EvalError::Fatal(_)) {
-                    // Unusable now; the next evaluate makes a fresh instance.
-                    self.instance = None;
-                }
-                EvaluateResult::Failed {
-                    message: e.to_string(),
-                }
-            }
-        };
+        let result = crate::worker::evaluate(factory.as_ref(), &mut self.instance, &p)?;
         serde_json::to_value(&result)
             .map_err(|e| RpcError::internal(format!("result not serialisable: {e}")))
     }

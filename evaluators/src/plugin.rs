@@ -56,6 +56,8 @@ pub enum PluginError {
     },
     #[error("plugin file {} does not exist", path.display())]
     NoSuchFile { path: PathBuf },
+    #[error("plugin path {} is not a regular file (expected a shared library, .so)", path.display())]
+    NotAFile { path: PathBuf },
     #[error("cannot load plugin {}: {reason}", path.display())]
     Load { path: PathBuf, reason: String },
     #[error(
@@ -190,6 +192,8 @@ pub fn resolve(spec: &str) -> Result<PathBuf, PluginError> {
         let p = absolute(Path::new(spec));
         if p.is_file() {
             Ok(p)
+        } else if p.exists() {
+            Err(PluginError::NotAFile { path: p })
         } else {
             Err(PluginError::NoSuchFile { path: p })
         }
@@ -379,6 +383,9 @@ pub fn factory(spec: &str, config: &str) -> Result<PluginFactory, PluginError> {
 /// same library. The path is made absolute first.
 pub fn load(path: &Path) -> Result<&'static PluginLibrary, PluginError> {
     let path = absolute(path);
+    if path.exists() && !path.is_file() {
+        return Err(PluginError::NotAFile { path });
+    }
     if !path.is_file() {
         return Err(PluginError::NoSuchFile { path });
     }
@@ -394,13 +401,22 @@ pub fn load(path: &Path) -> Result<&'static PluginLibrary, PluginError> {
         Err(e) => {
             return Err(PluginError::Load {
                 path,
-                reason: e.to_string(),
+                reason: loader_reason(&e),
             })
         }
     };
     let lib: &'static PluginLibrary = Box::leak(Box::new(negotiate(&path, library)?));
     reg.insert(path, lib);
     Ok(lib)
+}
+
+/// libloading's error with the system's reason (`dlerror`), which its `Display` leaves out
+/// ("dlopen failed") and keeps as the error's source.
+fn loader_reason(e: &libloading::Error) -> String {
+    match std::error::Error::source(e) {
+        Some(cause) => format!("{e}: {cause}"),
+        None => e.to_string(),
+    }
 }
 
 /// Reads a static string field of the table.
@@ -432,7 +448,7 @@ fn negotiate(path: &Path, library: &'static Library) -> Result<PluginLibrary, Pl
         Err(e) => {
             return Err(PluginError::NoEntry {
                 path: path.to_path_buf(),
-                reason: e.to_string(),
+                reason: loader_reason(&e),
             })
         }
     };

@@ -498,3 +498,88 @@ fn panicking_plugin_fails_trials_and_the_run_completes() {
     );
     assert!(summary["best"]["y"].as_f64().is_some(), "{summary:#}");
 }
+
+/// testfns with `fault=abort` aborts the whole process where x0 > 2.5, as a segfaulting
+/// simulator would. With `--isolate` it runs in `krigopt worker` processes: each abort is a
+/// worker that died, its trial is retried once on a fresh worker (and aborts again), so those
+/// trials fail, every other result is kept and the run spends its budget.
+#[test]
+fn an_isolated_plugin_that_aborts_fails_trials_and_the_run_completes() {
+    let so = plugin_cdylib("krigopt-testfns");
+    let dir = scratch_dir("plugin-abort");
+    let out_dir = dir.join("run");
+    let budget = 20;
+    let out = run_timed(
+        &[
+            "run",
+            "--plugin",
+            path_str(&so),
+            "--isolate",
+            "--set",
+            "function=branin",
+            "--set",
+            "fault=abort",
+            "--set",
+            "fault_x0_above=2.5",
+            "--budget",
+            &budget.to_string(),
+            "--initial",
+            "10",
+            "--workers",
+            "2",
+            "--quiet",
+            "--out",
+            path_str(&out_dir),
+        ],
+        &[],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
+    let summary = stdout_json(&out);
+    let records = journal_results(&out_dir);
+    assert_eq!(records.len(), budget, "every trial is journaled");
+    let failed: Vec<&Value> = records.iter().filter(|r| r["status"] == "failed").collect();
+    assert!(
+        !failed.is_empty(),
+        "an LHS of 10 points puts some at x0 > 2.5"
+    );
+    for r in &failed {
+        assert!(
+            r["x"][0].as_f64().expect("x0") > 2.5,
+            "only x0 > 2.5 aborts: {r}"
+        );
+    }
+    for r in records.iter().filter(|r| r["status"] == "ok") {
+        assert!(r["x"][0].as_f64().expect("x0") <= 2.5, "{r}");
+    }
+    assert_eq!(summary["failures"].as_u64(), Some(failed.len() as u64));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    let config = std::fs::read_to_string(out_dir.join("config.toml")).expect("config.toml");
+    assert!(config.contains("isolate = true"), "{config}");
+}
+
+/// `--eval-timeout` cannot stop an in-process plugin; saying so beats hanging silently.
+#[test]
+fn eval_timeout_with_an_in_process_plugin_is_a_usage_error() {
+    let so = plugin_cdylib("krigopt-testfns");
+    let out = run_timed(
+        &[
+            "eval",
+            "--plugin",
+            path_str(&so),
+            "--x",
+            "1,2",
+            "--eval-timeout",
+            "2",
+        ],
+        &[],
+        LIMIT,
+    );
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--eval-timeout") && err.contains("--isolate"),
+        "{err}"
+    );
+}

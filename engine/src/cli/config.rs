@@ -52,6 +52,7 @@ pub struct RunTable {
     pub eval_timeout: Option<f64>,
     pub batch: Option<usize>,
     pub out: Option<String>,
+    pub isolate: Option<bool>,
 }
 
 /// A parsed configuration file (every table optional).
@@ -86,6 +87,7 @@ const RUN_KEYS: &[&str] = &[
     "eval_timeout",
     "batch",
     "out",
+    "isolate",
 ];
 
 /// Levenshtein distance, for "did you mean" suggestions.

@@ -18,7 +18,7 @@
 //!   "outputs":{...}, "replicates":[{"replicate":0, "seed":..., "y":..., "outputs":{...},
 //!   "status":"ok", "message":null, "wall_time":...}, ...]}`.
 
-use super::evaluator::{build_factory, EvaluatorArgs};
+use super::evaluator::{build_factory, EvaluatorArgs, Hosting};
 use super::Failure;
 use crate::optimizer::replicate_seed;
 use clap::Args;
@@ -163,7 +163,13 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
     let options = ev.options(&file)?;
     let timeout = ev.timeout(&file)?;
     // One point: one instance (one exec worker), and worker stderr goes to ours (no log dir).
-    let factory = build_factory(&choice, &options, file.problem.as_ref(), 1, timeout, None)?;
+    let hosting = Hosting {
+        workers: 1,
+        timeout,
+        log_dir: None,
+        isolate: ev.isolate(&file),
+    };
+    let factory = build_factory(&choice, &options, file.problem.as_ref(), hosting)?;
     let problem = factory.problem().clone();
     let x = parse_point(&args.x, &problem)?;
     let seed = args.seed.or(file.strategy.seed).unwrap_or(1);

@@ -36,9 +36,14 @@ pub struct EvaluatorArgs {
     /// Evaluator option override, `key=value` (value parsed as JSON, else a string).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub sets: Vec<String>,
-    /// Seconds allowed for one evaluation (exec and one-shot evaluators).
+    /// Seconds allowed for one evaluation (exec, one-shot and --isolate plugin evaluators).
     #[arg(long, value_name = "SECS")]
     pub eval_timeout: Option<f64>,
+    /// Run the plugin in worker processes of its own (`krigopt worker`): a plugin that crashes,
+    /// hangs past --eval-timeout or exits fails one trial (retried once on a fresh worker)
+    /// instead of ending the run. Costs a pipe round trip per evaluation.
+    #[arg(long)]
+    pub isolate: bool,
 }
 
 /// The evaluator a run uses, as recorded in `config.toml`.
@@ -60,10 +65,20 @@ impl EvaluatorArgs {
         }
     }
 
-    /// Flags over the file's `[run]` table; the microgrid plugin when nothing is chosen.
+    /// Whether the plugin runs in worker processes (`--isolate` or `[run] isolate = true`).
+    pub fn isolate(&self, file: &FileConfig) -> bool {
+        self.isolate || file.run.isolate.unwrap_or(false)
+    }
+
+    /// Flags over the file's `[run]` table; the microgrid plugin when nothing is chosen. A
+    /// plugin given as a path is made absolute, so that `config.toml` reruns from anywhere.
     pub fn choice(&self, file: &FileConfig) -> Result<EvaluatorChoice, Failure> {
         if let Some(p) = &self.plugin {
-            return Ok(EvaluatorChoice::Plugin(p.clone()));
+            let spec = match plugin::is_path_spec(p) {
+                true => plugin::resolve(p).map_or_else(|_| p.clone(), |a| a.display().to_string()),
+                false => p.clone(),
+            };
+            return Ok(EvaluatorChoice::Plugin(spec));
         }
         if let Some(c) = &self.exec {
             return Ok(EvaluatorChoice::Exec(c.clone()));
@@ -131,17 +146,58 @@ fn user_inputs(problem: Option<&ProblemTable>) -> Option<Vec<Input>> {
     )
 }
 
-/// Builds the evaluator factory. `workers` is the number of parallel instances wanted (exec
-/// starts that many processes); `log_dir` receives external workers' stderr.
+/// How the evaluator runs, beside what it is.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Hosting<'a> {
+    /// Parallel instances wanted (exec starts that many processes).
+    pub workers: usize,
+    pub timeout: Option<Duration>,
+    /// Receives external workers' stderr.
+    pub log_dir: Option<&'a Path>,
+    /// A plugin runs behind `krigopt worker` processes instead of in this one.
+    pub isolate: bool,
+}
+
+/// Builds the evaluator factory.
 pub fn build_factory(
     choice: &EvaluatorChoice,
     options: &serde_json::Map<String, Value>,
     problem: Option<&ProblemTable>,
-    workers: usize,
-    timeout: Option<Duration>,
-    log_dir: Option<&Path>,
+    hosting: Hosting<'_>,
 ) -> Result<Box<dyn EvaluatorFactory>, Failure> {
     let usage = Failure::Usage;
+    let Hosting {
+        workers,
+        timeout,
+        log_dir,
+        isolate,
+    } = hosting;
+    if isolate && !matches!(choice, EvaluatorChoice::Plugin(_)) {
+        return Err(usage(
+            "--isolate applies to plugins: exec and one-shot evaluators already run in processes \
+             of their own, built-ins cannot crash"
+                .into(),
+        ));
+    }
+    if let (EvaluatorChoice::Plugin(spec), true) = (choice, isolate) {
+        let path = plugin::resolve(spec).map_err(|e| usage(e.to_string()))?;
+        let exe = std::env::current_exe()
+            .map_err(|e| Failure::Run(format!("cannot find krigopt's own executable: {e}")))?;
+        let command = format!(
+            "exec {} worker --plugin {}",
+            shell_quote(&exe.display().to_string()),
+            shell_quote(&path.display().to_string())
+        );
+        return build_factory(
+            &EvaluatorChoice::Exec(command),
+            options,
+            problem,
+            Hosting {
+                isolate: false,
+                ..hosting
+            },
+        );
+    }
     match choice {
         EvaluatorChoice::Builtin(name) => {
             let mut dim = None;
@@ -165,6 +221,13 @@ pub fn build_factory(
             Ok(Box::new(f))
         }
         EvaluatorChoice::Plugin(spec) => {
+            if timeout.is_some() {
+                return Err(usage(
+                    "--eval-timeout cannot interrupt a plugin running in this process; add \
+                     --isolate to run it in worker processes that can be stopped"
+                        .into(),
+                ));
+            }
             let text = Value::Object(options.clone()).to_string();
             let f = plugin::factory(spec, &text).map_err(|e| usage(e.to_string()))?;
             Ok(Box::new(f))
@@ -204,6 +267,11 @@ pub fn build_factory(
             Ok(Box::new(f))
         }
     }
+}
+
+/// `s` as one word for `sh`: single quotes, with each `'` written `'\''`.
+fn shell_quote(s: &str) -> String {
+    format!("'{}'", s.replace('\'', r"'\''"))
 }
 
 /// The optimizer's space for a problem.

@@ -15,6 +15,7 @@ pub mod reproduce;
 pub mod run;
 pub mod serve;
 mod values;
+pub mod worker;
 
 use clap::{Parser, Subcommand};
 
@@ -70,6 +71,9 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// The paper's experiments on the microgrid model: tables and figures beside its values.
     Reproduce(Box<reproduce::ReproduceArgs>),
+    /// A plugin as an exec-protocol worker on stdin/stdout, in a process of its own (what
+    /// `run --plugin NAME --isolate` starts).
+    Worker(worker::WorkerArgs),
 }
 
 /// Runs the parsed command.
@@ -82,5 +86,6 @@ pub fn dispatch(cli: Cli) -> Result<(), Failure> {
         Command::Fit(args) => fit::run(&args),
         Command::Bench(args) => bench::run(&args),
         Command::Reproduce(args) => reproduce::run(&args),
+        Command::Worker(args) => worker::run(&args),
     }
 }

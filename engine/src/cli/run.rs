@@ -1,7 +1,7 @@
 //! `krigopt run`: optimize with an evaluator, writing the output folder of CLI.md.
 
 use super::config::FileConfig;
-use super::evaluator::{build_factory, space_of, EvaluatorArgs, EvaluatorChoice};
+use super::evaluator::{build_factory, space_of, EvaluatorArgs, EvaluatorChoice, Hosting};
 use super::options::{StrategyArgs, StrategySection};
 use super::Failure;
 use crate::checkpoint;
@@ -66,6 +66,7 @@ struct Effective {
     repeats: usize,
     batch: usize,
     eval_timeout: Option<f64>,
+    isolate: bool,
     file: FileConfig,
     options: serde_json::Map<String, Value>,
 }
@@ -87,6 +88,9 @@ fn config_toml(e: &Effective, workers: usize, out: &Path) -> Result<String, Fail
     });
     if let Some(t) = e.eval_timeout {
         run["eval_timeout"] = json!(t);
+    }
+    if e.isolate {
+        run["isolate"] = json!(true);
     }
     let mut doc = json!({
         "run": run,
@@ -196,13 +200,17 @@ pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
         .max(1);
     std::fs::create_dir_all(&out).map_err(|e| io_err(&out, e))?;
     let log_dir = out.join("workers");
+    let isolate = evaluator_args.isolate(&file);
     let factory = build_factory(
         &choice,
         &options,
         file.problem.as_ref(),
-        workers,
-        timeout,
-        Some(&log_dir),
+        Hosting {
+            workers,
+            timeout,
+            log_dir: Some(&log_dir),
+            isolate,
+        },
     )?;
     let problem = factory.problem().clone();
     let space = space_of(&problem)?;
@@ -223,6 +231,7 @@ pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
             .unwrap_or(1)
             .max(1),
         eval_timeout: timeout.map(|t| t.as_secs_f64()),
+        isolate,
         strategy,
         file,
         options,

@@ -5,7 +5,7 @@
 //! stderr — never a server that fails on its first `ask`.
 
 use super::config::{apply_sets, FileConfig, ProblemTable};
-use super::evaluator::{build_factory, space_of, EvaluatorChoice};
+use super::evaluator::{build_factory, space_of, EvaluatorChoice, Hosting};
 use super::options::StrategyArgs;
 use super::Failure;
 use crate::checkpoint;
@@ -101,9 +101,10 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
             &EvaluatorChoice::Plugin(spec.clone()),
             &options,
             None,
-            1,
-            None,
-            None,
+            Hosting {
+                workers: 1,
+                ..Hosting::default()
+            },
         )?;
         defaults = f.problem().run_defaults.clone();
         let space = space_of(f.problem())?;

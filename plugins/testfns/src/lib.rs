@@ -23,7 +23,8 @@
 //!
 //! - `fault`: `"panic"` (evaluate panics → `KRIGOPT_FATAL`), `"fatal"` (returns
 //!   `EvalFailure::Fatal`), `"fail"` (returns `EvalFailure::Failed` → `KRIGOPT_EVAL_FAILED`),
-//!   `"nan"` (writes NaN and returns OK).
+//!   `"nan"` (writes NaN and returns OK), `"abort"` (aborts the process, as a segfaulting
+//!   simulator would: only a host that isolates the plugin survives it).
 //! - `fault_x0_above`: the fault happens only where `x[0] > fault_x0_above` (default: everywhere).
 //!
 //! An unknown key is an error naming it and listing the known keys (PLUGIN_ABI.md).
@@ -44,6 +45,7 @@ pub enum Fault {
     Fatal,
     Fail,
     Nan,
+    Abort,
 }
 
 impl Fault {
@@ -53,8 +55,9 @@ impl Fault {
             "fatal" => Ok(Fault::Fatal),
             "fail" => Ok(Fault::Fail),
             "nan" => Ok(Fault::Nan),
+            "abort" => Ok(Fault::Abort),
             other => Err(format!(
-                "unknown fault `{other}`; known: panic, fatal, fail, nan"
+                "unknown fault `{other}`; known: panic, fatal, fail, nan, abort"
             )),
         }
     }
@@ -65,6 +68,7 @@ impl Fault {
             Fault::Fatal => "fatal",
             Fault::Fail => "fail",
             Fault::Nan => "nan",
+            Fault::Abort => "abort",
         }
     }
 }
@@ -164,6 +168,7 @@ impl Plugin for TestFns {
                         y[0] = f64::NAN;
                         return Ok(());
                     }
+                    Fault::Abort => std::process::abort(),
                 }
             }
         }
