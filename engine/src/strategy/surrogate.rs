@@ -163,6 +163,25 @@ pub struct Surrogate {
 }
 
 impl SurrogateSettings {
+    /// The kriging data: `y` transformed, and points told more than once (a warm start given
+    /// twice, a re-evaluated noisy point) merged into one site with their mean, since an
+    /// interpolating model cannot pass through two values at one site (duplicate sites make R
+    /// singular, and the fit would fail for the rest of the run). None when fewer distinct
+    /// sites remain than the regression needs.
+    fn training_set(
+        &self,
+        x: &[Vec<f64>],
+        y: &[f64],
+        dim: usize,
+    ) -> Result<Option<TrainingSet>, KrigingError> {
+        let yt = self.y_transform.apply(y);
+        let (flat, ym) = merge_duplicate_sites(x, &yt);
+        if ym.len() < self.regression.n_terms(dim).max(2) {
+            return Ok(None);
+        }
+        TrainingSet::new(&flat, &ym, dim).map(Some)
+    }
+
     fn spec_with(&self, correlation: Correlation) -> KrigingSpec {
         KrigingSpec {
             regression: self.regression,
@@ -185,13 +204,9 @@ impl SurrogateSettings {
             Some(r) => r.len(),
             None => return Ok(None),
         };
-        let p = self.regression.n_terms(dim);
-        if x.len() < p.max(2) {
+        let Some(data) = self.training_set(x, y, dim)? else {
             return Ok(None);
-        }
-        let yt = self.y_transform.apply(y);
-        let flat: Vec<f64> = x.iter().flatten().copied().collect();
-        let data = TrainingSet::new(&flat, &yt, dim)?;
+        };
         let mut best = self.fit_family(&data, seed, self.correlation)?;
         for &family in &self.alternative_correlations {
             // An alternative that cannot be fitted is skipped: the main family decides.
@@ -302,12 +317,9 @@ impl SurrogateSettings {
             Some(r) => r.len(),
             None => return Ok(None),
         };
-        if x.len() < self.regression.n_terms(dim).max(2) {
+        let Some(data) = self.training_set(x, y, dim)? else {
             return Ok(None);
-        }
-        let yt = self.y_transform.apply(y);
-        let flat: Vec<f64> = x.iter().flatten().copied().collect();
-        let data = TrainingSet::new(&flat, &yt, dim)?;
+        };
         let mut spec = self.spec_with(memory.correlation);
         spec.nugget = fixed_nugget(memory.nugget);
         let (model, report) = fit(&data, &spec, &ThetaChoice::Fixed(memory.theta.clone()))?;
@@ -328,9 +340,12 @@ impl SurrogateSettings {
         y: &[f64],
     ) -> Result<Surrogate, KrigingError> {
         let dim = base.model.dim;
-        let yt = self.y_transform.apply(y);
-        let flat: Vec<f64> = x.iter().flatten().copied().collect();
-        let data = TrainingSet::new(&flat, &yt, dim)?;
+        let data = self
+            .training_set(x, y, dim)?
+            .ok_or(KrigingError::TooFewSites {
+                n: x.len(),
+                needed: self.regression.n_terms(dim).max(2),
+            })?;
         let mut spec = self.spec_with(base.model.correlation);
         spec.nugget = fixed_nugget(base.model.nugget);
         let (model, report) = fit(&data, &spec, &ThetaChoice::Fixed(base.theta.clone()))?;
@@ -353,9 +368,72 @@ fn fixed_nugget(value: f64) -> Nugget {
     }
 }
 
+/// The rows of `x` flattened, and `y`, with rows that are equal merged into the first one
+/// (its y the mean of theirs). Rows are compared by value (`-0.0 == 0.0`).
+fn merge_duplicate_sites(x: &[Vec<f64>], y: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let key = |row: &[f64]| {
+        row.iter()
+            .map(|v| (v + 0.0).to_bits())
+            .collect::<Vec<u64>>()
+    };
+    let mut first: std::collections::HashMap<Vec<u64>, usize> =
+        std::collections::HashMap::with_capacity(x.len());
+    let mut flat = Vec::with_capacity(x.len() * x.first().map_or(0, Vec::len));
+    let (mut sum, mut count): (Vec<f64>, Vec<usize>) = (Vec::new(), Vec::new());
+    for (row, &v) in x.iter().zip(y) {
+        match first.entry(key(row)) {
+            std::collections::hash_map::Entry::Occupied(e) => {
+                sum[*e.get()] += v;
+                count[*e.get()] += 1;
+            }
+            std::collections::hash_map::Entry::Vacant(e) => {
+                e.insert(sum.len());
+                flat.extend_from_slice(row);
+                sum.push(v);
+                count.push(1);
+            }
+        }
+    }
+    let mean = sum.iter().zip(&count).map(|(s, &c)| s / c as f64).collect();
+    (flat, mean)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn points_told_twice_are_one_site_with_their_mean() {
+        // 12 distinct points in 2-D, then the 4th again with another value: the fit must not
+        // fail (duplicate sites make R singular) and the model passes through the mean (to the
+        // default nugget).
+        let mut x: Vec<Vec<f64>> = (0..12)
+            .map(|i| {
+                let t = i as f64;
+                vec![(t * 0.618_034).fract(), (t * 0.414_214).fract()]
+            })
+            .collect();
+        let f = |p: &[f64]| (3.0 * p[0]).sin() + p[1] * p[1];
+        let mut y: Vec<f64> = x.iter().map(|p| f(p)).collect();
+        x.push(x[3].clone());
+        y.push(y[3] + 1.0);
+        let settings = SurrogateSettings {
+            y_transform: YTransform::None,
+            ..SurrogateSettings::default()
+        };
+        let s = settings.fit(&x, &y, 1).unwrap().expect("a model");
+        let at = s.model.predict(&x[3]);
+        assert!(
+            (at - (y[3] + 0.5)).abs() < 1e-4,
+            "{at} vs mean {}",
+            y[3] + 0.5
+        );
+        let (flat, ym) = merge_duplicate_sites(&x, &y);
+        assert_eq!((flat.len(), ym.len()), (24, 12));
+        // -0.0 and 0.0 are one site.
+        let (_, ym) = merge_duplicate_sites(&[vec![0.0], vec![-0.0]], &[1.0, 3.0]);
+        assert_eq!(ym, vec![2.0]);
+    }
 
     #[test]
     fn theta_is_searched_when_the_data_grows_or_shrinks() {
