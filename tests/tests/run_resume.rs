@@ -324,3 +324,54 @@ fn progress_always_writes_lines_when_stderr_is_not_a_terminal() {
     assert!(out.status.success(), "{}", describe(&out));
     assert!(!String::from_utf8_lossy(&out.stderr).contains("progress:"));
 }
+
+/// A checkpoint copied from another run (here: another seed) is refused instead of resumed
+/// over this run's journal and summary; flags that would change a resumed run are refused too.
+#[test]
+fn a_checkpoint_from_another_run_and_flags_on_resume_are_refused() {
+    let a = scratch_dir("resume-mine");
+    let b = scratch_dir("resume-other");
+    for (dir, seed) in [(&a, "1"), (&b, "2")] {
+        let out = krigopt(&[
+            "run",
+            "--builtin",
+            "branin",
+            "--budget",
+            "12",
+            "--seed",
+            seed,
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", describe(&out));
+    }
+    let summary = std::fs::read(a.join("summary.json")).unwrap();
+    std::fs::copy(b.join("checkpoint.bin"), a.join("checkpoint.bin")).unwrap();
+    let out = krigopt(&["run", "--resume", a.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("checkpoint.bin") && e.contains("seed 2 in the checkpoint, 1 in config.toml"),
+        "{e}"
+    );
+    assert_eq!(
+        std::fs::read(a.join("summary.json")).unwrap(),
+        summary,
+        "summary untouched"
+    );
+
+    let out = krigopt(&["run", "--resume", b.to_str().unwrap(), "--budget", "20"]);
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(e.contains("--budget cannot be given with --resume"), "{e}");
+    // What may change on resume still works.
+    let out = krigopt(&[
+        "run",
+        "--resume",
+        b.to_str().unwrap(),
+        "--workers",
+        "1",
+        "--quiet",
+    ]);
+    assert!(out.status.success(), "{}", describe(&out));
+}

@@ -148,6 +148,42 @@ fn io_err(path: &Path, e: std::io::Error) -> Failure {
     Failure::Run(format!("{}: {e}", path.display()))
 }
 
+/// `--resume` continues the run its folder describes; a flag that would change it is an error
+/// rather than silently ignored.
+fn reject_flags_ignored_on_resume(args: &RunArgs) -> Result<(), Failure> {
+    let s = &args.strategy;
+    let e = &args.evaluator;
+    let given: Vec<&str> = [
+        ("--strategy", s.strategy.is_some()),
+        ("--correlation", s.correlation.is_some()),
+        ("--preset", s.preset.is_some()),
+        ("--regression", s.regression.is_some()),
+        ("--y-transform", s.y_transform.is_some()),
+        ("--theta-refit-growth", s.theta_refit_growth.is_some()),
+        ("--initial", s.initial.is_some()),
+        ("--budget", s.budget.is_some()),
+        ("--design", s.design.is_some()),
+        ("--seed", s.seed.is_some()),
+        ("--repeats", args.repeats.is_some()),
+        ("--batch", args.batch.is_some()),
+        ("--warm-start", args.warm_start.is_some()),
+        ("--set", !e.sets.is_empty()),
+        ("--eval-timeout", e.eval_timeout.is_some()),
+        ("--isolate", e.isolate),
+    ]
+    .into_iter()
+    .filter_map(|(flag, on)| on.then_some(flag))
+    .collect();
+    if given.is_empty() {
+        return Ok(());
+    }
+    Err(Failure::Usage(format!(
+        "{} cannot be given with --resume: a resumed run continues exactly as its {CONFIG_FILE} \
+         and checkpoint describe it (only --workers, --quiet and --progress may change)",
+        given.join(", ")
+    )))
+}
+
 pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
     let resuming = args.resume.is_some();
     let (file, out) = match &args.resume {
@@ -179,6 +215,9 @@ pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
             (file, out)
         }
     };
+    if resuming {
+        reject_flags_ignored_on_resume(args)?;
+    }
     // On resume only the saved configuration counts: flags of the original run are in it.
     let evaluator_args = if resuming {
         EvaluatorArgs::default()
@@ -248,6 +287,46 @@ pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
                 ckpt_path.display(),
                 state.optimizer.space().dim(),
                 space.dim()
+            )));
+        }
+        // config.toml and the checkpoint must describe the same run: a checkpoint copied from
+        // another run, or a config.toml edited since, would otherwise be resumed silently
+        // (the checkpoint wins) and its results written over this run's summary.
+        let saved = effective.strategy.optimizer_config()?;
+        let found = state.optimizer.config();
+        if &saved != found {
+            let mut differ = Vec::new();
+            let mut field = |name: &str, a: String, b: String| {
+                if a != b {
+                    differ.push(format!(
+                        "{name} {b} in the checkpoint, {a} in {CONFIG_FILE}"
+                    ));
+                }
+            };
+            field(
+                "budget",
+                format!("{:?}", saved.budget),
+                format!("{:?}", found.budget),
+            );
+            field("seed", saved.seed.to_string(), found.seed.to_string());
+            field(
+                "initial",
+                saved.initial.to_string(),
+                found.initial.to_string(),
+            );
+            field(
+                "strategy",
+                saved.strategy.name().into(),
+                found.strategy.name().into(),
+            );
+            if differ.is_empty() {
+                differ.push("strategy or design settings differ".into());
+            }
+            return Err(Failure::Usage(format!(
+                "{}: the checkpoint is not this run's ({}); it was copied from another run or \
+                 {CONFIG_FILE} was edited. Nothing was changed.",
+                ckpt_path.display(),
+                differ.join("; ")
             )));
         }
         let recovered = recover_from_journal(&mut state, &out.join(JOURNAL_FILE))
