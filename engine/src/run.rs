@@ -393,6 +393,48 @@ fn tell_trial(
     Ok(())
 }
 
+/// Appends a result record for every trial told without being asked (a warm start), so that
+/// the journal holds every result of the run, not only the evaluated ones. Resuming skips
+/// them (they are not pending).
+pub fn journal_warm_start(state: &RunState, journal_path: &Path) -> Result<(), RunError> {
+    let mut best: Option<f64> = None;
+    let mut records = Vec::new();
+    for (k, t) in state.optimizer.trials().iter().enumerate() {
+        let (status, y, message) = match &t.status {
+            Status::Ok { y } => ("ok", Some(*y), None),
+            Status::Failed { message } => ("failed", None, Some(message.clone())),
+            _ => ("pending", None, None),
+        };
+        if let Some(v) = y {
+            best = Some(best.map_or(v, |b: f64| b.min(v)));
+        }
+        if t.origin != Origin::WarmStart {
+            continue;
+        }
+        records.push(Record::Result(ResultRecord {
+            trial: t.id,
+            x: t.x.clone(),
+            seed: t.seed,
+            origin: origin_name(t.origin).into(),
+            status: status.into(),
+            y,
+            outputs: BTreeMap::new(),
+            message,
+            replicates: 0,
+            wall_time: 0.0,
+            evaluations: k + 1,
+            best_y: best,
+            elapsed: 0.0,
+            diagnostics: serde_json::Value::Null,
+        }));
+    }
+    if records.is_empty() {
+        return Ok(());
+    }
+    Journal::open(journal_path)?.append(&records)?;
+    Ok(())
+}
+
 fn best_y(opt: &Optimizer) -> Option<f64> {
     opt.best().and_then(|t| match t.status {
         Status::Ok { y } => Some(y),

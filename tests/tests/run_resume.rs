@@ -375,3 +375,76 @@ fn a_checkpoint_from_another_run_and_flags_on_resume_are_refused() {
     ]);
     assert!(out.status.success(), "{}", describe(&out));
 }
+
+/// `--warm-start FILE.csv`: its rows are told before the run and journaled with origin
+/// `warm_start`; the file is recorded in config.toml; a file with as many rows as the budget,
+/// or a bad cell, is refused before a run folder is made.
+#[test]
+fn warm_start_rows_are_journaled_and_bad_files_leave_no_run_folder() {
+    let dir = scratch_dir("warm-start");
+    let csv = dir.join("known.csv");
+    std::fs::write(&csv, "x1,x2,y\n1.0,2.0,21.6\n-1.0,3.0,30.1\n3.0,4.0,nan\n").unwrap();
+    let run = dir.join("run");
+    let out = krigopt(&[
+        "run",
+        "--builtin",
+        "branin",
+        "--budget",
+        "12",
+        "--warm-start",
+        csv.to_str().unwrap(),
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", describe(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("known.csv:4:") && err.contains("failed trial"),
+        "{err}"
+    );
+    let warm: Vec<Value> = std::fs::read_to_string(run.join("journal.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<Value>(l).unwrap())
+        .filter(|r| r["kind"] == "result" && r["origin"] == "warm_start")
+        .collect();
+    assert_eq!(warm.len(), 3, "{warm:?}");
+    assert_eq!(warm[0]["y"], 21.6);
+    assert_eq!(warm[2]["status"], "failed");
+    let results = results(&run);
+    assert_eq!(
+        results.len(),
+        12,
+        "every trial of the budget journaled once"
+    );
+    let cfg = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(
+        cfg.contains("warm_start = ") && cfg.contains("known.csv"),
+        "{cfg}"
+    );
+
+    let run2 = dir.join("run2");
+    let many = dir.join("many.csv");
+    let rows: String = (0..6).map(|i| format!("{i}.5,{i}.25,{i}\n")).collect();
+    std::fs::write(&many, format!("x1,x2,y\n{rows}")).unwrap();
+    let out = krigopt(&[
+        "run",
+        "--builtin",
+        "branin",
+        "--budget",
+        "5",
+        "--initial",
+        "4",
+        "--warm-start",
+        many.to_str().unwrap(),
+        "--out",
+        run2.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("the budget is 5"));
+    assert!(
+        !run2.exists(),
+        "a refused warm start left {}",
+        run2.display()
+    );
+}

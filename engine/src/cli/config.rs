@@ -53,6 +53,7 @@ pub struct RunTable {
     pub batch: Option<usize>,
     pub out: Option<String>,
     pub isolate: Option<bool>,
+    pub warm_start: Option<String>,
 }
 
 /// A parsed configuration file (every table optional).
@@ -88,6 +89,7 @@ const RUN_KEYS: &[&str] = &[
     "batch",
     "out",
     "isolate",
+    "warm_start",
 ];
 
 /// Levenshtein distance, for "did you mean" suggestions.

@@ -8,8 +8,8 @@ use crate::checkpoint;
 use crate::optimizer::{Optimizer, Outcome};
 use crate::report::{write_convergence, write_summary};
 use crate::run::{
-    recover_from_journal, run, Progress, RunOptions, RunState, CHECKPOINT_FILE, CONFIG_FILE,
-    CONVERGENCE_FILE, JOURNAL_FILE, SUMMARY_FILE,
+    journal_warm_start, recover_from_journal, run, Progress, RunOptions, RunState, CHECKPOINT_FILE,
+    CONFIG_FILE, CONVERGENCE_FILE, JOURNAL_FILE, SUMMARY_FILE,
 };
 use crate::table::Table;
 use clap::{Args, ValueEnum};
@@ -67,6 +67,7 @@ struct Effective {
     batch: usize,
     eval_timeout: Option<f64>,
     isolate: bool,
+    warm_start: Option<PathBuf>,
     file: FileConfig,
     options: serde_json::Map<String, Value>,
 }
@@ -91,6 +92,9 @@ fn config_toml(e: &Effective, workers: usize, out: &Path) -> Result<String, Fail
     }
     if e.isolate {
         run["isolate"] = json!(true);
+    }
+    if let Some(w) = &e.warm_start {
+        run["warm_start"] = json!(w.display().to_string());
     }
     let mut doc = json!({
         "run": run,
@@ -185,6 +189,19 @@ fn reject_flags_ignored_on_resume(args: &RunArgs) -> Result<(), Failure> {
 }
 
 pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
+    let mut created = None;
+    let result = run_command_in(args, &mut created);
+    if let (Err(_), Some(dir)) = (&result, created) {
+        // A run refused before it started (bad design, warm start, evaluator) leaves no
+        // empty folder behind; anything written into it is kept.
+        let _ = std::fs::remove_dir(dir.join("workers"));
+        let _ = std::fs::remove_dir(&dir);
+    }
+    result
+}
+
+/// [`run_command`]; `created` is set to the output folder if this run created it.
+fn run_command_in(args: &RunArgs, created: &mut Option<PathBuf>) -> Result<(), Failure> {
     let resuming = args.resume.is_some();
     let (file, out) = match &args.resume {
         Some(dir) => {
@@ -237,9 +254,22 @@ pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
         .or(file.run.workers.filter(|_| !resuming))
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
+    if !out.exists() {
+        *created = Some(out.clone());
+    }
     std::fs::create_dir_all(&out).map_err(|e| io_err(&out, e))?;
     let log_dir = out.join("workers");
     let isolate = evaluator_args.isolate(&file);
+    // Absolute, so that config.toml reruns from anywhere; a resumed run has its warm start in
+    // the checkpoint already.
+    let warm_start_file: Option<PathBuf> = match resuming {
+        true => None,
+        false => args
+            .warm_start
+            .clone()
+            .or_else(|| file.run.warm_start.clone().map(PathBuf::from))
+            .map(|p| std::path::absolute(&p).unwrap_or(p)),
+    };
     let factory = build_factory(
         &choice,
         &options,
@@ -271,6 +301,7 @@ pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
             .max(1),
         eval_timeout: timeout.map(|t| t.as_secs_f64()),
         isolate,
+        warm_start: warm_start_file.clone(),
         strategy,
         file,
         options,
@@ -344,21 +375,27 @@ pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
         state
     } else {
         let config = effective.strategy.optimizer_config()?;
-        let optimizer = Optimizer::new(space, config).map_err(|e| Failure::Usage(e.to_string()))?;
+        let mut optimizer =
+            Optimizer::new(space, config).map_err(|e| Failure::Usage(e.to_string()))?;
+        // The warm start first: a bad file leaves no run folder behind.
+        if let Some(ws) = &warm_start_file {
+            warm_start(&mut optimizer, ws, args.quiet)?;
+        }
         std::fs::write(
             out.join(CONFIG_FILE),
             config_toml(&effective, workers, &out)?,
         )
         .map_err(|e| io_err(&out.join(CONFIG_FILE), e))?;
-        let mut state = RunState {
+        let state = RunState {
             optimizer,
             repeats: effective.repeats,
             batch: effective.batch,
             outputs: problem.outputs.clone(),
             elapsed_before: 0.0,
         };
-        if let Some(ws) = &args.warm_start {
-            warm_start(&mut state.optimizer, ws)?;
+        if warm_start_file.is_some() {
+            journal_warm_start(&state, &out.join(JOURNAL_FILE))
+                .map_err(|e| Failure::Run(e.to_string()))?;
         }
         checkpoint::save(&state, &ckpt_path).map_err(|e| Failure::Run(e.to_string()))?;
         state
@@ -414,9 +451,22 @@ pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
 }
 
 /// Tells the points of a CSV (input columns named like the problem's, then the objective).
-fn warm_start(opt: &mut Optimizer, path: &Path) -> Result<(), Failure> {
+/// Tells the rows of a CSV (inputs, then the objective) as trials that were not asked. A
+/// non-finite objective is told as a failed trial (a point known to break the simulator), and
+/// said so on stderr.
+fn warm_start(opt: &mut Optimizer, path: &Path, quiet: bool) -> Result<(), Failure> {
     let t = Table::read(path, true).map_err(|e| Failure::Usage(e.to_string()))?;
     let d = opt.space().dim();
+    if let Some(budget) = opt.config().budget {
+        if t.rows >= budget {
+            return Err(Failure::Usage(format!(
+                "{}: {} rows, but the budget is {budget} evaluations: the warm start would spend \
+                 all of it (raise --budget above the number of rows)",
+                path.display(),
+                t.rows
+            )));
+        }
+    }
     if t.cols() != d + 1 {
         return Err(Failure::Usage(format!(
             "{}: {} columns, expected the {d} inputs ({}) and the objective",
@@ -447,6 +497,13 @@ fn warm_start(opt: &mut Optimizer, path: &Path) -> Result<(), Failure> {
         let outcome = if y.is_finite() {
             Outcome::Value(y)
         } else {
+            if !quiet {
+                eprintln!(
+                    "{}:{}: the objective is {y}; the point is told as a failed trial",
+                    path.display(),
+                    t.lines[i]
+                );
+            }
             Outcome::Failed("non-finite objective (warm start)".into())
         };
         opt.tell_new(&row[..d], outcome)
