@@ -190,6 +190,13 @@ pub fn run(
             let res = res_rx
                 .recv()
                 .map_err(|_| RunError::Evaluator("all workers stopped".into()))?;
+            if let Err(EvalError::Unavailable(m)) = &res.outcome {
+                // Not told: the trial stays pending in the checkpoint for a resume.
+                return Err(RunError::Evaluator(format!(
+                    "trial {}: {m}; the run stopped (the trials in flight are left pending)",
+                    res.trial
+                )));
+            }
             if let Some(f) = inflight.get_mut(&res.trial) {
                 let slot = res.replicate as usize;
                 f.results[slot] = Some(res);

@@ -65,6 +65,11 @@ pub enum EvalError {
     /// The evaluator instance is unusable (caught panic, dead worker); the host recreates it.
     #[error("evaluator unusable: {0}")]
     Fatal(String),
+    /// No evaluation can run at all any more (every exec worker is dead and cannot be
+    /// restarted: a missing licence, a deleted program). Failing the rest of the budget would
+    /// waste it, so the run stops, leaving the trial pending for a resume.
+    #[error("evaluator unavailable: {0}")]
+    Unavailable(String),
 }
 
 /// Which trial and replicate an evaluation belongs to. Out-of-process evaluators pass it on

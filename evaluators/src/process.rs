@@ -1090,7 +1090,7 @@ impl Pool {
             let serving = st.slots.iter().any(|s| s.starting || !dead(s));
             if !serving {
                 if let Some(e) = own_start_failed {
-                    return (st, Err(EvalError::Fatal(e)));
+                    return (st, Err(EvalError::Unavailable(e)));
                 }
             }
             // Wake for a released slot, a finished start, or the end of a back-off.

@@ -689,7 +689,7 @@ fn touch(p: PathBuf) {
 }
 
 #[test]
-fn a_worker_that_cannot_restart_fails_trials_with_the_reason_and_backs_off() {
+fn a_worker_that_cannot_restart_is_unavailable_with_the_reason_and_backs_off() {
     if !have_python() {
         return;
     }
@@ -699,14 +699,18 @@ fn a_worker_that_cannot_restart_fails_trials_with_the_reason_and_backs_off() {
     assert_eq!(f.evaluate(&[0.5], 1, &ctx).unwrap(), vec![0.5]);
     touch(dir.join("fail-restarts"));
     touch(dir.join("crash"));
+    // No worker can serve: `Unavailable` (the run stops for a resume) rather than `Fatal`
+    // (which would fail trial after trial).
     match f.evaluate(&[0.5], 1, &ctx) {
-        Err(EvalError::Fatal(m)) => assert!(m.contains("licence server unavailable"), "{m}"),
-        other => panic!("expected Fatal, got {other:?}"),
+        Err(EvalError::Unavailable(m)) => {
+            assert!(m.contains("licence server unavailable"), "{m}")
+        }
+        other => panic!("expected Unavailable, got {other:?}"),
     }
     let t = Instant::now();
     assert!(matches!(
         f.evaluate(&[0.5], 1, &ctx),
-        Err(EvalError::Fatal(_))
+        Err(EvalError::Unavailable(_))
     ));
     assert!(
         t.elapsed() >= Duration::from_millis(150),

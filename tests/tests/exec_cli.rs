@@ -320,3 +320,80 @@ fn eval_through_an_exec_worker() {
     let mean = doc["y"].as_f64().expect("y");
     assert!((mean - (ys[0] + ys[1]) / 2.0).abs() < 1e-12, "{doc:#}");
 }
+
+/// A worker that dies after two evaluations and then cannot start again (a licence lost):
+/// instead of failing the rest of the budget, the run stops with exit 1, says how to resume,
+/// and keeps what was computed; once the worker can start again the resume completes.
+#[test]
+fn a_worker_that_cannot_be_restarted_stops_the_run_for_a_resume() {
+    if !have("python3") {
+        println!("SKIPPED: python3 not found");
+        return;
+    }
+    let dir = scratch_dir("exec-norestart");
+    let script = dir.join("licensed.py");
+    std::fs::write(
+        &script,
+        r#"import json, os, sys
+marker = sys.argv[1]
+if os.environ.get("LICENSED") != "1":
+    if os.path.exists(marker):
+        sys.stderr.write("cannot get a licence\n"); sys.exit(4)
+    open(marker, "w").write("used")
+n = 0
+for line in sys.stdin:
+    m = json.loads(line); i = m["id"]
+    if m["method"] == "initialize":
+        r = {"problem": {"inputs": [{"name": "a", "lower": 0, "upper": 1}, {"name": "b", "lower": 0, "upper": 1}]}}
+    elif m["method"] == "evaluate":
+        n += 1
+        if os.environ.get("LICENSED") != "1" and n > 2:
+            os._exit(7)
+        x = m["params"]["x"]; r = {"status": "ok", "y": (x[0] - 0.3) ** 2 + (x[1] - 0.6) ** 2}
+    else:
+        r = None
+    sys.stdout.write(json.dumps({"jsonrpc": "2.0", "id": i, "result": r}) + "\n"); sys.stdout.flush()
+"#,
+    )
+    .unwrap();
+    let marker = dir.join("marker");
+    let cmd = format!("python3 {} {}", path_str(&script), path_str(&marker));
+    let out_dir = dir.join("run");
+    let args = [
+        "run",
+        "--exec",
+        &cmd,
+        "--budget",
+        "12",
+        "--workers",
+        "1",
+        "--quiet",
+        "--out",
+        path_str(&out_dir),
+    ];
+    let out = run_timed(&args, LIMIT);
+    assert_eq!(out.status.code(), Some(1), "{}", describe(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("cannot get a licence") && err.contains("--resume"),
+        "{err}"
+    );
+    assert_eq!(
+        journal_results(&out_dir).len(),
+        2,
+        "the two results are kept"
+    );
+    let resume = [
+        "run",
+        "--resume",
+        path_str(&out_dir),
+        "--workers",
+        "1",
+        "--quiet",
+    ];
+    let out = krigopt_timed(&resume, &[("LICENSED", "1")], LIMIT);
+    assert!(out.status.success(), "{}", describe(&out));
+    let results = journal_results(&out_dir);
+    assert_eq!(results.len(), 12, "{results:?}");
+    assert!(results.iter().all(|r| r["status"] == "ok"), "{results:?}");
+}
