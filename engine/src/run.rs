@@ -474,15 +474,10 @@ pub fn summary(state: &RunState, started: Instant, out_dir: &Path) -> Summary {
 
 /// Re-tells, from the journal, results the checkpoint does not have (a crash between the
 /// journal write and the checkpoint write). Returns how many were recovered.
-pub fn recover_from_journal(state: &mut RunState, journal_path: &Path) -> Result<usize, RunError> {
+pub fn recover_from_journal(opt: &mut Optimizer, journal_path: &Path) -> Result<usize, RunError> {
     let records = journal::read(journal_path)?;
     let mut recovered = 0;
-    let pending: HashMap<u64, ()> = state
-        .optimizer
-        .pending()
-        .into_iter()
-        .map(|t| (t, ()))
-        .collect();
+    let pending: HashMap<u64, ()> = opt.pending().into_iter().map(|t| (t, ())).collect();
     for r in records {
         if let Record::Result(res) = r {
             if !pending.contains_key(&res.trial) {
@@ -492,7 +487,7 @@ pub fn recover_from_journal(state: &mut RunState, journal_path: &Path) -> Result
                 ("ok", Some(y)) => Outcome::Value(y),
                 _ => Outcome::Failed(res.message.unwrap_or_else(|| "failed".into())),
             };
-            state.optimizer.tell(res.trial, outcome).map_err(|e| {
+            opt.tell(res.trial, outcome).map_err(|e| {
                 RunError::Inconsistent(format!(
                     "{}: trial {}: {e}",
                     journal_path.display(),

@@ -249,8 +249,8 @@ impl Server {
     fn dispatch(&mut self, req: &Request) -> Result<Value, RpcError> {
         match req.method.as_str() {
             method::INITIALIZE => self.initialize(req),
-            method::ASK => self.ask(req),
-            method::TELL => self.tell(req),
+            method::ASK => self.ask(req).and_then(|v| self.autosave().map(|()| v)),
+            method::TELL => self.tell(req).and_then(|v| self.autosave().map(|()| v)),
             method::BEST => {
                 object_params(req)?;
                 Ok(self.best_value())
@@ -626,6 +626,23 @@ impl Server {
         let result = crate::worker::evaluate(factory.as_ref(), &mut self.instance, &p)?;
         serde_json::to_value(&result)
             .map_err(|e| RpcError::internal(format!("result not serialisable: {e}")))
+    }
+
+    /// With an output folder, the state after every `ask` and `tell` goes to its
+    /// `checkpoint.bin`, so that a server killed mid-session (the driver's machine rebooted)
+    /// resumes with `--resume DIR` from its last answer. The journal is written first; a crash
+    /// between the two is repaired on resume from the journal.
+    fn autosave(&self) -> Result<(), RpcError> {
+        let Some(dir) = &self.out_dir else {
+            return Ok(());
+        };
+        let path = dir.join(crate::run::CHECKPOINT_FILE);
+        checkpoint::save(&self.optimizer, &path).map_err(|e| {
+            RpcError::internal(format!(
+                "the request was carried out but {} was not written: {e}",
+                path.display()
+            ))
+        })
     }
 
     /// The session's summary (the same document as `krigopt run`'s `summary.json`).

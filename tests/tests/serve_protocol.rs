@@ -740,3 +740,50 @@ fn bad_flags_and_files_exit_2_before_serving() {
         assert!(o.stdout.is_empty(), "{args:?}: {}", describe(&o));
     }
 }
+
+/// With `--out`, the state after every ask and tell is in the folder's checkpoint: a server
+/// killed mid-session (no `checkpoint` request, no shutdown) resumes with `--resume DIR`,
+/// keeping what was told and handing out the pending trial again.
+#[test]
+fn a_killed_session_resumes_from_its_out_folder() {
+    let dir = scratch_dir("serve-killed");
+    let space = branin_space(&dir);
+    let out = dir.join("out");
+    let mut a = Serve::start(&[
+        "--space",
+        space.to_str().unwrap(),
+        "--budget",
+        "10",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let asked = a.ok("ask", json!({"n": 3}));
+    for t in [0, 1] {
+        let x = xs(&asked["trials"][t]["x"]);
+        a.ok("tell", json!({"trial": t, "y": branin(&x)}));
+    }
+    a.child.kill().expect("kill -9");
+    let _ = a.child.wait();
+    assert!(out.join("checkpoint.bin").exists());
+
+    let mut b = Serve::start(&["--resume", out.to_str().unwrap()]);
+    let st = b.ok("status", json!({}));
+    assert_eq!(st["evaluations"], 2, "{st}");
+    assert_eq!(st["pending"], json!([2]), "{st}");
+    let again = b.ok("ask", json!({"n": 1}));
+    assert_eq!(again["trials"][0], asked["trials"][2], "{again}");
+    let x = xs(&again["trials"][0]["x"]);
+    b.ok("tell", json!({"trial": 2, "y": branin(&x)}));
+    let (status, _) = b.finish();
+    assert_eq!(status.code(), Some(0));
+    let journal = std::fs::read_to_string(out.join("journal.jsonl")).unwrap();
+    let trials: Vec<u64> = journal
+        .lines()
+        .map(|l| {
+            serde_json::from_str::<Value>(l).unwrap()["trial"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
+    assert_eq!(trials, vec![0, 1, 2], "{journal}");
+}

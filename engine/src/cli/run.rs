@@ -360,7 +360,7 @@ fn run_command_in(args: &RunArgs, created: &mut Option<PathBuf>) -> Result<(), F
                 differ.join("; ")
             )));
         }
-        let recovered = recover_from_journal(&mut state, &out.join(JOURNAL_FILE))
+        let recovered = recover_from_journal(&mut state.optimizer, &out.join(JOURNAL_FILE))
             .map_err(|e| Failure::Usage(e.to_string()))?;
         if !args.quiet {
             eprintln!(

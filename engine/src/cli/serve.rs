@@ -35,14 +35,16 @@ pub struct ServeArgs {
     pub sets: Vec<String>,
     #[command(flatten)]
     pub strategy: StrategyArgs,
-    /// Output folder: journal.jsonl (every told result) and summary.json (at the end).
+    /// Output folder: journal.jsonl (every told result), checkpoint.bin (the state after every
+    /// ask and tell) and summary.json (at the end).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// Continue from a checkpoint written by the `checkpoint` method (or a `krigopt run`
-    /// folder's checkpoint.bin); its strategy settings are used.
+    /// Continue from a checkpoint written by the `checkpoint` method, a `krigopt run` folder's
+    /// checkpoint.bin, or a session's --out folder (its journal then goes on, and results told
+    /// after its last checkpoint are recovered from it); its strategy settings are used.
     #[arg(
         long,
-        value_name = "FILE",
+        value_name = "FILE|DIR",
         conflicts_with_all = [
             "strategy", "correlation", "preset", "regression", "y_transform",
             "theta_refit_growth", "initial", "budget", "design", "seed",
@@ -125,9 +127,30 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
         }
     };
     let resumed = args.resume.is_some();
+    // `--resume DIR` is a session's output folder: its checkpoint, and its journal goes on.
+    let resume_dir = args.resume.as_ref().filter(|p| p.is_dir());
+    let out_dir = args.out.clone().or_else(|| resume_dir.cloned());
     let optimizer = match (&args.resume, space) {
-        (Some(ckpt), space) => {
-            let opt = load_checkpoint(ckpt)?;
+        (Some(given), space) => {
+            let ckpt = match resume_dir {
+                Some(dir) => dir.join(crate::run::CHECKPOINT_FILE),
+                None => given.clone(),
+            };
+            let ckpt = &ckpt;
+            let mut opt = load_checkpoint(ckpt)?;
+            if let Some(dir) = &out_dir {
+                // Results told after the last checkpoint (a crash in between) are in the
+                // journal: tell them again rather than hand their trials out twice.
+                let journal = dir.join(crate::run::JOURNAL_FILE);
+                let recovered = crate::run::recover_from_journal(&mut opt, &journal)
+                    .map_err(|e| Failure::Usage(e.to_string()))?;
+                if recovered > 0 && !args.quiet {
+                    eprintln!(
+                        "resuming: {recovered} result(s) recovered from {}",
+                        journal.display()
+                    );
+                }
+            }
             if let Some(space) = space {
                 if opt.space() != &space {
                     return Err(Failure::Usage(format!(
@@ -156,7 +179,7 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
     };
     let options = ServerOptions {
         evaluator: factory,
-        out_dir: args.out.clone(),
+        out_dir,
         resumed,
     };
     let mut server = Server::new(optimizer, options).map_err(|e| Failure::Usage(e.to_string()))?;
