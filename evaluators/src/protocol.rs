@@ -401,20 +401,76 @@ impl Rejection {
 /// Parses JSON like `serde_json::from_str`, but when that fails because of the non-standard
 /// literals `NaN`, `Infinity`, `-Infinity` (Python's default), retries with them replaced by
 /// `null`, `"inf"`, `"-inf"`. Strict JSON pays nothing extra.
+///
+/// A number too large for a double (`1e400`, valid JSON) is read as `"inf"` / `"-inf"` too,
+/// so that the request keeps its id and the field gets the ordinary non-finite handling
+/// instead of the whole line failing as a parse error.
 pub fn parse_json_lenient(text: &str) -> Result<Value, serde_json::Error> {
     match serde_json::from_str(text) {
         Ok(v) => Ok(v),
         Err(e) => {
+            let mut fixed = None;
             if text.contains("NaN") || text.contains("Infinity") {
-                if let Some(fixed) = replace_nonstandard_literals(text) {
-                    if let Ok(v) = serde_json::from_str(&fixed) {
-                        return Ok(v);
-                    }
+                fixed = replace_nonstandard_literals(text);
+            }
+            if e.to_string().starts_with("number out of range") {
+                let base = fixed.as_deref().unwrap_or(text);
+                fixed = replace_overflowing_numbers(base).or(fixed);
+            }
+            if let Some(fixed) = fixed {
+                if let Ok(v) = serde_json::from_str(&fixed) {
+                    return Ok(v);
                 }
             }
             Err(e)
         }
     }
+}
+
+/// Rewrites numbers outside string literals whose value overflows a double as `"inf"` or
+/// `"-inf"`; `None` if there were none.
+fn replace_overflowing_numbers(text: &str) -> Option<String> {
+    let bytes = text.as_bytes();
+    let mut out = String::with_capacity(text.len() + 8);
+    let (mut i, mut start, mut changed, mut in_string, mut escaped) = (0, 0, false, false, false);
+    while i < bytes.len() {
+        let b = bytes[i];
+        if in_string {
+            match (escaped, b) {
+                (true, _) => escaped = false,
+                (false, b'\\') => escaped = true,
+                (false, b'"') => in_string = false,
+                _ => {}
+            }
+            i += 1;
+            continue;
+        }
+        if b == b'"' {
+            in_string = true;
+            i += 1;
+            continue;
+        }
+        if b == b'-' || b.is_ascii_digit() {
+            let end = bytes[i..]
+                .iter()
+                .position(|c| !(c.is_ascii_digit() || b"+-.eE".contains(c)))
+                .map_or(bytes.len(), |k| i + k);
+            let token = &text[i..end];
+            if let Ok(v) = token.parse::<f64>() {
+                if v.is_infinite() {
+                    out.push_str(&text[start..i]);
+                    out.push_str(if v < 0.0 { "\"-inf\"" } else { "\"inf\"" });
+                    start = end;
+                    changed = true;
+                }
+            }
+            i = end;
+            continue;
+        }
+        i += 1;
+    }
+    out.push_str(&text[start..]);
+    changed.then_some(out)
 }
 
 /// Rewrites `NaN` / `Infinity` / `-Infinity` outside string literals; `None` if there were none.

@@ -487,6 +487,19 @@ fn nonstandard_literals_are_replaced_outside_strings_only() {
 }
 
 #[test]
+fn numbers_beyond_a_double_are_read_as_infinite_and_the_request_keeps_its_id() {
+    let v = parse_json_lenient(r#"{"y":1e400,"x":[-2E999,3.5],"s":"1e400","z":NaN}"#).unwrap();
+    assert_eq!(v["y"], Value::from("inf"));
+    assert_eq!(v["x"][0], Value::from("-inf"));
+    assert_eq!(v["x"][1], Value::from(3.5));
+    assert_eq!(v["s"], Value::from("1e400"));
+    assert_eq!(v["z"], Value::Null);
+    let req = parse_request(r#"{"jsonrpc":"2.0","id":7,"method":"tell","params":{"y":1e400}}"#)
+        .expect("a request, not a parse error");
+    assert_eq!(req.id, Id::Num(7));
+}
+
+#[test]
 fn run_server_answers_every_line_and_reads_on() {
     let mut input = String::new();
     input.push_str("{\"jsonrpc\":\"2.0\",\"id\":1,\"method\":\"echo\",\"params\":{\"v\":1.5}}\r\n");
