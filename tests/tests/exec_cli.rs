@@ -397,3 +397,88 @@ for line in sys.stdin:
     assert_eq!(results.len(), 12, "{results:?}");
     assert!(results.iter().all(|r| r["status"] == "ok"), "{results:?}");
 }
+
+/// A worker that declares `max_concurrency: 3` gets up to three requests at once even with
+/// `--workers 1` (PROTOCOL.md "exec"), and may answer them in any order.
+#[test]
+fn max_concurrency_puts_several_requests_in_flight_on_one_worker() {
+    if !have("python3") {
+        println!("SKIPPED: python3 not found");
+        return;
+    }
+    let dir = scratch_dir("exec-concurrency");
+    let script = dir.join("concurrent.py");
+    let record = dir.join("max_in_flight");
+    std::fs::write(
+        &script,
+        r#"import json, os, select, sys
+record = sys.argv[1]
+pending, most, buf = [], 0, b""
+def answer(i, r):
+    sys.stdout.write(json.dumps({"jsonrpc": "2.0", "id": i, "result": r}) + "\n"); sys.stdout.flush()
+def lines():
+    # Unbuffered reads: a buffered readline would hide lines from select().
+    global buf
+    while True:
+        while b"\n" in buf:
+            line, buf = buf.split(b"\n", 1)
+            yield line
+        ready, _, _ = select.select([0], [], [], 0.3)
+        if not ready:
+            yield None
+            continue
+        chunk = os.read(0, 65536)
+        if not chunk:
+            return
+        buf += chunk
+for line in lines():
+    if line is None:
+        # Quiet for a moment: answer what is waiting, the newest first.
+        for i, x in reversed(pending):
+            answer(i, {"status": "ok", "y": (x[0] - 0.3) ** 2 + (x[1] - 0.6) ** 2})
+        pending = []
+        continue
+    m = json.loads(line)
+    if m["method"] == "initialize":
+        answer(m["id"], {"problem": {"inputs": [{"name": "a", "lower": 0, "upper": 1},
+                                                {"name": "b", "lower": 0, "upper": 1}]},
+                         "capabilities": {"max_concurrency": 3}})
+    elif m["method"] == "evaluate":
+        pending.append((m["id"], m["params"]["x"]))
+        most = max(most, len(pending))
+        open(record, "w").write(str(most))
+    else:
+        answer(m["id"], None)
+"#,
+    )
+    .unwrap();
+    let cmd = format!("python3 {} {}", path_str(&script), path_str(&record));
+    let out_dir = dir.join("run");
+    let out = run_timed(
+        &[
+            "run",
+            "--exec",
+            &cmd,
+            "--workers",
+            "1",
+            "--budget",
+            "12",
+            "--initial",
+            "6",
+            "--batch",
+            "3",
+            "--quiet",
+            "--out",
+            path_str(&out_dir),
+        ],
+        LIMIT,
+    );
+    assert!(out.status.success(), "{}", describe(&out));
+    assert_eq!(journal_results(&out_dir).len(), 12);
+    let most: usize = std::fs::read_to_string(&record)
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    assert_eq!(most, 3, "requests in flight on the one worker");
+}

@@ -410,8 +410,15 @@ fn run_command_in(args: &RunArgs, created: &mut Option<PathBuf>) -> Result<(), F
             ProgressArg::Never => Progress::Never,
         }
     };
+    // Evaluations in flight: one per worker, except that an exec pool says how many it takes
+    // (workers × their max_concurrency; PROTOCOL.md "exec"), which --workers alone would cap.
+    let exec_pool = isolate || matches!(effective.choice, EvaluatorChoice::Exec(_));
+    let in_flight = match exec_pool {
+        true => factory.max_parallel().clamp(1, 1 << 16),
+        false => workers,
+    };
     let opts = RunOptions {
-        workers,
+        workers: in_flight,
         out_dir: out.clone(),
         progress,
     };
