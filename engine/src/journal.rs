@@ -136,9 +136,16 @@ impl Journal {
 /// Reads every complete record. A torn final line (no newline, not valid JSON) is skipped;
 /// a bad line elsewhere is an error naming the line.
 pub fn read(path: &Path) -> Result<Vec<Record>, JournalError> {
+    read_noting_skipped(path).map(|(records, _)| records)
+}
+
+/// [`read`], also returning the 1-based numbers of the lines skipped as torn writes (text that
+/// is not JSON; a crash mid-write leaves one, and reopening terminates it), so that a caller
+/// can say so instead of skipping them silently.
+pub fn read_noting_skipped(path: &Path) -> Result<(Vec<Record>, Vec<usize>), JournalError> {
     let text = match std::fs::read_to_string(path) {
         Ok(t) => t,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((Vec::new(), Vec::new())),
         Err(source) => {
             return Err(JournalError::Io {
                 path: path.to_path_buf(),
@@ -149,6 +156,7 @@ pub fn read(path: &Path) -> Result<Vec<Record>, JournalError> {
     let ends_clean = text.ends_with('\n');
     let lines: Vec<&str> = text.lines().collect();
     let mut out = Vec::with_capacity(lines.len());
+    let mut skipped = Vec::new();
     for (i, line) in lines.iter().enumerate() {
         if line.trim().is_empty() {
             continue;
@@ -162,6 +170,7 @@ pub fn read(path: &Path) -> Result<Vec<Record>, JournalError> {
                 let torn = (last && !ends_clean)
                     || serde_json::from_str::<serde_json::Value>(line).is_err();
                 if torn {
+                    skipped.push(i + 1);
                     continue;
                 }
                 return Err(JournalError::Parse {
@@ -172,7 +181,7 @@ pub fn read(path: &Path) -> Result<Vec<Record>, JournalError> {
             }
         }
     }
-    Ok(out)
+    Ok((out, skipped))
 }
 
 #[cfg(test)]

@@ -448,3 +448,37 @@ fn warm_start_rows_are_journaled_and_bad_files_leave_no_run_folder() {
         run2.display()
     );
 }
+
+/// A journal that lost results (its last line cut, a line garbled) is repaired on resume from
+/// the checkpoint, and the skipped line is named on stderr instead of passed over silently.
+#[test]
+fn resume_writes_back_results_the_journal_lost_and_names_skipped_lines() {
+    let dir = scratch_dir("journal-repair");
+    let out = krigopt(&[
+        "run",
+        "--builtin",
+        "branin",
+        "--budget",
+        "10",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", describe(&out));
+    let before = results(&dir);
+    let path = dir.join("journal.jsonl");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines: Vec<&str> = text.lines().collect();
+    let last = lines.pop().unwrap(); // the last trial's result record
+    assert!(last.contains("\"kind\":\"result\""), "{last}");
+    lines.insert(3, "this line is not JSON");
+    std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+    let out = krigopt(&["run", "--resume", dir.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", describe(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("line(s) 4 skipped"), "{err}");
+    assert!(
+        err.contains("1 result(s) the journal lacked were written back"),
+        "{err}"
+    );
+    assert_eq!(results(&dir), before, "the journal has every result again");
+}

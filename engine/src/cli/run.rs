@@ -360,7 +360,8 @@ fn run_command_in(args: &RunArgs, created: &mut Option<PathBuf>) -> Result<(), F
                 differ.join("; ")
             )));
         }
-        let recovered = recover_from_journal(&mut state.optimizer, &out.join(JOURNAL_FILE))
+        let journal_path = out.join(JOURNAL_FILE);
+        let recovery = recover_from_journal(&mut state.optimizer, &journal_path)
             .map_err(|e| Failure::Usage(e.to_string()))?;
         if !args.quiet {
             eprintln!(
@@ -368,9 +369,28 @@ fn run_command_in(args: &RunArgs, created: &mut Option<PathBuf>) -> Result<(), F
                  evaluate again",
                 out.display(),
                 state.optimizer.evaluations(),
-                recovered,
+                recovery.recovered,
                 state.optimizer.pending().len()
             );
+            if !recovery.skipped_lines.is_empty() {
+                eprintln!(
+                    "{}: line(s) {} skipped: not JSON (a write torn by a crash, or an edit)",
+                    journal_path.display(),
+                    recovery
+                        .skipped_lines
+                        .iter()
+                        .map(usize::to_string)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+            }
+            if recovery.restored > 0 {
+                eprintln!(
+                    "{}: {} result(s) the journal lacked were written back from the checkpoint",
+                    journal_path.display(),
+                    recovery.restored
+                );
+            }
         }
         state
     } else {

@@ -142,11 +142,12 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
                 // Results told after the last checkpoint (a crash in between) are in the
                 // journal: tell them again rather than hand their trials out twice.
                 let journal = dir.join(crate::run::JOURNAL_FILE);
-                let recovered = crate::run::recover_from_journal(&mut opt, &journal)
+                let recovery = crate::run::recover_from_journal(&mut opt, &journal)
                     .map_err(|e| Failure::Usage(e.to_string()))?;
-                if recovered > 0 && !args.quiet {
+                if recovery.recovered > 0 && !args.quiet {
                     eprintln!(
-                        "resuming: {recovered} result(s) recovered from {}",
+                        "resuming: {} result(s) recovered from {}",
+                        recovery.recovered,
                         journal.display()
                     );
                 }
