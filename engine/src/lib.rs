@@ -6,6 +6,7 @@
 pub mod checkpoint;
 pub mod cli;
 pub mod design;
+pub mod interrupt;
 pub mod journal;
 pub mod kriging;
 pub mod optimizer;

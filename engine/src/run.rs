@@ -71,6 +71,8 @@ pub enum RunError {
     Evaluator(String),
     #[error("{0}")]
     Inconsistent(String),
+    #[error("interrupted by {}", crate::interrupt::name(*signal))]
+    Interrupted { signal: i32 },
 }
 
 /// The summary written to `summary.json` and stdout.
@@ -187,9 +189,20 @@ pub fn run(
                     inflight.insert(asked.trial, InFlight { asked, results });
                 }
             }
-            let res = res_rx
-                .recv()
-                .map_err(|_| RunError::Evaluator("all workers stopped".into()))?;
+            let res = loop {
+                if let Some(signal) = crate::interrupt::received() {
+                    // Trials in flight stay pending (not told) for the resume.
+                    factory.interrupt();
+                    return Err(RunError::Interrupted { signal });
+                }
+                match res_rx.recv_timeout(std::time::Duration::from_millis(100)) {
+                    Ok(r) => break r,
+                    Err(mpsc::RecvTimeoutError::Timeout) => continue,
+                    Err(mpsc::RecvTimeoutError::Disconnected) => {
+                        return Err(RunError::Evaluator("all workers stopped".into()))
+                    }
+                }
+            };
             if let Err(EvalError::Unavailable(m)) = &res.outcome {
                 // Not told: the trial stays pending in the checkpoint for a resume.
                 return Err(RunError::Evaluator(format!(

@@ -111,4 +111,7 @@ pub trait EvaluatorFactory: Send + Sync {
     fn max_parallel(&self) -> usize {
         usize::MAX
     }
+    /// The run is stopping (a signal): end evaluations in flight if that is possible. Exec
+    /// pools shut their workers down; in-process evaluators cannot be stopped, and finish.
+    fn interrupt(&self) {}
 }

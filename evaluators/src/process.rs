@@ -1435,6 +1435,10 @@ impl EvaluatorFactory for ExecFactory {
         &self.pool.problem
     }
 
+    fn interrupt(&self) {
+        self.pool.shutdown();
+    }
+
     fn create(&self) -> Result<Box<dyn Evaluator>, EvalError> {
         Ok(Box::new(ExecEvaluator {
             pool: self.pool.clone(),

@@ -482,3 +482,97 @@ for line in lines():
         .unwrap();
     assert_eq!(most, 3, "requests in flight on the one worker");
 }
+
+/// Ctrl-C (SIGINT) while a worker hangs: the run stops with exit 130 and a resume hint, and the
+/// worker (in a process group of its own, which a terminal's Ctrl-C does not reach) is shut
+/// down instead of left running.
+#[test]
+fn sigint_stops_the_run_and_its_workers() {
+    if !have("python3") || !have("kill") {
+        println!("SKIPPED: python3 or kill not found");
+        return;
+    }
+    let dir = scratch_dir("exec-sigint");
+    let script = dir.join("hang.py");
+    let pid_file = dir.join("worker.pid");
+    std::fs::write(
+        &script,
+        r#"import json, os, sys, time
+for line in sys.stdin:
+    m = json.loads(line)
+    if m["method"] == "initialize":
+        r = {"problem": {"inputs": [{"name": "a", "lower": 0, "upper": 1}]}}
+    elif m["method"] == "evaluate":
+        open(sys.argv[1], "w").write(str(os.getpid()))
+        time.sleep(600)
+    else:
+        r = None
+    sys.stdout.write(json.dumps({"jsonrpc": "2.0", "id": m["id"], "result": r}) + "\n"); sys.stdout.flush()
+"#,
+    )
+    .unwrap();
+    let cmd = format!("python3 {} {}", path_str(&script), path_str(&pid_file));
+    let out_dir = dir.join("run");
+    let mut child = Command::new(krigopt_tests::krigopt_bin())
+        .args([
+            "run",
+            "--exec",
+            &cmd,
+            "--budget",
+            "6",
+            "--workers",
+            "1",
+            "--quiet",
+            "--out",
+        ])
+        .arg(&out_dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn krigopt run");
+    let deadline = std::time::Instant::now() + LIMIT;
+    while !pid_file.exists() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the worker never evaluated"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let worker: u32 = std::fs::read_to_string(&pid_file)
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    let sent = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(sent.success());
+    let status = loop {
+        if let Some(s) = child.try_wait().expect("wait") {
+            break s;
+        }
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("krigopt did not stop after SIGINT");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let mut err = String::new();
+    std::io::Read::read_to_string(&mut child.stderr.take().unwrap(), &mut err).unwrap();
+    assert_eq!(status.code(), Some(130), "{err}");
+    assert!(
+        err.contains("interrupted by SIGINT") && err.contains("--resume"),
+        "{err}"
+    );
+    // Gone, or a zombie waiting for init to reap it.
+    let alive = || {
+        std::fs::read_to_string(format!("/proc/{worker}/stat"))
+            .is_ok_and(|stat| !stat.split(") ").nth(1).unwrap_or("").starts_with('Z'))
+    };
+    let until = std::time::Instant::now() + Duration::from_secs(10);
+    while alive() && std::time::Instant::now() < until {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(!alive(), "worker {worker} still running");
+}

@@ -26,6 +26,8 @@ pub enum Failure {
     Usage(String),
     /// Something failed during the work itself: exit 1.
     Run(String),
+    /// Stopped by a signal: exit 128 + the signal's number, as a shell reports it.
+    Interrupted { signal: i32, message: String },
 }
 
 impl Failure {
@@ -33,12 +35,14 @@ impl Failure {
         match self {
             Failure::Usage(_) => 2,
             Failure::Run(_) => 1,
+            Failure::Interrupted { signal, .. } => 128 + signal,
         }
     }
 
     pub fn message(&self) -> &str {
         match self {
             Failure::Usage(m) | Failure::Run(m) => m,
+            Failure::Interrupted { message, .. } => message,
         }
     }
 }

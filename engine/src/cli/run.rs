@@ -8,8 +8,8 @@ use crate::checkpoint;
 use crate::optimizer::{Optimizer, Outcome};
 use crate::report::{write_convergence, write_summary};
 use crate::run::{
-    journal_warm_start, recover_from_journal, run, Progress, RunOptions, RunState, CHECKPOINT_FILE,
-    CONFIG_FILE, CONVERGENCE_FILE, JOURNAL_FILE, SUMMARY_FILE,
+    journal_warm_start, recover_from_journal, run, Progress, RunError, RunOptions, RunState,
+    CHECKPOINT_FILE, CONFIG_FILE, CONVERGENCE_FILE, JOURNAL_FILE, SUMMARY_FILE,
 };
 use crate::table::Table;
 use clap::{Args, ValueEnum};
@@ -442,14 +442,19 @@ fn run_command_in(args: &RunArgs, created: &mut Option<PathBuf>) -> Result<(), F
         out_dir: out.clone(),
         progress,
     };
+    crate::interrupt::install();
     let result = run(&mut state, factory.as_ref(), &opts);
     let summary = result.map_err(|e| {
-        Failure::Run(format!(
+        let message = format!(
             "{e}\n{} evaluations are saved in {}; continue with `krigopt run --resume {}`",
             state.optimizer.evaluations(),
             out.display(),
             out.display()
-        ))
+        );
+        match e {
+            RunError::Interrupted { signal } => Failure::Interrupted { signal, message },
+            _ => Failure::Run(message),
+        }
     })?;
     write_summary(&summary, &out.join(SUMMARY_FILE))
         .map_err(|e| io_err(&out.join(SUMMARY_FILE), e))?;
