@@ -218,8 +218,8 @@ fn one_and_two_threads_write_identical_predictions() {
     assert!(outputs[0].0 == outputs[1].0, "prediction files differ");
 }
 
-/// Runs `fit` on the given training text and extra flags; expects exit 2 and returns stderr.
-fn fit_error(tag: &str, train: &str, predict: &str, flags: &[&str]) -> String {
+/// Runs `fit` on the given training and predict texts (written to a scratch folder) and flags.
+fn fit_on(tag: &str, train: &str, predict: &str, flags: &[&str]) -> std::process::Output {
     let dir = scratch_dir(tag);
     let (tp, pp) = (dir.join("train.csv"), dir.join("predict.csv"));
     std::fs::write(&tp, train).unwrap();
@@ -232,9 +232,24 @@ fn fit_error(tag: &str, train: &str, predict: &str, flags: &[&str]) -> String {
         pp.to_str().unwrap(),
     ];
     args.extend_from_slice(flags);
-    let out = krigopt(&args);
+    krigopt(&args)
+}
+
+/// [`fit_on`], expecting exit 2; returns stderr.
+fn fit_error(tag: &str, train: &str, predict: &str, flags: &[&str]) -> String {
+    let out = fit_on(tag, train, predict, flags);
     assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
     String::from_utf8_lossy(&out.stderr).into_owned()
+}
+
+/// [`fit_on`], expecting success; returns stdout and stderr.
+fn fit_ok(tag: &str, train: &str, predict: &str, flags: &[&str]) -> (String, String) {
+    let out = fit_on(tag, train, predict, flags);
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
+    (
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 const GOOD: &str = "a,b,y\n0,0,1\n1,0,2\n0,1,3\n1,1,5\n0.5,0.2,2\n";
@@ -358,28 +373,6 @@ fn expg_search_keeps_the_exponent_in_its_domain() {
         .collect();
     assert_eq!(theta.len(), 3, "{err}");
     assert!(theta[2] > 0.0 && theta[2] <= 2.0, "exponent {}", theta[2]);
-}
-
-/// Runs `fit` on the given files and flags; expects success and returns stderr.
-fn fit_ok(tag: &str, train: &str, predict: &str, flags: &[&str]) -> (String, String) {
-    let dir = scratch_dir(tag);
-    let (tp, pp) = (dir.join("train.csv"), dir.join("predict.csv"));
-    std::fs::write(&tp, train).unwrap();
-    std::fs::write(&pp, predict).unwrap();
-    let mut args = vec![
-        "fit",
-        "--train",
-        tp.to_str().unwrap(),
-        "--predict",
-        pp.to_str().unwrap(),
-    ];
-    args.extend_from_slice(flags);
-    let out = krigopt(&args);
-    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
-    (
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
 }
 
 #[test]

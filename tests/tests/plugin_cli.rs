@@ -440,52 +440,59 @@ fn discovery_by_name_through_krigopt_plugin_path() {
     assert!(err.contains("libkrigopt_no_such_plugin.so"), "{err}");
 }
 
-/// testfns with `fault=panic` panics in evaluate where x0 > 2.5: those trials fail (the SDK
-/// catches the panic, the host recreates the instance) and the run still spends its budget.
-#[test]
-fn panicking_plugin_fails_trials_and_the_run_completes() {
+/// A 20-evaluation branin run of testfns with `fault` where x0 > 2.5 (plus `extra` flags):
+/// checks that exactly the trials at x0 > 2.5 failed, every trial is journaled and the run
+/// completed; returns the failed records and the run's stderr.
+fn run_with_fault(
+    tag: &str,
+    fault: &str,
+    extra: &[&str],
+) -> (Vec<Value>, String, std::path::PathBuf) {
     let so = plugin_cdylib("krigopt-testfns");
-    let dir = scratch_dir("plugin-panic");
-    let out_dir = dir.join("run");
+    let out_dir = scratch_dir(tag).join("run");
     let budget = 20;
-    let out = run_timed(
-        &[
-            "run",
-            "--plugin",
-            path_str(&so),
-            "--set",
-            "function=branin",
-            "--set",
-            "fault=panic",
-            "--set",
-            "fault_x0_above=2.5",
-            "--budget",
-            &budget.to_string(),
-            "--initial",
-            "10",
-            "--workers",
-            "2",
-            "--quiet",
-            "--out",
-            path_str(&out_dir),
-        ],
-        &[],
-        LIMIT,
-    );
+    let fault = format!("fault={fault}");
+    let budget_text = budget.to_string();
+    let mut args = vec![
+        "run",
+        "--plugin",
+        path_str(&so),
+        "--set",
+        "function=branin",
+        "--set",
+        &fault,
+        "--set",
+        "fault_x0_above=2.5",
+        "--budget",
+        &budget_text,
+        "--initial",
+        "10",
+        "--workers",
+        "2",
+        "--quiet",
+        "--out",
+        path_str(&out_dir),
+    ];
+    args.extend_from_slice(extra);
+    let out = run_timed(&args, &[], LIMIT);
     assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     let summary = stdout_json(&out);
     let records = journal_results(&out_dir);
     assert_eq!(records.len(), budget, "every trial is journaled");
-    let failed: Vec<&Value> = records.iter().filter(|r| r["status"] == "failed").collect();
+    let failed: Vec<Value> = records
+        .iter()
+        .filter(|r| r["status"] == "failed")
+        .cloned()
+        .collect();
     assert!(
         !failed.is_empty(),
         "an LHS of 10 points puts some at x0 > 2.5"
     );
     for r in &failed {
-        let x0 = r["x"][0].as_f64().expect("x0");
-        assert!(x0 > 2.5, "only x0 > 2.5 panics: {r}");
-        let m = r["message"].as_str().unwrap_or("");
-        assert!(m.contains("panic"), "the message says what happened: {r}");
+        assert!(
+            r["x"][0].as_f64().expect("x0") > 2.5,
+            "only x0 > 2.5 faults: {r}"
+        );
     }
     for r in records.iter().filter(|r| r["status"] == "ok") {
         assert!(r["x"][0].as_f64().expect("x0") <= 2.5, "{r}");
@@ -497,6 +504,22 @@ fn panicking_plugin_fails_trials_and_the_run_completes() {
         "{summary:#}"
     );
     assert!(summary["best"]["y"].as_f64().is_some(), "{summary:#}");
+    (
+        failed,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+        out_dir,
+    )
+}
+
+/// testfns with `fault=panic` panics in evaluate where x0 > 2.5: those trials fail (the SDK
+/// catches the panic, the host recreates the instance) and the run still spends its budget.
+#[test]
+fn panicking_plugin_fails_trials_and_the_run_completes() {
+    let (failed, _, _) = run_with_fault("plugin-panic", "panic", &[]);
+    for r in &failed {
+        let m = r["message"].as_str().unwrap_or("");
+        assert!(m.contains("panic"), "the message says what happened: {r}");
+    }
 }
 
 /// testfns with `fault=abort` aborts the whole process where x0 > 2.5, as a segfaulting
@@ -505,55 +528,7 @@ fn panicking_plugin_fails_trials_and_the_run_completes() {
 /// trials fail, every other result is kept and the run spends its budget.
 #[test]
 fn an_isolated_plugin_that_aborts_fails_trials_and_the_run_completes() {
-    let so = plugin_cdylib("krigopt-testfns");
-    let dir = scratch_dir("plugin-abort");
-    let out_dir = dir.join("run");
-    let budget = 20;
-    let out = run_timed(
-        &[
-            "run",
-            "--plugin",
-            path_str(&so),
-            "--isolate",
-            "--set",
-            "function=branin",
-            "--set",
-            "fault=abort",
-            "--set",
-            "fault_x0_above=2.5",
-            "--budget",
-            &budget.to_string(),
-            "--initial",
-            "10",
-            "--workers",
-            "2",
-            "--quiet",
-            "--out",
-            path_str(&out_dir),
-        ],
-        &[],
-        LIMIT,
-    );
-    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
-    let summary = stdout_json(&out);
-    let records = journal_results(&out_dir);
-    assert_eq!(records.len(), budget, "every trial is journaled");
-    let failed: Vec<&Value> = records.iter().filter(|r| r["status"] == "failed").collect();
-    assert!(
-        !failed.is_empty(),
-        "an LHS of 10 points puts some at x0 > 2.5"
-    );
-    for r in &failed {
-        assert!(
-            r["x"][0].as_f64().expect("x0") > 2.5,
-            "only x0 > 2.5 aborts: {r}"
-        );
-    }
-    for r in records.iter().filter(|r| r["status"] == "ok") {
-        assert!(r["x"][0].as_f64().expect("x0") <= 2.5, "{r}");
-    }
-    assert_eq!(summary["failures"].as_u64(), Some(failed.len() as u64));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let (_, err, out_dir) = run_with_fault("plugin-abort", "abort", &["--isolate"]);
     assert!(!err.contains("panicked"), "{err}");
     let config = std::fs::read_to_string(out_dir.join("config.toml")).expect("config.toml");
     assert!(config.contains("isolate = true"), "{config}");
