@@ -787,3 +787,27 @@ fn a_killed_session_resumes_from_its_out_folder() {
         .collect();
     assert_eq!(trials, vec![0, 1, 2], "{journal}");
 }
+
+/// A `krigopt run` folder is not a serve session folder: serve would overwrite its checkpoint
+/// with one `run --resume` cannot read, so it refuses and says what to do.
+#[test]
+fn a_run_folder_is_not_taken_as_a_serve_folder() {
+    let dir = scratch_dir("serve-run-folder");
+    let out = krigopt(&[
+        "run",
+        "--builtin",
+        "branin",
+        "--budget",
+        "6",
+        "--initial",
+        "4",
+        "--out",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(out.status.success(), "{}", describe(&out));
+    let o = krigopt(&["serve", "--resume", dir.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("krigopt run --resume"), "{e}");
+}

@@ -130,6 +130,20 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
     // `--resume DIR` is a session's output folder: its checkpoint, and its journal goes on.
     let resume_dir = args.resume.as_ref().filter(|p| p.is_dir());
     let out_dir = args.out.clone().or_else(|| resume_dir.cloned());
+    if let Some(dir) = out_dir
+        .as_ref()
+        .filter(|d| d.join(crate::run::CONFIG_FILE).exists())
+    {
+        // serve keeps its own checkpoint there, which `run --resume` could not read.
+        return Err(Failure::Usage(format!(
+            "{}: a `krigopt run` folder (it has {}); continue it with `krigopt run --resume {}`, \
+             or give serve another --out (a run's checkpoint.bin can be served with --resume \
+             FILE)",
+            dir.display(),
+            crate::run::CONFIG_FILE,
+            dir.display()
+        )));
+    }
     let optimizer = match (&args.resume, space) {
         (Some(given), space) => {
             let ckpt = match resume_dir {
