@@ -25,14 +25,17 @@ pub type FactoryBuilder =
 /// one evaluator instance, recreated after a fatal error.
 pub struct Worker<'b> {
     build: &'b FactoryBuilder,
+    /// What `initialize` announces as the evaluator.
+    evaluator: Software,
     factory: Option<Box<dyn EvaluatorFactory>>,
     instance: Option<Box<dyn Evaluator>>,
 }
 
 impl<'b> Worker<'b> {
-    pub fn new(build: &'b FactoryBuilder) -> Self {
+    pub fn new(build: &'b FactoryBuilder, evaluator: Software) -> Self {
         Worker {
             build,
+            evaluator,
             factory: None,
             instance: None,
         }
@@ -86,7 +89,7 @@ impl<'b> Worker<'b> {
         let problem = factory.problem();
         let result = ExecInitializeResult {
             protocol: Some(VersionChoice { version }),
-            evaluator: Some(Software::krigopt()),
+            evaluator: Some(self.evaluator.clone()),
             problem: Some(ProblemDecl {
                 inputs: Some(problem.inputs.iter().map(Into::into).collect()),
                 outputs: Some(

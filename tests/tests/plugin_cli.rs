@@ -558,3 +558,51 @@ fn eval_timeout_with_an_in_process_plugin_is_a_usage_error() {
         "{err}"
     );
 }
+
+/// `krigopt worker`: a plugin behind the exec protocol, driven directly with a script of
+/// requests (initialize with options, evaluate, a bad x, an unknown method, shutdown, EOF).
+#[test]
+fn worker_serves_a_plugin_over_the_exec_protocol() {
+    use std::io::Write;
+    let so = plugin_cdylib("krigopt-testfns");
+    let mut child = std::process::Command::new(krigopt_bin())
+        .args(["worker", "--plugin", path_str(&so)])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn krigopt worker");
+    let script = [
+        r#"{"jsonrpc":"2.0","id":1,"method":"initialize","params":{"protocol":{"versions":[1]},"options":{"function":"branin"}}}"#,
+        r#"{"jsonrpc":"2.0","id":2,"method":"evaluate","params":{"trial":0,"x":[3.141592653589793,2.275],"seed":1}}"#,
+        r#"{"jsonrpc":"2.0","id":3,"method":"evaluate","params":{"trial":1,"x":[1.0],"seed":1}}"#,
+        r#"{"jsonrpc":"2.0","id":4,"method":"ask","params":{}}"#,
+        r#"{"jsonrpc":"2.0","id":5,"method":"shutdown","params":{}}"#,
+    ];
+    let mut stdin = child.stdin.take().unwrap();
+    for line in script {
+        writeln!(stdin, "{line}").unwrap();
+    }
+    drop(stdin);
+    let out = child.wait_with_output().expect("worker output");
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
+    let replies: Vec<Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("JSON line"))
+        .collect();
+    assert_eq!(replies.len(), 5, "{replies:?}");
+    let init = &replies[0]["result"];
+    assert_eq!(init["protocol"]["version"], 1, "{init}");
+    assert_eq!(init["evaluator"]["name"], "testfns", "{init}");
+    assert_eq!(
+        init["problem"]["inputs"].as_array().map(Vec::len),
+        Some(2),
+        "{init}"
+    );
+    // Branin's global minimum, 0.397887 at (π, 2.275).
+    let y = replies[1]["result"]["y"].as_f64().expect("y");
+    assert!((y - 0.397_887).abs() < 1e-5, "{}", replies[1]);
+    assert_eq!(replies[2]["error"]["code"], -32602, "{}", replies[2]);
+    assert_eq!(replies[3]["error"]["code"], -32601, "{}", replies[3]);
+    assert_eq!(replies[4]["result"], Value::Null, "{}", replies[4]);
+}

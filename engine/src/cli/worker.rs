@@ -6,6 +6,7 @@ use super::Failure;
 use crate::worker::Worker;
 use clap::Args;
 use krigopt_evaluators::plugin;
+use krigopt_evaluators::protocol::Software;
 use krigopt_evaluators::EvaluatorFactory;
 
 #[derive(Args, Debug)]
@@ -18,7 +19,11 @@ pub struct WorkerArgs {
 
 pub fn run(args: &WorkerArgs) -> Result<(), Failure> {
     // Fails at once (exit 2) if the plugin cannot be found or loaded, before any request.
-    plugin::open(&args.plugin).map_err(|e| Failure::Usage(e.to_string()))?;
+    let library = plugin::open(&args.plugin).map_err(|e| Failure::Usage(e.to_string()))?;
+    let evaluator = Software {
+        name: library.info().name.clone(),
+        version: library.info().version.clone(),
+    };
     let spec = args.plugin.clone();
     let build = move |options: &serde_json::Map<String, serde_json::Value>| {
         let text = serde_json::Value::Object(options.clone()).to_string();
@@ -26,7 +31,7 @@ pub fn run(args: &WorkerArgs) -> Result<(), Failure> {
             .map(|f| Box::new(f) as Box<dyn EvaluatorFactory>)
             .map_err(|e| e.to_string())
     };
-    let mut worker = Worker::new(&build);
+    let mut worker = Worker::new(&build, evaluator);
     match worker.serve(std::io::stdin().lock(), std::io::stdout().lock()) {
         Ok(()) => Ok(()),
         // The engine closed the pipe: it is done with this worker.
