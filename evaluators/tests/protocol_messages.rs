@@ -544,3 +544,19 @@ fn run_server_answers_every_line_and_reads_on() {
         ]
     );
 }
+
+#[test]
+fn serde_messages_use_the_protocols_words() {
+    assert_eq!(
+        plain_serde_message("invalid value: integer `-1`, expected u64"),
+        "invalid value: `-1`, expected a whole number ≥ 0"
+    );
+    assert_eq!(
+        plain_serde_message("invalid type: null, expected struct RawEvaluateResult"),
+        "invalid type: null, expected an object"
+    );
+    assert_eq!(
+        plain_serde_message("invalid type: string \"x\", expected f64"),
+        "invalid type: string \"x\", expected a number"
+    );
+}

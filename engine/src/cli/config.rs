@@ -3,6 +3,7 @@
 //! untouched). Unknown keys are errors naming the key and the nearest known one.
 
 use super::Failure;
+use krigopt_evaluators::protocol::plain_serde_message;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::path::Path;
@@ -173,14 +174,15 @@ fn typed<T: serde::de::DeserializeOwned + Default>(
             let one = Value::Object([(key.clone(), value.clone())].into_iter().collect());
             serde_json::from_value::<T>(one).err().map(|e| (key, e))
         });
+        let plain = |e: &serde_json::Error| plain_serde_message(&e.to_string());
         Failure::Usage(match culprit {
             Some((key, e)) => {
                 let line = source
                     .and_then(|text| toml_key_line(text, name, key))
                     .map_or(String::new(), |l| format!(":{l}"));
-                format!("{}{line}: [{name}] {key}: {e}", path.display())
+                format!("{}{line}: [{name}] {key}: {}", path.display(), plain(&e))
             }
-            None => format!("{}: in [{name}]: {e}", path.display()),
+            None => format!("{}: in [{name}]: {}", path.display(), plain(&e)),
         })
     })
 }
