@@ -191,8 +191,10 @@ pub fn run(
             }
             let res = loop {
                 if let Some(signal) = crate::interrupt::received() {
-                    // Trials in flight stay pending (not told) for the resume.
                     factory.interrupt();
+                    drop(job_tx);
+                    tell_what_finished(state, &mut inflight, &res_rx, &mut journal, started)?;
+                    checkpoint::save(&*state, &ckpt_path)?;
                     return Err(RunError::Interrupted { signal });
                 }
                 match res_rx.recv_timeout(std::time::Duration::from_millis(100)) {
@@ -232,6 +234,39 @@ pub fn run(
     })
 }
 
+/// After an interrupt: waits for the evaluations in progress (the workers take no new job;
+/// an exec pool has been shut down, so its calls return at once) and tells, in trial order as
+/// always, the trials whose replicates all succeeded. The first trial missing a replicate or
+/// with a failed one (a failure may be the interrupt's own doing) and every later trial stay
+/// pending for the resume.
+fn tell_what_finished(
+    state: &mut RunState,
+    inflight: &mut BTreeMap<u64, InFlight>,
+    res_rx: &mpsc::Receiver<JobResult>,
+    journal: &mut Journal,
+    started: Instant,
+) -> Result<(), RunError> {
+    // Every worker thread drops its sender when it stops, which ends this loop.
+    while let Ok(res) = res_rx.recv() {
+        if let Some(f) = inflight.get_mut(&res.trial) {
+            let slot = res.replicate as usize;
+            f.results[slot] = Some(res);
+        }
+    }
+    while let Some(entry) = inflight.first_entry() {
+        let complete = entry
+            .get()
+            .results
+            .iter()
+            .all(|r| r.as_ref().is_some_and(|r| r.outcome.is_ok()));
+        if !complete {
+            break;
+        }
+        tell_trial(state, entry.remove(), journal, started)?;
+    }
+    Ok(())
+}
+
 /// The next trials to evaluate: the whole remaining design at once, then batches.
 fn next_asks(opt: &mut Optimizer, batch: usize) -> Vec<Asked> {
     if opt.budget_spent() {
@@ -254,11 +289,18 @@ fn worker(
     loop {
         let job = {
             let Ok(rx) = jobs.lock() else { return };
+            // Interrupted: the jobs still queued are left for the resume.
+            if crate::interrupt::received().is_some() {
+                return;
+            }
             match rx.recv() {
                 Ok(j) => j,
                 Err(_) => return,
             }
         };
+        if crate::interrupt::received().is_some() {
+            return;
+        }
         let t = Instant::now();
         let ctx = EvalContext {
             trial: job.trial,

@@ -606,3 +606,77 @@ fn worker_serves_a_plugin_over_the_exec_protocol() {
     assert_eq!(replies[3]["error"]["code"], -32601, "{}", replies[3]);
     assert_eq!(replies[4]["result"], Value::Null, "{}", replies[4]);
 }
+
+/// Ctrl-C while an in-process plugin evaluates a long design: the run stops after the
+/// evaluation in progress (not after the whole queued design), tells what finished, and the
+/// resume evaluates only the rest.
+#[test]
+fn sigint_with_an_in_process_plugin_stops_after_the_evaluation_in_progress() {
+    let so = plugin_cdylib("krigopt-testfns");
+    let out_dir = scratch_dir("plugin-sigint").join("run");
+    let mut child = std::process::Command::new(krigopt_bin())
+        .args([
+            "run",
+            "--plugin",
+            path_str(&so),
+            "--set",
+            "sleep_ms=400",
+            "--budget",
+            "16",
+        ])
+        .args([
+            "--initial",
+            "12",
+            "--workers",
+            "1",
+            "--quiet",
+            "--out",
+            path_str(&out_dir),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn krigopt run");
+    let deadline = std::time::Instant::now() + LIMIT;
+    let told = || {
+        std::fs::read_to_string(out_dir.join("journal.jsonl")).map_or(0, |t| {
+            t.lines()
+                .filter(|l| l.contains("\"kind\":\"result\""))
+                .count()
+        })
+    };
+    while told() < 2 {
+        assert!(std::time::Instant::now() < deadline, "no results");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let sent = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .expect("kill");
+    assert!(sent.success());
+    let at = std::time::Instant::now();
+    let status = child.wait().expect("wait");
+    let waited = at.elapsed();
+    assert_eq!(status.code(), Some(130));
+    // Not a speed measurement: a bound an order of magnitude apart. Stopping waits for the one
+    // evaluation in progress (0.5 s), where draining the queued design took 5 s or more.
+    assert!(waited < Duration::from_secs(3), "stopped after {waited:?}");
+    let before = told();
+    assert!((2..14).contains(&before), "{before} results told");
+    let out = run_timed(
+        &["run", "--resume", path_str(&out_dir), "--quiet"],
+        &[],
+        LIMIT,
+    );
+    assert!(out.status.success(), "{}", describe(&out));
+    let trials: std::collections::BTreeSet<u64> = journal_results(&out_dir)
+        .iter()
+        .map(|r| r["trial"].as_u64().unwrap())
+        .collect();
+    assert_eq!(trials.len(), 16, "every trial once");
+    assert_eq!(
+        journal_results(&out_dir).len(),
+        16,
+        "no trial journaled twice"
+    );
+}

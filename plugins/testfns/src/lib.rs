@@ -26,6 +26,7 @@
 //!   `"nan"` (writes NaN and returns OK), `"abort"` (aborts the process, as a segfaulting
 //!   simulator would: only a host that isolates the plugin survives it).
 //! - `fault_x0_above`: the fault happens only where `x[0] > fault_x0_above` (default: everywhere).
+//! - `sleep_ms`: each evaluation first sleeps this long, as a slow simulator would (default 0).
 //!
 //! An unknown key is an error naming it and listing the known keys (PLUGIN_ABI.md).
 
@@ -36,7 +37,7 @@ use krigopt_plugin::{config, export_plugin, Description, EvalFailure, Input, Plu
 use std::ffi::CStr;
 
 /// The keys [`parse_config`] understands.
-const KNOWN_KEYS: &[&str] = &["function", "dim", "fault", "fault_x0_above"];
+const KNOWN_KEYS: &[&str] = &["function", "dim", "fault", "fault_x0_above", "sleep_ms"];
 
 /// Misbehaviour on request, for host tests.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -79,6 +80,7 @@ pub struct Config {
     pub spec: Spec,
     pub fault: Option<Fault>,
     pub fault_x0_above: f64,
+    pub sleep_ms: u64,
 }
 
 /// Parses the plugin's config text ("" or "{}" → branin).
@@ -91,10 +93,12 @@ pub fn parse_config(text: &str) -> Result<Config, String> {
         .map(Fault::parse)
         .transpose()?;
     let fault_x0_above = config::get_f64(&cfg, "fault_x0_above")?.unwrap_or(f64::NEG_INFINITY);
+    let sleep_ms = config::get_usize(&cfg, "sleep_ms")?.unwrap_or(0) as u64;
     Ok(Config {
         spec,
         fault,
         fault_x0_above,
+        sleep_ms,
     })
 }
 
@@ -134,6 +138,9 @@ impl Plugin for TestFns {
                 effective["fault_x0_above"] = cfg.fault_x0_above.into();
             }
         }
+        if cfg.sleep_ms > 0 {
+            effective["sleep_ms"] = cfg.sleep_ms.into();
+        }
         Ok(Description::new(inputs, vec!["y".into()]).with_config(effective))
     }
 
@@ -148,6 +155,9 @@ impl Plugin for TestFns {
     // One evaluation. `x.len()` is the description's n_in and `y.len()` its n_out: the SDK
     // checked both before calling, so indexing cannot go out of bounds.
     fn evaluate(&mut self, x: &[f64], _seed: u64, y: &mut [f64]) -> Result<(), EvalFailure> {
+        if self.config.sleep_ms > 0 {
+            std::thread::sleep(std::time::Duration::from_millis(self.config.sleep_ms));
+        }
         if let Some(fault) = self.config.fault {
             if x[0] > self.config.fault_x0_above {
                 match fault {
