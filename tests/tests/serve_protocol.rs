@@ -811,3 +811,82 @@ fn a_run_folder_is_not_taken_as_a_serve_folder() {
     let e = String::from_utf8_lossy(&o.stderr);
     assert!(e.contains("krigopt run --resume"), "{e}");
 }
+
+/// `--resume A --out B`: B must be new or this session's own; another session's folder is
+/// refused (its journal and checkpoint would be mixed with this one's), and a new B is made.
+#[test]
+fn resume_into_another_sessions_folder_is_refused_and_a_new_one_is_made() {
+    let dir = scratch_dir("serve-two-sessions");
+    let space = branin_space(&dir);
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    for (out, seed) in [(&a, "1"), (&b, "2")] {
+        let mut s = Serve::start(&[
+            "--space",
+            space.to_str().unwrap(),
+            "--budget",
+            "10",
+            "--seed",
+            seed,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        ask_tell_loop(&mut s, 2);
+        let (status, _) = s.finish();
+        assert_eq!(status.code(), Some(0));
+    }
+    let journal_b = std::fs::read(b.join("journal.jsonl")).unwrap();
+    let o = krigopt(&[
+        "serve",
+        "--resume",
+        a.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("another session"));
+    assert_eq!(
+        std::fs::read(b.join("journal.jsonl")).unwrap(),
+        journal_b,
+        "b untouched"
+    );
+
+    let fresh = dir.join("fresh");
+    let mut s = Serve::start(&[
+        "--resume",
+        a.to_str().unwrap(),
+        "--out",
+        fresh.to_str().unwrap(),
+    ]);
+    let st = s.ok("status", json!({}));
+    assert_eq!(st["evaluations"], 2, "{st}");
+    ask_tell_loop(&mut s, 1);
+    let (status, _) = s.finish();
+    assert_eq!(status.code(), Some(0));
+    assert!(fresh.join("checkpoint.bin").exists());
+}
+
+/// `serve --plugin X --isolate` evaluates in a worker process: an aborting plugin fails that
+/// `evaluate` and the session goes on.
+#[test]
+fn serve_isolate_survives_an_aborting_plugin() {
+    let so = plugin_cdylib("krigopt-testfns");
+    let mut s = Serve::start(&[
+        "--plugin",
+        so.to_str().unwrap(),
+        "--isolate",
+        "--set",
+        "fault=abort",
+        "--set",
+        "fault_x0_above=2.5",
+        "--budget",
+        "10",
+    ]);
+    let ok = s.ok("evaluate", json!({"trial": 0, "x": [1.0, 2.0], "seed": 1}));
+    assert_eq!(ok["status"], "ok", "{ok}");
+    let failed = s.ok("evaluate", json!({"trial": 1, "x": [5.0, 2.0], "seed": 1}));
+    assert_eq!(failed["status"], "failed", "{failed}");
+    let again = s.ok("evaluate", json!({"trial": 2, "x": [0.5, 2.0], "seed": 1}));
+    assert_eq!(again["status"], "ok", "{again}");
+    let (status, _) = s.finish();
+    assert_eq!(status.code(), Some(0));
+}

@@ -22,6 +22,10 @@ pub struct ServeArgs {
     /// A plugin by name or path: defines the problem and enables the `evaluate` method.
     #[arg(long, value_name = "NAME|PATH", conflicts_with = "space")]
     pub plugin: Option<String>,
+    /// Run the plugin's evaluations in a `krigopt worker` process (as `run --isolate`): a
+    /// plugin that crashes fails that `evaluate` instead of ending the session.
+    #[arg(long, requires = "plugin")]
+    pub isolate: bool,
     /// A configuration file whose [problem] table holds the inputs ([[problem.inputs]] with
     /// name, lower, upper).
     #[arg(long, value_name = "FILE")]
@@ -78,6 +82,54 @@ fn space_from_table(path: &Path, problem: Option<&ProblemTable>) -> Result<Space
 }
 
 /// A checkpoint of the `checkpoint` method (an optimizer) or of `krigopt run` (a run state).
+/// A resumed session may write into `out` only if the folder is new, is the folder it
+/// resumes, or holds a checkpoint of this same session (same settings, and the trials of the
+/// shorter one a prefix of the other's): another session's journal and checkpoint there would
+/// be mixed with, and replaced by, this one's.
+fn check_out_is_this_sessions(
+    out: &Path,
+    resumed_from: Option<&Path>,
+    opt: &Optimizer,
+) -> Result<(), Failure> {
+    let same_folder = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => a == b,
+    };
+    if resumed_from.is_some_and(|r| same_folder(r, out)) {
+        return Ok(());
+    }
+    let ckpt = out.join(crate::run::CHECKPOINT_FILE);
+    let journal = out.join(crate::run::JOURNAL_FILE);
+    let other = || {
+        Failure::Usage(format!(
+            "--out {}: the folder holds another session (its {} is not this one's); choose a \
+             new --out, or --resume that folder",
+            out.display(),
+            if ckpt.exists() {
+                crate::run::CHECKPOINT_FILE
+            } else {
+                crate::run::JOURNAL_FILE
+            }
+        ))
+    };
+    if ckpt.exists() {
+        let theirs = load_checkpoint(&ckpt)?;
+        let shared = theirs.trials().len().min(opt.trials().len());
+        let same = theirs.config() == opt.config()
+            && theirs.trials()[..shared]
+                .iter()
+                .zip(&opt.trials()[..shared])
+                .all(|(a, b)| a.x == b.x && a.seed == b.seed);
+        return if same { Ok(()) } else { Err(other()) };
+    }
+    if std::fs::metadata(&journal).is_ok_and(|m| m.len() > 0) && resumed_from.is_some() {
+        // A folder resumed from is the session; a journal elsewhere without its checkpoint
+        // cannot be told apart from another session's.
+        return Err(other());
+    }
+    Ok(())
+}
+
 fn load_checkpoint(path: &Path) -> Result<Optimizer, Failure> {
     match checkpoint::load::<Optimizer>(path) {
         Ok(o) => Ok(o),
@@ -105,6 +157,7 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
             None,
             Hosting {
                 workers: 1,
+                isolate: args.isolate,
                 ..Hosting::default()
             },
         )?;
@@ -152,7 +205,14 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
             };
             let ckpt = &ckpt;
             let mut opt = load_checkpoint(ckpt)?;
-            if let Some(dir) = &out_dir {
+            if let Some(out) = &out_dir {
+                check_out_is_this_sessions(out, resume_dir.map(PathBuf::as_path), &opt)?;
+                std::fs::create_dir_all(out)
+                    .map_err(|e| Failure::Usage(format!("--out {}: {e}", out.display())))?;
+            }
+            // The session's own journal: the resumed folder's, else the --out folder's
+            // (checked above to be this session's).
+            if let Some(dir) = resume_dir.or(out_dir.as_ref()) {
                 // Results told after the last checkpoint (a crash in between) are in the
                 // journal: tell them again rather than hand their trials out twice.
                 let journal = dir.join(crate::run::JOURNAL_FILE);
