@@ -11,8 +11,8 @@
 //! answer, its last non-empty line is tried too.
 
 use crate::process::{
-    check_x, describe_status, kill_group, lock, result_to_outputs, spawn_stderr_drain, tail_suffix,
-    wait_exited_until, StderrTail,
+    check_x, describe_status, kill_group, lock, register_group, result_to_outputs,
+    spawn_stderr_drain, tail_suffix, unregister_group, wait_exited_until, StderrTail,
 };
 use crate::protocol::{parse_json_lenient, parse_special_float, EvaluateParams, EvaluateResult};
 use crate::{EvalContext, EvalError, Evaluator, EvaluatorFactory, Input, Problem, RunDefaults};
@@ -225,6 +225,7 @@ impl Inner {
             .spawn()
             .map_err(|e| EvalError::Fatal(format!("cannot run `sh -c {cmd_text:?}`: {e}")))?;
         let pid = child.id() as i32;
+        register_group(pid);
         let started = Instant::now();
 
         let tail = StderrTail::new();
@@ -262,6 +263,7 @@ impl Inner {
         if let Err(e) = setup {
             kill_group(pid, libc::SIGKILL);
             let _ = child.wait();
+            unregister_group(pid);
             return Err(EvalError::Fatal(format!(
                 "cannot start the one-shot's threads: {e}"
             )));
@@ -282,6 +284,7 @@ impl Inner {
                 if let Err(e) = spawned {
                     kill_group(pid, libc::SIGKILL);
                     let _ = child.wait();
+                    unregister_group(pid);
                     return Err(EvalError::Fatal(format!(
                         "cannot start a writer thread: {e}"
                     )));
@@ -298,6 +301,7 @@ impl Inner {
         // before reaping, so the group id cannot have been reused.
         kill_group(pid, libc::SIGKILL);
         let status = child.wait();
+        unregister_group(pid);
         if !finished {
             tail.wait_done(Duration::from_millis(200));
             let secs = self.config.timeout.map_or(0.0, |t| t.as_secs_f64());

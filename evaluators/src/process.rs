@@ -46,7 +46,7 @@ use std::io::{self, BufReader, Read, Write};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, ChildStderr, ChildStdin, Command, Stdio};
-use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, AtomicI64, AtomicU64, Ordering};
 use std::sync::mpsc::{self, RecvTimeoutError, SyncSender};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 use std::thread;
@@ -137,6 +137,38 @@ pub enum ExecError {
 // ---------------------------------------------------------------------------------------------
 // Child-process plumbing shared with `oneshot`
 // ---------------------------------------------------------------------------------------------
+
+/// The process groups of live children (exec workers, one-shot runs). The engine's second
+/// Ctrl-C ends the process from inside a signal handler, where only async-signal-safe calls are
+/// allowed: hence a fixed array of atomics, and [`kill_all_groups`] uses nothing but kill(2).
+static GROUPS: [AtomicI32; 256] = [const { AtomicI32::new(0) }; 256];
+
+/// Records a child's process group (its leader's pid); a full table only loses the record.
+pub(crate) fn register_group(pgid: i32) {
+    for slot in &GROUPS {
+        if slot
+            .compare_exchange(0, pgid, Ordering::SeqCst, Ordering::SeqCst)
+            .is_ok()
+        {
+            return;
+        }
+    }
+}
+
+/// Forgets a group once its leader is reaped (its id may be reused after that).
+pub(crate) fn unregister_group(pgid: i32) {
+    for slot in &GROUPS {
+        let _ = slot.compare_exchange(pgid, 0, Ordering::SeqCst, Ordering::SeqCst);
+    }
+}
+
+/// Sends `sig` to every recorded child process group. Async-signal-safe (atomic loads and
+/// kill(2)), for a signal handler that is about to end the process.
+pub fn kill_all_groups(sig: libc::c_int) {
+    for slot in &GROUPS {
+        kill_group(slot.load(Ordering::SeqCst), sig);
+    }
+}
 
 /// Sends `sig` to every process of the group `pgid` (a no-op for an invalid id).
 pub(crate) fn kill_group(pgid: i32, sig: libc::c_int) {
@@ -538,12 +570,14 @@ fn spawn_worker(
         .spawn()
         .map_err(|e| format!("cannot run `sh -c {:?}`: {e}", spec.command))?;
     let pid = child.id() as i32;
+    register_group(pid);
     let (stdin, stdout, stderr) =
         match (child.stdin.take(), child.stdout.take(), child.stderr.take()) {
             (Some(a), Some(b), Some(c)) => (a, b, c),
             _ => {
                 kill_group(pid, libc::SIGKILL);
                 let _ = child.wait();
+                unregister_group(pid);
                 return Err("the worker's pipes could not be set up".into());
             }
         };
@@ -715,6 +749,7 @@ fn reader_loop(
         let mut gone = lock(&worker.group_gone);
         kill_group(worker.pid, libc::SIGKILL);
         let status = child.wait();
+        unregister_group(worker.pid);
         *gone = true;
         status
     };
