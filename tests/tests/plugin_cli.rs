@@ -620,13 +620,13 @@ fn sigint_with_an_in_process_plugin_stops_after_the_evaluation_in_progress() {
             "--plugin",
             path_str(&so),
             "--set",
-            "sleep_ms=400",
+            "sleep_ms=500",
             "--budget",
-            "16",
+            "18",
         ])
         .args([
             "--initial",
-            "12",
+            "14",
             "--workers",
             "1",
             "--quiet",
@@ -673,10 +673,10 @@ fn sigint_with_an_in_process_plugin_stops_after_the_evaluation_in_progress() {
         .iter()
         .map(|r| r["trial"].as_u64().unwrap())
         .collect();
-    assert_eq!(trials.len(), 16, "every trial once");
+    assert_eq!(trials.len(), 18, "every trial once");
     assert_eq!(
         journal_results(&out_dir).len(),
-        16,
+        18,
         "no trial journaled twice"
     );
 }
