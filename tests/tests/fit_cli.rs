@@ -219,7 +219,12 @@ fn one_and_two_threads_write_identical_predictions() {
 }
 
 /// Runs `fit` on the given training and predict texts (written to a scratch folder) and flags.
-fn fit_on(tag: &str, train: &str, predict: &str, flags: &[&str]) -> std::process::Output {
+fn fit_on(
+    tag: &str,
+    train: impl AsRef<[u8]>,
+    predict: &str,
+    flags: &[&str],
+) -> std::process::Output {
     let dir = scratch_dir(tag);
     let (tp, pp) = (dir.join("train.csv"), dir.join("predict.csv"));
     std::fs::write(&tp, train).unwrap();
@@ -236,7 +241,7 @@ fn fit_on(tag: &str, train: &str, predict: &str, flags: &[&str]) -> std::process
 }
 
 /// [`fit_on`], expecting exit 2; returns stderr.
-fn fit_error(tag: &str, train: &str, predict: &str, flags: &[&str]) -> String {
+fn fit_error(tag: &str, train: impl AsRef<[u8]>, predict: &str, flags: &[&str]) -> String {
     let out = fit_on(tag, train, predict, flags);
     assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
     String::from_utf8_lossy(&out.stderr).into_owned()
@@ -342,28 +347,17 @@ fn expg_exponent_beyond_two_is_rejected_naming_the_flag() {
 #[test]
 fn expg_search_keeps_the_exponent_in_its_domain() {
     // The default upper bound of the exponent is 2, not theta's 1e2.
-    let dir = scratch_dir("fit-expg");
     let mut train = String::from("a,b,y\n");
     for i in 0..30 {
         let (a, b) = ((i as f64 * 0.618034) % 1.0, (i as f64 * 0.414214) % 1.0);
         train.push_str(&format!("{a},{b},{}\n", (6.0 * a).sin() + b));
     }
-    let (tp, pp) = (dir.join("train.csv"), dir.join("predict.csv"));
-    std::fs::write(&tp, train).unwrap();
-    std::fs::write(&pp, PRED).unwrap();
-    let out = krigopt(&[
-        "fit",
-        "--train",
-        tp.to_str().unwrap(),
-        "--predict",
-        pp.to_str().unwrap(),
-        "--correlation",
-        "expg",
-        "--theta0",
-        "1,1.9",
-    ]);
-    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
-    let err = String::from_utf8_lossy(&out.stderr);
+    let (_, err) = fit_ok(
+        "fit-expg",
+        &train,
+        PRED,
+        &["--correlation", "expg", "--theta0", "1,1.9"],
+    );
     let theta: Vec<f64> = err
         .lines()
         .find_map(|l| l.strip_prefix("theta  = "))
@@ -417,19 +411,7 @@ fn header_problems_are_named() {
 
 #[test]
 fn non_utf8_file_names_the_line() {
-    let dir = scratch_dir("latin1");
-    let (tp, pp) = (dir.join("train.csv"), dir.join("predict.csv"));
-    std::fs::write(&tp, b"a,b,y\n0,0,1\n1,0,2\n0,1,3 \xe9\n").unwrap();
-    std::fs::write(&pp, PRED).unwrap();
-    let out = krigopt(&[
-        "fit",
-        "--train",
-        tp.to_str().unwrap(),
-        "--predict",
-        pp.to_str().unwrap(),
-    ]);
-    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
-    let e = String::from_utf8_lossy(&out.stderr);
+    let e = fit_error("latin1", b"a,b,y\n0,0,1\n1,0,2\n0,1,3 \xe9\n", PRED, &[]);
     assert!(e.contains("train.csv:4:") && e.contains("UTF-8"), "{e}");
 }
 

@@ -363,7 +363,21 @@ fn a_checkpoint_from_another_run_and_flags_on_resume_are_refused() {
     let out = krigopt(&["run", "--resume", b.to_str().unwrap(), "--budget", "20"]);
     assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
     let e = String::from_utf8_lossy(&out.stderr);
-    assert!(e.contains("--budget cannot be given with --resume"), "{e}");
+    assert!(
+        e.contains("--resume") && e.contains("--budget") && e.contains("cannot be used with"),
+        "{e}"
+    );
+    for flag in [
+        ["--seed", "3"],
+        ["--set", "dim=3"],
+        ["--warm-start", "x.csv"],
+        ["--repeats", "2"],
+    ] {
+        let out = krigopt(&["run", "--resume", b.to_str().unwrap(), flag[0], flag[1]]);
+        assert_eq!(out.status.code(), Some(2), "{flag:?}: {}", describe(&out));
+    }
+    let out = krigopt(&["run", "--resume", b.to_str().unwrap(), "--isolate"]);
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
     // What may change on resume still works.
     let out = krigopt(&[
         "run",

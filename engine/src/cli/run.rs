@@ -45,8 +45,18 @@ pub struct RunArgs {
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Continue the run in DIR from its checkpoint (its config.toml is used; nothing already
-    /// evaluated is evaluated again).
-    #[arg(long, value_name = "DIR", conflicts_with_all = ["plugin", "exec", "exec_oneshot", "builtin", "config", "out"])]
+    /// evaluated is evaluated again). Only --workers, --quiet and --progress may be given with
+    /// it: a resumed run continues exactly as its folder describes it.
+    #[arg(
+        long,
+        value_name = "DIR",
+        conflicts_with_all = [
+            "plugin", "exec", "exec_oneshot", "builtin", "config", "out", "sets", "eval_timeout",
+            "isolate", "strategy", "correlation", "preset", "regression", "y_transform",
+            "theta_refit_growth", "initial", "budget", "design", "seed", "repeats", "batch",
+            "warm_start",
+        ]
+    )]
     pub resume: Option<PathBuf>,
     /// Points evaluated beforehand: CSV with the input columns, then the objective.
     #[arg(long, value_name = "FILE.csv")]
@@ -152,42 +162,6 @@ fn io_err(path: &Path, e: std::io::Error) -> Failure {
     Failure::Run(format!("{}: {e}", path.display()))
 }
 
-/// `--resume` continues the run its folder describes; a flag that would change it is an error
-/// rather than silently ignored.
-fn reject_flags_ignored_on_resume(args: &RunArgs) -> Result<(), Failure> {
-    let s = &args.strategy;
-    let e = &args.evaluator;
-    let given: Vec<&str> = [
-        ("--strategy", s.strategy.is_some()),
-        ("--correlation", s.correlation.is_some()),
-        ("--preset", s.preset.is_some()),
-        ("--regression", s.regression.is_some()),
-        ("--y-transform", s.y_transform.is_some()),
-        ("--theta-refit-growth", s.theta_refit_growth.is_some()),
-        ("--initial", s.initial.is_some()),
-        ("--budget", s.budget.is_some()),
-        ("--design", s.design.is_some()),
-        ("--seed", s.seed.is_some()),
-        ("--repeats", args.repeats.is_some()),
-        ("--batch", args.batch.is_some()),
-        ("--warm-start", args.warm_start.is_some()),
-        ("--set", !e.sets.is_empty()),
-        ("--eval-timeout", e.eval_timeout.is_some()),
-        ("--isolate", e.isolate),
-    ]
-    .into_iter()
-    .filter_map(|(flag, on)| on.then_some(flag))
-    .collect();
-    if given.is_empty() {
-        return Ok(());
-    }
-    Err(Failure::Usage(format!(
-        "{} cannot be given with --resume: a resumed run continues exactly as its {CONFIG_FILE} \
-         and checkpoint describe it (only --workers, --quiet and --progress may change)",
-        given.join(", ")
-    )))
-}
-
 pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
     let mut created = None;
     let result = run_command_in(args, &mut created);
@@ -232,9 +206,6 @@ fn run_command_in(args: &RunArgs, created: &mut Option<PathBuf>) -> Result<(), F
             (file, out)
         }
     };
-    if resuming {
-        reject_flags_ignored_on_resume(args)?;
-    }
     // On resume only the saved configuration counts: flags of the original run are in it.
     let evaluator_args = if resuming {
         EvaluatorArgs::default()
