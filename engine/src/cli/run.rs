@@ -305,11 +305,8 @@ fn run_command_in(args: &RunArgs, created: &mut Option<PathBuf>) -> Result<(), F
                     ));
                 }
             };
-            field(
-                "budget",
-                format!("{:?}", saved.budget),
-                format!("{:?}", found.budget),
-            );
+            let budget = |b: Option<usize>| b.map_or("unbounded".into(), |b| b.to_string());
+            field("budget", budget(saved.budget), budget(found.budget));
             field("seed", saved.seed.to_string(), found.seed.to_string());
             field(
                 "initial",
