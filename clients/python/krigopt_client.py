@@ -1,4 +1,4 @@
-"""A Python client for ``krigopt serve`` (PROTOCOL.md, "serve"), standard library only.
+"""A Python client for ``krigopt serve`` (docs/protocol.md, "serve"), standard library only.
 
 Start a server and drive it::
 

@@ -113,7 +113,7 @@ pub enum Outcome {
     Failed(String),
 }
 
-/// Why a `tell` was refused. Codes match PROTOCOL.md.
+/// Why a `tell` was refused. Codes match docs/protocol.md.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum TellError {
     #[error("unknown trial {trial}: {}", if *asked == 0 { "no trials were asked".to_string() } else { format!("trials 0..{} were asked", asked - 1) })]

@@ -1,4 +1,4 @@
-//! The ask/tell server behind `krigopt serve` (PROTOCOL.md, "serve").
+//! The ask/tell server behind `krigopt serve` (docs/protocol.md, "serve").
 //!
 //! A [`Server`] owns an [`Optimizer`] and answers the driver's requests one at a time; the
 //! framing (bad lines, the 1 MiB limit, parse errors, EOF) is

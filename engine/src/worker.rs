@@ -1,4 +1,4 @@
-//! A plugin behind the exec protocol (PROTOCOL.md, "exec"): the server side of `krigopt
+//! A plugin behind the exec protocol (docs/protocol.md, "exec"): the server side of `krigopt
 //! worker`, which `krigopt run --plugin NAME --isolate` starts as its `--exec` command.
 //!
 //! Why: an in-process plugin shares the engine's address space, so a plugin that segfaults,

@@ -2,7 +2,7 @@
 //! [`functions`] (the `krigopt_testfns::functions` source) behind the [`Evaluator`] traits, with no plugin in between.
 //!
 //! They are cheap, deterministic and have known minima, which makes them the yardstick for the
-//! engine itself (strategy comparisons, regression tests, `DESIGN.md` figures).
+//! engine itself (strategy comparisons, regression tests, `docs/design.md` figures).
 
 use crate::{EvalError, Evaluator, EvaluatorFactory, Input, Problem, RunDefaults};
 use functions::{Spec, TestFunction};

@@ -22,7 +22,7 @@ pub struct Input {
     pub upper: f64,
 }
 
-/// Settings a problem's author recommends when the user gives none (PLUGIN_ABI.md).
+/// Settings a problem's author recommends when the user gives none (docs/plugin-abi.md).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct RunDefaults {
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -73,7 +73,7 @@ pub enum EvalError {
 }
 
 /// Which trial and replicate an evaluation belongs to. Out-of-process evaluators pass it on
-/// (PROTOCOL.md `evaluate` params) so a simulator can name its files or logs after the trial;
+/// (docs/protocol.md `evaluate` params) so a simulator can name its files or logs after the trial;
 /// in-process evaluators have no use for it.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub struct EvalContext {

@@ -2,7 +2,7 @@
 //!
 //! The engine writes `{"trial":7,"replicate":0,"x":[...],"seed":123}` and a newline to the
 //! process's stdin, closes it, and reads stdout: a JSON object like an `evaluate` result, or a
-//! single number (PROTOCOL.md). Exit status ≠ 0 or unparsable output is a failed evaluation
+//! single number (docs/protocol.md). Exit status ≠ 0 or unparsable output is a failed evaluation
 //! whose message includes the last stderr lines; past the timeout the process group is killed.
 //!
 //! Beyond the spec, for scripts that cannot easily parse JSON, the same values are also in the

@@ -1,4 +1,4 @@
-//! The in-process host of dynamic-library evaluator plugins (PLUGIN_ABI.md).
+//! The in-process host of dynamic-library evaluator plugins (docs/plugin-abi.md).
 //!
 //! Loading goes: [`resolve`] a `--plugin NAME|PATH` to an absolute file (discovery by name
 //! searches `KRIGOPT_PLUGIN_PATH`, the executable's directory and `../lib/krigopt` relative to
@@ -8,7 +8,7 @@
 //!
 //! Nothing a plugin returns is trusted: every string is checked for NULL and UTF-8, the
 //! description JSON is parsed and checked, sizes are checked on every call, and every error
-//! names the file. Libraries are never unloaded (PITFALLS.md: `dlclose` of a Rust cdylib with
+//! names the file. Libraries are never unloaded (docs/pitfalls.md: `dlclose` of a Rust cdylib with
 //! thread-local destructors can crash, and instances must not outlive their code), so each file
 //! is loaded once per process and kept in a global registry.
 //!
@@ -681,7 +681,7 @@ fn c_buf_message(buf: &[u8]) -> String {
     String::from_utf8_lossy(&buf[..end]).trim().to_owned()
 }
 
-/// Parses and checks a description JSON document (PLUGIN_ABI.md), returning the message to put
+/// Parses and checks a description JSON document (docs/plugin-abi.md), returning the message to put
 /// after "invalid problem description:" on failure.
 pub fn parse_description(text: &str) -> Result<Described, String> {
     let json: Value = serde_json::from_str(text).map_err(|e| {

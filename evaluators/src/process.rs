@@ -1,4 +1,4 @@
-//! `--exec "CMD"`: long-lived worker processes that speak PROTOCOL.md (the worker is the
+//! `--exec "CMD"`: long-lived worker processes that speak docs/protocol.md (the worker is the
 //! server, the engine the client).
 //!
 //! Shape: [`ExecFactory`] owns a pool of N workers; the [`ExecEvaluator`]s it hands out are
@@ -8,7 +8,7 @@
 //! (one channel per request) and a thread that drains its stderr into a log file, so a chatty
 //! worker never blocks on a full pipe and its stderr is never mistaken for an error.
 //!
-//! Failure handling (PROTOCOL.md "Engine-side guarantees"):
+//! Failure handling (docs/protocol.md "Engine-side guarantees"):
 //! - an evaluation past the timeout is [`EvalError::Timeout`]; its worker's process group is
 //!   killed, and the worker is restarted when next needed;
 //! - a worker that dies fails its in-flight requests; each is retried once, on an idle worker
@@ -19,7 +19,7 @@
 //! - a worker that fails to restart is retried with back-off (0.25 s doubling to 10 s); a
 //!   trial fails ([`EvalError::Fatal`], with the start error) only when no worker is left.
 //!
-//! Wiring from the command line (CLI.md): `--exec CMD` → [`ExecConfig::new`]`(CMD)` with
+//! Wiring from the command line (docs/cli.md): `--exec CMD` → [`ExecConfig::new`]`(CMD)` with
 //! `workers` = `--workers`, `options` = the `[evaluator]` table plus `--set`s, `inputs` = the
 //! `[problem]` inputs if any, `eval_timeout` = `--eval-timeout`, `log_dir` = `OUT/workers`.
 //! [`ExecFactory::start`] fails before any run with an [`ExecError`] naming the problem; the

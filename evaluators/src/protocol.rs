@@ -1,4 +1,4 @@
-//! The stdio protocol of PROTOCOL.md: JSON-RPC 2.0 messages, one per line.
+//! The stdio protocol of docs/protocol.md: JSON-RPC 2.0 messages, one per line.
 //!
 //! Both directions use this module: the `--exec` host ([`crate::process`]) is a client that
 //! talks to evaluator workers, and `krigopt serve` is a server that answers drivers. It holds
@@ -173,7 +173,7 @@ impl RpcError {
         Self::new(METHOD_NOT_FOUND, format!("method not found: {method:?}"))
     }
 
-    /// `message` should name the field and say expected vs. found (PROTOCOL.md).
+    /// `message` should name the field and say expected vs. found (docs/protocol.md).
     pub fn invalid_params(message: impl Into<String>) -> Self {
         Self::new(INVALID_PARAMS, message)
     }
@@ -256,7 +256,7 @@ impl Request {
 }
 
 /// Decodes params into `T`. A mismatch is an `INVALID_PARAMS` error whose message names the
-/// field (by its path, e.g. `results[2].trial`) and says expected vs. found, as PROTOCOL.md
+/// field (by its path, e.g. `results[2].trial`) and says expected vs. found, as docs/protocol.md
 /// asks; serde alone reports the type mismatch without saying where.
 pub fn parse_params<T: DeserializeOwned>(params: &Value) -> Result<T, RpcError> {
     decode_at_path(params).map_err(RpcError::invalid_params)
@@ -880,7 +880,7 @@ pub fn run_server<R: BufRead, W: io::Write>(
 // Lenient numbers
 // ---------------------------------------------------------------------------------------------
 
-/// Reads the spellings of a non-finite value that PROTOCOL.md allows (case-insensitively, plus
+/// Reads the spellings of a non-finite value that docs/protocol.md allows (case-insensitively, plus
 /// `infinity` and a `+` sign, which cost nothing to accept).
 pub fn parse_special_float(s: &str) -> Option<f64> {
     match s.trim().to_ascii_lowercase().as_str() {
@@ -1033,7 +1033,7 @@ pub struct VersionChoice {
     pub version: u32,
 }
 
-/// The highest version both sides speak; no offer means version 1 (PROTOCOL.md: a driver that
+/// The highest version both sides speak; no offer means version 1 (docs/protocol.md: a driver that
 /// skips `initialize` gets version 1).
 pub fn negotiate_version(offer: Option<&VersionOffer>) -> Result<u32, RpcError> {
     match offer {

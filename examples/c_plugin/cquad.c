@@ -11,7 +11,7 @@
  *   gcc -shared -fPIC -O2 -Wall -Wextra -Werror -I plugins/include \
  *       -o libkrigopt_cquad.so examples/c_plugin/cquad.c -lm
  *
- * It shows every rule of PLUGIN_ABI.md a C plugin must follow: one exported symbol, a static
+ * It shows every rule of docs/plugin-abi.md a C plugin must follow: one exported symbol, a static
  * table, the describe size protocol, NUL-terminated truncated error text, no global mutable
  * state (so the flags allow parallel instances), and randomness drawn from the seed argument.
  */

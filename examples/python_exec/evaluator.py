@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """A krigopt `--exec` evaluator worker in plain Python (standard library only).
 
-It speaks PROTOCOL.md: JSON-RPC 2.0, one message per line on stdin/stdout, logs on stderr.
+It speaks docs/protocol.md: JSON-RPC 2.0, one message per line on stdin/stdout, logs on stderr.
 Two things every worker must get right, and this one shows how:
 
 * flush stdout after every line: on a pipe, stdout is block-buffered, and an unflushed

@@ -1,5 +1,5 @@
 /*
- * krigopt evaluator plugin ABI, version 1.0 (see PLUGIN_ABI.md).
+ * krigopt evaluator plugin ABI, version 1.0 (see docs/plugin-abi.md).
  *
  * This header is the single source of truth of the ABI. A plugin is a shared library that
  * exports exactly one symbol, krigopt_plugin_entry_v1; everything else is reached through the
@@ -57,7 +57,7 @@ typedef struct krigopt_plugin_v1 {
     const char *version;       /* static UTF-8, e.g. "0.1.0" */
     const char *description;   /* static UTF-8, one line */
 
-    /* Writes the problem description (JSON, see PLUGIN_ABI.md) for `config` into buf,
+    /* Writes the problem description (JSON, see docs/plugin-abi.md) for `config` into buf,
        NUL-terminated, if cap is large enough; always returns the number of bytes needed
        including the NUL, or a negative value if config is invalid (the message is then written
        to buf if it fits). */

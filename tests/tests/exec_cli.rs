@@ -399,7 +399,7 @@ for line in sys.stdin:
 }
 
 /// A worker that declares `max_concurrency: 3` gets up to three requests at once even with
-/// `--workers 1` (PROTOCOL.md "exec"), and may answer them in any order.
+/// `--workers 1` (docs/protocol.md "exec"), and may answer them in any order.
 #[test]
 fn max_concurrency_puts_several_requests_in_flight_on_one_worker() {
     if !have("python3") {

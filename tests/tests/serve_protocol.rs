@@ -1,4 +1,4 @@
-//! `krigopt serve` end to end: the real binary driven over its stdin/stdout as PROTOCOL.md
+//! `krigopt serve` end to end: the real binary driven over its stdin/stdout as docs/protocol.md
 //! describes. Every read has a time limit, so a server that hangs fails its test instead of
 //! blocking the suite.
 

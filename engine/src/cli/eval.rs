@@ -97,7 +97,7 @@ fn parse_point(text: &str, problem: &Problem) -> Result<Vec<f64>, Failure> {
     Ok(x)
 }
 
-/// A JSON number, or null when not finite (PROTOCOL.md: non-finite values are written null).
+/// A JSON number, or null when not finite (docs/protocol.md: non-finite values are written null).
 fn num(v: f64) -> Value {
     if v.is_finite() {
         json!(v)

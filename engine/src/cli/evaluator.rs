@@ -21,7 +21,7 @@ pub struct EvaluatorArgs {
     /// path [default evaluator: the microgrid plugin].
     #[arg(long, value_name = "NAME|PATH", group = "evaluator")]
     pub plugin: Option<String>,
-    /// An external program speaking the exec protocol (PROTOCOL.md), run as `sh -c CMD`.
+    /// An external program speaking the exec protocol (docs/protocol.md), run as `sh -c CMD`.
     #[arg(long, value_name = "CMD", group = "evaluator")]
     pub exec: Option<String>,
     /// An external program run once per evaluation (one JSON line in, a result out).

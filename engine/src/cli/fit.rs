@@ -1,4 +1,4 @@
-//! `krigopt fit`: a DACE-style surrogate on CSV files (CLI.md).
+//! `krigopt fit`: a DACE-style surrogate on CSV files (docs/cli.md).
 
 use super::values::{float_list, FloatList};
 use super::Failure;

@@ -1,6 +1,6 @@
 //! The `krigopt` command line: thin wrappers that parse flags, call the library and print.
 //!
-//! Exit status (CLI.md): 0 success, 2 usage or configuration error (the message names the flag,
+//! Exit status (docs/cli.md): 0 success, 2 usage or configuration error (the message names the flag,
 //! key or file), 1 failure during a run.
 
 pub mod bench;
@@ -62,7 +62,7 @@ pub struct Cli {
 pub enum Command {
     /// Optimize: ask the strategy, evaluate, tell, until the budget is spent.
     Run(Box<run::RunArgs>),
-    /// Ask/tell server on stdin/stdout (PROTOCOL.md).
+    /// Ask/tell server on stdin/stdout (docs/protocol.md).
     Serve(Box<serve::ServeArgs>),
     /// Evaluate one point and print {"y":..., "outputs":{...}, "replicates":[...]}.
     Eval(Box<eval::EvalArgs>),

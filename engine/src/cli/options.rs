@@ -1,5 +1,5 @@
 //! Strategy and kriging options shared by `run` and `serve`, from flags and from the
-//! configuration file (CLI.md "Configuration file": flags override the file).
+//! configuration file (docs/cli.md "Configuration file": flags override the file).
 
 use super::config::FileConfig;
 use super::Failure;
@@ -23,7 +23,7 @@ pub struct StrategyArgs {
     /// unless that key is given; the paper preset: gauss alone].
     #[arg(long, value_parser = parse_correlation)]
     pub correlation: Option<Correlation>,
-    /// default | paper (DESIGN.md, candidate-point strategy) [default: default]
+    /// default | paper (docs/design.md, candidate-point strategy) [default: default]
     #[arg(long)]
     pub preset: Option<String>,
     /// constant | linear | quadratic [default: constant]

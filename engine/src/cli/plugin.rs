@@ -1,5 +1,5 @@
 //! `krigopt plugin list|info`: what discovery finds and what one plugin negotiates and
-//! describes (PLUGIN_ABI.md).
+//! describes (docs/plugin-abi.md).
 //!
 //! Both commands follow the CLI rule that human text goes to stderr and one machine-readable
 //! JSON document goes to stdout, so `krigopt plugin info microgrid | jq .problem.inputs` works

@@ -61,7 +61,7 @@ pub fn run(args: &ReproduceArgs) -> Result<(), Failure> {
     }
     if args.realizations < 10 {
         return Err(usage(format!(
-            "--realizations {}: at least 10 (MICROGRID.md Table 4)",
+            "--realizations {}: at least 10 (docs/microgrid.md Table 4)",
             args.realizations
         )));
     }

@@ -1,4 +1,4 @@
-//! `krigopt run`: optimize with an evaluator, writing the output folder of CLI.md.
+//! `krigopt run`: optimize with an evaluator, writing the output folder of docs/cli.md.
 
 use super::config::FileConfig;
 use super::evaluator::{build_factory, space_of, EvaluatorArgs, EvaluatorChoice, Hosting};
@@ -399,7 +399,7 @@ fn run_command_in(args: &RunArgs, created: &mut Option<PathBuf>) -> Result<(), F
         }
     };
     // Evaluations in flight: one per worker, except that an exec pool says how many it takes
-    // (workers × their max_concurrency; PROTOCOL.md "exec"), which --workers alone would cap.
+    // (workers × their max_concurrency; docs/protocol.md "exec"), which --workers alone would cap.
     let exec_pool = isolate || matches!(effective.choice, EvaluatorChoice::Exec(_));
     let in_flight = match exec_pool {
         true => factory.max_parallel().clamp(1, 1 << 16),

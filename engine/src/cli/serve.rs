@@ -1,4 +1,4 @@
-//! `krigopt serve`: the ask/tell server on stdin/stdout (PROTOCOL.md, CLI.md).
+//! `krigopt serve`: the ask/tell server on stdin/stdout (docs/protocol.md, docs/cli.md).
 //!
 //! Everything that can be wrong with the flags or files is checked before the first request
 //! is read, so a driver either gets a working server or an exit status 2 with a message on

@@ -1,5 +1,5 @@
 //! `krigopt worker --plugin NAME|PATH`: a plugin as an exec-protocol worker on stdin/stdout
-//! (PROTOCOL.md "exec"), so that it runs in a process of its own. `run --plugin NAME --isolate`
+//! (docs/protocol.md "exec"), so that it runs in a process of its own. `run --plugin NAME --isolate`
 //! starts it as its `--exec` command; it can also be named in `--exec` directly.
 
 use super::Failure;

@@ -1,5 +1,5 @@
 //! `krigopt reproduce`: the experiments of Pan & Das 2015 on the microgrid model
-//! (MICROGRID.md "Experiments"), written as Markdown + CSV tables and SVG figures, each beside
+//! (docs/microgrid.md "Experiments"), written as Markdown + CSV tables and SVG figures, each beside
 //! the paper's values.
 //!
 //! - [`runs`]: the Table 2 optimizations (rows × controllers × runs), in parallel, stored one

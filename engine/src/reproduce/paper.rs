@@ -62,7 +62,7 @@ pub struct Perturbation {
 }
 
 /// Table 4 of the paper, in its row order. T_I/C is perturbed by only ±0.5 %: at dt = 0.01 s a
-/// 1 % decrease puts the I/C mode outside ode3's stability region (PITFALLS.md).
+/// 1 % decrease puts the I/C mode outside ode3's stability region (docs/pitfalls.md).
 pub const TABLE4: [Perturbation; 8] = [
     Perturbation {
         key: "D",

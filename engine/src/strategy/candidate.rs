@@ -88,7 +88,7 @@ fn default_min_failures() -> usize {
 }
 
 impl Default for CandidateSettings {
-    /// DESIGN.md "default" (the prototype study's DYCORS-like configuration:
+    /// docs/design.md "default" (the prototype study's DYCORS-like configuration:
     /// perturbations of the best point only, DYCORS probability, weights 1, .75, .5, .25, 0,
     /// median capping, restarts), with these departures, each measured with
     /// `krigopt bench strategies --first-seed S --seeds 10 --tweak ...` on seeds 1–40 (four

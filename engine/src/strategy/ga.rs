@@ -22,7 +22,7 @@
 //!    coordinate with `σ_k = Scale·(1 − Shrink·g/G)·range_k`; in the unit cube `range_k = 1`.
 //!    Children are clipped to `[0, 1]` so bounds are respected. (MATLAB itself switches to
 //!    `mutationadaptfeasible` when a problem has bounds; the paper names no mutation function,
-//!    and DESIGN.md asks for the shrinking Gaussian, so we keep `mutationgaussian` and clip.)
+//!    and docs/design.md asks for the shrinking Gaussian, so we keep `mutationgaussian` and clip.)
 //!
 //! The initial population is uniform in the cube (MATLAB's default creation,
 //! `gacreationuniform`) unless the caller supplies one (e.g. an SLHD); a partial initial

@@ -123,7 +123,7 @@ pub struct ThetaMemory {
 }
 
 impl Default for SurrogateSettings {
-    /// DESIGN.md defaults — gauss, constant trend, theta fitted by boxmin from 1 in
+    /// docs/design.md defaults — gauss, constant trend, theta fitted by boxmin from 1 in
     /// [1e-3, 1e2] (searched again once the data has grown by 10%, see
     /// `theta_refit_growth`), median capping — plus one departure measured with
     /// `krigopt bench strategies`: a small nugget (1e-6 of the process variance) that boxmin

@@ -16,7 +16,7 @@ pub fn workspace_root() -> PathBuf {
         .expect("workspace root")
 }
 
-/// The cdylib of `krigopt-testfns`, built on demand (PITFALLS.md "cdylib in tests": during
+/// The cdylib of `krigopt-testfns`, built on demand (docs/pitfalls.md "cdylib in tests": during
 /// `cargo test` a cdylib is not uplifted, so run `cargo build --message-format=json` with the
 /// same cargo and take the path from the `compiler-artifact` message whose kinds include
 /// `cdylib`). The nested cargo inherits the environment, so `CARGO_TARGET_DIR` is respected.

@@ -1,9 +1,9 @@
-//! The configuration of the microgrid model: every parameter of MICROGRID.md, and every uncertain
-//! choice of the reconstruction (MICROGRID_NOTES.md §I), is a key.
+//! The configuration of the microgrid model: every parameter of docs/microgrid.md, and every uncertain
+//! choice of the reconstruction (docs/microgrid-notes.md §I), is a key.
 //!
-//! Keys are spelled exactly as in MICROGRID.md (`D`, `two_h`, `T_fc`, `Kn`, `N_ora`, ...). The
+//! Keys are spelled exactly as in docs/microgrid.md (`D`, `two_h`, `T_fc`, `Kn`, `N_ora`, ...). The
 //! defaults are the normative ones. [`Config::from_json_str`] rejects an unknown key with a message
-//! that names it and lists the known keys (PLUGIN_ABI.md), then [`Config::validate`] checks ranges.
+//! that names it and lists the known keys (docs/plugin-abi.md), then [`Config::validate`] checks ranges.
 
 use serde::{Deserialize, Serialize};
 
@@ -32,7 +32,7 @@ pub enum FoIntegral {
     IntegerTimesOra,
 }
 
-/// Initial state of the simulation (MICROGRID_NOTES.md §F.4).
+/// Initial state of the simulation (docs/microgrid-notes.md §F.4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Initial {
@@ -43,7 +43,7 @@ pub enum Initial {
     Zero,
 }
 
-/// What Δu in the cost J is (MICROGRID_NOTES.md §F.2).
+/// What Δu in the cost J is (docs/microgrid-notes.md §F.2).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Du {
@@ -53,7 +53,7 @@ pub enum Du {
     Rate,
 }
 
-/// The on/off switching logic of §III.C (MICROGRID_NOTES.md §G).
+/// The on/off switching logic of §III.C (docs/microgrid-notes.md §G).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Switching {
@@ -65,7 +65,7 @@ pub enum Switching {
     MinOn,
 }
 
-/// Where the switching gate acts (MICROGRID_NOTES.md §G).
+/// Where the switching gate acts (docs/microgrid-notes.md §G).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum SwitchGate {
@@ -75,7 +75,7 @@ pub enum SwitchGate {
     U,
 }
 
-/// Order of the two nonlinearities on a unit's output (MICROGRID_NOTES.md §C).
+/// Order of the two nonlinearities on a unit's output (docs/microgrid-notes.md §C).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum LimiterOrder {
@@ -237,7 +237,7 @@ pub struct Config {
     /// |Δf| above this (Hz) stops the run as unstable.
     pub blowup_hz: f64,
     /// The run stops as unstable when Σ|state| exceeds this (or is NaN/inf, which is the
-    /// "a state is non-finite" rule of MICROGRID.md). Not in MICROGRID.md: it catches a
+    /// "a state is non-finite" rule of docs/microgrid.md). Not in docs/microgrid.md: it catches a
     /// diverging I/C mode hidden behind the FC limiter, which may grow for the whole run
     /// without overflowing (growth ×1.02 per step at T_I/C × 0.99). Physical states are O(1),
     /// ORA section states of order v/p (estimated ≲ 1e4 within the input bounds); 1e8 leaves
@@ -558,7 +558,7 @@ impl Config {
         Ok(())
     }
 
-    /// The problem description JSON of PLUGIN_ABI.md: inputs with names and bounds, outputs,
+    /// The problem description JSON of docs/plugin-abi.md: inputs with names and bounds, outputs,
     /// `stochastic`, `run_defaults` (the paper's protocol: 150 evaluations, 50 initial, 10
     /// realizations each) and the effective config.
     pub fn describe(&self) -> serde_json::Value {

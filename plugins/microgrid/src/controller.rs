@@ -1,5 +1,5 @@
 //! The (FO)PID controller u = Kp·e + Ki·I_λ{e} + Kd·D_μ{e} as two cascades of first-order
-//! sections (MICROGRID.md, "Controller"; MICROGRID_NOTES.md §E).
+//! sections (docs/microgrid.md, "Controller"; docs/microgrid-notes.md §E).
 //!
 //! Each order in [0, 2] is split into an integer part and a fractional remainder (the paper:
 //! "ORA only for orders < 1; for > 1 add an integrator/differentiator in series"; FOMCON's

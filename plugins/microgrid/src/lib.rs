@@ -1,4 +1,4 @@
-//! Microgrid FOPID frequency-control simulator (MICROGRID.md), the reference krigopt plugin.
+//! Microgrid FOPID frequency-control simulator (docs/microgrid.md), the reference krigopt plugin.
 //!
 //! An isolated AC microgrid (wind, solar, diesel, fuel cell, battery, flywheel) whose frequency
 //! is held by a PID or fractional-order PID controller, after Pan & Das, "Kriging based
@@ -22,21 +22,21 @@
 //! lanes; bit-identical to calling [`simulate`] per seed) and [`simulate_traced`] (decimated
 //! signals for the figures).
 //!
-//! # Choices where MICROGRID.md leaves room (all are config keys)
+//! # Choices where docs/microgrid.md leaves room (all are config keys)
 //!
 //! - **Random numbers.** One SplitMix64 seeded with the evaluation seed initialises three
 //!   xoshiro256++ streams (wind, solar, load); φ = 2·U[0,1) − 1 from the top 53 bits. A draw
 //!   happens at the first step with t ≥ k·`noise_hold` and is held over whole steps.
 //! - **`fo_integral = "integer_times_ora"`** is FOMCON's ceil convention for every non-integer
-//!   λ: Ki·(1/s)·ORA(1−λ) for 0 < λ < 1 (as MICROGRID.md says) and Ki·(1/s²)·ORA(2−λ) for
-//!   1 < λ < 2 (MICROGRID.md only spells out the first case).
+//!   λ: Ki·(1/s)·ORA(1−λ) for 0 < λ < 1 (as docs/microgrid.md says) and Ki·(1/s²)·ORA(2−λ) for
+//!   1 < λ < 2 (docs/microgrid.md only spells out the first case).
 //! - **Blow-up.** Besides |Δf| > `blowup_hz` and non-finite states, Σ|state| >
 //!   `blowup_state` (1e8) stops a run: a diverging I/C mode can hide behind the FC limiter and
 //!   grow for the whole run without overflowing.
 //! - **Outputs.** `ise`, `isu` and `max_abs_df` are over the cost window (t_cost, t_end]; for a
 //!   blown-up run `ise`/`isu` are the sums up to the stop and `max_abs_df` includes the value
 //!   that stopped it.
-//! - **Switching** starts ON under both initial states (MICROGRID.md; the notes suggest OFF
+//! - **Switching** starts ON under both initial states (docs/microgrid.md; the notes suggest OFF
 //!   under a zero start, which then switches ON at the first step anyway because |Δf| grows).
 //! - **Equilibrium start** is solved in closed form (linear, limiters ignored, memories set to
 //!   the clamped steady powers); a configuration without an equilibrium is an error asking for

@@ -9,7 +9,7 @@
 //! ```
 //!
 //! Its stability function is R(z) = 1 + z + z²/2 + z³/6 (a 3-stage, 3rd-order method), real
-//! stability limit z ≈ −2.5127: the paper's T_I/C = 0.004 s sits at z = −2.5 (PITFALLS.md).
+//! stability limit z ≈ −2.5127: the paper's T_I/C = 0.004 s sits at z = −2.5 (docs/pitfalls.md).
 //!
 //! The state is `[[f64; L]; M]`: M state slots (only the first `n` are used) of L independent
 //! lanes (realizations), so the lane loops vectorise. The right-hand side receives the stage

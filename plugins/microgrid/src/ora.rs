@@ -10,7 +10,7 @@
 //!
 //! The filter is realised as a cascade of first-order sections (s+z)/(s+p) = 1 + (z−p)/(s+p),
 //! never as an expanded polynomial: for N = 2 the polynomial coefficients span about 1e-10..1e10
-//! and a companion-form realisation loses most of its digits (MICROGRID_NOTES.md §E.3).
+//! and a companion-form realisation loses most of its digits (docs/microgrid-notes.md §E.3).
 
 /// A first-order section with state x and input v:
 /// x' = a·x + v, output = c·x + d·v (transfer function d + c/(s − a)).

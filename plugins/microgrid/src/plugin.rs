@@ -1,4 +1,4 @@
-//! The krigopt plugin (PLUGIN_ABI.md) built on the `krigopt-plugin` SDK: the cdylib of this
+//! The krigopt plugin (docs/plugin-abi.md) built on the `krigopt-plugin` SDK: the cdylib of this
 //! crate, `libkrigopt_microgrid.so`, exports `krigopt_plugin_entry_v1`.
 //!
 //! - describe → the problem description of [`Config::describe`] (inputs Kp, Ki, Kd[, lambda,
@@ -6,7 +6,7 @@
 //!   150/50/10, the effective config).
 //! - create → parse and validate the config (unknown keys are an error naming the key).
 //! - evaluate → one realization with the evaluation's seed ([`crate::simulate`]). A blown-up
-//!   run is a value, not a failure: J = `unstable_penalty`, `unstable` = 1, as MICROGRID.md
+//!   run is a value, not a failure: J = `unstable_penalty`, `unstable` = 1, as docs/microgrid.md
 //!   specifies. Invalid x (an order outside [0, 2], non-finite) is `EvalFailure::Failed`.
 //!
 //! Flags: INSTANCE_SEND | INSTANCES_PARALLEL (instances hold only their config; the simulation

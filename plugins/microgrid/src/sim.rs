@@ -1,4 +1,4 @@
-//! The simulation: plant (MICROGRID.md "Plant"), disturbances (eqs. 5–8), controller, fixed-step
+//! The simulation: plant (docs/microgrid.md "Plant"), disturbances (eqs. 5–8), controller, fixed-step
 //! ode3 with per-stage limiters, switching logic, cost J (eq. 9) and blow-up detection.
 //!
 //! Realizations are simulated in *lanes*: the state is `[[f64; L]; NMAX]`, one column per noise
@@ -57,7 +57,7 @@ pub struct Limit {
     pub rate: f64,
 }
 
-/// The limiter of MICROGRID.md: `s = clamp(raw, lo, hi); y = y_prev + clamp(s − y_prev, −r·h,
+/// The limiter of docs/microgrid.md: `s = clamp(raw, lo, hi); y = y_prev + clamp(s − y_prev, −r·h,
 /// r·h)`, with `y_prev` the output at the last accepted step and h the time since it. With
 /// `sat_first = false` the saturation comes after the rate limit instead (memory unsaturated).
 /// Scalar form of the lane code the simulation runs (the same function, one lane).
@@ -257,7 +257,7 @@ impl Model {
         (&self.x0[..self.n_states], self.y0)
     }
 
-    /// The noise-free linear steady state for the t = 0⁺ inputs (MICROGRID_NOTES.md §F.4),
+    /// The noise-free linear steady state for the t = 0⁺ inputs (docs/microgrid-notes.md §F.4),
     /// solved in closed form: every lag sits at its DC gain times its input, the swing equation
     /// gives D·Δf = ΔP, and a controller with a pure integrator forces Δf = 0 (the integrator
     /// state then takes whatever value balances the power). Limiters are ignored for the solve;
@@ -482,7 +482,7 @@ fn limiter_v<const L: usize>(
     }
 }
 
-/// The right-hand side f(t + c·dt, x) for all lanes (MICROGRID_NOTES.md §A.2). Stage 0's
+/// The right-hand side f(t + c·dt, x) for all lanes (docs/microgrid-notes.md §A.2). Stage 0's
 /// signals (the values at the accepted point) are written to `aux`.
 #[inline(always)]
 fn rhs<const L: usize>(

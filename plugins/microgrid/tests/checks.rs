@@ -1,5 +1,5 @@
-//! The "Checks the implementation must pass" of MICROGRID.md, plus the T_I/C and ode3
-//! stability checks of PITFALLS.md. Every expected value is an independent formula (analytic
+//! The "Checks the implementation must pass" of docs/microgrid.md, plus the T_I/C and ode3
+//! stability checks of docs/pitfalls.md. Every expected value is an independent formula (analytic
 //! solutions, the Oustaloup identities, Cardano's root of the stability polynomial) — never a
 //! number copied from this crate's own output.
 
@@ -69,7 +69,7 @@ fn ora_of_minus_alpha_inverts_ora_of_alpha() {
 
 #[test]
 fn ora_phase_within_4_degrees_of_alpha_times_90() {
-    // MICROGRID.md states this for the ORA in general; it holds for |α| ≤ 0.7 (3.77°; the paper's
+    // docs/microgrid.md states this for the ORA in general; it holds for |α| ≤ 0.7 (3.77°; the paper's
     // optimum has 0.66 and 0.70). The edge error grows with |α|: at 0.1 rad/s it is about
     // 4.1° for α = 0.75, 5.1° for α = 0.9 and 5.77° for α = 1, where ORA telescopes to ω_h(s+ω_b)/(s+ω_h) whose
     // phase atan(10) − atan(0.001) = 84.23° is analytic (checked below).
@@ -121,7 +121,7 @@ fn ora_alpha_one_telescopes_to_a_lead() {
 
 #[test]
 fn ora_matches_the_notes_table_for_the_paper_fopid() {
-    // MICROGRID_NOTES.md §E.1 (computed there independently).
+    // docs/microgrid-notes.md §E.1 (computed there independently).
     let i = Oustaloup::new(-0.66, 2, 1e-2, 1e2);
     let want_z = [0.046132, 0.29107, 1.8365, 11.588, 73.114];
     let want_p = [0.013677, 0.086298, 0.54450, 3.4356, 21.677];
@@ -313,7 +313,7 @@ fn t_ic_minus_half_percent_stays_stable_at_the_paper_points() {
         };
         let o = simulate(&cfg, x, 3).unwrap();
         assert!(!o.unstable && !nominal.unstable);
-        // Physically a 0.5% change is negligible (MICROGRID_NOTES.md §H).
+        // Physically a 0.5% change is negligible (docs/microgrid-notes.md §H).
         assert!(rel(o.j, nominal.j) < 0.05, "{} vs {}", o.j, nominal.j);
     }
 }
@@ -722,7 +722,7 @@ fn options_run() {
         let o = simulate(&v, &FOPID, 1).unwrap();
         assert!(o.j.is_finite() && o.j > 0.0);
     }
-    // Trapezoid and rectangle agree closely (MICROGRID_NOTES.md §I #18).
+    // Trapezoid and rectangle agree closely (docs/microgrid-notes.md §I #18).
     let r = simulate(&base, &FOPID, 1).unwrap().j;
     let t = simulate(
         &Config {

@@ -1,6 +1,6 @@
 //! Helpers for a plugin's config text (a JSON object; "" means defaults).
 //!
-//! PLUGIN_ABI.md requires an unknown key to be an error that names the key and lists the known
+//! docs/plugin-abi.md requires an unknown key to be an error that names the key and lists the known
 //! ones; [`reject_unknown`] produces exactly that, so every plugin words it the same way.
 
 use serde_json::{Map, Value};

@@ -195,7 +195,7 @@ fn rust_mirror_matches_the_c_header() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// The header must compile cleanly as C99 and as C++ with -Wall -Wextra -Werror (PLUGIN_ABI.md).
+/// The header must compile cleanly as C99 and as C++ with -Wall -Wextra -Werror (docs/plugin-abi.md).
 #[test]
 fn header_compiles_as_c99_and_cxx() {
     let dir = scratch_dir("header");

@@ -1,6 +1,6 @@
 //! Classic analytic test functions for global optimisation, with their boxes and known minima.
 //!
-//! These are the `--builtin` functions of the CLI (CLI.md) and the functions of the `testfns`
+//! These are the `--builtin` functions of the CLI (docs/cli.md) and the functions of the `testfns`
 //! plugin. All are minimised. Boxes and minima are the usual ones from the literature (e.g. the
 //! Surjanovic & Bingham "Virtual Library of Simulation Experiments" definitions):
 //!

@@ -28,7 +28,7 @@
 //! - `fault_x0_above`: the fault happens only where `x[0] > fault_x0_above` (default: everywhere).
 //! - `sleep_ms`: each evaluation first sleeps this long, as a slow simulator would (default 0).
 //!
-//! An unknown key is an error naming it and listing the known keys (PLUGIN_ABI.md).
+//! An unknown key is an error naming it and listing the known keys (docs/plugin-abi.md).
 
 pub mod functions;
 
