@@ -17,7 +17,7 @@ root=$(cd "$here/../.." && pwd)
 data=$(mktemp -d)
 trap 'rm -rf "$data"' EXIT
 
-cargo build --quiet --release --manifest-path "$root/Cargo.toml" -p krigopt
+cargo build --quiet --release --manifest-path "$root/Cargo.toml" -p krigopt-cli
 cargo build --quiet --release --manifest-path "$here/Cargo.toml"
 krigopt=$root/target/release/krigopt
 egobox=$here/target/release/egobox-compare

@@ -42,7 +42,7 @@ def branin(x: Sequence[float]) -> float:
 
 
 @unittest.skipUnless(os.path.exists(BINARY), f"krigopt binary not found at {BINARY}; "
-                     "build it (cargo build -p krigopt) or set KRIGOPT_BIN")
+                     "build it (cargo build -p krigopt-cli) or set KRIGOPT_BIN")
 class ClientTest(unittest.TestCase):
     def setUp(self) -> None:
         self.tmp = tempfile.TemporaryDirectory()

@@ -4,17 +4,17 @@
 //! `cli` touch the outside world.
 
 pub mod checkpoint;
-pub mod cli;
 pub mod design;
+pub mod evaluate;
 pub mod interrupt;
 pub mod journal;
 pub mod kriging;
 pub mod optimizer;
-pub mod report;
-pub mod reproduce;
+pub mod progress;
 pub mod run;
 pub mod sampling;
 pub mod serve;
+pub mod settings;
 pub mod space;
 pub mod strategy;
 pub mod table;

@@ -75,6 +75,17 @@ pub enum Origin {
     WarmStart,
 }
 
+impl Origin {
+    /// The name the journal records.
+    pub fn name(self) -> &'static str {
+        match self {
+            Origin::Design => "design",
+            Origin::Strategy => "strategy",
+            Origin::WarmStart => "warm_start",
+        }
+    }
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Status {
     Pending,

@@ -11,9 +11,9 @@
 //! panics, so both drivers report it like a crash.
 
 use krigopt::checkpoint::{self, MAGIC};
-use krigopt::cli::config::FileConfig;
-use krigopt::cli::evaluator::EvaluatorArgs;
-use krigopt::cli::options::StrategyArgs;
+use krigopt::settings::evaluator::EvaluatorOverrides;
+use krigopt::settings::file::FileConfig;
+use krigopt::settings::search::SearchOverrides;
 use krigopt::run::RunState;
 use krigopt_evaluators::protocol::{
     parse_json_lenient, parse_message, parse_request, parse_response, parse_special_float,
@@ -174,12 +174,12 @@ fn check_config(path: &Path, root: &Value) -> String {
     let file = match FileConfig::from_value(path, root) {
         Ok(f) => f,
         Err(e) => {
-            let m = e.message();
+            let m = e.to_string();
             assert!(m.contains("fuzz."), "the error does not name the file: {m}");
-            return m.to_owned();
+            return m;
         }
     };
-    let args = EvaluatorArgs::default();
+    let args = EvaluatorOverrides::default();
     let mut what = String::from("accepted ");
     what.push_str(&outcome(&args.choice(&file)));
     what.push_str(&outcome(&args.options(&file)));
@@ -189,9 +189,9 @@ fn check_config(path: &Path, root: &Value) -> String {
         .as_ref()
         .map_or(2, |p| p.inputs.len())
         .clamp(1, 50);
-    match StrategyArgs::default().resolve(&file, dim, &RunDefaults::default()) {
-        Ok(section) => what.push_str(&outcome(&section.optimizer_config())),
-        Err(e) => what.push_str(e.message()),
+    match SearchOverrides::from_file(&file).resolve(dim, &RunDefaults::default()) {
+        Ok(settings) => what.push_str(&outcome(&settings.optimizer_config())),
+        Err(e) => what.push_str(&e.0),
     }
     what
 }

@@ -1,16 +1,16 @@
-//! Figures 4–13 as SVG, every chart drawn by [`crate::report::line_chart_svg`]; multi-panel
+//! Figures 4–13 as SVG, every chart drawn by [`krigopt_report::line_chart_svg`]; multi-panel
 //! figures stack its charts in one outer SVG with the figure's title.
 //!
 //! Traces come from the microgrid library's traced simulation on the first common seed, so the
 //! PID and FOPID curves (and every perturbation) see the same noise realization. The controllers
 //! are the best spline designs (as in Table 4), the paper's choice for its figures.
 
-use super::paper::TABLE4;
-use super::runs::{microgrid_config, RunRecord, ROWS};
-use super::tables::{perturbed_config, runs_of, spline_best};
-use super::{common_seeds, fmt_sig, median, ReproduceError, Settings};
-use crate::report::{line_chart_svg, Series, PALETTE};
+use crate::paper::TABLE4;
+use crate::runs::{microgrid_config, RunRecord, ROWS};
+use crate::tables::{perturbed_config, runs_of, spline_best};
+use crate::{common_seeds, fmt_sig, median, ReproduceError, Settings};
 use krigopt_microgrid::{simulate_traced, Config, Trace};
+use krigopt_report::{line_chart_svg, Series, PALETTE};
 use serde_json::Value;
 
 /// Numbers measured while drawing, used by the claims and the limiter table.

@@ -13,12 +13,13 @@
 //! figures) uses one fixed set of common seeds ([`common_seeds`]) that no optimization used, so
 //! differences between controllers and perturbations are not Monte-Carlo noise between seed sets.
 
+pub mod claims;
 pub mod figures;
 pub mod paper;
 pub mod runs;
 pub mod tables;
 
-use crate::optimizer::replicate_seed;
+use krigopt::optimizer::replicate_seed;
 use serde_json::{Map, Value};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -128,7 +129,7 @@ fn cpu_model() -> String {
 
 /// Runs a reproduction and returns the summary document printed on stdout.
 pub fn reproduce(target: Target, settings: &Settings) -> Result<Value, ReproduceError> {
-    faer::set_global_parallelism(faer::Par::Seq);
+    krigopt::kriging::sequential_linear_algebra();
     let started = Instant::now();
     let load_start = load_average();
     // Validate the microgrid config before any work.
@@ -182,7 +183,7 @@ pub fn reproduce(target: Target, settings: &Settings) -> Result<Value, Reproduce
     }
     if want(Target::Table2) {
         // With `table2` alone only the Table 2 claims can be checked.
-        let claims = tables::claims(&t2, t4.as_ref(), fig_facts.as_ref());
+        let claims = claims::claims(&t2, t4.as_ref(), fig_facts.as_ref());
         write("claims.md", &claims)?;
     }
     let wall = started.elapsed().as_secs_f64();
@@ -317,7 +318,7 @@ pub fn median(values: &[f64]) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use crate::*;
 
     #[test]
     fn numbers_keep_four_significant_digits() {
@@ -371,14 +372,14 @@ mod tests {
 
     #[test]
     fn composed_figures_are_one_titled_svg() {
-        let panel = crate::report::line_chart_svg(
+        let panel = krigopt_report::line_chart_svg(
             "p",
             "x",
             "y",
-            &[crate::report::Series {
+            &[krigopt_report::Series {
                 label: "s",
                 points: vec![(0.0, 1.0), (1.0, 2.0)],
-                color: crate::report::PALETTE[0],
+                color: krigopt_report::PALETTE[0],
             }],
             false,
         )

@@ -11,10 +11,14 @@
 //! Each run is single-threaded; parallelism is across runs, which keeps every core busy with no
 //! synchronisation inside an optimization.
 
-use super::{write_atomic, ReproduceError, Settings};
-use crate::cli::options::StrategySection;
-use crate::optimizer::{replicate_seed, Optimizer, OptimizerConfig, Outcome, Phase, Status};
-use crate::space::Space;
+use crate::{write_atomic, ReproduceError, Settings};
+use krigopt::design::Design;
+use krigopt::kriging::{Correlation, Regression};
+use krigopt::optimizer::{replicate_seed, Optimizer, OptimizerConfig, Outcome, Phase, Status};
+use krigopt::settings::names::{Preset, StrategyKind};
+use krigopt::settings::search::{default_alternatives, SearchSettings};
+use krigopt::space::Space;
+use krigopt::strategy::surrogate::{SurrogateSettings, YTransform};
 use krigopt_microgrid::{sim::Model, Config};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -30,9 +34,9 @@ pub struct Row {
     pub id: &'static str,
     /// Name printed in the tables (the paper's wording for its rows).
     pub label: &'static str,
-    pub strategy: &'static str,
-    pub preset: &'static str,
-    pub correlation: &'static str,
+    pub strategy: StrategyKind,
+    pub preset: Preset,
+    pub correlation: Correlation,
 }
 
 /// The rows: the paper's five kriging variants (`--preset paper`), its GA, and the engine's
@@ -41,51 +45,51 @@ pub const ROWS: [Row; 7] = [
     Row {
         id: "exp",
         label: "Exponential",
-        strategy: "candidate",
-        preset: "paper",
-        correlation: "exp",
+        strategy: StrategyKind::Candidate,
+        preset: Preset::RegisShoemaker,
+        correlation: Correlation::Exp,
     },
     Row {
         id: "gauss",
         label: "Gaussian",
-        strategy: "candidate",
-        preset: "paper",
-        correlation: "gauss",
+        strategy: StrategyKind::Candidate,
+        preset: Preset::RegisShoemaker,
+        correlation: Correlation::Gauss,
     },
     Row {
         id: "lin",
         label: "Linear",
-        strategy: "candidate",
-        preset: "paper",
-        correlation: "lin",
+        strategy: StrategyKind::Candidate,
+        preset: Preset::RegisShoemaker,
+        correlation: Correlation::Lin,
     },
     Row {
         id: "spherical",
         label: "Sphere",
-        strategy: "candidate",
-        preset: "paper",
-        correlation: "spherical",
+        strategy: StrategyKind::Candidate,
+        preset: Preset::RegisShoemaker,
+        correlation: Correlation::Spherical,
     },
     Row {
         id: "spline",
         label: "Spline",
-        strategy: "candidate",
-        preset: "paper",
-        correlation: "spline",
+        strategy: StrategyKind::Candidate,
+        preset: Preset::RegisShoemaker,
+        correlation: Correlation::Spline,
     },
     Row {
         id: "ga",
         label: "GA",
-        strategy: "ga",
-        preset: "default",
-        correlation: "gauss",
+        strategy: StrategyKind::Ga,
+        preset: Preset::Default,
+        correlation: Correlation::Gauss,
     },
     Row {
         id: "default",
         label: "krigopt default",
-        strategy: "candidate",
-        preset: "default",
-        correlation: "gauss",
+        strategy: StrategyKind::Candidate,
+        preset: Preset::Default,
+        correlation: Correlation::Gauss,
     },
 ];
 
@@ -151,23 +155,22 @@ pub fn optimizer_config(
     settings: &Settings,
     seed: u64,
 ) -> Result<OptimizerConfig, ReproduceError> {
-    StrategySection {
-        strategy: row.strategy.into(),
-        preset: row.preset.into(),
-        correlation: row.correlation.into(),
-        regression: "constant".into(),
-        y_transform: "median-cap".into(),
-        theta_refit_growth: crate::strategy::surrogate::SurrogateSettings::default()
-            .theta_refit_growth,
+    SearchSettings {
+        strategy: row.strategy,
+        preset: row.preset,
+        correlation: row.correlation,
+        regression: Regression::Constant,
+        y_transform: YTransform::MedianCap,
+        theta_refit_growth: SurrogateSettings::default().theta_refit_growth,
         // The paper's rows fit their one family; the default row is `krigopt run` unflagged.
-        alternative_correlations: crate::cli::options::default_alternatives(row.preset),
+        alternative_correlations: default_alternatives(row.preset),
         initial: settings.initial,
         budget: settings.budget,
-        design: "slhd".into(),
+        design: Design::Slhd,
         seed,
     }
     .optimizer_config()
-    .map_err(|f| ReproduceError::Usage(f.message().to_string()))
+    .map_err(|f| ReproduceError::Usage(f.0))
 }
 
 /// The space of a controller, from the plugin's own description (names and bounds).
@@ -354,8 +357,11 @@ pub fn ensure_runs(
                     None => {
                         slots.push(None);
                         // Kriging runs cost more than GA runs, 5-D more than 3-D.
-                        let cost = (if row.strategy == "ga" { 1 } else { 10 })
-                            * (if controller == "fopid" { 2 } else { 1 });
+                        let cost = (if row.strategy == StrategyKind::Ga {
+                            1
+                        } else {
+                            10
+                        }) * (if controller == "fopid" { 2 } else { 1 });
                         jobs.push(Job {
                             slot,
                             row: *row,

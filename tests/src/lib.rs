@@ -77,7 +77,7 @@ pub fn krigopt_bin() -> PathBuf {
     if let Some(p) = std::env::var_os("KRIGOPT_BIN") {
         return PathBuf::from(p);
     }
-    cargo_artifact("krigopt", &["--bin", "krigopt"], "bin")
+    cargo_artifact("krigopt-cli", &["--bin", "krigopt"], "bin")
 }
 
 /// The cdylib of a plugin crate (`krigopt-microgrid`, `krigopt-testfns`, ...).

@@ -1,5 +1,11 @@
+//! The `krigopt` binary: parses the command line, builds the library's settings from it, calls
+//! the library and prints (docs/cli.md).
+
+mod commands;
+mod progress;
+
 use clap::Parser;
-use krigopt::cli::{dispatch, Cli};
+use commands::{dispatch, Cli};
 
 fn main() {
     let cli = Cli::parse();

@@ -1,31 +1,11 @@
-//! Files a user opens after a run: `summary.json` and `convergence.svg`.
+//! The figures a user opens after a run (`convergence.svg`), and the line charts the paper's
+//! reproduction draws. SVG text is made here; writing it is the caller's business, except for
+//! [`write_convergence`].
 
-use crate::optimizer::{Optimizer, Status};
-use crate::run::Summary;
+use krigopt::optimizer::Optimizer;
+use krigopt::run::best_so_far;
 use plotters::prelude::*;
 use std::path::Path;
-
-/// Best-so-far after each told trial, in trial order (failed trials repeat the previous best).
-pub fn best_so_far(opt: &Optimizer) -> Vec<Option<f64>> {
-    let mut best: Option<f64> = None;
-    opt.trials()
-        .iter()
-        .filter(|t| t.status != Status::Pending)
-        .map(|t| {
-            if let Status::Ok { y } = t.status {
-                if best.is_none_or(|b| y < b) {
-                    best = Some(y);
-                }
-            }
-            best
-        })
-        .collect()
-}
-
-pub fn write_summary(summary: &Summary, path: &Path) -> std::io::Result<()> {
-    let text = serde_json::to_string_pretty(summary).map_err(std::io::Error::other)?;
-    std::fs::write(path, text + "\n")
-}
 
 /// One line series for [`line_chart_svg`].
 pub struct Series<'a> {

@@ -60,3 +60,11 @@ pub enum KrigingError {
     #[error("bad parameter region: the likelihood is undefined everywhere the search went (last theta {theta:?}); try increasing the upper bound")]
     BadParameterRegion { theta: Vec<f64> },
 }
+
+/// Makes faer's dense linear algebra run on the calling thread. For the matrices kriging
+/// factors (n ≤ a few hundred) threads only add overhead, and callers that run many fits in
+/// parallel (the paper's reproduction, benchmarks) would oversubscribe the cores
+/// (docs/pitfalls.md, "faer").
+pub fn sequential_linear_algebra() {
+    faer::set_global_parallelism(faer::Par::Seq);
+}

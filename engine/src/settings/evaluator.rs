@@ -1,10 +1,9 @@
 //! Choosing and building the evaluator of `run`, `eval` and `serve`: `--plugin`, `--exec`,
 //! `--exec-oneshot` or `--builtin`, configured by the `[evaluator]` table and `--set`.
 
-use super::config::{apply_sets, FileConfig, ProblemTable};
-use super::Failure;
+use super::file::{FileConfig, ProblemTable};
+use super::SettingsError;
 use crate::space::{Dimension, Space};
-use clap::Args;
 use krigopt_evaluators::builtin::builtin;
 use krigopt_evaluators::oneshot::{OneshotConfig, OneshotFactory};
 use krigopt_evaluators::plugin;
@@ -15,34 +14,19 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-#[derive(Args, Debug, Clone, Default)]
-pub struct EvaluatorArgs {
-    /// A plugin by name (searched in KRIGOPT_PLUGIN_PATH, next to krigopt, ../lib/krigopt) or
-    /// path [default evaluator: the microgrid plugin].
-    #[arg(long, value_name = "NAME|PATH", group = "evaluator")]
+/// The evaluator as the user chose it (flags; the configuration file's `[run]` keys fill in
+/// what is not given).
+#[derive(Debug, Clone, Default)]
+pub struct EvaluatorOverrides {
     pub plugin: Option<String>,
-    /// An external program speaking the exec protocol (docs/protocol.md), run as `sh -c CMD`.
-    #[arg(long, value_name = "CMD", group = "evaluator")]
     pub exec: Option<String>,
-    /// An external program run once per evaluation (one JSON line in, a result out).
-    #[arg(long, value_name = "CMD", group = "evaluator")]
     pub exec_oneshot: Option<String>,
-    /// A built-in test function: branin, hartmann6, ackley, rastrigin, rosenbrock, sphere.
-    #[arg(long, value_name = "NAME", group = "evaluator")]
     pub builtin: Option<String>,
-    /// Configuration file (TOML, or JSON if it ends in .json).
-    #[arg(long, value_name = "FILE")]
+    /// The configuration file, if any.
     pub config: Option<PathBuf>,
-    /// Evaluator option override, `key=value` (value parsed as JSON, else a string).
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    /// `--set key=value` overrides of the `[evaluator]` table.
     pub sets: Vec<String>,
-    /// Seconds allowed for one evaluation (exec, one-shot and --isolate plugin evaluators).
-    #[arg(long, value_name = "SECS")]
     pub eval_timeout: Option<f64>,
-    /// Run the plugin in worker processes of its own (`krigopt worker`): a plugin that crashes,
-    /// hangs past --eval-timeout or exits fails one trial (retried once on a fresh worker)
-    /// instead of ending the run. Costs a pipe round trip per evaluation.
-    #[arg(long)]
     pub isolate: bool,
 }
 
@@ -56,9 +40,9 @@ pub enum EvaluatorChoice {
     Builtin(String),
 }
 
-impl EvaluatorArgs {
+impl EvaluatorOverrides {
     /// The file configuration (empty without `--config`).
-    pub fn file(&self) -> Result<FileConfig, Failure> {
+    pub fn file(&self) -> Result<FileConfig, SettingsError> {
         match &self.config {
             Some(p) => FileConfig::read(p),
             None => Ok(FileConfig::default()),
@@ -72,7 +56,7 @@ impl EvaluatorArgs {
 
     /// Flags over the file's `[run]` table; the microgrid plugin when nothing is chosen. A
     /// plugin given as a path is made absolute, so that `config.toml` reruns from anywhere.
-    pub fn choice(&self, file: &FileConfig) -> Result<EvaluatorChoice, Failure> {
+    pub fn choice(&self, file: &FileConfig) -> Result<EvaluatorChoice, SettingsError> {
         if let Some(p) = &self.plugin {
             let spec = match plugin::is_path_spec(p) {
                 true => plugin::resolve(p).map_or_else(|_| p.clone(), |a| a.display().to_string()),
@@ -102,7 +86,7 @@ impl EvaluatorArgs {
         match given.len() {
             0 => Ok(EvaluatorChoice::Plugin("microgrid".into())),
             1 => Ok(given[0].clone()),
-            _ => Err(Failure::Usage(
+            _ => Err(SettingsError(
                 "[run] names more than one evaluator (plugin, exec, exec_oneshot, builtin): keep one"
                     .into(),
             )),
@@ -110,19 +94,22 @@ impl EvaluatorArgs {
     }
 
     /// The evaluator options: the file's `[evaluator]` table with `--set` applied.
-    pub fn options(&self, file: &FileConfig) -> Result<serde_json::Map<String, Value>, Failure> {
+    pub fn options(
+        &self,
+        file: &FileConfig,
+    ) -> Result<serde_json::Map<String, Value>, SettingsError> {
         let mut t = file.evaluator.clone();
         apply_sets(&mut t, &self.sets)?;
         Ok(t)
     }
 
-    pub fn timeout(&self, file: &FileConfig) -> Result<Option<Duration>, Failure> {
+    pub fn timeout(&self, file: &FileConfig) -> Result<Option<Duration>, SettingsError> {
         match self.eval_timeout.or(file.run.eval_timeout) {
             None => Ok(None),
             Some(s) if s.is_finite() && s > 0.0 => Duration::try_from_secs_f64(s)
                 .map(Some)
-                .map_err(|_| Failure::Usage(format!("--eval-timeout {s}: too large"))),
-            Some(s) => Err(Failure::Usage(format!(
+                .map_err(|_| SettingsError(format!("--eval-timeout {s}: too large"))),
+            Some(s) => Err(SettingsError(format!(
                 "--eval-timeout {s}: expected a positive number of seconds"
             ))),
         }
@@ -164,8 +151,8 @@ pub fn build_factory(
     options: &serde_json::Map<String, Value>,
     problem: Option<&ProblemTable>,
     hosting: Hosting<'_>,
-) -> Result<Box<dyn EvaluatorFactory>, Failure> {
-    let usage = Failure::Usage;
+) -> Result<Box<dyn EvaluatorFactory>, SettingsError> {
+    let usage = SettingsError;
     let Hosting {
         workers,
         timeout,
@@ -182,7 +169,7 @@ pub fn build_factory(
     if let (EvaluatorChoice::Plugin(spec), true) = (choice, isolate) {
         let path = plugin::resolve(spec).map_err(|e| usage(e.to_string()))?;
         let exe = std::env::current_exe()
-            .map_err(|e| Failure::Run(format!("cannot find krigopt's own executable: {e}")))?;
+            .map_err(|e| usage(format!("cannot find krigopt's own executable: {e}")))?;
         let command = format!(
             "exec {} worker --plugin {}",
             shell_quote(&exe.display().to_string()),
@@ -269,13 +256,33 @@ pub fn build_factory(
     }
 }
 
+/// Applies `--set key=value` overrides to the evaluator table: the value is parsed as JSON,
+/// else taken as a string (`--set controller=pid`, `--set T_fc=0.312`).
+pub fn apply_sets(
+    table: &mut serde_json::Map<String, Value>,
+    sets: &[String],
+) -> Result<(), SettingsError> {
+    for s in sets {
+        let Some((k, v)) = s.split_once('=') else {
+            return Err(SettingsError(format!("--set '{s}': expected key=value")));
+        };
+        let k = k.trim();
+        if k.is_empty() {
+            return Err(SettingsError(format!("--set '{s}': empty key")));
+        }
+        let value = serde_json::from_str(v.trim()).unwrap_or_else(|_| Value::String(v.to_string()));
+        table.insert(k.to_string(), value);
+    }
+    Ok(())
+}
+
 /// `s` as one word for `sh`: single quotes, with each `'` written `'\''`.
 fn shell_quote(s: &str) -> String {
     format!("'{}'", s.replace('\'', r"'\''"))
 }
 
 /// The optimizer's space for a problem.
-pub fn space_of(problem: &Problem) -> Result<Space, Failure> {
+pub fn space_of(problem: &Problem) -> Result<Space, SettingsError> {
     Space::new(
         problem
             .inputs
@@ -287,5 +294,24 @@ pub fn space_of(problem: &Problem) -> Result<Space, Failure> {
             })
             .collect(),
     )
-    .map_err(|e| Failure::Usage(format!("the evaluator's problem: {e}")))
+    .map_err(|e| SettingsError(format!("the evaluator's problem: {e}")))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn set_values_are_json_else_strings() {
+        let mut t = serde_json::Map::new();
+        apply_sets(
+            &mut t,
+            &["controller=pid".into(), "T_fc=0.312".into(), "dim=3".into()],
+        )
+        .unwrap();
+        assert_eq!(t["controller"], "pid");
+        assert_eq!(t["T_fc"], 0.312);
+        assert_eq!(t["dim"], 3);
+        assert!(apply_sets(&mut t, &["nokey".into()]).is_err());
+    }
 }

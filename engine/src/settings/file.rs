@@ -1,8 +1,15 @@
 //! The configuration file of `run` and `serve` (TOML, or JSON when the file ends in `.json`):
 //! `[problem]`, `[strategy]`, `[kriging]`, `[run]` and `[evaluator]` (passed to the evaluator
-//! untouched). Unknown keys are errors naming the key and the nearest known one.
+//! untouched); docs/cli.md "Configuration file". Unknown keys are errors naming the key and the
+//! nearest known one; a value of the wrong type names its table, key and (TOML) line. Names
+//! (strategies, correlations, ...) are parsed into their enums here, so the rest of the
+//! library never sees a string where a choice is meant.
 
-use super::Failure;
+use super::names::{self, opt_named, opt_named_list};
+use super::SettingsError;
+use crate::design::Design;
+use crate::kriging::{Correlation, Regression};
+use crate::strategy::surrogate::YTransform;
 use krigopt_evaluators::protocol::plain_serde_message;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
@@ -23,23 +30,30 @@ pub struct ProblemTable {
     pub outputs: Vec<String>,
 }
 
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
 pub struct StrategyTable {
-    pub name: Option<String>,
-    pub preset: Option<String>,
+    #[serde(default, deserialize_with = "opt_named")]
+    pub name: Option<names::StrategyKind>,
+    #[serde(default, deserialize_with = "opt_named")]
+    pub preset: Option<names::Preset>,
     pub initial: Option<usize>,
     pub budget: Option<usize>,
-    pub design: Option<String>,
+    #[serde(default, deserialize_with = "opt_named")]
+    pub design: Option<Design>,
     pub seed: Option<u64>,
 }
 
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
 pub struct KrigingTable {
-    pub correlation: Option<String>,
-    pub regression: Option<String>,
-    pub y_transform: Option<String>,
+    #[serde(default, deserialize_with = "opt_named")]
+    pub correlation: Option<Correlation>,
+    #[serde(default, deserialize_with = "opt_named")]
+    pub regression: Option<Regression>,
+    #[serde(default, deserialize_with = "opt_named")]
+    pub y_transform: Option<YTransform>,
     pub theta_refit_growth: Option<f64>,
-    pub alternative_correlations: Option<Vec<String>>,
+    #[serde(default, deserialize_with = "opt_named_list")]
+    pub alternative_correlations: Option<Vec<Correlation>>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -124,14 +138,14 @@ fn check_keys(
     table: &serde_json::Map<String, Value>,
     known: &[&str],
     source: Option<&str>,
-) -> Result<(), Failure> {
+) -> Result<(), SettingsError> {
     for key in table.keys() {
         if !known.contains(&key.as_str()) {
             let section = where_.trim_start_matches('[').trim_end_matches(']');
             let line = source
                 .and_then(|text| toml_key_line(text, section, key))
                 .map_or(String::new(), |l| format!(":{l}"));
-            return Err(Failure::Usage(format!(
+            return Err(SettingsError(format!(
                 "{}{line}: unknown key '{key}' in {where_} (did you mean '{}'? known keys: {})",
                 path.display(),
                 nearest(key, known),
@@ -146,11 +160,11 @@ fn table<'a>(
     path: &Path,
     root: &'a serde_json::Map<String, Value>,
     name: &str,
-) -> Result<Option<&'a serde_json::Map<String, Value>>, Failure> {
+) -> Result<Option<&'a serde_json::Map<String, Value>>, SettingsError> {
     match root.get(name) {
         None => Ok(None),
         Some(Value::Object(m)) => Ok(Some(m)),
-        Some(other) => Err(Failure::Usage(format!(
+        Some(other) => Err(SettingsError(format!(
             "{}: [{name}] must be a table, found {other}",
             path.display()
         ))),
@@ -165,7 +179,7 @@ fn typed<T: serde::de::DeserializeOwned + Default>(
     name: &str,
     t: Option<&serde_json::Map<String, Value>>,
     source: Option<&str>,
-) -> Result<T, Failure> {
+) -> Result<T, SettingsError> {
     let Some(m) = t else {
         return Ok(T::default());
     };
@@ -175,7 +189,7 @@ fn typed<T: serde::de::DeserializeOwned + Default>(
             serde_json::from_value::<T>(one).err().map(|e| (key, e))
         });
         let plain = |e: &serde_json::Error| plain_serde_message(&e.to_string());
-        Failure::Usage(match culprit {
+        SettingsError(match culprit {
             Some((key, e)) => {
                 let line = source
                     .and_then(|text| toml_key_line(text, name, key))
@@ -211,17 +225,17 @@ fn toml_key_line(text: &str, table: &str, key: &str) -> Option<usize> {
 
 impl FileConfig {
     /// Reads and checks a configuration file.
-    pub fn read(path: &Path) -> Result<Self, Failure> {
+    pub fn read(path: &Path) -> Result<Self, SettingsError> {
         let text = std::fs::read_to_string(path)
-            .map_err(|e| Failure::Usage(format!("{}: {e}", path.display())))?;
+            .map_err(|e| SettingsError(format!("{}: {e}", path.display())))?;
         let root: Value = if path.extension().is_some_and(|e| e == "json") {
             serde_json::from_str(&text)
-                .map_err(|e| Failure::Usage(format!("{}: {e}", path.display())))?
+                .map_err(|e| SettingsError(format!("{}: {e}", path.display())))?
         } else {
             let t: toml::Table = toml::from_str(&text)
-                .map_err(|e| Failure::Usage(format!("{}: {e}", path.display())))?;
+                .map_err(|e| SettingsError(format!("{}: {e}", path.display())))?;
             serde_json::to_value(t)
-                .map_err(|e| Failure::Usage(format!("{}: {e}", path.display())))?
+                .map_err(|e| SettingsError(format!("{}: {e}", path.display())))?
         };
         let toml_text = path
             .extension()
@@ -230,7 +244,7 @@ impl FileConfig {
         Self::from_value_with_source(path, &root, toml_text)
     }
 
-    pub fn from_value(path: &Path, root: &Value) -> Result<Self, Failure> {
+    pub fn from_value(path: &Path, root: &Value) -> Result<Self, SettingsError> {
         Self::from_value_with_source(path, root, None)
     }
 
@@ -239,9 +253,9 @@ impl FileConfig {
         path: &Path,
         root: &Value,
         source: Option<&str>,
-    ) -> Result<Self, Failure> {
+    ) -> Result<Self, SettingsError> {
         let Value::Object(root) = root else {
-            return Err(Failure::Usage(format!(
+            return Err(SettingsError(format!(
                 "{}: the configuration must be a table of tables",
                 path.display()
             )));
@@ -262,7 +276,7 @@ impl FileConfig {
                         )?;
                     }
                     if let Err(e) = serde_json::from_value::<InputEntry>(input.clone()) {
-                        return Err(Failure::Usage(format!(
+                        return Err(SettingsError(format!(
                             "{}: [[problem.inputs]] #{}: {e}",
                             path.display(),
                             i + 1
@@ -296,26 +310,6 @@ impl FileConfig {
     }
 }
 
-/// Applies `--set key=value` overrides to the evaluator table: the value is parsed as JSON,
-/// else taken as a string (`--set controller=pid`, `--set T_fc=0.312`).
-pub fn apply_sets(
-    table: &mut serde_json::Map<String, Value>,
-    sets: &[String],
-) -> Result<(), Failure> {
-    for s in sets {
-        let Some((k, v)) = s.split_once('=') else {
-            return Err(Failure::Usage(format!("--set '{s}': expected key=value")));
-        };
-        let k = k.trim();
-        if k.is_empty() {
-            return Err(Failure::Usage(format!("--set '{s}': empty key")));
-        }
-        let value = serde_json::from_str(v.trim()).unwrap_or_else(|_| Value::String(v.to_string()));
-        table.insert(k.to_string(), value);
-    }
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -325,7 +319,7 @@ mod tests {
         let p = Path::new("cfg.toml");
         let v = serde_json::json!({"strategy": {"budgett": 3}});
         let e = FileConfig::from_value(p, &v).unwrap_err();
-        let m = e.message();
+        let m = e.to_string();
         assert!(
             m.contains("cfg.toml") && m.contains("'budgett'") && m.contains("'budget'"),
             "{m}"
@@ -333,12 +327,12 @@ mod tests {
         let v = serde_json::json!({"krigin": {}});
         assert!(FileConfig::from_value(p, &v)
             .unwrap_err()
-            .message()
+            .to_string()
             .contains("'kriging'"));
         let v = serde_json::json!({"strategy": {"budget": "many"}});
         assert!(FileConfig::from_value(p, &v)
             .unwrap_err()
-            .message()
+            .to_string()
             .contains("[strategy] budget: invalid type"));
     }
 
@@ -359,7 +353,7 @@ mod tests {
         ];
         for (text, expected) in cases {
             std::fs::write(&path, text).unwrap();
-            let m = FileConfig::read(&path).unwrap_err().message().to_string();
+            let m = FileConfig::read(&path).unwrap_err().to_string();
             assert!(
                 m.contains("bad.toml") && m.contains(expected),
                 "{text:?}: {m}"
@@ -380,19 +374,5 @@ mod tests {
         assert_eq!(c.strategy.budget, Some(40));
         assert_eq!(c.problem.unwrap().inputs[0].name, "a");
         assert_eq!(c.evaluator["anything"]["goes"][1], 2);
-    }
-
-    #[test]
-    fn set_values_are_json_else_strings() {
-        let mut t = serde_json::Map::new();
-        apply_sets(
-            &mut t,
-            &["controller=pid".into(), "T_fc=0.312".into(), "dim=3".into()],
-        )
-        .unwrap();
-        assert_eq!(t["controller"], "pid");
-        assert_eq!(t["T_fc"], 0.312);
-        assert_eq!(t["dim"], 3);
-        assert!(apply_sets(&mut t, &["nokey".into()]).is_err());
     }
 }

@@ -1,8 +1,11 @@
-//! Strategy and kriging options shared by `run` and `serve`, from flags and from the
-//! configuration file (docs/cli.md "Configuration file": flags override the file).
+//! The strategy and kriging settings of a run or a serve session: what the user chose (flags
+//! over the configuration file over the evaluator's run defaults over the preset), typed, and
+//! the [`OptimizerConfig`] they build. `config.toml` records [`SearchSettings`], so a resumed
+//! run rebuilds exactly the same optimizer.
 
-use super::config::FileConfig;
-use super::Failure;
+use super::file::FileConfig;
+use super::names::{Named, Preset, StrategyKind};
+use super::SettingsError;
 use crate::design::Design;
 use crate::kriging::{Correlation, Regression};
 use crate::optimizer::{OptimizerConfig, StrategyConfig};
@@ -10,210 +13,189 @@ use crate::strategy::candidate::CandidateSettings;
 use crate::strategy::ei::{Acquisition, EiSettings};
 use crate::strategy::ga::GaSettings;
 use crate::strategy::surrogate::{SurrogateSettings, YTransform};
-use clap::Args;
 use krigopt_evaluators::RunDefaults;
+use serde_json::{json, Value};
 
-#[derive(Args, Debug, Clone, Default)]
-pub struct StrategyArgs {
-    /// candidate | ei | lcb | ga | random [default: candidate]
-    #[arg(long)]
-    pub strategy: Option<String>,
-    /// Correlation family [default: gauss, with matern52 fitted beside it and the more likely
-    /// model used (`[kriging] alternative_correlations`); naming a family here fits only it
-    /// unless that key is given; the paper preset: gauss alone].
-    #[arg(long, value_parser = parse_correlation)]
+/// What the user gave for each setting (`None`: not given). The command line fills one from its
+/// flags; the configuration file's `[strategy]` and `[kriging]` tables give another.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SearchOverrides {
+    pub strategy: Option<StrategyKind>,
+    pub preset: Option<Preset>,
     pub correlation: Option<Correlation>,
-    /// default | paper (docs/design.md, candidate-point strategy) [default: default]
-    #[arg(long)]
-    pub preset: Option<String>,
-    /// constant | linear | quadratic [default: constant]
-    #[arg(long, value_parser = parse_regression)]
     pub regression: Option<Regression>,
-    /// Output transform before the kriging fit: none | median-cap | log [default: median-cap]
-    #[arg(long)]
-    pub y_transform: Option<String>,
-    /// Data growth (fraction) since the last full theta search that triggers a new one; in
-    /// between, kriging is refitted at the last theta. 0 searches at every step [default: 0.1].
-    #[arg(long)]
+    pub y_transform: Option<YTransform>,
     pub theta_refit_growth: Option<f64>,
-    /// Points of the initial design [default: the evaluator's run_defaults, else 2(d+1)].
-    #[arg(long)]
+    pub alternative_correlations: Option<Vec<Correlation>>,
     pub initial: Option<usize>,
-    /// Total evaluations, initial design included [default: run_defaults, else 150].
-    #[arg(long)]
     pub budget: Option<usize>,
-    /// Initial design: slhd | lhs [default: slhd]
-    #[arg(long)]
-    pub design: Option<String>,
-    /// Seed of the run [default: 1].
-    #[arg(long)]
+    pub design: Option<Design>,
     pub seed: Option<u64>,
 }
 
-fn parse_correlation(s: &str) -> Result<Correlation, String> {
-    s.parse()
-}
-
-fn parse_regression(s: &str) -> Result<Regression, String> {
-    s.parse()
-}
-
-/// The resolved strategy section (what `config.toml` records).
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct StrategySection {
-    pub strategy: String,
-    pub preset: String,
-    pub correlation: String,
-    pub regression: String,
-    pub y_transform: String,
-    pub theta_refit_growth: f64,
-    /// Families fitted beside `correlation`, the most likely model used (empty: only it).
-    #[serde(default)]
-    pub alternative_correlations: Vec<String>,
-    pub initial: usize,
-    pub budget: usize,
-    pub design: String,
-    pub seed: u64,
-}
-
-impl StrategyArgs {
-    /// Flags over the file's `[strategy]`/`[kriging]` keys over the defaults.
-    pub fn resolve(
-        &self,
-        file: &FileConfig,
-        dim: usize,
-        defaults: &RunDefaults,
-    ) -> Result<StrategySection, Failure> {
+impl SearchOverrides {
+    /// The settings a configuration file gives.
+    pub fn from_file(file: &FileConfig) -> Self {
         let s = &file.strategy;
         let k = &file.kriging;
-        let pick = |flag: &Option<String>, key: &Option<String>, default: &str| {
-            flag.clone()
-                .or_else(|| key.clone())
-                .unwrap_or_else(|| default.to_string())
-        };
-        let section = StrategySection {
-            strategy: pick(&self.strategy, &s.name, "candidate"),
-            preset: pick(&self.preset, &s.preset, "default"),
-            correlation: self
-                .correlation
-                .map(|c| c.name().to_string())
-                .or_else(|| k.correlation.clone())
-                .unwrap_or_else(|| "gauss".into()),
-            regression: self
-                .regression
-                .map(|r| r.name().to_string())
-                .or_else(|| k.regression.clone())
-                .unwrap_or_else(|| "constant".into()),
-            y_transform: pick(&self.y_transform, &k.y_transform, "median-cap"),
+        SearchOverrides {
+            strategy: s.name,
+            preset: s.preset,
+            correlation: k.correlation,
+            regression: k.regression,
+            y_transform: k.y_transform,
+            theta_refit_growth: k.theta_refit_growth,
+            alternative_correlations: k.alternative_correlations.clone(),
+            initial: s.initial,
+            budget: s.budget,
+            design: s.design,
+            seed: s.seed,
+        }
+    }
+
+    /// `self` where given, else `other`.
+    pub fn or(self, other: SearchOverrides) -> SearchOverrides {
+        SearchOverrides {
+            strategy: self.strategy.or(other.strategy),
+            preset: self.preset.or(other.preset),
+            correlation: self.correlation.or(other.correlation),
+            regression: self.regression.or(other.regression),
+            y_transform: self.y_transform.or(other.y_transform),
+            theta_refit_growth: self.theta_refit_growth.or(other.theta_refit_growth),
+            alternative_correlations: self
+                .alternative_correlations
+                .or(other.alternative_correlations),
+            initial: self.initial.or(other.initial),
+            budget: self.budget.or(other.budget),
+            design: self.design.or(other.design),
+            seed: self.seed.or(other.seed),
+        }
+    }
+
+    /// Resolves against the defaults: the evaluator's run defaults, then the preset's, then the
+    /// design card's (docs/cli.md: initial 2(d+1), budget 150, seed 1).
+    pub fn resolve(
+        self,
+        dim: usize,
+        defaults: &RunDefaults,
+    ) -> Result<SearchSettings, SettingsError> {
+        let preset = self.preset.unwrap_or_default();
+        let settings = SearchSettings {
+            strategy: self.strategy.unwrap_or(StrategyKind::Candidate),
+            preset,
+            correlation: self.correlation.unwrap_or(Correlation::Gauss),
+            regression: self.regression.unwrap_or(Regression::Constant),
+            y_transform: self.y_transform.unwrap_or(YTransform::MedianCap),
             theta_refit_growth: self
                 .theta_refit_growth
-                .or(k.theta_refit_growth)
                 .unwrap_or(SurrogateSettings::default().theta_refit_growth),
             // A named family is a choice: it is fitted alone unless alternatives are named too.
-            alternative_correlations: match &k.alternative_correlations {
-                Some(list) => list.clone(),
-                None if self.correlation.is_some() || k.correlation.is_some() => Vec::new(),
-                None => default_alternatives(&pick(&self.preset, &s.preset, "default")),
+            alternative_correlations: match self.alternative_correlations {
+                Some(list) => list,
+                None if self.correlation.is_some() => Vec::new(),
+                None => default_alternatives(preset),
             },
-            initial: self
-                .initial
-                .or(s.initial)
-                .or(defaults.initial)
-                .unwrap_or(2 * (dim + 1)),
-            budget: self.budget.or(s.budget).or(defaults.budget).unwrap_or(150),
-            design: pick(&self.design, &s.design, "slhd"),
-            seed: self.seed.or(s.seed).unwrap_or(1),
+            initial: self.initial.or(defaults.initial).unwrap_or(2 * (dim + 1)),
+            budget: self.budget.or(defaults.budget).unwrap_or(150),
+            design: self.design.unwrap_or_default(),
+            seed: self.seed.unwrap_or(1),
         };
-        // Validate every name now, with the flag or key it came from.
-        section.optimizer_config()?;
-        Ok(section)
+        settings.optimizer_config()?;
+        Ok(settings)
     }
 }
 
 /// The alternative families of a preset when none are configured: the default preset's
-/// (matern52), none for the paper's.
-pub fn default_alternatives(preset: &str) -> Vec<String> {
+/// (Matérn 5/2), none for Regis–Shoemaker (the paper fits one family).
+pub fn default_alternatives(preset: Preset) -> Vec<Correlation> {
     match preset {
-        "paper" => Vec::new(),
-        _ => SurrogateSettings::default()
-            .alternative_correlations
-            .iter()
-            .map(|c| c.name().to_string())
-            .collect(),
+        Preset::RegisShoemaker => Vec::new(),
+        Preset::Default => SurrogateSettings::default().alternative_correlations,
     }
 }
 
-impl StrategySection {
-    pub fn optimizer_config(&self) -> Result<OptimizerConfig, Failure> {
-        let usage = |m: String| Failure::Usage(m);
-        let correlation: Correlation = self
-            .correlation
-            .parse()
-            .map_err(|e| usage(format!("--correlation / [kriging] correlation: {e}")))?;
-        let regression: Regression = self
-            .regression
-            .parse()
-            .map_err(|e| usage(format!("--regression / [kriging] regression: {e}")))?;
-        let y_transform: YTransform = self
-            .y_transform
-            .parse()
-            .map_err(|e| usage(format!("--y-transform / [kriging] y_transform: {e}")))?;
-        let alternative_correlations = self
-            .alternative_correlations
-            .iter()
-            .map(|name| name.parse::<Correlation>())
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| usage(format!("[kriging] alternative_correlations: {e}")))?;
+/// The resolved strategy settings (what `config.toml` records in `[strategy]` and `[kriging]`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SearchSettings {
+    pub strategy: StrategyKind,
+    pub preset: Preset,
+    pub correlation: Correlation,
+    pub regression: Regression,
+    pub y_transform: YTransform,
+    pub theta_refit_growth: f64,
+    /// Families fitted beside `correlation`, the most likely model used (empty: only it).
+    pub alternative_correlations: Vec<Correlation>,
+    pub initial: usize,
+    pub budget: usize,
+    pub design: Design,
+    pub seed: u64,
+}
+
+impl SearchSettings {
+    /// The `[strategy]` and `[kriging]` tables of `config.toml`, every choice by its canonical
+    /// name; [`FileConfig`] reads them back ([`SearchOverrides::from_file`]).
+    pub fn tables(&self) -> (Value, Value) {
+        let names = |l: &[Correlation]| l.iter().map(|c| c.canonical()).collect::<Vec<_>>();
+        (
+            json!({
+                "name": self.strategy.canonical(), "preset": self.preset.canonical(),
+                "initial": self.initial, "budget": self.budget,
+                "design": self.design.canonical(), "seed": self.seed,
+            }),
+            json!({
+                "correlation": self.correlation.canonical(),
+                "regression": self.regression.canonical(),
+                "y_transform": self.y_transform.canonical(),
+                "theta_refit_growth": self.theta_refit_growth,
+                "alternative_correlations": names(&self.alternative_correlations),
+            }),
+        )
+    }
+
+    /// The candidate-point settings of the preset.
+    pub fn preset_settings(preset: Preset) -> CandidateSettings {
+        match preset {
+            Preset::Default => CandidateSettings::default(),
+            Preset::RegisShoemaker => CandidateSettings::paper(),
+        }
+    }
+
+    /// The optimizer these settings describe, or the first setting that cannot be used.
+    pub fn optimizer_config(&self) -> Result<OptimizerConfig, SettingsError> {
+        let usage = |m: String| SettingsError(m);
         if !(self.theta_refit_growth.is_finite() && self.theta_refit_growth >= 0.0) {
             return Err(usage(format!(
                 "--theta-refit-growth / [kriging] theta_refit_growth: expected a number >= 0, found {}",
                 self.theta_refit_growth
             )));
         }
-        let design: Design = self
-            .design
-            .parse()
-            .map_err(|e| usage(format!("--design / [strategy] design: {e}")))?;
-        let candidate = match self.preset.as_str() {
-            "default" => CandidateSettings::default(),
-            "paper" => CandidateSettings::paper(),
-            other => {
-                return Err(usage(format!(
-                "--preset / [strategy] preset: unknown preset '{other}', expected default or paper"
-            )))
-            }
-        };
+        let candidate = Self::preset_settings(self.preset);
         // The preset decides the kriging details the flags do not name (the paper: DACE's
         // nugget only); the flags decide trend, correlation and output transform.
         let surrogate = SurrogateSettings {
-            regression,
-            correlation,
-            y_transform,
+            regression: self.regression,
+            correlation: self.correlation,
+            y_transform: self.y_transform,
             theta_refit_growth: self.theta_refit_growth,
-            alternative_correlations,
+            alternative_correlations: self.alternative_correlations.clone(),
             ..candidate.surrogate.clone()
         };
-        let strategy = match self.strategy.as_str() {
-            "candidate" => StrategyConfig::Candidate(CandidateSettings {
+        let strategy = match self.strategy {
+            StrategyKind::Candidate => StrategyConfig::Candidate(CandidateSettings {
                 surrogate,
                 ..candidate
             }),
-            "ei" => StrategyConfig::Ei(EiSettings {
+            StrategyKind::Ei => StrategyConfig::Ei(EiSettings {
                 surrogate,
                 ..EiSettings::default()
             }),
-            "lcb" => StrategyConfig::Ei(EiSettings {
+            StrategyKind::Lcb => StrategyConfig::Ei(EiSettings {
                 acquisition: Acquisition::Lcb { kappa: 2.0 },
                 surrogate,
                 ..EiSettings::default()
             }),
-            "ga" => StrategyConfig::Ga(GaSettings::default()),
-            "random" => StrategyConfig::Random,
-            other => {
-                return Err(usage(format!(
-                    "--strategy / [strategy] name: unknown strategy '{other}', expected candidate, ei, lcb, ga or random"
-                )))
-            }
+            StrategyKind::Ga => StrategyConfig::Ga(GaSettings::default()),
+            StrategyKind::Random => StrategyConfig::Random,
         };
         if self.budget == 0 {
             return Err(usage("--budget must be at least 1".into()));
@@ -227,7 +209,7 @@ impl StrategySection {
         Ok(OptimizerConfig {
             initial: self.initial,
             budget: Some(self.budget),
-            design,
+            design: self.design,
             design_best_of: 1,
             strategy,
             seed: self.seed,
@@ -238,17 +220,18 @@ impl StrategySection {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cli::config::KrigingTable;
+    use crate::settings::file::KrigingTable;
 
-    fn families(args: &StrategyArgs, kriging: KrigingTable) -> Result<Vec<Correlation>, String> {
+    fn families(flags: SearchOverrides, kriging: KrigingTable) -> Result<Vec<Correlation>, String> {
         let file = FileConfig {
             kriging,
             ..FileConfig::default()
         };
-        let section = args
-            .resolve(&file, 3, &RunDefaults::default())
-            .map_err(|f| f.message().to_string())?;
-        match section.optimizer_config().map(|c| c.strategy) {
+        let settings = flags
+            .or(SearchOverrides::from_file(&file))
+            .resolve(3, &RunDefaults::default())
+            .map_err(|f| f.to_string())?;
+        match settings.optimizer_config().map(|c| c.strategy) {
             Ok(StrategyConfig::Candidate(c)) => Ok(c.surrogate.alternative_correlations),
             _ => Err("not a candidate strategy".into()),
         }
@@ -258,42 +241,74 @@ mod tests {
     /// or key) is fitted alone, the paper preset fits one family, the key decides when given.
     #[test]
     fn alternative_families_follow_what_the_user_named() {
-        let none = StrategyArgs::default();
+        let none = SearchOverrides::default();
         assert_eq!(
-            families(&none, KrigingTable::default()),
+            families(none.clone(), KrigingTable::default()),
             Ok(vec![Correlation::Matern52])
         );
-        let flag = StrategyArgs {
+        let flag = SearchOverrides {
             correlation: Some(Correlation::Gauss),
-            ..StrategyArgs::default()
+            ..SearchOverrides::default()
         };
-        assert_eq!(families(&flag, KrigingTable::default()), Ok(vec![]));
+        assert_eq!(families(flag.clone(), KrigingTable::default()), Ok(vec![]));
         let key = KrigingTable {
-            correlation: Some("exp".into()),
+            correlation: Some(Correlation::Exp),
             ..KrigingTable::default()
         };
-        assert_eq!(families(&none, key), Ok(vec![]));
-        let paper = StrategyArgs {
-            preset: Some("paper".into()),
-            ..StrategyArgs::default()
+        assert_eq!(families(none.clone(), key), Ok(vec![]));
+        let paper = SearchOverrides {
+            preset: Some(Preset::RegisShoemaker),
+            ..SearchOverrides::default()
         };
-        assert_eq!(families(&paper, KrigingTable::default()), Ok(vec![]));
+        assert_eq!(families(paper, KrigingTable::default()), Ok(vec![]));
         let listed = KrigingTable {
-            alternative_correlations: Some(vec!["matern32".into(), "exp".into()]),
+            alternative_correlations: Some(vec![Correlation::Matern32, Correlation::Exp]),
             ..KrigingTable::default()
         };
         assert_eq!(
-            families(&flag, listed),
+            families(flag, listed),
             Ok(vec![Correlation::Matern32, Correlation::Exp])
         );
-        let bad = KrigingTable {
-            alternative_correlations: Some(vec!["maternn".into()]),
-            ..KrigingTable::default()
-        };
-        let e = families(&none, bad).unwrap_err();
+    }
+
+    /// A misspelt family in the file is refused when the file is read, naming key and value.
+    #[test]
+    fn a_misspelt_family_names_its_key() {
+        let v = serde_json::json!({"kriging": {"alternative_correlations": ["maternn"]}});
+        let e = FileConfig::from_value(std::path::Path::new("c.toml"), &v)
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("[kriging] alternative_correlations") && e.contains("maternn"),
             "{e}"
         );
+    }
+
+    /// `config.toml` round trip: canonical names out, the same settings back through the
+    /// file reader; a folder written before the preset's rename (`paper`) still reads.
+    #[test]
+    fn settings_round_trip_through_the_config_file() {
+        let s = SearchOverrides {
+            preset: Some(Preset::RegisShoemaker),
+            correlation: Some(Correlation::Spline),
+            y_transform: Some(YTransform::MedianCap),
+            ..SearchOverrides::default()
+        }
+        .resolve(5, &RunDefaults::default())
+        .unwrap();
+        let (strategy, kriging) = s.tables();
+        assert_eq!(strategy["preset"], "regis-shoemaker");
+        assert_eq!(kriging["y_transform"], "median-cap");
+        let read = |strategy: Value| {
+            let doc = json!({"strategy": strategy, "kriging": kriging.clone()});
+            let file = FileConfig::from_value(std::path::Path::new("config.toml"), &doc).unwrap();
+            SearchOverrides::from_file(&file)
+                .resolve(5, &RunDefaults::default())
+                .unwrap()
+        };
+        assert_eq!(read(strategy.clone()), s);
+        let mut old = strategy;
+        old["preset"] = json!("paper");
+        assert_eq!(read(old), s);
     }
 }

@@ -16,6 +16,7 @@
 //! design. Theta is searched only when the cycle's data has grown by `theta_refit_growth`
 //! since the last search; in between the model is refitted at that theta.
 
+use super::distance::min_distances;
 use super::surrogate::{Surrogate, SurrogateSettings, ThetaMemory};
 use super::{Evaluated, ProposalContext};
 use crate::kriging::{Correlation, PredictWorkspace};
@@ -494,44 +495,6 @@ fn cycle_data(
     (xs, ys, best.map(|b| b.1))
 }
 
-/// Smallest Euclidean distance from `x` to any point of `set` (∞ for an empty set).
-pub(crate) fn min_distance(x: &[f64], set: &[Vec<f64>]) -> f64 {
-    set.iter()
-        .map(|s| s.iter().zip(x).map(|(a, b)| (a - b) * (a - b)).sum::<f64>())
-        .fold(f64::INFINITY, f64::min)
-        .sqrt()
-}
-
-/// [`min_distance`] of every candidate, with the known points stored coordinate-major so the
-/// inner loop runs over points (vectorised; ~4x faster than row by row at 150 points in 5-D).
-fn min_distances(cands: &[Vec<f64>], avoid: &[Vec<f64>]) -> Vec<f64> {
-    let m = avoid.len();
-    if m == 0 {
-        return vec![f64::INFINITY; cands.len()];
-    }
-    let d = avoid[0].len();
-    let mut cols = vec![0.0; d * m];
-    for (j, a) in avoid.iter().enumerate() {
-        for (k, v) in a.iter().enumerate() {
-            cols[k * m + j] = *v;
-        }
-    }
-    let mut acc = vec![0.0; m];
-    cands
-        .iter()
-        .map(|c| {
-            acc.iter_mut().for_each(|a| *a = 0.0);
-            for (k, ck) in c.iter().enumerate() {
-                for (a, v) in acc.iter_mut().zip(&cols[k * m..(k + 1) * m]) {
-                    let t = ck - v;
-                    *a += t * t;
-                }
-            }
-            acc.iter().copied().fold(f64::INFINITY, f64::min).sqrt()
-        })
-        .collect()
-}
-
 /// The candidate minimising `w·V + (1−w)·D` among those not too close to a known point.
 /// Returns its index and its prediction.
 fn score_and_pick(
@@ -733,28 +696,11 @@ mod tests {
         let (p, v) = polish(&m, start, v0, 0.2, 20, &x, 1e-3);
         assert!(v < v0 && (v - m.model.predict(&p)).abs() < 1e-12);
         assert!(p.iter().all(|c| (0.0..=1.0).contains(c)));
-        assert!(min_distance(&p, &x) >= 1e-3);
+        assert!(crate::strategy::distance::min_distance(&p, &x) >= 1e-3);
         assert!(
             (p[0] - 0.3).abs() < 0.1 && (p[1] - 0.6).abs() < 0.1,
             "{p:?}"
         );
-    }
-
-    #[test]
-    fn min_distances_match_the_row_by_row_distance() {
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let pts = |k: usize, rng: &mut ChaCha8Rng| -> Vec<Vec<f64>> {
-            (0..k)
-                .map(|_| (0..4).map(|_| rng.random::<f64>()).collect())
-                .collect()
-        };
-        let cands = pts(50, &mut rng);
-        let avoid = pts(37, &mut rng);
-        let fast = min_distances(&cands, &avoid);
-        for (c, f) in cands.iter().zip(&fast) {
-            assert!((min_distance(c, &avoid) - f).abs() < 1e-12);
-        }
-        assert!(min_distances(&cands, &[]).iter().all(|v| v.is_infinite()));
     }
 
     #[test]

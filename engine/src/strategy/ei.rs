@@ -6,7 +6,7 @@
 //! the engine uses; the best candidate is then polished by a few projected gradient steps on
 //! the acquisition, using the predictor's analytic gradients.
 
-use super::candidate::min_distance;
+use super::distance::min_distance;
 use super::surrogate::{Surrogate, SurrogateSettings};
 use super::ProposalContext;
 use crate::kriging::PredictWorkspace;

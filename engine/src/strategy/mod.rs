@@ -5,6 +5,7 @@
 //! checkpoint and resumes bit for bit.
 
 pub mod candidate;
+pub mod distance;
 pub mod ei;
 pub mod ga;
 pub mod polish;

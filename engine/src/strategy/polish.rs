@@ -4,7 +4,7 @@
 //! quantity it was chosen for (the prediction, or an acquisition loss). A few projected gradient
 //! steps from the predictor's gradients (DACE's `predictor` gives them) move it there cheaply.
 
-use super::candidate::min_distance;
+use super::distance::min_distance;
 
 /// Projected, normalised gradient descent in the unit cube. From `x`, whose value is `value`,
 /// each of `steps` trials moves `step` along −∇ (then clamps to [0, 1]); a trial is kept when it

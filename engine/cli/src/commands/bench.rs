@@ -4,12 +4,12 @@
 //! and is also given as a ratio to a baseline measured in the same run.
 
 use super::Failure;
-use crate::kriging::{
+use clap::{Args, ValueEnum};
+use krigopt::kriging::{
     fit, fit_with, FitOptions, KrigingSpec, PredictWorkspace, ThetaChoice, ThetaSearch, TrainingSet,
 };
-use crate::table::write_csv;
-use crate::testdata::sinquad5_dataset;
-use clap::{Args, ValueEnum};
+use krigopt::table::write_csv;
+use krigopt::testdata::sinquad5_dataset;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -174,7 +174,7 @@ fn cholesky_baseline_ms(n: usize, repeats: usize) -> f64 {
 fn write_data(
     dir: &std::path::Path,
     n: usize,
-    data: &crate::testdata::Dataset,
+    data: &krigopt::testdata::Dataset,
 ) -> Result<(), Failure> {
     std::fs::create_dir_all(dir)
         .map_err(|e| Failure::Run(format!("{}: cannot create: {e}", dir.display())))?;
@@ -210,19 +210,19 @@ fn write_data(
 /// over whole 150-evaluation runs of the 5-D test problems (where searches happen only when the
 /// data has grown by `theta_refit_growth` since the last one).
 fn step(args: &BenchArgs) -> Result<(), Failure> {
-    use crate::optimizer::{Optimizer, OptimizerConfig, Outcome, StrategyConfig};
-    use crate::space::Space;
-    use crate::strategy::candidate::CandidateSettings;
+    use krigopt::optimizer::{Optimizer, OptimizerConfig, Outcome, StrategyConfig};
+    use krigopt::space::Space;
+    use krigopt::strategy::candidate::CandidateSettings;
     let run_err = |e: String| Failure::Run(e);
     let n = 150;
     let data = sinquad5_dataset(n, 1, 5);
-    let space = Space::from_bounds(&crate::testdata::SINQUAD5_BOUNDS)
+    let space = Space::from_bounds(&krigopt::testdata::SINQUAD5_BOUNDS)
         .map_err(|e| Failure::Run(e.to_string()))?;
     let settings = CandidateSettings::default();
     let config = OptimizerConfig {
         initial: 0,
         budget: None,
-        design: crate::design::Design::Slhd,
+        design: krigopt::design::Design::Slhd,
         design_best_of: 1,
         strategy: StrategyConfig::Candidate(settings.clone()),
         seed: 1,
@@ -240,7 +240,7 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
         .trials()
         .iter()
         .map(|t| match t.status {
-            crate::optimizer::Status::Ok { y } => y,
+            krigopt::optimizer::Status::Ok { y } => y,
             _ => f64::NAN,
         })
         .collect();
@@ -281,7 +281,7 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
     let a = probe.ask(1);
     let first_searched = searched_of(&probe);
     for t in a {
-        let v = crate::testdata::sinquad5(&t.x);
+        let v = krigopt::testdata::sinquad5(&t.x);
         probe
             .tell(t.trial, Outcome::Value(v))
             .map_err(|e| Failure::Run(e.to_string()))?;

@@ -6,12 +6,12 @@
 //! time per adaptive step.
 
 use super::Failure;
-use crate::kriging::{Correlation, Regression};
-use crate::optimizer::{Optimizer, OptimizerConfig, Outcome, StrategyConfig};
-use crate::space::{Dimension, Space};
-use crate::strategy::candidate::CandidateSettings;
-use crate::strategy::ei::EiSettings;
-use crate::strategy::ga::GaSettings;
+use krigopt::kriging::{Correlation, Regression};
+use krigopt::optimizer::{Optimizer, OptimizerConfig, Outcome, StrategyConfig};
+use krigopt::space::{Dimension, Space};
+use krigopt::strategy::candidate::CandidateSettings;
+use krigopt::strategy::ei::EiSettings;
+use krigopt::strategy::ga::GaSettings;
 use krigopt_evaluators::builtin::builtin;
 use krigopt_evaluators::EvaluatorFactory;
 use std::time::Instant;
@@ -63,7 +63,7 @@ pub fn one_run(
     let config = OptimizerConfig {
         initial: 2 * (d + 1),
         budget: Some(budget),
-        design: crate::design::Design::Slhd,
+        design: krigopt::design::Design::Slhd,
         design_best_of: 1,
         strategy: strategy.clone(),
         seed,
@@ -91,7 +91,7 @@ pub fn one_run(
     let best = opt
         .best()
         .and_then(|t| match t.status {
-            crate::optimizer::Status::Ok { y } => Some(y),
+            krigopt::optimizer::Status::Ok { y } => Some(y),
             _ => None,
         })
         .unwrap_or(f64::NAN);
@@ -165,7 +165,7 @@ pub fn run(args: &StrategiesArgs<'_>) -> Result<(), Failure> {
         s.surrogate.correlation = c;
         s.surrogate.alternative_correlations.clear();
         s.surrogate.regression = r;
-        s.surrogate.nugget = crate::kriging::Nugget::Fitted {
+        s.surrogate.nugget = krigopt::kriging::Nugget::Fitted {
             initial: 1e-6,
             lower: 1e-10,
             upper: 1.0,
@@ -205,7 +205,7 @@ pub fn run(args: &StrategiesArgs<'_>) -> Result<(), Failure> {
         ),
         ("candidate, jitter 1e-6".into(), {
             let mut s = CandidateSettings::default();
-            s.surrogate.nugget = crate::kriging::Nugget::Fixed { value: 1e-6 };
+            s.surrogate.nugget = krigopt::kriging::Nugget::Fixed { value: 1e-6 };
             StrategyConfig::Candidate(s)
         }),
         (
@@ -245,7 +245,7 @@ pub fn run(args: &StrategiesArgs<'_>) -> Result<(), Failure> {
         ),
         ("candidate, no median capping".into(), {
             let mut s = CandidateSettings::default();
-            s.surrogate.y_transform = crate::strategy::surrogate::YTransform::None;
+            s.surrogate.y_transform = krigopt::strategy::surrogate::YTransform::None;
             StrategyConfig::Candidate(s)
         }),
         ("candidate, search theta every step".into(), {

@@ -18,14 +18,12 @@
 //!   "outputs":{...}, "replicates":[{"replicate":0, "seed":..., "y":..., "outputs":{...},
 //!   "status":"ok", "message":null, "wall_time":...}, ...]}`.
 
-use super::evaluator::{build_factory, EvaluatorArgs, Hosting};
+use super::args::EvaluatorArgs;
 use super::Failure;
-use crate::optimizer::replicate_seed;
 use clap::Args;
-use krigopt_evaluators::{EvalContext, EvalError, Problem};
-use serde_json::{json, Map, Value};
-use std::collections::BTreeMap;
-use std::time::Instant;
+use krigopt::evaluate::evaluate_point;
+use krigopt::settings::evaluator::{build_factory, Hosting};
+use krigopt_evaluators::Problem;
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {
@@ -97,67 +95,8 @@ fn parse_point(text: &str, problem: &Problem) -> Result<Vec<f64>, Failure> {
     Ok(x)
 }
 
-/// A JSON number, or null when not finite (docs/protocol.md: non-finite values are written null).
-fn num(v: f64) -> Value {
-    if v.is_finite() {
-        json!(v)
-    } else {
-        Value::Null
-    }
-}
-
-/// One replicate's record and, when it succeeded, its objective and observations.
-struct Replicate {
-    record: Value,
-    value: Option<(f64, BTreeMap<String, f64>)>,
-    message: Option<String>,
-}
-
-fn replicate_record(
-    r: u64,
-    seed: u64,
-    outcome: Result<Vec<f64>, EvalError>,
-    names: &[String],
-    wall: f64,
-) -> Replicate {
-    let (value, message) = match outcome {
-        Ok(v) => match v.first() {
-            Some(y) if y.is_finite() => {
-                let outputs: BTreeMap<String, f64> = names
-                    .iter()
-                    .skip(1)
-                    .zip(v.iter().skip(1))
-                    .map(|(n, x)| (n.clone(), *x))
-                    .collect();
-                (Some((*y, outputs)), None)
-            }
-            Some(y) => (None, Some(format!("non-finite objective ({y})"))),
-            None => (None, Some("the evaluator returned no values".to_owned())),
-        },
-        Err(e) => (None, Some(e.to_string())),
-    };
-    let outputs: Map<String, Value> = value
-        .as_ref()
-        .map(|(_, o)| o.iter().map(|(k, v)| (k.clone(), num(*v))).collect())
-        .unwrap_or_default();
-    let record = json!({
-        "replicate": r,
-        "seed": seed,
-        "status": if value.is_some() { "ok" } else { "failed" },
-        "y": value.as_ref().map_or(Value::Null, |(y, _)| num(*y)),
-        "outputs": outputs,
-        "message": message,
-        "wall_time": wall,
-    });
-    Replicate {
-        record,
-        value,
-        message,
-    }
-}
-
 pub fn run(args: &EvalArgs) -> Result<(), Failure> {
-    let ev = &args.evaluator;
+    let ev = &args.evaluator.overrides();
     let file = ev.file()?;
     let choice = ev.choice(&file)?;
     let options = ev.options(&file)?;
@@ -183,72 +122,9 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
             "--repeats 0: expected at least 1 evaluation".into(),
         ));
     }
-    let mut instance = factory
-        .create()
-        .map_err(|e| Failure::Run(format!("cannot create an evaluator: {e}")))?;
-
-    let mut replicates = Vec::with_capacity(repeats);
-    for r in 0..repeats as u64 {
-        let rseed = replicate_seed(seed, args.trial, r);
-        let ctx = EvalContext {
-            trial: args.trial,
-            replicate: u32::try_from(r).unwrap_or(u32::MAX),
-        };
-        let started = Instant::now();
-        let outcome = instance.evaluate_ctx(&x, rseed, &ctx);
-        let wall = started.elapsed().as_secs_f64();
-        // As in a run: an unusable instance is replaced for the next replicate; this one
-        // stays failed.
-        let fatal = matches!(outcome, Err(EvalError::Fatal(_)));
-        replicates.push(replicate_record(r, rseed, outcome, &problem.outputs, wall));
-        if fatal && r + 1 < repeats as u64 {
-            instance = factory.create().map_err(|e| {
-                Failure::Run(format!(
-                    "cannot recreate the evaluator after a fatal error: {e}"
-                ))
-            })?;
-        }
-    }
-    drop(instance);
-
-    // The first failure fails the evaluation, named by replicate when there are several.
-    let failure = replicates.iter().enumerate().find_map(|(r, rep)| {
-        rep.message.as_ref().map(|m| {
-            if repeats > 1 {
-                format!("replicate {r}: {m}")
-            } else {
-                m.clone()
-            }
-        })
-    });
-    let (y, outputs) = if failure.is_none() {
-        let n = replicates.len() as f64;
-        let y = replicates
-            .iter()
-            .filter_map(|r| r.value.as_ref().map(|(y, _)| *y))
-            .sum::<f64>()
-            / n;
-        let mut sums: BTreeMap<String, f64> = BTreeMap::new();
-        for (_, o) in replicates.iter().filter_map(|r| r.value.as_ref()) {
-            for (k, v) in o {
-                *sums.entry(k.clone()).or_insert(0.0) += v;
-            }
-        }
-        let outputs: Map<String, Value> = sums.into_iter().map(|(k, v)| (k, num(v / n))).collect();
-        (num(y), outputs)
-    } else {
-        (Value::Null, Map::new())
-    };
-    let doc = json!({
-        "x": x,
-        "seed": seed,
-        "trial": args.trial,
-        "status": if failure.is_none() { "ok" } else { "failed" },
-        "message": failure,
-        "y": y,
-        "outputs": outputs,
-        "replicates": replicates.into_iter().map(|r| r.record).collect::<Vec<_>>(),
-    });
+    let point = evaluate_point(factory.as_ref(), &problem, &x, seed, args.trial, repeats)
+        .map_err(|e| Failure::Run(e.0))?;
+    let (doc, failure) = (point.document, point.failure);
     super::plugin::print_json(&doc)?;
     match failure {
         Some(m) => Err(Failure::Run(format!("the evaluation failed: {m}"))),
@@ -260,6 +136,7 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
 mod tests {
     use super::*;
     use krigopt_evaluators::{Input, RunDefaults};
+    use serde_json::Value;
 
     fn problem() -> Problem {
         Problem {

@@ -2,13 +2,13 @@
 
 use super::values::{float_list, FloatList};
 use super::Failure;
-use crate::kriging::fit::EXPG_MAX_POWER;
-use crate::kriging::{
+use clap::Args;
+use krigopt::kriging::fit::EXPG_MAX_POWER;
+use krigopt::kriging::{
     fit_with, Correlation, FitOptions, KrigingError, KrigingSpec, Nugget, Regression, ThetaChoice,
     ThetaSearch, TrainingSet,
 };
-use crate::table::{write_csv, write_csv_rows, Table};
-use clap::Args;
+use krigopt::table::{write_csv, write_csv_rows, Table};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -69,7 +69,7 @@ fn ms(d: std::time::Duration) -> f64 {
 }
 
 /// Two threads where there are two cores: the theta search pairs its evaluations on two
-/// threads and gains nothing from more ([`crate::kriging::concurrent`]).
+/// threads and gains nothing from more ([`krigopt::kriging::concurrent`]).
 fn default_threads() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get().min(2))
 }

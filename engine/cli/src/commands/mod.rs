@@ -1,15 +1,14 @@
-//! The `krigopt` command line: thin wrappers that parse flags, call the library and print.
+//! The `krigopt` commands: each parses its flags into the library's request types, calls the
+//! library, and prints (results on stdout, messages on stderr).
 //!
 //! Exit status (docs/cli.md): 0 success, 2 usage or configuration error (the message names the flag,
 //! key or file), 1 failure during a run.
 
+mod args;
 pub mod bench;
 mod bench_strategies;
-pub mod config;
 pub mod eval;
-pub mod evaluator;
 pub mod fit;
-pub mod options;
 pub mod plugin;
 pub mod reproduce;
 pub mod run;
@@ -28,6 +27,12 @@ pub enum Failure {
     Run(String),
     /// Stopped by a signal: exit 128 + the signal's number, as a shell reports it.
     Interrupted { signal: i32, message: String },
+}
+
+impl From<krigopt::settings::SettingsError> for Failure {
+    fn from(e: krigopt::settings::SettingsError) -> Self {
+        Failure::Usage(e.0)
+    }
 }
 
 impl Failure {

@@ -9,9 +9,10 @@
 //! message comes from the host (`krigopt_evaluators::plugin::PluginError`): it names the file
 //! and says what was expected, or, for a name not found, lists every directory searched.
 
-use super::config::{apply_sets, FileConfig};
 use super::Failure;
 use clap::{Args, Subcommand};
+use krigopt::settings::evaluator::apply_sets;
+use krigopt::settings::file::FileConfig;
 use krigopt_evaluators::plugin::{self, PluginListing};
 use serde_json::{json, Value};
 use std::path::PathBuf;

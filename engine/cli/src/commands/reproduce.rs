@@ -1,11 +1,11 @@
 //! `krigopt reproduce table2|table3|table4|figures|all`: the paper's experiments on the
-//! microgrid model (see [`crate::reproduce`]). Thin: parse, call the library, print the summary
+//! microgrid model (see [`krigopt_paper`]). Thin: parse, call the library, print the summary
 //! document on stdout.
 
-use super::config::apply_sets;
 use super::Failure;
-use crate::reproduce::{self, ReproduceError, Settings, Target};
 use clap::Args;
+use krigopt::settings::evaluator::apply_sets;
+use krigopt_paper::{self as reproduce, ReproduceError, Settings, Target};
 use std::path::PathBuf;
 
 #[derive(Args, Debug, Clone)]

@@ -3,8 +3,8 @@
 //! starts it as its `--exec` command; it can also be named in `--exec` directly.
 
 use super::Failure;
-use crate::worker::Worker;
 use clap::Args;
+use krigopt::worker::Worker;
 use krigopt_evaluators::plugin;
 use krigopt_evaluators::protocol::Software;
 use krigopt_evaluators::EvaluatorFactory;

@@ -11,49 +11,25 @@
 //! gets the trial's records); a killed run resumes from the checkpoint, re-telling from the journal any result
 //! the checkpoint missed and evaluating pending trials again with the same x and seeds.
 
+use super::files::{CHECKPOINT_FILE, JOURNAL_FILE};
+use super::state::RunState;
+use super::summary::{best_y, summary, Summary};
 use crate::checkpoint::{self, CheckpointError};
-use crate::journal::{self, Journal, JournalError, Record, ReplicateRecord, ResultRecord};
+use crate::journal::{Journal, JournalError, Record, ReplicateRecord, ResultRecord};
 use crate::optimizer::{replicate_seed, Asked, Optimizer, Origin, Outcome, Phase, Status};
+use crate::progress::{Progress, Snapshot};
 use krigopt_evaluators::{EvalContext, EvalError, Evaluator, EvaluatorFactory};
-use serde::{Deserialize, Serialize};
-use std::collections::{BTreeMap, HashMap};
-use std::path::{Path, PathBuf};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
-
-pub const JOURNAL_FILE: &str = "journal.jsonl";
-pub const CHECKPOINT_FILE: &str = "checkpoint.bin";
-pub const SUMMARY_FILE: &str = "summary.json";
-pub const CONVERGENCE_FILE: &str = "convergence.svg";
-pub const CONFIG_FILE: &str = "config.toml";
-
-/// What is checkpointed: the optimizer and the run's own bookkeeping.
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct RunState {
-    pub optimizer: Optimizer,
-    pub repeats: usize,
-    pub batch: usize,
-    /// Output names of the problem (`[0]` is the objective).
-    pub outputs: Vec<String>,
-    /// Wall time spent before the last resume.
-    pub elapsed_before: f64,
-}
 
 /// How the loop runs; none of this changes which trials are proposed.
 #[derive(Clone, Debug)]
 pub struct RunOptions {
     pub workers: usize,
     pub out_dir: PathBuf,
-    pub progress: Progress,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Progress {
-    /// A bar when stderr is a terminal.
-    Auto,
-    Always,
-    Never,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -73,27 +49,6 @@ pub enum RunError {
     Inconsistent(String),
     #[error("interrupted by {}", crate::interrupt::name(*signal))]
     Interrupted { signal: i32 },
-}
-
-/// The summary written to `summary.json` and stdout.
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-pub struct Summary {
-    pub best: Option<BestPoint>,
-    pub evaluations: usize,
-    pub failures: usize,
-    pub budget: Option<usize>,
-    pub strategy: String,
-    pub seed: u64,
-    pub repeats: usize,
-    pub wall_time: f64,
-    pub out_dir: String,
-}
-
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
-pub struct BestPoint {
-    pub trial: u64,
-    pub x: Vec<f64>,
-    pub y: f64,
 }
 
 struct Job {
@@ -121,14 +76,20 @@ pub fn run(
     state: &mut RunState,
     factory: &dyn EvaluatorFactory,
     opts: &RunOptions,
+    progress: &dyn Progress,
 ) -> Result<Summary, RunError> {
     let started = Instant::now();
     let journal_path = opts.out_dir.join(JOURNAL_FILE);
     let ckpt_path = opts.out_dir.join(CHECKPOINT_FILE);
     let mut journal = Journal::open(&journal_path)?;
     let workers = opts.workers.max(1).min(factory.max_parallel().max(1));
-    let progress = ProgressBar::new(opts.progress, state.optimizer.config().budget);
-    progress.set(state.optimizer.evaluations(), best_y(&state.optimizer));
+    let budget = state.optimizer.config().budget;
+    let snapshot = |opt: &Optimizer| Snapshot {
+        evaluations: opt.evaluations(),
+        budget,
+        best: best_y(opt),
+    };
+    progress.update(&snapshot(&state.optimizer));
 
     let (job_tx, job_rx) = mpsc::channel::<Job>();
     let job_rx = Arc::new(Mutex::new(job_rx));
@@ -224,11 +185,11 @@ pub fn run(
                 let done = entry.remove();
                 tell_trial(state, done, &mut journal, started)?;
                 checkpoint::save(&*state, &ckpt_path)?;
-                progress.set(state.optimizer.evaluations(), best_y(&state.optimizer));
+                progress.update(&snapshot(&state.optimizer));
             }
         }
         drop(job_tx);
-        progress.finish(state.optimizer.evaluations(), best_y(&state.optimizer));
+        progress.finish(&snapshot(&state.optimizer));
         let summary = summary(state, started, &opts.out_dir);
         Ok(summary)
     })
@@ -337,14 +298,6 @@ fn worker(
     }
 }
 
-fn origin_name(o: Origin) -> &'static str {
-    match o {
-        Origin::Design => "design",
-        Origin::Strategy => "strategy",
-        Origin::WarmStart => "warm_start",
-    }
-}
-
 /// Combines a trial's replicates, tells the optimizer and appends the journal records.
 fn tell_trial(
     state: &mut RunState,
@@ -439,7 +392,11 @@ fn tell_trial(
         trial,
         x: done.asked.x.clone(),
         seed: done.asked.seed,
-        origin: origin_name(t.as_ref().map_or(Origin::Strategy, |t| t.origin)).into(),
+        origin: t
+            .as_ref()
+            .map_or(Origin::Strategy, |t| t.origin)
+            .name()
+            .into(),
         status: status.into(),
         y,
         outputs,
@@ -453,254 +410,4 @@ fn tell_trial(
     }));
     journal.append(&records)?;
     Ok(())
-}
-
-/// Appends a result record for every trial told without being asked (a warm start), so that
-/// the journal holds every result of the run, not only the evaluated ones. Resuming skips
-/// them (they are not pending).
-pub fn journal_warm_start(state: &RunState, journal_path: &Path) -> Result<(), RunError> {
-    let warm: Vec<u64> = state
-        .optimizer
-        .trials()
-        .iter()
-        .filter(|t| t.origin == Origin::WarmStart)
-        .map(|t| t.id)
-        .collect();
-    append_results(&state.optimizer, journal_path, &warm, "warm start")
-}
-
-/// Appends result records, built from the optimizer's trials, for `ids` (told trials); the
-/// diagnostics say where the record came from (`source`), since no evaluation produced it
-/// here (no replicates, outputs or wall time).
-fn append_results(
-    opt: &Optimizer,
-    journal_path: &Path,
-    ids: &[u64],
-    source: &str,
-) -> Result<(), RunError> {
-    let mut best: Option<f64> = None;
-    let mut records = Vec::new();
-    for (k, t) in opt.trials().iter().enumerate() {
-        let (status, y, message) = match &t.status {
-            Status::Ok { y } => ("ok", Some(*y), None),
-            Status::Failed { message } => ("failed", None, Some(message.clone())),
-            _ => ("pending", None, None),
-        };
-        if let Some(v) = y {
-            best = Some(best.map_or(v, |b: f64| b.min(v)));
-        }
-        if !ids.contains(&t.id) {
-            continue;
-        }
-        records.push(Record::Result(ResultRecord {
-            trial: t.id,
-            x: t.x.clone(),
-            seed: t.seed,
-            origin: origin_name(t.origin).into(),
-            status: status.into(),
-            y,
-            outputs: BTreeMap::new(),
-            message,
-            replicates: 0,
-            wall_time: 0.0,
-            evaluations: k + 1,
-            best_y: best,
-            elapsed: 0.0,
-            diagnostics: serde_json::json!({ "written_from": source }),
-        }));
-    }
-    if records.is_empty() {
-        return Ok(());
-    }
-    Journal::open(journal_path)?.append(&records)?;
-    Ok(())
-}
-
-fn best_y(opt: &Optimizer) -> Option<f64> {
-    opt.best().and_then(|t| match t.status {
-        Status::Ok { y } => Some(y),
-        _ => None,
-    })
-}
-
-/// The run's summary (also after a resume: wall time accumulates).
-pub fn summary(state: &RunState, started: Instant, out_dir: &Path) -> Summary {
-    let opt = &state.optimizer;
-    Summary {
-        best: opt.best().and_then(|t| match t.status {
-            Status::Ok { y } => Some(BestPoint {
-                trial: t.id,
-                x: t.x.clone(),
-                y,
-            }),
-            _ => None,
-        }),
-        evaluations: opt.evaluations(),
-        failures: opt.failures(),
-        budget: opt.config().budget,
-        strategy: opt.config().strategy.name().into(),
-        seed: opt.config().seed,
-        repeats: state.repeats,
-        wall_time: state.elapsed_before + started.elapsed().as_secs_f64(),
-        out_dir: out_dir.display().to_string(),
-    }
-}
-
-/// What [`recover_from_journal`] did.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct Recovery {
-    /// Results re-told from the journal (the checkpoint missed them).
-    pub recovered: usize,
-    /// Results the checkpoint has and the journal lacked (a truncated or edited journal),
-    /// written back to the journal from the checkpoint.
-    pub restored: usize,
-    /// Journal lines skipped as torn writes.
-    pub skipped_lines: Vec<usize>,
-}
-
-/// Re-tells, from the journal, results the checkpoint does not have (a crash between the
-/// journal write and the checkpoint write), and writes back to the journal results that only
-/// the checkpoint has, so that after a resume both hold every result.
-pub fn recover_from_journal(
-    opt: &mut Optimizer,
-    journal_path: &Path,
-) -> Result<Recovery, RunError> {
-    let (records, skipped_lines) = journal::read_noting_skipped(journal_path)?;
-    let mut recovered = 0;
-    let pending: HashMap<u64, ()> = opt.pending().into_iter().map(|t| (t, ())).collect();
-    let mut journaled = std::collections::HashSet::new();
-    for r in records {
-        if let Record::Result(res) = r {
-            journaled.insert(res.trial);
-            if !pending.contains_key(&res.trial) {
-                continue;
-            }
-            let outcome = match (res.status.as_str(), res.y) {
-                ("ok", Some(y)) => Outcome::Value(y),
-                _ => Outcome::Failed(res.message.unwrap_or_else(|| "failed".into())),
-            };
-            opt.tell(res.trial, outcome).map_err(|e| {
-                RunError::Inconsistent(format!(
-                    "{}: trial {}: {e}",
-                    journal_path.display(),
-                    res.trial
-                ))
-            })?;
-            recovered += 1;
-        }
-    }
-    let missing: Vec<u64> = opt
-        .trials()
-        .iter()
-        .filter(|t| !matches!(t.status, Status::Pending) && !journaled.contains(&t.id))
-        .map(|t| t.id)
-        .collect();
-    let restored = missing.len();
-    if restored > 0 {
-        append_results(opt, journal_path, &missing, "checkpoint")?;
-    }
-    Ok(Recovery {
-        recovered,
-        restored,
-        skipped_lines,
-    })
-}
-
-/// Progress on stderr: an indicatif bar on a terminal; with [`Progress::Always`] and stderr
-/// redirected (a log file, a batch system), one plain line every [`LINE_INTERVAL`] instead,
-/// since a bar redraws in place and indicatif draws nothing off a terminal.
-struct ProgressBar {
-    bar: Option<indicatif::ProgressBar>,
-    lines: Option<ProgressLines>,
-}
-
-/// Minimum time between two progress lines off a terminal.
-const LINE_INTERVAL: std::time::Duration = std::time::Duration::from_secs(5);
-
-struct ProgressLines {
-    started: Instant,
-    budget: Option<usize>,
-    last: std::cell::Cell<Option<(Instant, usize)>>,
-}
-
-impl ProgressBar {
-    fn new(mode: Progress, budget: Option<usize>) -> Self {
-        use std::io::IsTerminal;
-        let terminal = std::io::stderr().is_terminal();
-        let none = ProgressBar {
-            bar: None,
-            lines: None,
-        };
-        match (mode, terminal) {
-            (Progress::Never, _) | (Progress::Auto, false) => return none,
-            (Progress::Always, false) => {
-                return ProgressBar {
-                    lines: Some(ProgressLines {
-                        started: Instant::now(),
-                        budget,
-                        last: std::cell::Cell::new(None),
-                    }),
-                    ..none
-                }
-            }
-            (_, true) => {}
-        }
-        let bar = match budget {
-            Some(b) => indicatif::ProgressBar::new(b as u64),
-            None => indicatif::ProgressBar::no_length(),
-        };
-        bar.set_draw_target(indicatif::ProgressDrawTarget::stderr_with_hz(4));
-        let style = indicatif::ProgressStyle::with_template(
-            "{elapsed_precise} [{bar:30}] {pos}/{len} evaluations, {msg} (eta {eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-        .progress_chars("=> ");
-        bar.set_style(style);
-        ProgressBar {
-            bar: Some(bar),
-            ..none
-        }
-    }
-
-    fn set(&self, evaluations: usize, best: Option<f64>) {
-        let best = match best {
-            Some(y) => format!("best {y:.6e}"),
-            None => "no result yet".into(),
-        };
-        if let Some(b) = &self.bar {
-            b.set_position(evaluations as u64);
-            b.set_message(best);
-        } else if let Some(l) = &self.lines {
-            let now = Instant::now();
-            let due = match l.last.get() {
-                None => true,
-                Some((at, n)) => n != evaluations && now - at >= LINE_INTERVAL,
-            };
-            if due {
-                l.last.set(Some((now, evaluations)));
-                l.print(evaluations, &best);
-            }
-        }
-    }
-
-    fn finish(&self, evaluations: usize, best: Option<f64>) {
-        if let Some(b) = &self.bar {
-            b.finish();
-        } else if let Some(l) = &self.lines {
-            if l.last.get().map(|(_, n)| n) != Some(evaluations) {
-                let best = best.map_or("no result yet".into(), |y| format!("best {y:.6e}"));
-                l.print(evaluations, &best);
-            }
-        }
-    }
-}
-
-impl ProgressLines {
-    fn print(&self, evaluations: usize, best: &str) {
-        let of = self.budget.map_or(String::new(), |b| format!("/{b}"));
-        eprintln!(
-            "progress: {evaluations}{of} evaluations, {best}, {:.1} s",
-            self.started.elapsed().as_secs_f64()
-        );
-    }
 }

@@ -26,8 +26,7 @@
 use crate::checkpoint;
 use crate::journal::{Journal, Record, ResultRecord};
 use crate::optimizer::{Asked, Optimizer, Origin, Outcome, Status, StrategyConfig, TellError};
-use crate::report::write_summary;
-use crate::run::{BestPoint, Summary, JOURNAL_FILE, SUMMARY_FILE};
+use crate::run::{write_summary, BestPoint, Summary, JOURNAL_FILE, SUMMARY_FILE};
 use krigopt_evaluators::protocol::{
     lenient_f64_option, method, negotiate_version, parse_params, run_server, EvaluateParams,
     InitializeParams, Num, Request, RpcError, Software,
@@ -152,14 +151,6 @@ fn object_params(req: &Request) -> Result<&Map<String, Value>, RpcError> {
             "params: expected an object, found {}",
             kind(other)
         ))),
-    }
-}
-
-fn origin_name(o: Origin) -> &'static str {
-    match o {
-        Origin::Design => "design",
-        Origin::Strategy => "strategy",
-        Origin::WarmStart => "warm_start",
     }
 }
 
@@ -506,7 +497,7 @@ impl Server {
             trial,
             x: t.map(|t| t.x.clone()).unwrap_or_default(),
             seed: t.map_or(0, |t| t.seed),
-            origin: origin_name(t.map_or(Origin::Strategy, |t| t.origin)).into(),
+            origin: t.map_or(Origin::Strategy, |t| t.origin).name().into(),
             status: status.into(),
             y,
             outputs,
