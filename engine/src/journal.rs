@@ -7,6 +7,7 @@
 //! newline appended before the next record), and results found in the journal but missing from
 //! the checkpoint are told again from the journal instead of being evaluated again.
 
+use crate::params::Params;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::io::{Read, Seek, SeekFrom, Write};
@@ -34,11 +35,17 @@ pub struct ReplicateRecord {
 pub struct ResultRecord {
     pub trial: u64,
     pub x: Vec<f64>,
+    /// `x` by input name, in the problem's order.
+    #[serde(default)]
+    pub params: Params,
     pub seed: u64,
-    /// "design", "strategy" or "warm_start".
+    /// "design", "restart", "strategy" or "warm_start".
     pub origin: String,
     pub status: String,
     pub y: Option<f64>,
+    /// The sample standard deviation of the replicates' objectives (0 for one replicate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y_std: Option<f64>,
     /// Mean of each observation over the successful replicates.
     #[serde(default)]
     pub outputs: BTreeMap<String, f64>,
@@ -192,10 +199,12 @@ mod tests {
         Record::Result(ResultRecord {
             trial,
             x: vec![0.1, 0.2],
+            params: Params::zip(&["a", "b"], &[0.1, 0.2]),
             seed: 9,
             origin: "design".into(),
             status: "ok".into(),
             y: Some(1.5),
+            y_std: Some(0.0),
             outputs: BTreeMap::new(),
             message: None,
             replicates: 1,

@@ -10,6 +10,7 @@ pub mod interrupt;
 pub mod journal;
 pub mod kriging;
 pub mod optimizer;
+pub mod params;
 pub mod progress;
 pub mod run;
 pub mod sampling;

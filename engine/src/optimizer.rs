@@ -73,6 +73,8 @@ pub enum Origin {
     Strategy,
     /// Told without being asked (`tell_new`, `--warm-start`).
     WarmStart,
+    /// A fresh design after the candidate strategy's step collapsed (a restart).
+    Restart,
 }
 
 impl Origin {
@@ -82,7 +84,13 @@ impl Origin {
             Origin::Design => "design",
             Origin::Strategy => "strategy",
             Origin::WarmStart => "warm_start",
+            Origin::Restart => "restart",
         }
+    }
+
+    /// Whether the trial is a point of a space-filling design (initial or restart).
+    pub fn is_design(self) -> bool {
+        matches!(self, Origin::Design | Origin::Restart)
     }
 }
 
@@ -169,6 +177,10 @@ pub struct Optimizer {
     trials: Vec<Trial>,
     /// Design points not handed out yet (unit cube), in order.
     design_queue: Vec<Vec<f64>>,
+    /// Where the queued design points come from (the initial design or a restart).
+    queue_origin: Origin,
+    /// Restarts so far.
+    restarts: usize,
     strategy: StrategyState,
 }
 
@@ -231,6 +243,8 @@ impl Optimizer {
             rng,
             trials: Vec::new(),
             design_queue,
+            queue_origin: Origin::Design,
+            restarts: 0,
             strategy,
         })
     }
@@ -260,9 +274,20 @@ impl Optimizer {
         }
     }
 
+    /// Restarts (fresh designs after a collapsed step) so far.
+    pub fn restarts(&self) -> usize {
+        self.restarts
+    }
+
     /// Design points not handed out yet.
     pub fn design_remaining(&self) -> usize {
         self.design_queue.len()
+    }
+
+    /// Changes the budget (to extend a finished or stopped run). Trials already asked stay as
+    /// they are; a budget below them would be meaningless, so it is raised to them.
+    pub fn set_budget(&mut self, budget: Option<usize>) {
+        self.config.budget = budget.map(|b| b.max(self.trials.len()));
     }
 
     /// Trials asked or told so far (what counts against the budget).
@@ -332,7 +357,7 @@ impl Optimizer {
             || self
                 .trials
                 .iter()
-                .any(|t| t.origin == Origin::Design && t.status == Status::Pending)
+                .any(|t| t.origin.is_design() && t.status == Status::Pending)
         {
             Phase::InitialDesign
         } else {
@@ -374,7 +399,7 @@ impl Optimizer {
         while out.len() < n {
             if !self.design_queue.is_empty() {
                 let u = self.design_queue.remove(0);
-                out.push(self.push_trial(u, Origin::Design, String::new()));
+                out.push(self.push_trial(u, self.queue_origin, String::new()));
                 continue;
             }
             if self.maybe_restart() {
@@ -419,6 +444,8 @@ impl Optimizer {
             Ok(design) => {
                 c.restart(self.trials.len() as u64);
                 self.design_queue = design;
+                self.queue_origin = Origin::Restart;
+                self.restarts += 1;
                 true
             }
             Err(_) => false,

@@ -1,6 +1,16 @@
 //! What a long job reports while it runs. The library never draws anything: the command line
 //! turns these calls into a bar or plain lines on stderr, and a test can record them.
 
+use crate::optimizer::Phase;
+
+/// The trial a run has waited for longest.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Waiting {
+    pub trial: u64,
+    /// Seconds since its evaluations were handed out.
+    pub seconds: f64,
+}
+
 /// The state of a run at one moment.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Snapshot {
@@ -9,11 +19,18 @@ pub struct Snapshot {
     pub budget: Option<usize>,
     /// The best objective so far.
     pub best: Option<f64>,
+    /// Trials being evaluated.
+    pub in_flight: usize,
+    /// The oldest of them.
+    pub waiting: Option<Waiting>,
+    /// Restarts so far.
+    pub restarts: usize,
+    pub phase: Phase,
 }
 
-/// Receives a run's progress. Calls come from the run loop's thread, in order.
+/// Receives a run's progress. Calls come from the run loop's thread, in order: after every told
+/// result, and about ten times a second while the loop waits (so a display can keep ticking).
 pub trait Progress: Sync {
-    /// Something changed (a result was told).
     fn update(&self, snapshot: &Snapshot) {
         let _ = snapshot;
     }

@@ -93,6 +93,25 @@ impl Space {
         &self.dims
     }
 
+    /// `x` by input name.
+    pub fn params(&self, x: &[f64]) -> crate::params::Params {
+        let names: Vec<&str> = self.dims.iter().map(|d| d.name.as_str()).collect();
+        crate::params::Params::zip(&names, x)
+    }
+
+    /// The names of the inputs of `x` that lie on a bound (within a millionth of the range).
+    pub fn on_bounds(&self, x: &[f64]) -> Vec<String> {
+        self.dims
+            .iter()
+            .zip(x)
+            .filter(|(d, v)| {
+                let tol = 1e-6 * (d.upper - d.lower);
+                (*v - d.lower).abs() <= tol || (d.upper - *v).abs() <= tol
+            })
+            .map(|(d, _)| d.name.clone())
+            .collect()
+    }
+
     /// User units → unit cube.
     pub fn to_unit(&self, x: &[f64]) -> Vec<f64> {
         x.iter()

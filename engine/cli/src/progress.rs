@@ -71,11 +71,24 @@ impl StderrProgress {
     }
 }
 
-fn best_text(best: Option<f64>) -> String {
-    match best {
+/// "best 1.2e-3, waiting for trial 7 (40 s), 1 restart".
+fn status_text(s: &Snapshot) -> String {
+    let mut t = match s.best {
         Some(y) => format!("best {y:.6e}"),
         None => "no result yet".into(),
+    };
+    if let Some(w) = &s.waiting {
+        t.push_str(&format!(
+            ", waiting for trial {} ({:.0} s, {} in flight)",
+            w.trial, w.seconds, s.in_flight
+        ));
     }
+    match s.restarts {
+        0 => {}
+        1 => t.push_str(", 1 restart"),
+        n => t.push_str(&format!(", {n} restarts")),
+    }
+    t
 }
 
 impl Lines {
@@ -84,7 +97,7 @@ impl Lines {
         eprintln!(
             "progress: {}{of} evaluations, {}, {:.1} s",
             s.evaluations,
-            best_text(s.best),
+            status_text(s),
             self.started.elapsed().as_secs_f64()
         );
     }
@@ -94,13 +107,14 @@ impl Progress for StderrProgress {
     fn update(&self, s: &Snapshot) {
         if let Some(b) = &self.bar {
             b.set_position(s.evaluations as u64);
-            b.set_message(best_text(s.best));
+            b.set_message(status_text(s));
         } else if let Some(l) = &self.lines {
             let now = Instant::now();
             let Ok(mut last) = l.last.lock() else { return };
+            // A line every interval, even while nothing is told (the wait is news too).
             let due = match *last {
                 None => true,
-                Some((at, n)) => n != s.evaluations && now - at >= LINE_INTERVAL,
+                Some((at, _)) => now - at >= LINE_INTERVAL,
             };
             if due {
                 *last = Some((now, s.evaluations));

@@ -1,35 +1,53 @@
 //! The driver loop of `krigopt run`: optimizer + evaluator, parallel workers, repeats, the
-//! journal, checkpoints and progress.
+//! journal, `trials.csv`, checkpoints and progress.
 //!
-//! The loop asks in a fixed pattern that does not depend on the number of workers — the whole
-//! initial design at once, then batches of `batch` points (1 by default) — evaluates every
-//! replicate of a batch in parallel, and tells results in trial order as soon as each trial's
-//! replicates are in. So the same seed and configuration give the same trials with 1 worker or
-//! with 16; workers only change the wall time.
+//! **Dispatch** (docs/cli.md, "Determinism"):
+//!
+//! - [`Dispatch::Batch`] (the default) asks in a fixed pattern that does not depend on timing:
+//!   the whole initial design at once, then batches of `batch` points (by default as many as
+//!   there are evaluations in flight, so every worker is busy), the next batch asked when the
+//!   last one is told. Results are told in trial order. So the same seed and the same
+//!   `config.toml` give the same trials whatever the machine's speed; workers only change the
+//!   wall time.
+//! - [`Dispatch::Async`] keeps every worker busy: when a trial's replicates are all in, it is
+//!   told at once and one new point is asked (the pending points repel it and enter the kriging
+//!   believer). Throughput over bit-reproducibility: which results are in when a point is asked
+//!   depends on timing.
+//!
+//! **Failing fast**: a run stops (exit status 1) after `max_consecutive_failures` trials in a
+//! row failed with the same message (a broken worker, a missing input file), instead of
+//! spending the budget on failures; the trials in flight are left pending for `--resume`.
 //!
 //! After every ask and every told result the checkpoint is rewritten atomically (and the journal
-//! gets the trial's records); a killed run resumes from the checkpoint, re-telling from the journal any result
-//! the checkpoint missed and evaluating pending trials again with the same x and seeds.
+//! gets the trial's records); a killed run resumes from the checkpoint, re-telling from the
+//! journal any result the checkpoint missed and evaluating pending trials again with the same x
+//! and seeds.
 
 use super::files::{CHECKPOINT_FILE, JOURNAL_FILE};
-use super::state::RunState;
+use super::state::{Dispatch, RunState};
 use super::summary::{best_y, summary, Summary};
+use super::trial::{Combined, ReplicateOutcome};
+use super::trials_csv::TrialsCsv;
 use crate::checkpoint::{self, CheckpointError};
 use crate::journal::{Journal, JournalError, Record, ReplicateRecord, ResultRecord};
 use crate::optimizer::{replicate_seed, Asked, Optimizer, Origin, Outcome, Phase, Status};
-use crate::progress::{Progress, Snapshot};
+use crate::params::Params;
+use crate::progress::{Progress, Snapshot, Waiting};
 use krigopt_evaluators::{EvalContext, EvalError, Evaluator, EvaluatorFactory};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 use std::path::PathBuf;
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// How the loop runs; none of this changes which trials are proposed.
 #[derive(Clone, Debug)]
 pub struct RunOptions {
+    /// Evaluations in flight at most (one per worker, or what an exec pool takes).
     pub workers: usize,
     pub out_dir: PathBuf,
+    /// Where exec workers' stderr goes, named in failure messages.
+    pub log_dir: Option<PathBuf>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -49,8 +67,24 @@ pub enum RunError {
     Inconsistent(String),
     #[error("interrupted by {}", crate::interrupt::name(*signal))]
     Interrupted { signal: i32 },
+    /// Trials kept failing the same way: the evaluator is broken, not the points.
+    #[error("{count} trials in a row failed with the same error; the run stopped (trials in flight are left pending):\n  trial {first_trial}: {message}{}", hint(logs))]
+    RepeatedFailure {
+        count: usize,
+        first_trial: u64,
+        message: String,
+        logs: Option<PathBuf>,
+    },
 }
 
+fn hint(logs: &Option<PathBuf>) -> String {
+    match logs {
+        Some(dir) => format!("\n  the evaluator's stderr is in {}", dir.display()),
+        None => String::new(),
+    }
+}
+
+/// One evaluation to run: a replicate of a trial.
 struct Job {
     trial: u64,
     replicate: u64,
@@ -60,15 +94,78 @@ struct Job {
 
 struct JobResult {
     trial: u64,
-    replicate: u64,
-    outcome: Result<Vec<f64>, EvalError>,
-    wall_time: f64,
+    outcome: ReplicateOutcome,
 }
 
 /// A trial whose replicates are being evaluated.
 struct InFlight {
     asked: Asked,
-    results: Vec<Option<JobResult>>,
+    results: Vec<Option<ReplicateOutcome>>,
+    started: Instant,
+}
+
+impl InFlight {
+    fn complete(&self) -> bool {
+        self.results.iter().all(Option::is_some)
+    }
+}
+
+/// Consecutive failed trials with the same message (digits ignored, so "worker 3 died" and
+/// "worker 4 died" count as one cause).
+#[derive(Default)]
+struct Streak {
+    count: usize,
+    first_trial: u64,
+    message: String,
+    key: String,
+}
+
+fn failure_key(m: &str) -> String {
+    let mut out = String::with_capacity(m.len());
+    let mut in_digits = false;
+    for c in m.chars() {
+        if c.is_ascii_digit() {
+            if !in_digits {
+                out.push('#');
+            }
+            in_digits = true;
+        } else {
+            out.push(c);
+            in_digits = false;
+        }
+    }
+    out
+}
+
+impl Streak {
+    /// The streak at the end of the trials told so far (a resumed run continues it).
+    fn of(opt: &Optimizer) -> Streak {
+        let mut s = Streak::default();
+        for t in opt.trials() {
+            s.observe(t.id, &t.status);
+        }
+        s
+    }
+
+    fn observe(&mut self, trial: u64, status: &Status) {
+        match status {
+            Status::Failed { message } => {
+                let key = failure_key(message);
+                if self.count > 0 && key == self.key {
+                    self.count += 1;
+                } else {
+                    *self = Streak {
+                        count: 1,
+                        first_trial: trial,
+                        message: message.clone(),
+                        key,
+                    };
+                }
+            }
+            Status::Ok { .. } => *self = Streak::default(),
+            Status::Pending => {}
+        }
+    }
 }
 
 /// Runs until the budget is spent. `state` is updated in place (and checkpointed).
@@ -82,14 +179,12 @@ pub fn run(
     let journal_path = opts.out_dir.join(JOURNAL_FILE);
     let ckpt_path = opts.out_dir.join(CHECKPOINT_FILE);
     let mut journal = Journal::open(&journal_path)?;
+    let problem = factory.problem();
+    let input_names: Vec<String> = problem.inputs.iter().map(|i| i.name.clone()).collect();
+    let csv = TrialsCsv::new(&opts.out_dir, &input_names, &state.outputs);
     let workers = opts.workers.max(1).min(factory.max_parallel().max(1));
+    let mut streak = Streak::of(&state.optimizer);
     let budget = state.optimizer.config().budget;
-    let snapshot = |opt: &Optimizer| Snapshot {
-        evaluations: opt.evaluations(),
-        budget,
-        best: best_y(opt),
-    };
-    progress.update(&snapshot(&state.optimizer));
 
     let (job_tx, job_rx) = mpsc::channel::<Job>();
     let job_rx = Arc::new(Mutex::new(job_rx));
@@ -104,6 +199,11 @@ pub fn run(
                 .map_err(|e| RunError::Evaluator(e.to_string()))?,
         );
     }
+    let ctx = Ctx {
+        csv: &csv,
+        input_names: &input_names,
+        started,
+    };
 
     std::thread::scope(|scope| -> Result<Summary, RunError> {
         // Owned by this closure, so every way out of it closes the job channel and lets the
@@ -118,55 +218,76 @@ pub fn run(
 
         let mut inflight: BTreeMap<u64, InFlight> = BTreeMap::new();
         // Trials left pending by an interrupted run are evaluated again first.
-        let mut queue: Vec<Asked> = state.optimizer.pending_trials();
+        let mut queue: VecDeque<Asked> = state.optimizer.pending_trials().into();
+        let snapshot = |opt: &Optimizer, inflight: &BTreeMap<u64, InFlight>| Snapshot {
+            evaluations: opt.evaluations(),
+            budget,
+            best: best_y(opt),
+            in_flight: inflight.len(),
+            waiting: inflight.values().next().map(|f| Waiting {
+                trial: f.asked.trial,
+                seconds: f.started.elapsed().as_secs_f64(),
+            }),
+            restarts: opt.restarts(),
+            phase: opt.phase(),
+        };
+        progress.update(&snapshot(&state.optimizer, &inflight));
         loop {
-            if inflight.is_empty() {
-                if queue.is_empty() {
-                    queue = next_asks(&mut state.optimizer, state.batch);
+            if queue.is_empty() {
+                let asked = next_asks(state, &inflight, workers);
+                if !asked.is_empty() {
                     // The new pending trials go into the checkpoint before they are evaluated,
                     // so a crash after their journal records still lets the resume tell them
                     // from the journal instead of evaluating them again.
-                    if !queue.is_empty() {
-                        checkpoint::save(&*state, &ckpt_path)?;
+                    checkpoint::save(&*state, &ckpt_path)?;
+                    queue.extend(asked);
+                }
+            }
+            for asked in queue.drain(..) {
+                for r in 0..state.repeats as u64 {
+                    let seed = replicate_seed(state.optimizer.config().seed, asked.trial, r);
+                    let job = Job {
+                        trial: asked.trial,
+                        replicate: r,
+                        x: asked.x.clone(),
+                        seed,
+                    };
+                    if job_tx.send(job).is_err() {
+                        return Err(RunError::Evaluator("all workers stopped".into()));
                     }
                 }
-                if queue.is_empty() {
-                    break;
-                }
-                for asked in queue.drain(..) {
-                    for r in 0..state.repeats as u64 {
-                        let seed = replicate_seed(state.optimizer.config().seed, asked.trial, r);
-                        let job = Job {
-                            trial: asked.trial,
-                            replicate: r,
-                            x: asked.x.clone(),
-                            seed,
-                        };
-                        if job_tx.send(job).is_err() {
-                            return Err(RunError::Evaluator("all workers stopped".into()));
-                        }
-                    }
-                    let results = (0..state.repeats).map(|_| None).collect();
-                    inflight.insert(asked.trial, InFlight { asked, results });
-                }
+                let results = (0..state.repeats).map(|_| None).collect();
+                inflight.insert(
+                    asked.trial,
+                    InFlight {
+                        asked,
+                        results,
+                        started: Instant::now(),
+                    },
+                );
+            }
+            if inflight.is_empty() {
+                break;
             }
             let res = loop {
                 if let Some(signal) = crate::interrupt::received() {
                     factory.interrupt();
                     drop(job_tx);
-                    tell_what_finished(state, &mut inflight, &res_rx, &mut journal, started)?;
+                    tell_what_finished(state, &mut inflight, &res_rx, &mut journal, &ctx)?;
                     checkpoint::save(&*state, &ckpt_path)?;
                     return Err(RunError::Interrupted { signal });
                 }
-                match res_rx.recv_timeout(std::time::Duration::from_millis(100)) {
+                match res_rx.recv_timeout(Duration::from_millis(100)) {
                     Ok(r) => break r,
-                    Err(mpsc::RecvTimeoutError::Timeout) => continue,
+                    Err(mpsc::RecvTimeoutError::Timeout) => {
+                        progress.update(&snapshot(&state.optimizer, &inflight));
+                    }
                     Err(mpsc::RecvTimeoutError::Disconnected) => {
                         return Err(RunError::Evaluator("all workers stopped".into()))
                     }
                 }
             };
-            if let Err(EvalError::Unavailable(m)) = &res.outcome {
+            if let Err(EvalError::Unavailable(m)) = &res.outcome.outcome {
                 // Not told: the trial stays pending in the checkpoint for a resume.
                 return Err(RunError::Evaluator(format!(
                     "trial {}: {m}; the run stopped (the trials in flight are left pending)",
@@ -174,25 +295,69 @@ pub fn run(
                 )));
             }
             if let Some(f) = inflight.get_mut(&res.trial) {
-                let slot = res.replicate as usize;
-                f.results[slot] = Some(res);
+                let slot = res.outcome.replicate as usize;
+                f.results[slot] = Some(res.outcome);
             }
-            // Tell, in trial order, every trial whose replicates are all in.
-            while let Some(entry) = inflight.first_entry() {
-                if entry.get().results.iter().any(Option::is_none) {
-                    break;
-                }
-                let done = entry.remove();
-                tell_trial(state, done, &mut journal, started)?;
+            // Batch: tell, in trial order, every trial whose replicates are all in. Async: tell
+            // every complete trial at once.
+            let ready: Vec<u64> = match state.dispatch {
+                Dispatch::Batch => inflight
+                    .iter()
+                    .take_while(|(_, f)| f.complete())
+                    .map(|(t, _)| *t)
+                    .collect(),
+                Dispatch::Async => inflight
+                    .iter()
+                    .filter(|(_, f)| f.complete())
+                    .map(|(t, _)| *t)
+                    .collect(),
+            };
+            for trial in ready {
+                let Some(done) = inflight.remove(&trial) else {
+                    continue;
+                };
+                tell_trial(state, done, &mut journal, &ctx)?;
                 checkpoint::save(&*state, &ckpt_path)?;
-                progress.update(&snapshot(&state.optimizer));
+                if let Some(t) = state.optimizer.trial(trial) {
+                    streak.observe(trial, &t.status);
+                }
+                let limit = state.max_consecutive_failures;
+                if limit > 0 && streak.count >= limit {
+                    factory.interrupt();
+                    return Err(RunError::RepeatedFailure {
+                        count: streak.count,
+                        first_trial: streak.first_trial,
+                        message: streak.message.clone(),
+                        logs: opts.log_dir.clone().filter(|d| d.is_dir()),
+                    });
+                }
+                progress.update(&snapshot(&state.optimizer, &inflight));
             }
         }
         drop(job_tx);
-        progress.finish(&snapshot(&state.optimizer));
-        let summary = summary(state, started, &opts.out_dir);
-        Ok(summary)
+        progress.finish(&snapshot(&state.optimizer, &inflight));
+        let records = result_records(&journal_path)?;
+        Ok(summary(state, started, &opts.out_dir, problem, &records))
     })
+}
+
+/// The journal's result records, in the order they were written.
+pub fn result_records(path: &std::path::Path) -> Result<Vec<ResultRecord>, RunError> {
+    Ok(crate::journal::read_noting_skipped(path)?
+        .0
+        .into_iter()
+        .filter_map(|r| match r {
+            Record::Result(r) => Some(r),
+            Record::Replicate(_) => None,
+        })
+        .collect())
+}
+
+/// What `tell_trial` needs besides the state.
+struct Ctx<'a> {
+    csv: &'a TrialsCsv,
+    input_names: &'a [String],
+    started: Instant,
 }
 
 /// After an interrupt: waits for the evaluations in progress (the workers take no new job;
@@ -205,13 +370,13 @@ fn tell_what_finished(
     inflight: &mut BTreeMap<u64, InFlight>,
     res_rx: &mpsc::Receiver<JobResult>,
     journal: &mut Journal,
-    started: Instant,
+    ctx: &Ctx<'_>,
 ) -> Result<(), RunError> {
     // Every worker thread drops its sender when it stops, which ends this loop.
     while let Ok(res) = res_rx.recv() {
         if let Some(f) = inflight.get_mut(&res.trial) {
-            let slot = res.replicate as usize;
-            f.results[slot] = Some(res);
+            let slot = res.outcome.replicate as usize;
+            f.results[slot] = Some(res.outcome);
         }
     }
     while let Some(entry) = inflight.first_entry() {
@@ -223,22 +388,55 @@ fn tell_what_finished(
         if !complete {
             break;
         }
-        tell_trial(state, entry.remove(), journal, started)?;
+        tell_trial(state, entry.remove(), journal, ctx)?;
     }
     Ok(())
 }
 
-/// The next trials to evaluate: the whole remaining design at once, then batches.
-fn next_asks(opt: &mut Optimizer, batch: usize) -> Vec<Asked> {
+/// The next trials to evaluate. Batch: the whole remaining design at once, then `batch`
+/// points, each time the previous batch is told. Async: the design at once, then one point for
+/// every free slot.
+fn next_asks(
+    state: &mut RunState,
+    inflight: &BTreeMap<u64, InFlight>,
+    capacity: usize,
+) -> Vec<Asked> {
+    let opt = &mut state.optimizer;
     if opt.budget_spent() {
         return Vec::new();
     }
-    let n = if opt.phase() == Phase::InitialDesign {
-        opt.design_remaining().max(1)
-    } else {
-        opt.natural_batch().unwrap_or(batch).max(1)
-    };
-    opt.ask(n)
+    let design = opt.phase() == Phase::InitialDesign || opt.design_remaining() > 0;
+    if design {
+        // A restart's design waits until the trials before it are told (its points do not
+        // depend on them, but the asks after it do).
+        if !inflight.is_empty() && opt.design_remaining() == 0 {
+            return Vec::new();
+        }
+        return opt.ask(opt.design_remaining().max(1));
+    }
+    match state.dispatch {
+        Dispatch::Batch => {
+            if !inflight.is_empty() {
+                return Vec::new();
+            }
+            let n = opt.natural_batch().unwrap_or(state.batch).max(1);
+            opt.ask(n)
+        }
+        Dispatch::Async => {
+            // Enough trials that every evaluation slot is busy.
+            let per_trial = state.repeats.max(1);
+            let slots = capacity.div_ceil(per_trial).max(1);
+            let want = match opt.natural_batch() {
+                Some(g) if inflight.is_empty() => g,
+                Some(_) => 0,
+                None => slots.saturating_sub(inflight.len()),
+            };
+            if want == 0 {
+                return Vec::new();
+            }
+            opt.ask(want)
+        }
+    }
 }
 
 fn worker(
@@ -288,9 +486,12 @@ fn worker(
         }
         let r = JobResult {
             trial: job.trial,
-            replicate: job.replicate,
-            outcome,
-            wall_time: t.elapsed().as_secs_f64(),
+            outcome: ReplicateOutcome {
+                replicate: job.replicate,
+                seed: job.seed,
+                outcome,
+                wall_time: t.elapsed().as_secs_f64(),
+            },
         };
         if results.send(r).is_err() {
             return;
@@ -298,64 +499,27 @@ fn worker(
     }
 }
 
-/// Combines a trial's replicates, tells the optimizer and appends the journal records.
+/// Combines a trial's replicates, tells the optimizer and appends the journal records and the
+/// `trials.csv` row.
 fn tell_trial(
     state: &mut RunState,
     done: InFlight,
     journal: &mut Journal,
-    started: Instant,
+    ctx: &Ctx<'_>,
 ) -> Result<(), RunError> {
-    let names = &state.outputs;
-    let mut records = Vec::with_capacity(done.results.len() + 1);
-    let mut ys = Vec::new();
-    let mut sums: BTreeMap<String, f64> = BTreeMap::new();
-    let mut failure: Option<String> = None;
-    let mut wall = 0.0;
-    for r in done.results.into_iter().flatten() {
-        wall += r.wall_time;
-        let seed = replicate_seed(state.optimizer.config().seed, r.trial, r.replicate);
-        let (status, y, outputs, message) = match r.outcome {
-            Ok(v) if v.first().is_some_and(|y| y.is_finite()) => {
-                let outputs: BTreeMap<String, f64> = names
-                    .iter()
-                    .skip(1)
-                    .zip(v.iter().skip(1))
-                    .map(|(n, x)| (n.clone(), *x))
-                    .collect();
-                ("ok", Some(v[0]), outputs, None)
-            }
-            Ok(v) => {
-                let msg = match v.first() {
-                    Some(y) => format!("non-finite objective ({y})"),
-                    None => "the evaluator returned no values".to_string(),
-                };
-                ("failed", None, BTreeMap::new(), Some(msg))
-            }
-            Err(e) => ("failed", None, BTreeMap::new(), Some(e.to_string())),
+    let replicates: Vec<ReplicateOutcome> = done.results.into_iter().flatten().collect();
+    let combined = Combined::of(&replicates, &state.outputs);
+    let mut records = Vec::with_capacity(replicates.len() + 1);
+    for r in &replicates {
+        let (status, y, outputs, message) = match r.value(&state.outputs) {
+            Ok((y, o)) => ("ok", Some(y), o.0.into_iter().collect(), None),
+            Err(m) => ("failed", None, BTreeMap::new(), Some(m)),
         };
-        match (&y, &message) {
-            (Some(v), _) => {
-                ys.push(*v);
-                for (k, x) in &outputs {
-                    *sums.entry(k.clone()).or_insert(0.0) += x;
-                }
-            }
-            (None, Some(m)) => {
-                failure.get_or_insert_with(|| {
-                    if state.repeats > 1 {
-                        format!("replicate {}: {m}", r.replicate)
-                    } else {
-                        m.clone()
-                    }
-                });
-            }
-            (None, None) => {}
-        }
         records.push(Record::Replicate(ReplicateRecord {
-            trial: r.trial,
+            trial: done.asked.trial,
             replicate: r.replicate,
             x: done.asked.x.clone(),
-            seed,
+            seed: r.seed,
             status: status.into(),
             y,
             outputs,
@@ -364,9 +528,10 @@ fn tell_trial(
         }));
     }
     let trial = done.asked.trial;
-    let outcome = match &failure {
-        Some(m) => Outcome::Failed(m.clone()),
-        None => Outcome::Value(ys.iter().sum::<f64>() / ys.len().max(1) as f64),
+    let outcome = match (&combined.failure, combined.y) {
+        (Some(m), _) => Outcome::Failed(m.clone()),
+        (None, Some(y)) => Outcome::Value(y.mean),
+        (None, None) => Outcome::Failed("no replicate was evaluated".into()),
     };
     state
         .optimizer
@@ -378,19 +543,18 @@ fn tell_trial(
         Some(Status::Failed { message }) => ("failed", None, Some(message.clone())),
         _ => ("pending", None, None),
     };
-    let n_ok = ys.len().max(1) as f64;
-    let outputs = if failure.is_none() {
-        sums.into_iter().map(|(k, v)| (k, v / n_ok)).collect()
-    } else {
-        BTreeMap::new()
+    let outputs = match y {
+        Some(_) => combined.output_means().0.into_iter().collect(),
+        None => BTreeMap::new(),
     };
     let diagnostics = t
         .as_ref()
         .and_then(|t| serde_json::from_str(&t.diagnostics).ok())
         .unwrap_or(serde_json::Value::Null);
-    records.push(Record::Result(ResultRecord {
+    let result = ResultRecord {
         trial,
         x: done.asked.x.clone(),
+        params: Params::zip(ctx.input_names, &done.asked.x),
         seed: done.asked.seed,
         origin: t
             .as_ref()
@@ -399,15 +563,35 @@ fn tell_trial(
             .into(),
         status: status.into(),
         y,
+        y_std: y.and(combined.y.map(|s| s.std)),
         outputs,
         message,
         replicates: state.repeats as u64,
-        wall_time: wall,
+        wall_time: combined.wall_time,
         evaluations: state.optimizer.evaluations(),
         best_y: best_y(&state.optimizer),
-        elapsed: state.elapsed_before + started.elapsed().as_secs_f64(),
+        elapsed: state.elapsed_before + ctx.started.elapsed().as_secs_f64(),
         diagnostics,
-    }));
+    };
+    records.push(Record::Result(result.clone()));
     journal.append(&records)?;
+    ctx.csv.append(&result).map_err(|source| RunError::Io {
+        path: ctx.csv.path().to_path_buf(),
+        source,
+    })?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failure_keys_ignore_numbers_but_not_words() {
+        assert_eq!(
+            failure_key("worker 3 died after 12.5 s"),
+            failure_key("worker 10 died after 0.25 s")
+        );
+        assert_ne!(failure_key("worker died"), failure_key("solver diverged"));
+    }
 }

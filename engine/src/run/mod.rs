@@ -11,11 +11,14 @@ pub mod settings;
 pub mod setup;
 pub mod state;
 pub mod summary;
+pub mod trial;
+pub mod trials_csv;
 pub mod warm_start;
 
-pub use driver::{run, RunError, RunOptions};
+pub use driver::{result_records, run, RunError, RunOptions};
 pub use files::*;
 pub use recovery::{journal_warm_start, recover_from_journal, Recovery};
 pub use setup::{prepare, PreparedRun, RunRequest, SetupError};
-pub use state::RunState;
+pub use state::{Dispatch, RunState};
 pub use summary::{best_so_far, summary, write_summary, BestPoint, Summary};
+pub use trials_csv::{TrialsCsv, TRIALS_FILE};

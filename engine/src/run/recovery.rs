@@ -49,10 +49,12 @@ fn append_results(
         records.push(Record::Result(ResultRecord {
             trial: t.id,
             x: t.x.clone(),
+            params: opt.space().params(&t.x),
             seed: t.seed,
             origin: t.origin.name().into(),
             status: status.into(),
             y,
+            y_std: None,
             outputs: BTreeMap::new(),
             message,
             replicates: 0,

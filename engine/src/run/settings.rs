@@ -4,6 +4,7 @@
 //! configuration-file reader, so a resumed run is rebuilt exactly as it was started.
 
 use super::files::CONFIG_FILE;
+use super::state::Dispatch;
 use crate::settings::evaluator::EvaluatorChoice;
 use crate::settings::file::ProblemTable;
 use crate::settings::search::SearchSettings;
@@ -29,7 +30,17 @@ pub struct RunSettings {
     pub problem: Option<ProblemTable>,
     /// The `[evaluator]` table with `--set` applied.
     pub options: Map<String, Value>,
+    pub dispatch: Dispatch,
+    /// Stop after this many trials in a row failed with the same message (0: never).
+    pub max_consecutive_failures: usize,
+    /// Where the run was started (absolute): external commands run there.
+    pub cwd: Option<PathBuf>,
 }
+
+/// The default of `max_consecutive_failures`: enough that a few bad points in a row (a region
+/// where the simulator diverges) do not stop a run, few enough that a broken evaluator costs
+/// five evaluations, not the budget.
+pub const DEFAULT_MAX_CONSECUTIVE_FAILURES: usize = 5;
 
 impl RunSettings {
     /// The text of `config.toml` for a run in `out`.
@@ -55,6 +66,13 @@ impl RunSettings {
         }
         if let Some(w) = &self.warm_start {
             run["warm_start"] = json!(w.display().to_string());
+        }
+        if self.dispatch == Dispatch::Async {
+            run["async"] = json!(true);
+        }
+        run["max_consecutive_failures"] = json!(self.max_consecutive_failures);
+        if let Some(c) = &self.cwd {
+            run["cwd"] = json!(c.display().to_string());
         }
         let (strategy, kriging) = self.search.tables();
         let mut doc = json!({

@@ -3,11 +3,12 @@
 //! describe the same run, and the journal recovered). Nothing is printed: what the user should
 //! read comes back as [`PreparedRun::notes`].
 
-use super::driver::RunOptions;
+use super::driver::{result_records, RunOptions};
 use super::files::{CHECKPOINT_FILE, CONFIG_FILE, JOURNAL_FILE};
 use super::recovery::{journal_warm_start, recover_from_journal};
-use super::settings::{default_out_dir, RunSettings};
-use super::state::RunState;
+use super::settings::{default_out_dir, RunSettings, DEFAULT_MAX_CONSECUTIVE_FAILURES};
+use super::state::{Dispatch, RunState};
+use super::trials_csv::{TrialsCsv, TRIALS_FILE};
 use super::warm_start::warm_start;
 use crate::checkpoint;
 use crate::optimizer::{Optimizer, OptimizerConfig};
@@ -30,8 +31,12 @@ pub struct RunRequest {
     pub batch: Option<usize>,
     pub out: Option<PathBuf>,
     pub warm_start: Option<PathBuf>,
-    /// Continue the run in this folder: only `workers` may be given beside it (a resumed run
-    /// continues exactly as its folder describes it; the command line refuses the rest).
+    /// `--async`: dispatch as results arrive.
+    pub async_dispatch: bool,
+    pub max_consecutive_failures: Option<usize>,
+    /// Continue the run in this folder: only `workers`, and `search.budget` to extend the run,
+    /// may be given beside it (a resumed run continues exactly as its folder describes it; the
+    /// command line refuses the rest).
     pub resume: Option<PathBuf>,
 }
 
@@ -141,6 +146,12 @@ fn prepare_in(
             .or_else(|| file.run.warm_start.clone().map(PathBuf::from))
             .map(|p| std::path::absolute(&p).unwrap_or(p)),
     };
+    // External commands run where the run was started, so a resume from another folder finds
+    // a relative `--exec ./sim.py` (recorded in config.toml).
+    let cwd = match (&file.run.cwd, resuming) {
+        (Some(c), true) => Some(PathBuf::from(c)),
+        _ => std::env::current_dir().ok(),
+    };
     let factory = build_factory(
         &choice,
         &options,
@@ -150,13 +161,47 @@ fn prepare_in(
             timeout,
             log_dir: Some(&log_dir),
             isolate,
+            working_dir: cwd.as_deref(),
         },
     )?;
     let problem = factory.problem().clone();
     let space = space_of(&problem)?;
-    let search = search
-        .or(SearchOverrides::from_file(&file))
-        .resolve(space.dim(), &problem.run_defaults)?;
+    // A resumed run may be given a larger budget (it is extended); every other setting comes
+    // from its folder.
+    let extend_to = match resuming {
+        true => request.search.budget,
+        false => None,
+    };
+    let mut notes = Vec::new();
+    let search = search.or(SearchOverrides::from_file(&file));
+    let user_initial = search.initial.is_some();
+    let mut search = search.resolve(space.dim(), &problem.run_defaults)?;
+    if !resuming && !user_initial {
+        if let Some(default) = problem.run_defaults.initial {
+            let fitted = fitted_initial(default, search.budget, space.dim());
+            if fitted < default {
+                notes.push(format!(
+                    "the evaluator's default initial design ({default} points) does not fit \
+                     --budget {}: using {fitted} points (give --initial to choose)",
+                    search.budget
+                ));
+                search.initial = fitted;
+                search.optimizer_config()?;
+            }
+        }
+    }
+    // Evaluations in flight: one per worker, except that an exec pool says how many it takes
+    // (workers × their max_concurrency; docs/protocol.md "exec"), which `workers` alone would
+    // cap.
+    let exec_pool = isolate || matches!(choice, EvaluatorChoice::Exec(_));
+    let in_flight = match exec_pool {
+        true => factory.max_parallel().clamp(1, 1 << 16),
+        false => workers,
+    };
+    let dispatch = match (request.async_dispatch && !resuming, file.run.async_dispatch) {
+        (true, _) | (false, Some(true)) => Dispatch::Async,
+        _ => Dispatch::Batch,
+    };
     let settings = RunSettings {
         choice,
         repeats: request
@@ -166,11 +211,13 @@ fn prepare_in(
             .or(problem.run_defaults.repeats)
             .unwrap_or(1)
             .max(1),
+        // As many points per step as evaluations run at once, so every worker has one; recorded,
+        // so the run does not depend on the machine it resumes on.
         batch: request
             .batch
             .filter(|_| !resuming)
             .or(file.run.batch)
-            .unwrap_or(1)
+            .unwrap_or(in_flight)
             .max(1),
         workers,
         eval_timeout: timeout.map(|t| t.as_secs_f64()),
@@ -179,10 +226,17 @@ fn prepare_in(
         search,
         problem: file.problem.clone(),
         options,
+        dispatch,
+        max_consecutive_failures: request
+            .max_consecutive_failures
+            .filter(|_| !resuming)
+            .or(file.run.max_consecutive_failures)
+            .unwrap_or(DEFAULT_MAX_CONSECUTIVE_FAILURES),
+        cwd,
     };
 
     let ckpt_path = out.join(CHECKPOINT_FILE);
-    let mut notes = Vec::new();
+    let mut settings = settings;
     let state = if resuming {
         let mut state: RunState = checkpoint::load(&ckpt_path).map_err(|e| usage(e.to_string()))?;
         if state.optimizer.space() != &space {
@@ -199,6 +253,28 @@ fn prepare_in(
             state.optimizer.config(),
             &ckpt_path,
         )?;
+        if let Some(budget) = extend_to {
+            let from = settings.search.budget;
+            if budget < state.optimizer.used() {
+                return Err(usage(format!(
+                    "--budget {budget}: the run in {} has used {} evaluations already; a \
+                     resumed run can only be extended",
+                    out.display(),
+                    state.optimizer.used()
+                )));
+            }
+            if budget != from {
+                state.optimizer.set_budget(Some(budget));
+                settings.search.budget = budget;
+                let text = settings.to_toml(&out).map_err(SetupError::Io)?;
+                std::fs::write(out.join(CONFIG_FILE), text)
+                    .map_err(|e| io_err(&out.join(CONFIG_FILE), e))?;
+                checkpoint::save(&state, &ckpt_path).map_err(|e| SetupError::Io(e.to_string()))?;
+                notes.push(format!(
+                    "the budget is extended from {from} to {budget} evaluations"
+                ));
+            }
+        }
         let journal_path = out.join(JOURNAL_FILE);
         let recovery = recover_from_journal(&mut state.optimizer, &journal_path)
             .map_err(|e| usage(e.to_string()))?;
@@ -246,6 +322,8 @@ fn prepare_in(
             batch: settings.batch,
             outputs: problem.outputs.clone(),
             elapsed_before: 0.0,
+            dispatch: settings.dispatch,
+            max_consecutive_failures: settings.max_consecutive_failures,
         };
         if warm_start_file.is_some() {
             journal_warm_start(&state, &out.join(JOURNAL_FILE))
@@ -255,14 +333,12 @@ fn prepare_in(
         state
     };
 
-    // Evaluations in flight: one per worker, except that an exec pool says how many it takes
-    // (workers × their max_concurrency; docs/protocol.md "exec"), which `workers` alone would
-    // cap.
-    let exec_pool = isolate || matches!(settings.choice, EvaluatorChoice::Exec(_));
-    let in_flight = match exec_pool {
-        true => factory.max_parallel().clamp(1, 1 << 16),
-        false => workers,
-    };
+    // trials.csv follows the journal, the source of truth (after a crash they agree again).
+    let records = result_records(&out.join(JOURNAL_FILE)).map_err(|e| usage(e.to_string()))?;
+    let names: Vec<String> = problem.inputs.iter().map(|i| i.name.clone()).collect();
+    TrialsCsv::new(&out, &names, &problem.outputs)
+        .rewrite(&records)
+        .map_err(|e| io_err(&out.join(TRIALS_FILE), e))?;
     Ok(PreparedRun {
         state,
         factory,
@@ -270,6 +346,7 @@ fn prepare_in(
         options: RunOptions {
             workers: in_flight,
             out_dir: out.clone(),
+            log_dir: Some(log_dir),
         },
         out,
         notes,
@@ -321,4 +398,32 @@ pub fn check_same_run(
         ckpt_path.display(),
         differ.join("; ")
     )))
+}
+
+/// The initial design an evaluator's default (`run_defaults.initial`) shrinks to when the budget
+/// cannot afford it: kept while it is at most half the budget, else the larger of 2(d+1) (the
+/// engine's own default) and a third of the budget (the paper's ratio, 50 of 150), never more
+/// than the budget.
+pub fn fitted_initial(default: usize, budget: usize, dim: usize) -> usize {
+    if 2 * default <= budget {
+        return default;
+    }
+    (2 * (dim + 1)).max(budget / 3).min(default).min(budget)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_default_design_shrinks_only_when_the_budget_cannot_afford_it() {
+        // The microgrid: 50 initial points of 150.
+        assert_eq!(fitted_initial(50, 150, 5), 50);
+        assert_eq!(fitted_initial(50, 100, 5), 50);
+        assert_eq!(fitted_initial(50, 60, 5), 20);
+        assert_eq!(fitted_initial(50, 30, 5), 12);
+        // Never more than the default or the budget.
+        assert_eq!(fitted_initial(8, 10, 5), 8);
+        assert_eq!(fitted_initial(50, 6, 5), 6);
+    }
 }

@@ -1,7 +1,11 @@
-//! `summary.json`: what a finished (or stopped) run found.
+//! `summary.json`: what a finished (or stopped) run found, by name: the best trial's inputs and
+//! outputs (with their spread over the replicates), the inputs that sit on a bound, restarts.
 
 use super::state::RunState;
+use crate::journal::ResultRecord;
 use crate::optimizer::{Optimizer, Status};
+use crate::params::Params;
+use krigopt_evaluators::Problem;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 use std::time::Instant;
@@ -16,8 +20,14 @@ pub struct Summary {
     pub strategy: String,
     pub seed: u64,
     pub repeats: usize,
+    /// Fresh designs started after the candidate strategy's step collapsed.
+    #[serde(default)]
+    pub restarts: usize,
     pub wall_time: f64,
     pub out_dir: String,
+    /// Things the user should look at (an input of the best point on its bound, ...).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -25,6 +35,19 @@ pub struct BestPoint {
     pub trial: u64,
     pub x: Vec<f64>,
     pub y: f64,
+    /// `x` by input name.
+    #[serde(default)]
+    pub params: Params,
+    /// The objective's sample standard deviation over the replicates.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y_std: Option<f64>,
+    /// Every observation of the best trial (mean over its replicates).
+    #[serde(default)]
+    pub outputs: Params,
+    /// Inputs of the best point that lie on a bound of the search box (the optimum may be
+    /// outside it: widen the bound).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub on_bound: Vec<String>,
 }
 
 /// Best-so-far after each told trial, in trial order (failed trials repeat the previous best).
@@ -50,24 +73,67 @@ pub fn write_summary(summary: &Summary, path: &Path) -> std::io::Result<()> {
     std::fs::write(path, text + "\n")
 }
 
-/// The run's summary (also after a resume: wall time accumulates).
-pub fn summary(state: &RunState, started: Instant, out_dir: &Path) -> Summary {
+/// The warnings for inputs of the best point on a bound of the search box.
+pub fn bound_warnings(names: &[String]) -> Vec<String> {
+    names
+        .iter()
+        .map(|n| {
+            format!(
+                "the best point has {n} on a bound of the search box: the optimum may lie \
+                 outside it (widen that bound)"
+            )
+        })
+        .collect()
+}
+
+/// The run's summary (also after a resume: wall time accumulates). `records` are the journal's
+/// result records, which hold each trial's outputs and replicate spread.
+pub fn summary(
+    state: &RunState,
+    started: Instant,
+    out_dir: &Path,
+    problem: &Problem,
+    records: &[ResultRecord],
+) -> Summary {
     let opt = &state.optimizer;
-    Summary {
-        best: opt.best().and_then(|t| match t.status {
-            Status::Ok { y } => Some(BestPoint {
+    let names: Vec<&str> = problem.inputs.iter().map(|i| i.name.as_str()).collect();
+    let best = opt.best().and_then(|t| match t.status {
+        Status::Ok { y } => {
+            let record = records.iter().rev().find(|r| r.trial == t.id);
+            Some(BestPoint {
                 trial: t.id,
                 x: t.x.clone(),
                 y,
-            }),
-            _ => None,
-        }),
+                params: Params::zip(&names, &t.x),
+                y_std: record.and_then(|r| r.y_std),
+                outputs: record.map_or_else(Params::default, |r| {
+                    Params(
+                        state
+                            .outputs
+                            .iter()
+                            .skip(1)
+                            .filter_map(|n| r.outputs.get(n).map(|v| (n.clone(), *v)))
+                            .collect(),
+                    )
+                }),
+                on_bound: opt.space().on_bounds(&t.x),
+            })
+        }
+        _ => None,
+    });
+    Summary {
+        warnings: best
+            .as_ref()
+            .map(|b| bound_warnings(&b.on_bound))
+            .unwrap_or_default(),
+        best,
         evaluations: opt.evaluations(),
         failures: opt.failures(),
         budget: opt.config().budget,
         strategy: opt.config().strategy.name().into(),
         seed: opt.config().seed,
         repeats: state.repeats,
+        restarts: opt.restarts(),
         wall_time: state.elapsed_before + started.elapsed().as_secs_f64(),
         out_dir: out_dir.display().to_string(),
     }

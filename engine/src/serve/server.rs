@@ -26,6 +26,8 @@
 use crate::checkpoint;
 use crate::journal::{Journal, Record, ResultRecord};
 use crate::optimizer::{Asked, Optimizer, Origin, Outcome, Status, StrategyConfig, TellError};
+use crate::params::Params;
+use crate::run::summary::bound_warnings;
 use crate::run::{write_summary, BestPoint, Summary, JOURNAL_FILE, SUMMARY_FILE};
 use krigopt_evaluators::protocol::{
     lenient_f64_option, method, negotiate_version, parse_params, run_server, EvaluateParams,
@@ -80,6 +82,8 @@ pub struct Server {
     reissue: VecDeque<Asked>,
     started: Instant,
     shutdown_requested: bool,
+    /// The observations told with each trial (for `best` and the summary).
+    told_outputs: BTreeMap<u64, Params>,
 }
 
 /// One entry of `tell`: `{"trial":7,"y":0.1}`, a failure, or a warm-start point `{"x":..}`.
@@ -201,6 +205,7 @@ impl Server {
             reissue,
             started: Instant::now(),
             shutdown_requested: false,
+            told_outputs: BTreeMap::new(),
         })
     }
 
@@ -466,6 +471,12 @@ impl Server {
             }
             // Checked above; a failure here would be a bug, reported rather than hidden.
             .map_err(|e| RpcError::internal(format!("recording a checked result: {e}")))?;
+            if !c.outputs.is_empty() {
+                self.told_outputs.insert(
+                    trial,
+                    Params(c.outputs.iter().map(|(k, v)| (k.clone(), *v)).collect()),
+                );
+            }
             if self.journal.is_some() {
                 records.push(self.result_record(trial, c.outputs));
             }
@@ -496,10 +507,12 @@ impl Server {
         Record::Result(ResultRecord {
             trial,
             x: t.map(|t| t.x.clone()).unwrap_or_default(),
+            params: t.map_or_else(Params::default, |t| self.optimizer.space().params(&t.x)),
             seed: t.map_or(0, |t| t.seed),
             origin: t.map_or(Origin::Strategy, |t| t.origin).name().into(),
             status: status.into(),
             y,
+            y_std: None,
             outputs,
             message,
             replicates: 1,
@@ -520,6 +533,10 @@ impl Server {
                 trial: t.id,
                 x: t.x.clone(),
                 y,
+                params: self.optimizer.space().params(&t.x),
+                y_std: None,
+                outputs: self.told_outputs.get(&t.id).cloned().unwrap_or_default(),
+                on_bound: self.optimizer.space().on_bounds(&t.x),
             }),
             _ => None,
         })
@@ -647,11 +664,16 @@ impl Server {
             strategy: cfg.strategy.name().into(),
             seed: cfg.seed,
             repeats: 1,
+            restarts: self.optimizer.restarts(),
             wall_time: self.started.elapsed().as_secs_f64(),
             out_dir: self
                 .out_dir
                 .as_ref()
                 .map(|d| d.display().to_string())
+                .unwrap_or_default(),
+            warnings: self
+                .best_point()
+                .map(|b| bound_warnings(&b.on_bound))
                 .unwrap_or_default(),
         }
     }

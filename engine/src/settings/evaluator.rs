@@ -143,6 +143,8 @@ pub struct Hosting<'a> {
     pub log_dir: Option<&'a Path>,
     /// A plugin runs behind `krigopt worker` processes instead of in this one.
     pub isolate: bool,
+    /// Working directory of external commands (default: this process's).
+    pub working_dir: Option<&'a Path>,
 }
 
 /// Builds the evaluator factory.
@@ -158,6 +160,7 @@ pub fn build_factory(
         timeout,
         log_dir,
         isolate,
+        working_dir,
     } = hosting;
     if isolate && !matches!(choice, EvaluatorChoice::Plugin(_)) {
         return Err(usage(
@@ -232,6 +235,7 @@ pub fn build_factory(
                 cfg.init_timeout = cfg.init_timeout.max(t);
             }
             cfg.log_dir = log_dir.map(Path::to_path_buf);
+            cfg.working_dir = working_dir.map(Path::to_path_buf);
             let f = ExecFactory::start(cfg).map_err(|e| usage(format!("--exec {cmd}: {e}")))?;
             Ok(Box::new(f))
         }
@@ -249,6 +253,7 @@ pub fn build_factory(
             cfg.options = Value::Object(options.clone());
             cfg.timeout = timeout;
             cfg.log_dir = log_dir.map(Path::to_path_buf);
+            cfg.working_dir = working_dir.map(Path::to_path_buf);
             let f = OneshotFactory::new(cfg)
                 .map_err(|e| usage(format!("--exec-oneshot {cmd}: {e}")))?;
             Ok(Box::new(f))

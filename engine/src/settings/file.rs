@@ -69,6 +69,13 @@ pub struct RunTable {
     pub out: Option<String>,
     pub isolate: Option<bool>,
     pub warm_start: Option<String>,
+    /// `async = true`: dispatch as results arrive (docs/cli.md, "Determinism").
+    #[serde(rename = "async")]
+    pub async_dispatch: Option<bool>,
+    pub max_consecutive_failures: Option<usize>,
+    /// The folder the run was started from: external commands run there, so a resume works
+    /// from anywhere.
+    pub cwd: Option<String>,
 }
 
 /// A parsed configuration file (every table optional).
@@ -105,6 +112,9 @@ const RUN_KEYS: &[&str] = &[
     "out",
     "isolate",
     "warm_start",
+    "async",
+    "max_consecutive_failures",
+    "cwd",
 ];
 
 /// Levenshtein distance, for "did you mean" suggestions.

@@ -107,6 +107,7 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
         timeout,
         log_dir: None,
         isolate: ev.isolate(&file),
+        working_dir: None,
     };
     let factory = build_factory(&choice, &options, file.problem.as_ref(), hosting)?;
     let problem = factory.problem().clone();

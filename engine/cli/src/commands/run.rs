@@ -24,23 +24,33 @@ pub struct RunArgs {
     /// Parallel evaluations [default: available cores]. Results do not depend on it.
     #[arg(long)]
     pub workers: Option<usize>,
-    /// Points proposed per adaptive step [default: 1].
+    /// Points proposed per adaptive step [default: the evaluations that run at once, i.e.
+    /// --workers (times an exec worker's max_concurrency)].
     #[arg(long)]
     pub batch: Option<usize>,
+    /// Ask a new point as soon as any trial finishes, so every worker stays busy; the trials
+    /// then depend on timing (without it, the same seed and config.toml give the same trials).
+    #[arg(long = "async")]
+    pub async_dispatch: bool,
+    /// Stop (exit 1) after this many trials in a row failed with the same message; 0 never
+    /// stops [default: 5].
+    #[arg(long, value_name = "N")]
+    pub max_consecutive_failures: Option<usize>,
     /// Output folder [default: runs/<timestamp>].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Continue the run in DIR from its checkpoint (its config.toml is used; nothing already
-    /// evaluated is evaluated again). Only --workers, --quiet and --progress may be given with
-    /// it: a resumed run continues exactly as its folder describes it.
+    /// evaluated is evaluated again). Only --workers, --quiet, --progress, and --budget (to
+    /// extend a finished run) may be given with it: a resumed run continues exactly as its
+    /// folder describes it.
     #[arg(
         long,
         value_name = "DIR",
         conflicts_with_all = [
             "plugin", "exec", "exec_oneshot", "builtin", "config", "out", "sets", "eval_timeout",
             "isolate", "strategy", "correlation", "preset", "regression", "y_transform",
-            "theta_refit_growth", "initial", "budget", "design", "seed", "repeats", "batch",
-            "warm_start",
+            "theta_refit_growth", "initial", "design", "seed", "repeats", "batch",
+            "warm_start", "async_dispatch", "max_consecutive_failures",
         ]
     )]
     pub resume: Option<PathBuf>,
@@ -65,6 +75,8 @@ impl RunArgs {
             batch: self.batch,
             out: self.out.clone(),
             warm_start: self.warm_start.clone(),
+            async_dispatch: self.async_dispatch,
+            max_consecutive_failures: self.max_consecutive_failures,
             resume: self.resume.clone(),
         }
     }
