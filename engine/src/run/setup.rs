@@ -175,19 +175,14 @@ fn prepare_in(
     let mut notes = Vec::new();
     let search = search.or(SearchOverrides::from_file(&file));
     let user_initial = search.initial.is_some();
-    let mut search = search.resolve(space.dim(), &problem.run_defaults)?;
-    if !resuming && !user_initial {
-        if let Some(default) = problem.run_defaults.initial {
-            let fitted = fitted_initial(default, search.budget, space.dim());
-            if fitted < default {
-                notes.push(format!(
-                    "the evaluator's default initial design ({default} points) does not fit \
-                     --budget {}: using {fitted} points (give --initial to choose)",
-                    search.budget
-                ));
-                search.initial = fitted;
-                search.optimizer_config()?;
-            }
+    let search = search.resolve(space.dim(), &problem.run_defaults)?;
+    if let (false, false, Some(default)) = (resuming, user_initial, problem.run_defaults.initial) {
+        if search.initial < default {
+            notes.push(format!(
+                "the evaluator's default initial design ({default} points) does not fit \
+                 --budget {}: using {} points (give --initial to choose)",
+                search.budget, search.initial
+            ));
         }
     }
     // Evaluations in flight: one per worker, except that an exec pool says how many it takes
@@ -398,32 +393,4 @@ pub fn check_same_run(
         ckpt_path.display(),
         differ.join("; ")
     )))
-}
-
-/// The initial design an evaluator's default (`run_defaults.initial`) shrinks to when the budget
-/// cannot afford it: kept while it is at most half the budget, else the larger of 2(d+1) (the
-/// engine's own default) and a third of the budget (the paper's ratio, 50 of 150), never more
-/// than the budget.
-pub fn fitted_initial(default: usize, budget: usize, dim: usize) -> usize {
-    if 2 * default <= budget {
-        return default;
-    }
-    (2 * (dim + 1)).max(budget / 3).min(default).min(budget)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn a_default_design_shrinks_only_when_the_budget_cannot_afford_it() {
-        // The microgrid: 50 initial points of 150.
-        assert_eq!(fitted_initial(50, 150, 5), 50);
-        assert_eq!(fitted_initial(50, 100, 5), 50);
-        assert_eq!(fitted_initial(50, 60, 5), 20);
-        assert_eq!(fitted_initial(50, 30, 5), 12);
-        // Never more than the default or the budget.
-        assert_eq!(fitted_initial(8, 10, 5), 8);
-        assert_eq!(fitted_initial(50, 6, 5), 6);
-    }
 }

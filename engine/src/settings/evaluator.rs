@@ -40,6 +40,30 @@ pub enum EvaluatorChoice {
     Builtin(String),
 }
 
+impl EvaluatorChoice {
+    /// A short name for titles: the plugin's name, the built-in's, or the command.
+    pub fn display_name(&self) -> String {
+        match self {
+            EvaluatorChoice::Plugin(p) => {
+                let stem = Path::new(p)
+                    .file_stem()
+                    .and_then(|s| s.to_str())
+                    .unwrap_or(p);
+                let stem = stem.strip_prefix("lib").unwrap_or(stem);
+                stem.strip_prefix("krigopt_").unwrap_or(stem).to_string()
+            }
+            EvaluatorChoice::Builtin(b) => b.clone(),
+            EvaluatorChoice::Exec(c) | EvaluatorChoice::ExecOneshot(c) => {
+                let c = c.trim();
+                match c.chars().count() > 40 {
+                    true => format!("{}…", c.chars().take(39).collect::<String>()),
+                    false => c.to_string(),
+                }
+            }
+        }
+    }
+}
+
 impl EvaluatorOverrides {
     /// The file configuration (empty without `--config`).
     pub fn file(&self) -> Result<FileConfig, SettingsError> {

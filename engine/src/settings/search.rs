@@ -80,6 +80,7 @@ impl SearchOverrides {
         defaults: &RunDefaults,
     ) -> Result<SearchSettings, SettingsError> {
         let preset = self.preset.unwrap_or_default();
+        let budget = self.budget.or(defaults.budget).unwrap_or(150);
         let settings = SearchSettings {
             strategy: self.strategy.unwrap_or(StrategyKind::Candidate),
             preset,
@@ -95,8 +96,12 @@ impl SearchOverrides {
                 None if self.correlation.is_some() => Vec::new(),
                 None => default_alternatives(preset),
             },
-            initial: self.initial.or(defaults.initial).unwrap_or(2 * (dim + 1)),
-            budget: self.budget.or(defaults.budget).unwrap_or(150),
+            // An evaluator's default design shrinks when the budget cannot afford it.
+            initial: self
+                .initial
+                .or(defaults.initial.map(|d| fitted_initial(d, budget, dim)))
+                .unwrap_or(2 * (dim + 1)),
+            budget,
             design: self.design.unwrap_or_default(),
             seed: self.seed.unwrap_or(1),
         };
@@ -217,10 +222,33 @@ impl SearchSettings {
     }
 }
 
+/// The initial design an evaluator's default (`run_defaults.initial`) shrinks to when the budget
+/// cannot afford it: kept while it is at most half the budget, else the larger of 2(d+1) (the
+/// engine's own default) and a third of the budget (the paper's ratio, 50 of 150), never more
+/// than the budget.
+pub fn fitted_initial(default: usize, budget: usize, dim: usize) -> usize {
+    if 2 * default <= budget {
+        return default;
+    }
+    (2 * (dim + 1)).max(budget / 3).min(default).min(budget)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::settings::file::KrigingTable;
+
+    #[test]
+    fn a_default_design_shrinks_only_when_the_budget_cannot_afford_it() {
+        // The microgrid: 50 initial points of 150.
+        assert_eq!(fitted_initial(50, 150, 5), 50);
+        assert_eq!(fitted_initial(50, 100, 5), 50);
+        assert_eq!(fitted_initial(50, 60, 5), 20);
+        assert_eq!(fitted_initial(50, 30, 5), 12);
+        // Never more than the default or the budget.
+        assert_eq!(fitted_initial(8, 10, 5), 8);
+        assert_eq!(fitted_initial(50, 6, 5), 6);
+    }
 
     fn families(flags: SearchOverrides, kriging: KrigingTable) -> Result<Vec<Correlation>, String> {
         let file = FileConfig {

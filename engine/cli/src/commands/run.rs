@@ -6,9 +6,10 @@ use crate::progress::{ProgressMode, StderrProgress};
 use clap::Args;
 use krigopt::progress::{Progress, Silent};
 use krigopt::run::{
-    prepare, run, write_summary, RunError, RunRequest, SetupError, CONVERGENCE_FILE, SUMMARY_FILE,
+    prepare, result_records, run, write_summary, RunError, RunRequest, SetupError, CONFIG_FILE,
+    JOURNAL_FILE, SUMMARY_FILE,
 };
-use krigopt_report::write_convergence;
+use krigopt_report::RunReport;
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
@@ -121,8 +122,20 @@ pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
     })?;
     let io = |p: &std::path::Path, e: std::io::Error| Failure::Run(format!("{}: {e}", p.display()));
     write_summary(&summary, &out.join(SUMMARY_FILE)).map_err(|e| io(&out.join(SUMMARY_FILE), e))?;
-    write_convergence(&prepared.state.optimizer, &out.join(CONVERGENCE_FILE))
-        .map_err(Failure::Run)?;
+    let records =
+        result_records(&out.join(JOURNAL_FILE)).map_err(|e| Failure::Run(e.to_string()))?;
+    let config = std::fs::read_to_string(out.join(CONFIG_FILE)).ok();
+    let outputs = &prepared.state.outputs;
+    RunReport {
+        problem: &prepared.settings.choice.display_name(),
+        objective: outputs.first().map_or("y", String::as_str),
+        optimizer: &prepared.state.optimizer,
+        summary: &summary,
+        records: &records,
+        config: config.as_deref(),
+    }
+    .write(&out)
+    .map_err(|e| io(&out, e))?;
     let text = serde_json::to_string_pretty(&summary).map_err(|e| Failure::Run(e.to_string()))?;
     println!("{text}");
     match &summary.best {
@@ -144,7 +157,7 @@ pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
         None => Err(Failure::Run(format!(
             "no successful evaluation ({} failed); the reasons are in {}",
             summary.failures,
-            out.join(krigopt::run::JOURNAL_FILE).display()
+            out.join(JOURNAL_FILE).display()
         ))),
     }
 }

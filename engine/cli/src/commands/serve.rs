@@ -8,7 +8,10 @@
 use super::args::StrategyArgs;
 use super::Failure;
 use clap::Args;
+use krigopt::run::{result_records, JOURNAL_FILE};
 use krigopt::serve::{prepare, Server, SessionRequest};
+use krigopt::settings::evaluator::EvaluatorChoice;
+use krigopt_report::RunReport;
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
@@ -83,8 +86,34 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
     if !args.quiet {
         eprintln!("{}", server.summary_line());
     }
-    if let Err(e) = written {
-        return Err(Failure::Run(format!("summary.json not written: {e}")));
+    let dir = match written {
+        Err(e) => return Err(Failure::Run(format!("summary.json not written: {e}"))),
+        Ok(path) => path.and_then(|p| p.parent().map(std::path::Path::to_path_buf)),
+    };
+    if let Some(dir) = dir {
+        // The same report as a run's, from the session's journal.
+        let records = result_records(&dir.join(JOURNAL_FILE)).unwrap_or_default();
+        let problem = match (&args.plugin, &args.space) {
+            (Some(p), _) => EvaluatorChoice::Plugin(p.clone()).display_name(),
+            (None, Some(f)) => f.display().to_string(),
+            (None, None) => "serve session".into(),
+        };
+        let summary = server.summary();
+        RunReport {
+            problem: &problem,
+            objective: "y",
+            optimizer: server.optimizer(),
+            summary: &summary,
+            records: &records,
+            config: None,
+        }
+        .write(&dir)
+        .map_err(|e| {
+            Failure::Run(format!(
+                "{}: the report was not written: {e}",
+                dir.display()
+            ))
+        })?;
     }
     match served {
         Ok(()) => Ok(()),
