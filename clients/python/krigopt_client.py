@@ -60,8 +60,11 @@ __all__ = [
     "ServerTimeout",
     "ProtocolViolation",
     "default_binary",
+    "minimize",
+    "Result",
 ]
 
+__version__ = "0.2.0"
 PROTOCOL_VERSIONS = (1,)
 DEFAULT_TIMEOUT = 120.0
 STDERR_TAIL_LINES = 40
@@ -188,11 +191,14 @@ def error_from_response(error: Mapping[str, Any]) -> KrigoptError:
 
 @dataclass(frozen=True)
 class Trial:
-    """A point to evaluate: its trial number, coordinates (user units) and seed."""
+    """A point to evaluate: its trial number, coordinates (user units), seed, and the
+    coordinates by input name (``params``; empty until :meth:`Client.initialize` told the
+    client the names)."""
 
     trial: int
     x: List[float]
     seed: int
+    params: Dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -215,14 +221,18 @@ def _finite_or_none(v: Any) -> Any:
 
 
 def default_binary() -> str:
-    """``$KRIGOPT_BIN``, else ``target/debug/krigopt`` of the repository this file is in,
-    else ``krigopt`` on ``PATH``."""
+    """The ``krigopt`` executable: ``$KRIGOPT_BIN``; else, when this file sits in a krigopt
+    repository, its ``target/release/krigopt`` then ``target/debug/krigopt`` (release first:
+    a debug build is many times slower); else ``krigopt`` on ``PATH``."""
     env = os.environ.get("KRIGOPT_BIN")
     if env:
         return env
     here = os.path.dirname(os.path.abspath(__file__))
-    local = os.path.normpath(os.path.join(here, "..", "..", "target", "debug", "krigopt"))
-    return local if os.path.exists(local) else "krigopt"
+    for profile in ("release", "debug"):
+        local = os.path.normpath(os.path.join(here, "..", "..", "target", profile, "krigopt"))
+        if os.path.exists(local):
+            return local
+    return "krigopt"
 
 
 _EOF = object()
@@ -263,6 +273,8 @@ class Client:
         self._eof = False
         self._write_lock = threading.Lock()
         self._closed = False
+        #: Input names, known after :meth:`initialize` (they fill :attr:`Trial.params`).
+        self.input_names: List[str] = []
         self._stdout_thread = threading.Thread(
             target=self._pump_stdout, name="krigopt-stdout", daemon=True
         )
@@ -430,18 +442,26 @@ class Client:
     # -- methods ----------------------------------------------------------------------------
 
     def initialize(self, versions: Iterable[int] = PROTOCOL_VERSIONS, name: str = "krigopt_client",
-                   version: str = "1.0") -> Dict[str, Any]:
-        """Negotiates the protocol version; returns the problem, budget, strategy and seed."""
-        return self.call("initialize", {
+                   version: str = __version__) -> Dict[str, Any]:
+        """Negotiates the protocol version; returns the problem, budget, strategy and seed.
+        Afterwards every :class:`Trial` carries its ``params`` by input name."""
+        r = self.call("initialize", {
             "protocol": {"versions": list(versions)},
             "client": {"name": name, "version": version},
         })
+        inputs = (r.get("problem") or {}).get("inputs") or []
+        self.input_names = [str(i.get("name", f"x{k}")) for k, i in enumerate(inputs)]
+        return r
 
     def ask(self, n: int = 1) -> AskResult:
         """Up to ``n`` new trials (fewer when the budget is spent; then ``done`` is true)."""
         r = self.call("ask", {"n": n})
-        trials = [Trial(int(t["trial"]), [float(v) for v in t["x"]], int(t["seed"]))
-                  for t in r.get("trials", [])]
+        names = self.input_names
+        trials = []
+        for t in r.get("trials", []):
+            x = [float(v) for v in t["x"]]
+            params = dict(zip(names, x)) if len(names) == len(x) else {}
+            trials.append(Trial(int(t["trial"]), x, int(t["seed"]), params))
         return AskResult(trials, bool(r.get("done", False)))
 
     def tell(
@@ -556,3 +576,86 @@ class Client:
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
+
+
+# ------------------------------------------------------------------------------------------
+# minimize: the whole loop in one call
+# ------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Result:
+    """What :func:`minimize` found: the best trial's value and inputs (by name and as a list),
+    every trial told (``(trial, params, y)``; ``y`` is None for a failure), and the server's
+    final ``status``."""
+
+    y: Optional[float]
+    params: Dict[str, float]
+    x: List[float]
+    trials: List[Any]
+    status: Dict[str, Any]
+
+
+Bounds = Union[Mapping[str, Sequence[float]], Sequence[Sequence[float]]]
+
+
+def _space_toml(space: Bounds) -> str:
+    """A ``[problem]`` table for ``serve --space``: ``{"Kp": (0, 5), ...}`` keeps the names,
+    ``[(0, 5), ...]`` names the inputs x0, x1, ..."""
+    items = (space.items() if isinstance(space, Mapping)
+             else ((f"x{i}", b) for i, b in enumerate(space)))
+    out = []
+    for name, bounds in items:
+        lo, hi = (float(bounds[0]), float(bounds[1]))
+        out.append(f'[[problem.inputs]]\nname = {json.dumps(str(name))}\nlower = {lo!r}\n'
+                   f'upper = {hi!r}\n')
+    if not out:
+        raise ValueError("minimize needs at least one input in space")
+    return "\n".join(out)
+
+
+def minimize(f: Any, space: Bounds, budget: int, *, seed: int = 1, batch: int = 1,
+             args: Sequence[str] = (), binary: Optional[str] = None,
+             timeout: float = DEFAULT_TIMEOUT) -> Result:
+    """Minimises ``f`` over a box with krigopt's default strategy, in ``budget`` evaluations.
+
+    ``space`` is ``{"name": (lower, upper), ...}`` (then ``f`` receives a dict of the inputs by
+    name) or a list of ``(lower, upper)`` (then ``f`` receives a list). ``f`` returns a number;
+    an exception it raises is told as a failed trial (its message recorded) and the loop goes
+    on. ``batch`` points are asked at a time (evaluate them in parallel yourself through
+    :class:`Client` if ``f`` is slow). ``args`` are further ``krigopt serve`` flags, e.g.
+    ``["--out", "runs/mine"]``. The objective is minimised: return ``-value`` to maximise.
+    """
+    import tempfile
+
+    named = isinstance(space, Mapping)
+    with tempfile.TemporaryDirectory(prefix="krigopt-") as tmp:
+        space_file = os.path.join(tmp, "space.toml")
+        with open(space_file, "w", encoding="utf-8") as fh:
+            fh.write(_space_toml(space))
+        flags = ["--space", space_file, "--budget", str(int(budget)), "--seed", str(int(seed)),
+                 "--quiet", *args]
+        told: List[Any] = []
+        with Client.start(flags, binary=binary, timeout=timeout) as k:
+            k.initialize()
+            while True:
+                r = k.ask(max(1, int(batch)))
+                for t in r.trials:
+                    point = dict(t.params) if named else list(t.x)
+                    try:
+                        y = float(f(point))
+                    except Exception as e:  # noqa: BLE001 - any failure of f is data
+                        k.tell(t, failure=f"{type(e).__name__}: {e}")
+                        told.append((t.trial, dict(t.params), None))
+                        continue
+                    k.tell(t, y)
+                    told.append((t.trial, dict(t.params), y if math.isfinite(y) else None))
+                if r.done or not r.trials:
+                    break
+            best = k.best()
+            status = k.status()
+    if best is None:
+        return Result(None, {}, [], told, status)
+    x = [float(v) for v in best["x"]]
+    names = k.input_names
+    return Result(float(best["y"]), dict(zip(names, x)), x, told, status)

@@ -75,6 +75,9 @@ class ClientTest(unittest.TestCase):
         batch = c.ask(2)
         self.assertEqual([t.trial for t in batch.trials], [0, 1])
         self.assertFalse(batch.done)
+        # Trials carry their inputs by name once initialize named them.
+        t0 = batch.trials[0]
+        self.assertEqual(t0.params, {"x0": t0.x[0], "x1": t0.x[1]})
         r = c.tell(batch.trials[1], 12.5, outputs={"ise": 0.1})
         self.assertEqual(r["evaluations"], 1)
         self.assertEqual(r["best"]["trial"], 1)
@@ -91,6 +94,50 @@ class ClientTest(unittest.TestCase):
         self.assertTrue(os.path.exists(path))
         self.assertEqual(c.close(), 0)
         self.assertIn("best y = 12.5", c.stderr_tail())
+
+    def test_minimize_finds_branins_minimum_by_name(self) -> None:
+        calls = []
+
+        def f(p):
+            calls.append(p)
+            if len(calls) == 3:
+                raise RuntimeError("solver diverged")  # a failure, told and survived
+            return branin([p["x0"], p["x1"]])
+
+        r = kc.minimize(f, {"x0": (-5, 10), "x1": (0, 15)}, 40, binary=BINARY)
+        self.assertEqual(len(calls), 40)
+        self.assertEqual(sorted(calls[0]), ["x0", "x1"])
+        # Branin's global minimum is 0.397887 (three minimisers); 40 evaluations get close.
+        self.assertLess(r.y, 0.45)
+        self.assertAlmostEqual(branin([r.params["x0"], r.params["x1"]]), r.y, places=12)
+        self.assertEqual(r.status["failed"], 1)
+        self.assertEqual(sum(1 for t in r.trials if t[2] is None), 1)
+        # Bounds as a list: f gets a list.
+        r2 = kc.minimize(lambda x: (x[0] - 0.3) ** 2, [(0, 1)], 12, binary=BINARY)
+        self.assertLess(abs(r2.x[0] - 0.3), 0.05)
+
+    def test_binary_lookup_prefers_the_release_build(self) -> None:
+        env = os.environ.pop("KRIGOPT_BIN", None)
+        try:
+            found = kc.default_binary()
+            release = os.path.normpath(os.path.join(HERE, "..", "..", "target", "release",
+                                                    "krigopt"))
+            if os.path.exists(release):
+                self.assertEqual(found, release)
+            else:
+                self.assertTrue(found.endswith(os.path.join("debug", "krigopt"))
+                                or found == "krigopt", found)
+        finally:
+            if env is not None:
+                os.environ["KRIGOPT_BIN"] = env
+        os.environ["KRIGOPT_BIN"] = "/some/where/krigopt"
+        try:
+            self.assertEqual(kc.default_binary(), "/some/where/krigopt")
+        finally:
+            if env is None:
+                del os.environ["KRIGOPT_BIN"]
+            else:
+                os.environ["KRIGOPT_BIN"] = env
 
     def test_each_error_code_has_its_class(self) -> None:
         c = self.start("--budget", "10")
