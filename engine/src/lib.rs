@@ -6,6 +6,7 @@
 pub mod checkpoint;
 pub mod design;
 pub mod evaluate;
+pub mod init;
 pub mod interrupt;
 pub mod journal;
 pub mod kriging;

@@ -10,6 +10,12 @@ Fine everywhere except in regions of x0 (half-open intervals, configurable via o
   fail     [4, 5)  returns {"status":"failed","message":...}
   error    [5, 6)  answers with a JSON-RPC error (-32603)
 
+Off unless given in `regions` (the mistakes new workers make, for the fail-fast tests):
+
+  list_y   returns y as a list ([y, y]): a malformed result
+  debug    prints a debug line on stdout before each (valid) response
+  noflush  writes the response without flushing stdout (it sits in the pipe buffer)
+
 Elsewhere y = sum(x_i^2). Inputs: x0 in [0, 10], x1 in [0, 1].
 
 Options:
@@ -35,6 +41,9 @@ REGIONS = {
     "nan": [3, 4],
     "fail": [4, 5],
     "error": [5, 6],
+    "list_y": None,
+    "debug": None,
+    "noflush": None,
 }
 opts = {}
 
@@ -95,7 +104,17 @@ def evaluate(id_, params):
         send_line(json.dumps({"jsonrpc": "2.0", "id": id_,
                               "error": {"code": -32603, "message": "internal trouble"}}))
         return
-    reply(id_, {"status": "ok", "y": sum(v * v for v in x)})
+    y = sum(v * v for v in x)
+    if kind == "list_y":
+        reply(id_, {"status": "ok", "y": [y, y]})
+        return
+    if kind == "debug":
+        send_line("computing x=%r" % (x,))
+    if kind == "noflush":
+        sys.stdout.write(json.dumps({"jsonrpc": "2.0", "id": id_,
+                                     "result": {"status": "ok", "y": y}}) + "\n")
+        return
+    reply(id_, {"status": "ok", "y": y})
 
 
 def main():

@@ -15,6 +15,9 @@ Options (the `[evaluator]` table / `--set key=value`, sent in `initialize`):
   sleep           seconds to sleep per evaluation, to mimic an expensive simulator (default 0)
   max_concurrency requests this worker accepts at once; > 1 evaluates on threads (default 1)
   report_pid      add an observation "pid" (the worker's process id) to every result
+  report_times    add observations "t_start" and "t_end" (wall-clock seconds) to every result
+  sleep_jitter    up to this many extra seconds of sleep, drawn at random (not from the seed),
+                  to vary the timing from run to run
 """
 import json
 import math
@@ -90,6 +93,8 @@ def initialize(params):
     outputs = [{"name": "f"}]
     if opts.get("report_pid"):
         outputs.append({"name": "pid"})
+    if opts.get("report_times"):
+        outputs += [{"name": "t_start"}, {"name": "t_end"}]
     print("%s: initialized %s in %d-D, max_concurrency %d" % (NAME, name, dim, conc), file=sys.stderr)
     return {
         "protocol": {"version": 1},
@@ -111,7 +116,8 @@ def evaluate(id_, params):
         return
     opts = state["options"]
     x = [float("nan") if v is None else float(v) for v in x]
-    delay = float(opts.get("sleep", 0))
+    started = time.time()
+    delay = float(opts.get("sleep", 0)) + random.random() * float(opts.get("sleep_jitter", 0))
     if delay > 0:
         time.sleep(delay)
     y = state["func"](x)
@@ -121,6 +127,8 @@ def evaluate(id_, params):
     outputs = {}
     if opts.get("report_pid"):
         outputs["pid"] = os.getpid()
+    if opts.get("report_times"):
+        outputs.update(t_start=started, t_end=time.time())
     reply(id_, {"status": "ok", "y": finite_or_none(y), "outputs": outputs})
 
 

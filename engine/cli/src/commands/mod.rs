@@ -9,6 +9,7 @@ pub mod bench;
 mod bench_strategies;
 pub mod eval;
 pub mod fit;
+pub mod init;
 pub mod plugin;
 pub mod reproduce;
 pub mod run;
@@ -74,6 +75,8 @@ pub enum Command {
     /// List plugins or show one plugin's ABI, flags and description.
     #[command(subcommand)]
     Plugin(plugin::PluginCommand),
+    /// Write a worker skeleton (worker.py) and a problem file (problem.toml) to start from.
+    Init(init::InitArgs),
     /// Fit a DACE-style kriging surrogate to a CSV file and predict at the rows of another.
     Fit(fit::FitArgs),
     /// Run a built-in benchmark and print its table.
@@ -93,6 +96,7 @@ pub fn dispatch(cli: Cli) -> Result<(), Failure> {
         Command::Eval(args) => eval::run(&args),
         Command::Plugin(cmd) => plugin::run(&cmd),
         Command::Fit(args) => fit::run(&args),
+        Command::Init(args) => init::run(&args),
         Command::Bench(args) => bench::run(&args),
         Command::Reproduce(args) => reproduce::run(&args),
         Command::Worker(args) => worker::run(&args),
