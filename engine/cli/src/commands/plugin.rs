@@ -119,7 +119,50 @@ fn info(args: &InfoArgs) -> Result<(), Failure> {
         .info_document(&config)
         .map_err(|e| Failure::Usage(e.to_string()))?;
     eprintln!("{}", lib.info());
+    eprint!("{}", describe_problem(&doc["problem"]));
     print_json(&doc)
+}
+
+/// The human view of a problem description: inputs with their bounds, outputs (the first is
+/// the objective, minimised), traces and the run defaults.
+fn describe_problem(p: &Value) -> String {
+    let mut o = String::new();
+    let num = |v: &Value| v.as_f64().map_or_else(|| v.to_string(), |x| x.to_string());
+    if let Some(inputs) = p["inputs"].as_array() {
+        o.push_str(&format!("inputs ({}):\n", inputs.len()));
+        for i in inputs {
+            o.push_str(&format!(
+                "  {:<14} [{}, {}]\n",
+                i["name"].as_str().unwrap_or("?"),
+                num(&i["lower"]),
+                num(&i["upper"])
+            ));
+        }
+    }
+    if let Some(outputs) = p["outputs"].as_array() {
+        let names: Vec<&str> = outputs
+            .iter()
+            .map(|o| o["name"].as_str().or_else(|| o.as_str()).unwrap_or("?"))
+            .collect();
+        if let Some((first, rest)) = names.split_first() {
+            o.push_str(&format!("objective:     {first} (minimised)\n"));
+            if !rest.is_empty() {
+                o.push_str(&format!("observations:  {}\n", rest.join(", ")));
+            }
+        }
+    }
+    if let Some(traces) = p["traces"].as_array().filter(|t| !t.is_empty()) {
+        let names: Vec<&str> = traces.iter().filter_map(|t| t["name"].as_str()).collect();
+        o.push_str(&format!("traces:        {}\n", names.join(", ")));
+    }
+    if let Some(d) = p["run_defaults"].as_object().filter(|d| !d.is_empty()) {
+        let parts: Vec<String> = d.iter().map(|(k, v)| format!("{k} {v}")).collect();
+        o.push_str(&format!("run defaults:  {}\n", parts.join(", ")));
+    }
+    if p["stochastic"].as_bool() == Some(true) {
+        o.push_str("stochastic:    yes (results depend on the seed; use --repeats)\n");
+    }
+    o
 }
 
 /// Writes `doc` pretty-printed to stdout. A closed pipe (`... | head`) is not an error: the
