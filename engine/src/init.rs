@@ -20,9 +20,8 @@ for line in sys.stdin:                       # one JSON-RPC request per line
     req = json.loads(line)
     result = {} if req["method"] == "initialize" else None
     if req["method"] == "evaluate":
-        x = req["params"]
         try:
-            y, outputs = simulate(*x["x"], x["seed"])
+            y, outputs = simulate(*req["params"]["x"], req["params"]["seed"])
             result = {"status": "ok", "y": y, "outputs": outputs}
         except Exception as e:               # a failed simulation is data, not a crash
             result = {"status": "failed", "message": str(e)}

@@ -140,3 +140,35 @@ fn the_readme_links_every_document_and_links_resolve() {
         }
     }
 }
+
+/// The README's quickstart worker is `krigopt init`'s, shortened: every code line it shows is in
+/// the file `init` writes (comments aside), so the two cannot drift apart.
+#[test]
+fn the_readme_worker_is_the_one_init_writes() {
+    let root = workspace_root();
+    let readme = std::fs::read_to_string(root.join("README.md")).expect("README.md");
+    let start = readme
+        .find("# mysim/worker.py")
+        .expect("the README shows mysim/worker.py");
+    let block = &readme[start..readme[start..].find("```").map_or(readme.len(), |e| start + e)];
+    let dir = krigopt_tests::scratch_dir("readme-init");
+    let out = krigopt(&["init", dir.to_str().expect("utf-8")]);
+    assert!(out.status.success(), "{}", krigopt_tests::describe(&out));
+    let written = std::fs::read_to_string(dir.join("worker.py")).expect("worker.py");
+    let code = |l: &str| l.split(" #").next().unwrap_or("").trim_end().to_string();
+    let template: Vec<String> = written.lines().map(code).collect();
+    let mut shown = 0;
+    for line in block.lines().skip(1) {
+        let c = code(line);
+        if c.trim().is_empty() || c.trim_start().starts_with('#') {
+            continue;
+        }
+        shown += 1;
+        assert!(
+            template.contains(&c),
+            "README worker line not in init's worker.py: {c:?}"
+        );
+    }
+    assert!(shown >= 12, "only {shown} code lines found in the README's worker");
+    let _ = std::fs::remove_dir_all(&dir);
+}
