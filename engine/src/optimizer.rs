@@ -484,6 +484,7 @@ impl Optimizer {
             next_trial: self.trials.len() as u64,
             remaining: self.remaining(),
             budget: self.config.budget,
+            space: Some(&self.space),
         };
         let rng = &mut self.rng;
         match &mut self.strategy {

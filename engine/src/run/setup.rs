@@ -165,7 +165,7 @@ fn prepare_in(
         },
     )?;
     let problem = factory.problem().clone();
-    let space = space_of(&problem)?;
+    let space = space_of(&problem, file.problem.as_ref())?;
     // A resumed run may be given a larger budget (it is extended); every other setting comes
     // from its folder.
     let extend_to = match resuming {

@@ -12,7 +12,7 @@ use crate::settings::evaluator::{apply_sets, build_factory, space_of, EvaluatorC
 use crate::settings::file::{FileConfig, ProblemTable};
 use crate::settings::search::SearchOverrides;
 use crate::settings::SettingsError;
-use crate::space::{Dimension, Space};
+use crate::space::Space;
 use krigopt_evaluators::{EvaluatorFactory, RunDefaults};
 use std::path::{Path, PathBuf};
 
@@ -43,23 +43,11 @@ pub struct PreparedSession {
 
 fn space_from_table(path: &Path, problem: Option<&ProblemTable>) -> Result<Space, SettingsError> {
     let inputs = problem.map(|p| p.inputs.as_slice()).unwrap_or_default();
-    if inputs.is_empty() {
-        return Err(SettingsError(format!(
-            "{}: no [[problem.inputs]] entries (each with name, lower, upper)",
-            path.display()
-        )));
-    }
-    Space::new(
-        inputs
-            .iter()
-            .map(|i| Dimension {
-                name: i.name.clone(),
-                lower: i.lower,
-                upper: i.upper,
-            })
-            .collect(),
+    crate::settings::problem::space(
+        &[],
+        inputs,
+        &format!("{}: [[problem.inputs]]", path.display()),
     )
-    .map_err(|e| SettingsError(format!("{}: [problem]: {e}", path.display())))
 }
 
 /// A checkpoint of the `checkpoint` method (an optimizer) or of `krigopt run` (a run state).
@@ -144,7 +132,7 @@ pub fn prepare(args: &SessionRequest) -> Result<PreparedSession, SettingsError> 
             },
         )?;
         defaults = f.problem().run_defaults.clone();
-        let space = space_of(f.problem())?;
+        let space = space_of(f.problem(), file.problem.as_ref())?;
         factory = Some(f);
         Some(space)
     } else {

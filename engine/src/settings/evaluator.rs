@@ -3,7 +3,7 @@
 
 use super::file::{FileConfig, ProblemTable};
 use super::SettingsError;
-use crate::space::{Dimension, Space};
+use crate::space::Space;
 use krigopt_evaluators::builtin::builtin;
 use krigopt_evaluators::oneshot::{OneshotConfig, OneshotFactory};
 use krigopt_evaluators::plugin;
@@ -140,21 +140,28 @@ impl EvaluatorOverrides {
     }
 }
 
+/// The user's inputs as complete declarations, for an external evaluator that may not
+/// declare its own (entries that only refine a declared input, without bounds, are left out:
+/// the merge in [`space_of`] applies them).
 fn user_inputs(problem: Option<&ProblemTable>) -> Option<Vec<Input>> {
     let p = problem?;
-    if p.inputs.is_empty() {
-        return None;
-    }
-    Some(
-        p.inputs
-            .iter()
-            .map(|i| Input {
+    let inputs: Vec<Input> = p
+        .inputs
+        .iter()
+        .filter_map(|i| {
+            let (lower, upper) = match (&i.levels, i.lower, i.upper) {
+                (Some(l), _, _) => (*l.first()?, *l.last()?),
+                (None, Some(l), Some(u)) => (l, u),
+                _ => return None,
+            };
+            Some(Input {
                 name: i.name.clone(),
-                lower: i.lower,
-                upper: i.upper,
+                lower,
+                upper,
             })
-            .collect(),
-    )
+        })
+        .collect();
+    (!inputs.is_empty() && inputs.len() == p.inputs.len()).then_some(inputs)
 }
 
 /// How the evaluator runs, beside what it is.
@@ -310,20 +317,11 @@ fn shell_quote(s: &str) -> String {
     format!("'{}'", s.replace('\'', r"'\''"))
 }
 
-/// The optimizer's space for a problem.
-pub fn space_of(problem: &Problem) -> Result<Space, SettingsError> {
-    Space::new(
-        problem
-            .inputs
-            .iter()
-            .map(|i| Dimension {
-                name: i.name.clone(),
-                lower: i.lower,
-                upper: i.upper,
-            })
-            .collect(),
-    )
-    .map_err(|e| SettingsError(format!("the evaluator's problem: {e}")))
+/// The optimizer's space for a problem: the evaluator's inputs refined by the user's
+/// `[[problem.inputs]]` entries (narrower bounds, types, scales, fixed values).
+pub fn space_of(problem: &Problem, user: Option<&ProblemTable>) -> Result<Space, SettingsError> {
+    let entries = user.map(|p| p.inputs.as_slice()).unwrap_or_default();
+    super::problem::space(&problem.inputs, entries, "[[problem.inputs]]")
 }
 
 #[cfg(test)]

@@ -15,12 +15,8 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::path::Path;
 
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct InputEntry {
-    pub name: String,
-    pub lower: f64,
-    pub upper: f64,
-}
+pub use super::problem::InputEntry;
+use super::problem::INPUT_KEYS;
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct ProblemTable {
@@ -91,7 +87,6 @@ pub struct FileConfig {
 
 const TABLES: &[&str] = &["problem", "strategy", "kriging", "run", "evaluator"];
 const PROBLEM_KEYS: &[&str] = &["inputs", "outputs"];
-const INPUT_KEYS: &[&str] = &["name", "lower", "upper"];
 const STRATEGY_KEYS: &[&str] = &["name", "preset", "initial", "budget", "design", "seed"];
 const KRIGING_KEYS: &[&str] = &[
     "correlation",

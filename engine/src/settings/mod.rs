@@ -6,6 +6,7 @@
 pub mod evaluator;
 pub mod file;
 pub mod names;
+pub mod problem;
 pub mod search;
 
 /// A setting that cannot be used. The message names the flag or key (and the file and line

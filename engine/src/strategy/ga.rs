@@ -536,6 +536,7 @@ mod tests {
             next_trial,
             remaining: None,
             budget: None,
+            space: None,
         }
     }
 

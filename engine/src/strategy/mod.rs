@@ -37,4 +37,25 @@ pub struct ProposalContext<'a> {
     pub remaining: Option<usize>,
     /// The total budget (None: unbounded).
     pub budget: Option<usize>,
+    /// The search space, when it has integer or ordinal inputs: candidates are snapped to
+    /// valid points before they are scored (None: the continuous unit cube).
+    pub space: Option<&'a crate::space::Space>,
+}
+
+impl ProposalContext<'_> {
+    /// `u` moved to the nearest valid point (unchanged on a continuous space).
+    pub fn snap(&self, u: Vec<f64>) -> Vec<f64> {
+        match self.space {
+            Some(s) if s.is_discrete() => s.snap(&u),
+            _ => u,
+        }
+    }
+
+    /// Every candidate snapped (see [`ProposalContext::snap`]).
+    pub fn snap_all(&self, candidates: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
+        match self.space {
+            Some(s) if s.is_discrete() => candidates.iter().map(|u| s.snap(u)).collect(),
+            _ => candidates,
+        }
+    }
 }

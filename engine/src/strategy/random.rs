@@ -41,6 +41,7 @@ mod tests {
             next_trial: 0,
             remaining: None,
             budget: None,
+            space: None,
         }
     }
 

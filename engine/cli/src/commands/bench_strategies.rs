@@ -51,11 +51,7 @@ pub fn one_run(
     let space = Space::new(
         p.inputs
             .iter()
-            .map(|i| Dimension {
-                name: i.name.clone(),
-                lower: i.lower,
-                upper: i.upper,
-            })
+            .map(|i| Dimension::continuous(&i.name, i.lower, i.upper))
             .collect(),
     )
     .map_err(|e| e.to_string())?;
