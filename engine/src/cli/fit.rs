@@ -2,7 +2,7 @@
 
 use super::values::{float_list, FloatList};
 use super::Failure;
-use crate::kriging::fit::EXPG_MAX_POWER;
+use crate::kriging::EXPG_MAX_POWER;
 use crate::kriging::{
     fit_with, Correlation, FitOptions, KrigingError, KrigingSpec, Nugget, Regression, ThetaChoice,
     ThetaSearch, TrainingSet,

@@ -20,7 +20,9 @@
 //! costs about the sequential time, not more. The helper lives only as long as the search.
 
 use super::boxmin::Objective;
-use super::fit::{KrigingSpec, Likelihood, TrainingSet};
+use super::data::TrainingSet;
+use super::likelihood::Likelihood;
+use super::spec::KrigingSpec;
 use super::KrigingError;
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::Mutex;

@@ -3,26 +3,37 @@
 //!
 //! - [`regression`]: the polynomial trends `f(x)` of degree 0, 1, 2;
 //! - [`correlation`]: the product correlation families;
-//! - [`fit`]: normalisation, generalised least squares, the likelihood objective ψ(θ);
+//! - [`data`]: the training data and its normalisation;
+//! - [`spec`]: which model (trend, correlation, nugget);
+//! - [`linalg`]: the QR, condition and determinant helpers of the GLS step;
+//! - [`likelihood`]: generalised least squares and the likelihood objective ψ(θ);
+//! - [`model`]: the fitted predictor, its MSE and their gradients;
 //! - [`boxmin`]: DACE's pattern search for θ;
 //! - [`concurrent`]: the search's paired evaluations on two threads;
-//! - [`model`]: the fitted predictor, its MSE and their gradients.
+//! - [`fit`]: the theta search over ψ and the fitted model at its end.
+//!
+//! Dependencies point one way: data, spec and linalg at the bottom, the likelihood on them,
+//! the model on the likelihood's GLS solution, the search drivers (boxmin, concurrent) on the
+//! likelihood, and `fit` on top of all.
 
 pub mod boxmin;
 pub mod concurrent;
 pub mod correlation;
+pub mod data;
 pub mod fastexp;
 pub mod fit;
+pub mod likelihood;
+mod linalg;
 pub mod model;
 pub mod regression;
+pub mod spec;
 
 pub use correlation::Correlation;
-pub use fit::{
-    fit, fit_with, FitOptions, FitReport, KrigingSpec, Nugget, ThetaChoice, ThetaSearch,
-    TrainingSet,
-};
+pub use data::TrainingSet;
+pub use fit::{fit, fit_with, FitOptions, FitReport, ThetaChoice, ThetaSearch};
 pub use model::{KrigingModel, PointPrediction, PredictWorkspace};
 pub use regression::Regression;
+pub use spec::{KrigingSpec, Nugget, EXPG_MAX_POWER};
 
 /// Everything that can go wrong while fitting a kriging model. Messages name the offending
 /// quantity; row and column indices are 0-based (callers that read files add their own

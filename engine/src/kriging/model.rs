@@ -9,8 +9,10 @@
 //! buffers ([`PredictWorkspace`]), so predicting many points allocates nothing per point.
 
 use super::correlation::Correlation;
-use super::fit::{GlsFit, KrigingSpec, TrainingSet};
+use super::data::TrainingSet;
+use super::likelihood::GlsFit;
 use super::regression::Regression;
+use super::spec::KrigingSpec;
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{MatMut, MatRef, Par};
 use serde::{Deserialize, Serialize};
