@@ -17,6 +17,7 @@ pub mod sampling;
 pub mod serve;
 pub mod space;
 pub mod strategy;
+pub mod surrogate_panel;
 pub mod table;
 pub mod testdata;
 pub mod worker;

@@ -1,8 +1,10 @@
 //! Fits egobox-gp 0.37 to a training CSV with the defaults the krigopt speed target names
-//! (constant mean, squared-exponential correlation, `n_start(0)`), predicts the rows of a second
-//! CSV with variances, and prints to stderr the fit time (its own timer, from before reading
-//! the files to the end of the fit), the whole time and the RMSE against the predict file's
-//! last column. Files as `krigopt bench kriging --write-data DIR` writes them.
+//! (constant mean, squared-exponential correlation, `n_start(0)`, or the number of extra starts
+//! given as a third argument: egobox's default is 10), predicts the rows of a second CSV with
+//! variances, and prints to stderr the fit time (its own timer, from before reading the files
+//! to the end of the fit), the whole time and the RMSE against the predict file's last column.
+//! Files as `krigopt bench kriging --write-data DIR` or `krigopt bench surrogate --write-data
+//! DIR` write them.
 
 use egobox_gp::correlation_models::SquaredExponentialCorr;
 use egobox_gp::mean_models::ConstantMean;
@@ -28,7 +30,7 @@ fn read(path: &str) -> Result<(Array2<f64>, Array1<f64>), String> {
     Ok((x, y))
 }
 
-fn run(train: &str, predict: &str) -> Result<(), String> {
+fn run(train: &str, predict: &str, n_start: usize) -> Result<(), String> {
     let started = Instant::now();
     let (xt, yt) = read(train)?;
     let (xp, yp) = read(predict)?;
@@ -36,7 +38,7 @@ fn run(train: &str, predict: &str) -> Result<(), String> {
         ConstantMean::default(),
         SquaredExponentialCorr::default(),
     )
-    .n_start(0)
+    .n_start(n_start)
     .fit(&Dataset::new(xt, yt))
     .map_err(|e| format!("fit: {e}"))?;
     let fitted = started.elapsed();
@@ -56,11 +58,19 @@ fn run(train: &str, predict: &str) -> Result<(), String> {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let [_, train, predict] = args.as_slice() else {
-        eprintln!("usage: egobox-compare TRAIN.csv PREDICT.csv");
+    let (train, predict, n_start) = match args.as_slice() {
+        [_, train, predict] => (train, predict, Ok(0)),
+        [_, train, predict, n] => (train, predict, n.parse::<usize>()),
+        _ => {
+            eprintln!("usage: egobox-compare TRAIN.csv PREDICT.csv [N_START (default 0)]");
+            std::process::exit(2);
+        }
+    };
+    let Ok(n_start) = n_start else {
+        eprintln!("egobox-compare: N_START must be a whole number");
         std::process::exit(2);
     };
-    if let Err(e) = run(train, predict) {
+    if let Err(e) = run(train, predict, n_start) {
         eprintln!("egobox-compare: {e}");
         std::process::exit(1);
     }

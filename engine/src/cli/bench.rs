@@ -21,6 +21,9 @@ pub enum BenchName {
     Strategies,
     /// Engine overhead of one adaptive step (refit + candidate scoring) at n = 150, d = 5.
     Step,
+    /// The surrogate-accuracy panel: ten sets of standard test functions (docs/benchmarks.md);
+    /// `--write-data DIR` writes them as CSV.
+    Surrogate,
 }
 
 #[derive(Args, Debug)]
@@ -62,6 +65,7 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
     match args.name {
         BenchName::Kriging => kriging(args),
         BenchName::Step => step(args),
+        BenchName::Surrogate => super::bench_surrogate::run(args.write_data.as_deref()),
         BenchName::Strategies => {
             super::bench_strategies::run(&super::bench_strategies::StrategiesArgs {
                 seeds: args.seeds,

@@ -5,6 +5,7 @@
 
 pub mod bench;
 mod bench_strategies;
+mod bench_surrogate;
 pub mod config;
 pub mod eval;
 pub mod evaluator;
