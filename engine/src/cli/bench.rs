@@ -155,6 +155,63 @@ fn kriging(args: &BenchArgs) -> Result<(), Failure> {
             pm_ms * 1e3 / N_TEST as f64,
         );
     }
+    gradient_search_table(args, N_TEST)
+}
+
+/// The gradient search (`krigopt fit`'s default) beside boxmin on the same data: time, ψ,
+/// RMSE, and the cost of one ψ with and without its gradient.
+fn gradient_search_table(args: &BenchArgs, n_test: usize) -> Result<(), Failure> {
+    use crate::kriging::likelihood::Likelihood;
+    use crate::kriging::GradientSearch;
+    println!(
+        "\nthe gradient search (bfgs, `krigopt fit`'s default: θ in [1e-6, 1e2]) beside boxmin:\n"
+    );
+    println!("| n | boxmin ms | bfgs ms | bfgs ms, 2 threads | bfgs evals | µs per ψ | µs per ψ + gradient | ψ boxmin | ψ bfgs | RMSE boxmin | RMSE bfgs |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    let run_err = |e: crate::kriging::KrigingError| Failure::Run(e.to_string());
+    for n in [50usize, 150, 400] {
+        let data = sinquad5_dataset(n, n_test, 3);
+        let train = TrainingSet::new(&data.x, &data.y, 5).map_err(run_err)?;
+        let spec = KrigingSpec::default();
+        let boxmin = ThetaChoice::Search(ThetaSearch::dace_default(5));
+        let bfgs = ThetaChoice::Gradient(GradientSearch::default_for(5));
+        let rmse = |choice: &ThetaChoice| -> Result<(f64, f64, usize), Failure> {
+            let (model, report) = fit(&train, &spec, choice).map_err(run_err)?;
+            let mut y = vec![0.0; n_test];
+            model.predict_batch(&data.x_test, &mut y, None, &mut PredictWorkspace::default());
+            let e = y
+                .iter()
+                .zip(&data.y_test)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>();
+            Ok(((e / n_test as f64).sqrt(), report.psi, report.evaluations))
+        };
+        let (rb, pb, _) = rmse(&boxmin)?;
+        let (rg, pg, evals) = rmse(&bfgs)?;
+        let time = |choice: &ThetaChoice, threads: usize| {
+            median_ms(args.repeats, || {
+                let _ = fit_with(&train, &spec, choice, FitOptions { threads });
+            })
+        };
+        let (tb, tg, tg2) = (time(&boxmin, 1), time(&bfgs, 1), time(&bfgs, 2));
+        let mut lik = Likelihood::new(&train, &spec).map_err(run_err)?;
+        let params = [0.2; 5];
+        let mut grad = [0.0; 5];
+        let _ = lik.log_psi_and_gradient(&params, &mut grad);
+        let psi_us = median_ms(args.repeats, || {
+            for _ in 0..10 {
+                let _ = lik.psi(&params);
+            }
+        }) * 100.0;
+        let grad_us = median_ms(args.repeats, || {
+            for _ in 0..10 {
+                let _ = lik.log_psi_and_gradient(&params, &mut grad);
+            }
+        }) * 100.0;
+        println!(
+            "| {n} | {tb:.2} | {tg:.2} | {tg2:.2} | {evals} | {psi_us:.1} | {grad_us:.1} | {pb:.6} | {pg:.6} | {rb:.4} | {rg:.4} |"
+        );
+    }
     Ok(())
 }
 

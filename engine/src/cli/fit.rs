@@ -4,8 +4,8 @@ use super::values::{float_list, FloatList};
 use super::Failure;
 use crate::kriging::EXPG_MAX_POWER;
 use crate::kriging::{
-    fit_with, Correlation, FitOptions, KrigingError, KrigingSpec, Nugget, Regression, ThetaChoice,
-    ThetaSearch, TrainingSet,
+    fit_with, Correlation, FitOptions, GradientSearch, KrigingError, KrigingSpec, Nugget,
+    Optimizer, Regression, ThetaChoice, ThetaSearch, TrainingSet,
 };
 use crate::table::{write_csv, write_csv_rows, Table};
 use clap::Args;
@@ -28,29 +28,42 @@ pub struct FitArgs {
     /// Correlation family.
     #[arg(long, default_value = "gauss", value_parser = parse_correlation)]
     pub correlation: Correlation,
+    /// The theta search: bfgs (multi-start projected BFGS on the log-likelihood in log theta,
+    /// with its analytic gradient) or boxmin (DACE's pattern search from --theta0, exactly).
+    #[arg(long, default_value = "bfgs", value_parser = parse_optimizer)]
+    pub optimizer: Optimizer,
     /// Fixed theta (one value per input, or one for all): no likelihood search.
     #[arg(long, value_name = "T1,...", value_parser = float_list, allow_hyphen_values = true, conflicts_with_all = ["theta0", "lower", "upper"])]
     pub theta: Option<FloatList>,
-    /// Start of the theta search (default 1 for every input). A start outside [lower, upper]
-    /// is moved inside, as DACE's boxmin does.
+    /// Start of the theta search (boxmin: default 1 for every input; a start outside [lower,
+    /// upper] is moved inside, as DACE's boxmin does; bfgs: an extra start beside the screened
+    /// ones).
     #[arg(long, value_name = "T1,...", value_parser = float_list, allow_hyphen_values = true)]
     pub theta0: Option<FloatList>,
-    /// Lower bounds of the theta search (default 1e-3).
+    /// Lower bounds of the theta search (default 1e-6 for bfgs, 1e-3 for boxmin).
     #[arg(long, value_name = "L1,...", value_parser = float_list, allow_hyphen_values = true)]
     pub lower: Option<FloatList>,
     /// Upper bounds of the theta search (default 1e2; 2 for the expg exponent).
     #[arg(long, value_name = "U1,...", value_parser = float_list, allow_hyphen_values = true)]
     pub upper: Option<FloatList>,
-    /// Extra boxmin runs from random starts (0 = DACE exactly); the lowest psi wins.
-    #[arg(long, default_value_t = 0)]
-    pub starts: usize,
-    /// Seed of the random starts.
+    /// boxmin: extra runs from random starts (default 0 = DACE exactly); bfgs: local searches
+    /// from the best screened starts (default 2). The lowest psi wins.
+    #[arg(long)]
+    pub starts: Option<usize>,
+    /// Seed of the random (boxmin) or Latin hypercube (bfgs) starts.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Extra nugget on the diagonal of R (normalised units), for noisy data; `fit` searches it
-    /// with theta in [1e-10, 1].
-    #[arg(long, value_name = "VALUE|fit")]
+    /// The diagonal of R beyond DACE's (10+m)·eps: `dace` (that alone: interpolation), a
+    /// VALUE (normalised units), `fit` (searched with theta in [1e-10, 1]), or `replicates`
+    /// (each site's noise variance from the training file's variance column on the diagonal,
+    /// with a fitted nugget as their floor) [default: dace].
+    #[arg(long, value_name = "dace|VALUE|fit|replicates")]
     pub nugget: Option<String>,
+    /// With `--nugget replicates`: the training file's column of each y's noise variance (for
+    /// a mean of k replicates: their variance over k) [default: a column named y_var]. It is
+    /// not an input.
+    #[arg(long, value_name = "NAME")]
+    pub y_var_column: Option<String>,
     /// Threads for the theta search and the predictions (default: 2 where the machine has two
     /// cores or more, else 1). The results do not depend on it.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
@@ -80,6 +93,66 @@ fn parse_regression(s: &str) -> Result<Regression, String> {
 
 fn parse_correlation(s: &str) -> Result<Correlation, String> {
     s.parse()
+}
+
+fn parse_optimizer(s: &str) -> Result<Optimizer, String> {
+    s.parse()
+}
+
+/// The training table without its noise-variance column, and that column's values, when
+/// `--nugget replicates` asks for them (`--y-var-column NAME`, default `y_var`).
+fn split_variance_column(
+    mut train: Table,
+    replicates: bool,
+    column: Option<&str>,
+    path: &Path,
+) -> Result<(Table, Option<Vec<f64>>), Failure> {
+    if !replicates {
+        if let Some(name) = column {
+            return Err(Failure::Usage(format!(
+                "--y-var-column {name} is used by --nugget replicates only; add it, or drop the \
+                 flag"
+            )));
+        }
+        return Ok((train, None));
+    }
+    let name = column.unwrap_or("y_var");
+    let Some(j) = train.header.iter().position(|h| h == name) else {
+        return Err(Failure::Usage(format!(
+            "{}: --nugget replicates needs a column of noise variances, '{name}', which the \
+             header ({}) does not have{}",
+            path.display(),
+            train.header.join(","),
+            if column.is_none() {
+                " (name it with --y-var-column)"
+            } else {
+                ""
+            }
+        )));
+    };
+    let variance = train.column(j);
+    if let Some(i) = variance.iter().position(|v| *v < 0.0) {
+        return Err(Failure::Usage(format!(
+            "{}:{}: column {} ('{name}') is {}; a variance must be >= 0",
+            path.display(),
+            train.lines[i],
+            j + 1,
+            variance[i]
+        )));
+    }
+    let cols = train.cols();
+    train.values = (0..train.rows)
+        .flat_map(|i| {
+            let row = &train.values[i * cols..(i + 1) * cols];
+            row.iter()
+                .enumerate()
+                .filter(|&(k, _)| k != j)
+                .map(|(_, v)| *v)
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    train.header.remove(j);
+    Ok((train, Some(variance)))
 }
 
 pub fn run(args: &FitArgs) -> Result<(), Failure> {
@@ -136,7 +209,13 @@ fn run_with(
     out_file: Option<&mut std::fs::File>,
     predict_table: impl FnOnce() -> Result<Table, Failure>,
 ) -> Result<(), Failure> {
-    let train = read_table(&args.train)?;
+    let replicates = args.nugget.as_deref() == Some("replicates");
+    let (train, variance) = split_variance_column(
+        read_table(&args.train)?,
+        replicates,
+        args.y_var_column.as_deref(),
+        &args.train,
+    )?;
     if train.cols() < 2 {
         return Err(Failure::Usage(format!(
             "{}: {} column(s); expected at least one input column and y last",
@@ -182,6 +261,25 @@ fn run_with(
     let n_params = spec.correlation.n_params(dim);
     let choice = match &args.theta {
         Some(t) => ThetaChoice::Fixed(t.0.clone()),
+        None if args.optimizer == Optimizer::Bfgs => {
+            let d = GradientSearch::default_for(n_params);
+            let mut search = GradientSearch {
+                lower: args.lower.as_ref().map_or(d.lower.clone(), |v| v.0.clone()),
+                upper: args.upper.as_ref().map_or(d.upper.clone(), |v| v.0.clone()),
+                local_searches: args.starts.unwrap_or(d.local_searches),
+                seed: args.seed,
+                ..d
+            };
+            if spec.correlation == Correlation::ExpG && args.upper.is_none() {
+                search.upper[n_params - 1] = EXPG_MAX_POWER;
+            }
+            if let Some(t0) = &args.theta0 {
+                search
+                    .warm_starts
+                    .push(spec.correlation.expand_theta(&t0.0, dim));
+            }
+            ThetaChoice::Gradient(search)
+        }
         None => {
             let mut d = ThetaSearch::dace_default(n_params);
             if spec.correlation == Correlation::ExpG {
@@ -191,7 +289,7 @@ fn run_with(
                 theta0: args.theta0.as_ref().map_or(d.theta0, |v| v.0.clone()),
                 lower: args.lower.as_ref().map_or(d.lower, |v| v.0.clone()),
                 upper: args.upper.as_ref().map_or(d.upper, |v| v.0.clone()),
-                extra_starts: args.starts,
+                extra_starts: args.starts.unwrap_or(0),
                 seed: args.seed,
             })
         }
@@ -199,7 +297,12 @@ fn run_with(
     check_lengths(&choice, n_params, spec.correlation, dim)?;
 
     let read_at = started.elapsed();
-    let data = TrainingSet::new(&x, &y, dim).map_err(|e| locate(e, &train, &args.train))?;
+    let mut data = TrainingSet::new(&x, &y, dim).map_err(|e| locate(e, &train, &args.train))?;
+    if let Some(v) = &variance {
+        data = data
+            .with_noise_variance(v)
+            .map_err(|e| locate(e, &train, &args.train))?;
+    }
     let (model, report) = fit_with(&data, &spec, &choice, FitOptions { threads })
         .map_err(|e| locate(e, &train, &args.train))?;
     let fitted_at = started.elapsed();
@@ -255,8 +358,16 @@ fn run_with(
     let written_at = started.elapsed();
 
     eprintln!(
-        "kriging fit: {} sites, {} inputs, regression {}, correlation {}",
-        train.rows, dim, spec.regression, spec.correlation
+        "kriging fit: {} sites, {} inputs, regression {}, correlation {}, theta by {}",
+        train.rows,
+        dim,
+        spec.regression,
+        spec.correlation,
+        if args.theta.is_some() {
+            "--theta".to_string()
+        } else {
+            args.optimizer.to_string()
+        }
     );
     eprintln!("theta  = {}", join(&report.theta));
     if model.gls.sigma2 > DEGENERATE_SIGMA2 {
@@ -362,6 +473,47 @@ fn check_lengths(
              then the exponent)"
         )))
     };
+    let check_bounds = |lower: &[f64], upper: &[f64], theta0: Option<&Vec<f64>>| {
+        check("lower", lower)?;
+        check("upper", upper)?;
+        exponent_in_range("lower", lower)?;
+        exponent_in_range("upper", upper)?;
+        if let Some(t0) = theta0 {
+            check("theta0", t0)?;
+            exponent_in_range("theta0", t0)?;
+        }
+        let full = |v: &[f64]| corr.expand_theta(v, dim);
+        let (lo, up) = (full(lower), full(upper));
+        let t0 = theta0.map(|t| full(t));
+        for k in 0..n_params {
+            if lo[k] <= 0.0 {
+                return Err(Failure::Usage(format!(
+                    "--lower value {} is {}; the bounds must satisfy 0 < lower ≤ upper",
+                    k + 1,
+                    lo[k]
+                )));
+            }
+            if lo[k] > up[k] {
+                return Err(Failure::Usage(format!(
+                    "--lower value {} ({}) is greater than --upper value {} ({})",
+                    k + 1,
+                    lo[k],
+                    k + 1,
+                    up[k]
+                )));
+            }
+            if let Some(t0) = &t0 {
+                if t0[k] <= 0.0 {
+                    return Err(Failure::Usage(format!(
+                        "--theta0 value {} is {}; theta0 must be > 0",
+                        k + 1,
+                        t0[k]
+                    )));
+                }
+            }
+        }
+        Ok(())
+    };
     match choice {
         ThetaChoice::Fixed(t) => {
             check("theta", t)?;
@@ -374,49 +526,17 @@ fn check_lengths(
                 )));
             }
         }
-        ThetaChoice::Search(s) => {
-            check("theta0", &s.theta0)?;
-            check("lower", &s.lower)?;
-            check("upper", &s.upper)?;
-            exponent_in_range("theta0", &s.theta0)?;
-            exponent_in_range("lower", &s.lower)?;
-            exponent_in_range("upper", &s.upper)?;
-            let full = |v: &[f64]| corr.expand_theta(v, dim);
-            let (lo, up, t0) = (full(&s.lower), full(&s.upper), full(&s.theta0));
-            for k in 0..n_params {
-                if lo[k] <= 0.0 {
-                    return Err(Failure::Usage(format!(
-                        "--lower value {} is {}; the bounds must satisfy 0 < lower ≤ upper",
-                        k + 1,
-                        lo[k]
-                    )));
-                }
-                if lo[k] > up[k] {
-                    return Err(Failure::Usage(format!(
-                        "--lower value {} ({}) is greater than --upper value {} ({})",
-                        k + 1,
-                        lo[k],
-                        k + 1,
-                        up[k]
-                    )));
-                }
-                if t0[k] <= 0.0 {
-                    return Err(Failure::Usage(format!(
-                        "--theta0 value {} is {}; theta0 must be > 0",
-                        k + 1,
-                        t0[k]
-                    )));
-                }
-            }
-        }
+        ThetaChoice::Search(s) => check_bounds(&s.lower, &s.upper, Some(&s.theta0))?,
+        ThetaChoice::Gradient(s) => check_bounds(&s.lower, &s.upper, s.warm_starts.first())?,
     }
     Ok(())
 }
 
 fn parse_nugget(text: Option<&str>) -> Result<Nugget, Failure> {
     match text {
-        None => Ok(Nugget::Dace),
-        Some("fit") => Ok(Nugget::Fitted {
+        None | Some("dace") => Ok(Nugget::Dace),
+        // The per-site variances are attached to the data; the nugget is their fitted floor.
+        Some("fit") | Some("replicates") => Ok(Nugget::Fitted {
             initial: 1e-6,
             lower: 1e-10,
             upper: 1.0,
@@ -425,7 +545,7 @@ fn parse_nugget(text: Option<&str>) -> Result<Nugget, Failure> {
         Some(v) => match v.parse::<f64>() {
             Ok(x) if x.is_finite() && x >= 0.0 => Ok(Nugget::Fixed { value: x }),
             _ => Err(Failure::Usage(format!(
-                "--nugget '{v}': expected a number ≥ 0 or 'fit'"
+                "--nugget '{v}': expected dace, a number ≥ 0, fit or replicates"
             ))),
         },
     }

@@ -18,6 +18,12 @@ pub struct TrainingSet {
     pub std_x: Vec<f64>,
     pub mean_y: f64,
     pub std_y: f64,
+    /// Per-site noise variances of y in normalised units (the variance of each site's value,
+    /// e.g. its replicates' variance over their count, divided by `std_y²`), put on R's
+    /// diagonal with the nugget as their floor; empty when the data carry none (interpolation).
+    /// See [`TrainingSet::with_noise_variance`].
+    #[serde(default)]
+    pub noise: Vec<f64>,
 }
 
 impl TrainingSet {
@@ -76,7 +82,32 @@ impl TrainingSet {
             std_x,
             mean_y,
             std_y,
+            noise: Vec::new(),
         })
+    }
+
+    /// The same data with a noise variance for each site's y, in y's units squared (for a
+    /// site whose value is the mean of k replicates with sample variance s², that is s²/k).
+    /// They are normalised like y (divided by `std_y²`) and put on the diagonal of R, as in
+    /// SMT's heteroscedastic kriging (`use_het_noise`; Bouhlel et al. 2019): the model then
+    /// does not interpolate the noisy values. Zero variances are allowed (exact values).
+    pub fn with_noise_variance(mut self, variance: &[f64]) -> Result<Self, KrigingError> {
+        if variance.len() != self.n {
+            return Err(KrigingError::Input(format!(
+                "{} noise variances given for {} sites",
+                variance.len(),
+                self.n
+            )));
+        }
+        if let Some(i) = variance.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(KrigingError::Input(format!(
+                "the noise variance of row {i} is {}; it must be a finite number >= 0",
+                variance[i]
+            )));
+        }
+        let scale = self.std_y * self.std_y;
+        self.noise = variance.iter().map(|v| v / scale).collect();
+        Ok(self)
     }
 
     pub fn site(&self, i: usize) -> &[f64] {

@@ -1,11 +1,12 @@
-//! Fitting a kriging model: the theta search (boxmin from one or more starts, on one or two
-//! threads) over the [`Likelihood`] objective, then the GLS solution at the best theta as a
-//! [`KrigingModel`].
+//! Fitting a kriging model: the theta search over the [`Likelihood`] objective — DACE's boxmin
+//! from one or more starts, or the gradient search of [`super::gradient_search`], each on one
+//! or two threads — then the GLS solution at the best theta as a [`KrigingModel`].
 
 use super::boxmin::{boxmin, Objective, Step};
 use super::concurrent::with_paired_psi;
 use super::correlation::Correlation;
 use super::data::TrainingSet;
+use super::gradient_search::{self, GradientSearch};
 use super::likelihood::Likelihood;
 use super::model::KrigingModel;
 use super::spec::{KrigingSpec, Nugget, EXPG_MAX_POWER};
@@ -13,11 +14,51 @@ use super::KrigingError;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-/// How theta is chosen: fixed, or searched by boxmin inside bounds.
+/// How theta is chosen: fixed, searched by DACE's boxmin, or by the gradient search.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum ThetaChoice {
     Fixed(Vec<f64>),
+    /// DACE's boxmin (bit-exact with DACE for `extra_starts = 0`).
     Search(ThetaSearch),
+    /// Multi-start projected BFGS on ln ψ in log θ with the analytic gradient.
+    Gradient(GradientSearch),
+}
+
+/// Which theta search to use: the typed choice behind `krigopt fit --optimizer` and the
+/// strategies' `[kriging] optimizer` (docs/cli.md).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Optimizer {
+    /// DACE's pattern search from theta0 (the paper preset's, and DACE's reference tests').
+    Boxmin,
+    /// The gradient search ([`GradientSearch`]).
+    Bfgs,
+}
+
+impl Optimizer {
+    pub fn name(self) -> &'static str {
+        match self {
+            Optimizer::Boxmin => "boxmin",
+            Optimizer::Bfgs => "bfgs",
+        }
+    }
+}
+
+impl std::fmt::Display for Optimizer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Optimizer {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "boxmin" => Ok(Optimizer::Boxmin),
+            "bfgs" => Ok(Optimizer::Bfgs),
+            _ => Err(format!("unknown optimizer '{s}', expected boxmin or bfgs")),
+        }
+    }
 }
 
 /// The settings of the likelihood maximisation.
@@ -51,10 +92,22 @@ pub struct FitReport {
     pub theta: Vec<f64>,
     pub nugget: f64,
     pub psi: f64,
-    /// Number of objective evaluations.
+    /// Number of objective evaluations (for the gradient search, each ψ with or without its
+    /// gradient counts once).
     pub evaluations: usize,
-    /// The boxmin history of the start that won (DACE's `perf`).
+    /// The boxmin history of the start that won (DACE's `perf`); empty for the gradient search.
     pub history: Vec<Step>,
+}
+
+/// A fitted nugget needs `0 < lower ≤ upper` and `initial > 0`.
+fn check_nugget_bounds(initial: f64, lower: f64, upper: f64) -> Result<(), KrigingError> {
+    if !(lower > 0.0 && lower <= upper && initial > 0.0) {
+        return Err(KrigingError::Input(format!(
+            "fitted nugget needs 0 < lower ≤ upper and initial > 0, found \
+             initial {initial}, lower {lower}, upper {upper}"
+        )));
+    }
+    Ok(())
 }
 
 /// Validates theta (or search bounds) for `n_params` parameters.
@@ -130,6 +183,66 @@ pub fn fit_with(
             }
             (params, Vec::new())
         }
+        ThetaChoice::Gradient(search) => {
+            let expand = |v: &[f64]| spec.correlation.expand_theta(v, data.dim);
+            let (mut lo, mut up) = (expand(&search.lower), expand(&search.upper));
+            check_positive("lower", &lo, n_theta)?;
+            check_positive("upper", &up, n_theta)?;
+            // The start of the isotropic points' other parameters: theta 1 (its value is
+            // replaced), the expg exponent at 1.5 (inside (0, 2]), the nugget's start.
+            let mut start = vec![1.0; n_theta];
+            if spec.correlation == Correlation::ExpG {
+                let k = n_theta - 1;
+                if lo[k] > EXPG_MAX_POWER {
+                    return Err(KrigingError::Input(format!(
+                        "the lower bound of the expg exponent (the last value) is {}; the \
+                         exponent must be in (0, 2]",
+                        lo[k]
+                    )));
+                }
+                up[k] = up[k].min(EXPG_MAX_POWER);
+                start[k] = 1.5f64.clamp(lo[k], up[k]);
+            }
+            if let Some(k) = (0..n_theta).find(|&k| lo[k] > up[k]) {
+                return Err(KrigingError::Input(format!(
+                    "lower[{k}] = {} is greater than upper[{k}] = {}",
+                    lo[k], up[k]
+                )));
+            }
+            if let Nugget::Fitted {
+                initial,
+                lower,
+                upper,
+                ..
+            } = spec.nugget
+            {
+                check_nugget_bounds(initial, lower, upper)?;
+                lo.push(lower);
+                up.push(upper);
+                start.push(initial);
+            }
+            for w in &search.warm_starts {
+                check_positive(
+                    "warm start",
+                    &w[..w.len().min(n_theta)],
+                    w.len().min(n_theta),
+                )?;
+            }
+            let result = gradient_search::search(
+                &mut lik,
+                data,
+                spec,
+                &lo,
+                &up,
+                &start,
+                n_theta,
+                search,
+                options.threads,
+            )?;
+            // The helper's evaluations are not counted by `lik`: count the search's own.
+            lik.evaluations = result.evaluations;
+            (result.params, Vec::new())
+        }
         ThetaChoice::Search(search) => {
             let expand = |v: &[f64]| spec.correlation.expand_theta(v, data.dim);
             let (mut t0, mut lo, mut up) = (
@@ -166,12 +279,7 @@ pub fn fit_with(
                 scan,
             } = spec.nugget
             {
-                if !(lower > 0.0 && lower <= upper && initial > 0.0) {
-                    return Err(KrigingError::Input(format!(
-                        "fitted nugget needs 0 < lower ≤ upper and initial > 0, found \
-                         initial {initial}, lower {lower}, upper {upper}"
-                    )));
-                }
+                check_nugget_bounds(initial, lower, upper)?;
                 // boxmin's multiplicative steps cover a factor of a few per round, too little
                 // for a nugget that may sit anywhere in [lower, upper]: first scan 13
                 // log-spaced values at theta0 (plus the given initial) and start from the best.
@@ -297,5 +405,114 @@ mod tests {
         let e =
             fit(&data, &spec, &ThetaChoice::Fixed(params.to_vec())).expect_err("exponent rejected");
         assert!(e.to_string().contains("(0, 2]"), "{e}");
+    }
+
+    /// 60 scattered sites of a smooth 3-input function, with noise of known variance added.
+    fn noisy_data(noise_sd: f64) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let mut rng = crate::testdata::Lcg::new(5);
+        let x: Vec<f64> = (0..60 * 3).map(|_| rng.uniform()).collect();
+        let truth: Vec<f64> = x
+            .chunks(3)
+            .map(|r| (3.0 * r[0]).sin() + r[1] * r[1] + 0.3 * r[2])
+            .collect();
+        let y = truth
+            .iter()
+            .map(|t| t + noise_sd * 3f64.sqrt() * (2.0 * rng.uniform() - 1.0))
+            .collect();
+        (x, y, truth)
+    }
+
+    #[test]
+    fn replicate_noise_smooths_and_the_mse_at_the_sites_is_not_negative() {
+        let (x, y, truth) = noisy_data(0.1);
+        let var = vec![0.01; 60];
+        let data = TrainingSet::new(&x, &y, 3).unwrap();
+        let noisy = data.clone().with_noise_variance(&var).unwrap();
+        let spec = KrigingSpec {
+            nugget: Nugget::Fitted {
+                initial: 1e-6,
+                lower: 1e-10,
+                upper: 1.0,
+                scan: false,
+            },
+            ..Default::default()
+        };
+        let choice = ThetaChoice::Gradient(GradientSearch::default_for(3));
+        let (model, _) = fit(&noisy, &spec, &choice).unwrap();
+        let (interp, _) = fit(&data, &KrigingSpec::default(), &choice).unwrap();
+        let mut yp = vec![0.0; 60];
+        let mut mse = vec![0.0; 60];
+        model.predict_batch(&x, &mut yp, Some(&mut mse), &mut Default::default());
+        // Not an interpolation: the predictions at the sites are nearer the truth than the data.
+        let err = |a: &[f64]| {
+            (a.iter()
+                .zip(&truth)
+                .map(|(p, t)| (p - t).powi(2))
+                .sum::<f64>()
+                / 60.0)
+                .sqrt()
+        };
+        assert!(
+            err(&yp) < 0.8 * err(&y),
+            "at the sites {} vs the data {}",
+            err(&yp),
+            err(&y)
+        );
+        assert!(mse.iter().all(|&m| m >= 0.0), "{mse:?}");
+        // The mean at the sites without a prediction per site.
+        for (a, b) in model.mean_at_sites().iter().zip(&yp) {
+            assert!((a - b).abs() < 1e-9 * (1.0 + b.abs()), "{a} vs {b}");
+        }
+        // The interpolating model returns the data there.
+        for (a, b) in interp.mean_at_sites().iter().zip(&y) {
+            assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+        }
+    }
+
+    /// The gradient search reaches ψ no higher than DACE's boxmin on data with inputs that do
+    /// not matter (the case boxmin from θ0 = 1 in [1e-3, 1e2] handles worst).
+    #[test]
+    fn the_gradient_search_reaches_boxmin_psi_or_lower() {
+        let mut rng = crate::testdata::Lcg::new(11);
+        for (n, dim) in [(30, 2), (60, 4), (80, 6)] {
+            let x: Vec<f64> = (0..n * dim).map(|_| rng.uniform()).collect();
+            // Only the first two inputs matter.
+            let y: Vec<f64> = x
+                .chunks(dim)
+                .map(|r| (4.0 * r[0]).sin() + (2.0 * r[1] - 1.0).powi(2))
+                .collect();
+            let data = TrainingSet::new(&x, &y, dim).unwrap();
+            let spec = KrigingSpec::default();
+            let (_, b) = fit(
+                &data,
+                &spec,
+                &ThetaChoice::Search(ThetaSearch::dace_default(dim)),
+            )
+            .unwrap();
+            for threads in [1, 2] {
+                let (_, g) = fit_with(
+                    &data,
+                    &spec,
+                    &ThetaChoice::Gradient(GradientSearch::default_for(dim)),
+                    FitOptions { threads },
+                )
+                .unwrap();
+                assert!(
+                    g.psi <= b.psi,
+                    "n {n}, d {dim}: ψ {} vs boxmin {}",
+                    g.psi,
+                    b.psi
+                );
+                if dim > 2 {
+                    // The inputs that do not matter are switched off (θ far below the others).
+                    let active = g.theta[0].min(g.theta[1]);
+                    assert!(
+                        g.theta[2..].iter().all(|&t| t < 1e-2 * active),
+                        "{:?}",
+                        g.theta
+                    );
+                }
+            }
+        }
     }
 }

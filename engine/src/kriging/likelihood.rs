@@ -8,6 +8,7 @@
 //! The [`Likelihood`] workspace holds every buffer the objective needs, allocated once per
 //! training set, so the ~50 evaluations of a theta search allocate nothing.
 
+use super::correlation::Correlation;
 use super::data::TrainingSet;
 use super::linalg::{det_root, householder_qr, rcond_upper};
 use super::spec::{dace_nugget, KrigingSpec, Nugget};
@@ -72,7 +73,18 @@ pub struct Likelihood<'a> {
     chol_mem: MemBuffer,
     /// Condition of F (1-norm estimate from its QR), computed only if needed.
     f_rcond: Option<f64>,
+    /// The gradient's buffers, allocated at its first evaluation.
+    gradient: Option<GradientWork>,
     pub evaluations: usize,
+}
+
+/// What [`Likelihood::log_psi_and_gradient`] needs beyond ψ: `R⁻¹` (lower triangle,
+/// column-major n×n), `γ = R⁻¹(Y − Fβ)`, one weight per pair, and faer's scratch space.
+struct GradientWork {
+    r_inv: Vec<f64>,
+    gamma: Vec<f64>,
+    weights: Vec<f64>,
+    mem: MemBuffer,
 }
 
 impl<'a> Likelihood<'a> {
@@ -120,6 +132,7 @@ impl<'a> Likelihood<'a> {
             rho: vec![0.0; n],
             chol_mem,
             f_rcond: None,
+            gradient: None,
             evaluations: 0,
         })
     }
@@ -163,8 +176,15 @@ impl<'a> Likelihood<'a> {
         let (theta, extra) = self.split(params);
         let corr_model = self.spec.correlation;
 
-        // R: pair correlations into the strict lower triangle, 1 + nugget on the diagonal.
+        // R: pair correlations into the strict lower triangle, 1 + nugget on the diagonal
+        // (per site, when the data carry noise variances: the nugget is then their floor).
         let mu = dace_nugget(n) + extra;
+        let data: &'a TrainingSet = self.data;
+        let noise = &data.noise;
+        let diagonal = |k: usize| match noise.get(k) {
+            None => 1.0 + mu,
+            Some(&v) => 1.0 + (dace_nugget(n) + extra.max(v)),
+        };
         if self.diffs.is_empty() && self.evaluations == 1 {
             // Column k straight from the sites. The fill sees x_k − x_l here and 0 − (x_k − x_l)
             // from the pair array below; every family is even in the difference, so R is the
@@ -172,7 +192,7 @@ impl<'a> Likelihood<'a> {
             let sites_t = &self.sites_t;
             for k in 0..n {
                 let col = &mut self.r[k * n + k..(k + 1) * n];
-                col[0] = 1.0 + mu;
+                col[0] = diagonal(k);
                 corr_model.fill_columns(theta, dim, &mut col[1..], |j| {
                     (sites_t[j * n + k], &sites_t[j * n + k + 1..(j + 1) * n])
                 });
@@ -193,7 +213,7 @@ impl<'a> Likelihood<'a> {
             for k in 0..n {
                 let len = n - k - 1;
                 let col = &mut self.r[k * n + k..(k + 1) * n];
-                col[0] = 1.0 + mu;
+                col[0] = diagonal(k);
                 col[1..].copy_from_slice(&self.corr[q..q + len]);
                 q += len;
             }
@@ -282,6 +302,106 @@ impl<'a> Likelihood<'a> {
         v
     }
 
+    /// `ln ψ` at `params` and, in `gradient`, its derivatives with respect to the logarithms
+    /// of the parameters (each theta, then the nugget when it is fitted); `+inf` where ψ is
+    /// undefined (the gradient is then not written).
+    ///
+    /// With `R` the correlation matrix (nugget and noise on its diagonal), `γ = R⁻¹(Y − Fβ)`
+    /// and `σ² = (Y − Fβ)ᵀγ/m`, `ln ψ = ln σ² + ln det R / m` and, for any parameter t of R,
+    /// `∂ ln ψ/∂t = (tr(R⁻¹ ∂R/∂t) − γᵀ(∂R/∂t)γ/σ²)/m` (β's own derivative drops out because
+    /// β minimises the generalised residual; Mardia & Marshall 1984, Rasmussen & Williams 2006
+    /// eq. 5.9 for the same trace form). So the gradient is `Σ_kl W_kl ∂R_kl/∂t / m` with
+    /// `W = R⁻¹ − γγᵀ/σ²`: one inverse from the Cholesky factor (about twice the cost of the
+    /// factorisation), then one pass over the pairs per parameter. For the product families,
+    /// with ξ_j = θ_j|d_j|, `∂R/∂ln θ_j = ξ_j φ'(ξ_j) Π_{i≠j} φ(ξ_i)`, which for the
+    /// exponential-type families is `R` times −θ_j d_j² (gauss), −θ_j|d_j| (exp), −θ_j|d_j|^p
+    /// (expg; its exponent: −p Σ_j θ_j|d_j|^p ln|d_j|), −a²/(1 + a) (Matérn 3/2, a = √3 ξ) and
+    /// −a²(1 + a)/(3 + 3a + a²) (Matérn 5/2, a = √5 ξ). The nugget ν sits on the diagonal where it
+    /// is above the site's noise: `∂R_ii/∂ln ν = ν` there.
+    pub fn log_psi_and_gradient(
+        &mut self,
+        params: &[f64],
+        gradient: &mut [f64],
+    ) -> Result<f64, KrigingError> {
+        let (n, dim) = (self.data.n, self.data.dim);
+        debug_assert_eq!(gradient.len(), params.len());
+        if self.diffs.is_empty() {
+            // The gradient runs over the pairs: take the evaluation's pair path.
+            self.corr = zeroed(Some(self.n_pairs), n, "the pair correlations")?;
+            self.diffs = zeroed(self.n_pairs.checked_mul(dim), n, "the pair differences")?;
+            pair_differences(&self.sites_t, n, &mut self.diffs);
+        }
+        let psi = match self.evaluate(params)? {
+            Ok(psi) => psi,
+            Err(_) => return Ok(f64::INFINITY),
+        };
+        let sigma2 = psi_sigma2(&self.rho);
+        if !(psi > 0.0 && psi.is_finite() && sigma2 > 0.0) {
+            // A constant y (σ² = 0): every theta is as good.
+            gradient.fill(0.0);
+            return Ok(psi.ln());
+        }
+        if self.gradient.is_none() {
+            let mem = MemBuffer::new(
+                faer::linalg::cholesky::llt::inverse::inverse_scratch::<f64>(n, Par::Seq),
+            );
+            self.gradient = Some(GradientWork {
+                r_inv: zeroed(n.checked_mul(n), n, "the inverse correlation matrix")?,
+                gamma: vec![0.0; n],
+                weights: vec![0.0; self.n_pairs],
+                mem,
+            });
+        }
+        let (theta, nugget) = self.split(params);
+        let work = self.gradient.as_mut().expect("allocated above");
+        let c = MatRef::from_column_major_slice(&self.r, n, n);
+        work.gamma.copy_from_slice(&self.rho);
+        faer::linalg::triangular_solve::solve_upper_triangular_in_place(
+            c.transpose(),
+            MatMut::from_column_major_slice_mut(&mut work.gamma, n, 1),
+            Par::Seq,
+        );
+        faer::linalg::cholesky::llt::inverse::inverse(
+            MatMut::from_column_major_slice_mut(&mut work.r_inv, n, n),
+            c,
+            Par::Seq,
+            MemStack::new(&mut work.mem),
+        );
+        // Pair weights W_kl (∂R_kl/∂t enters twice, for kl and lk), in the pairs' order.
+        let (gamma, r_inv) = (&work.gamma, &work.r_inv);
+        let mut q = 0;
+        for k in 0..n {
+            let gk = gamma[k] / sigma2;
+            for l in k + 1..n {
+                work.weights[q] = 2.0 * (r_inv[k * n + l] - gk * gamma[l]);
+                q += 1;
+            }
+        }
+        let m = n as f64;
+        let n_theta = theta.len();
+        pair_gradient(
+            self.spec.correlation,
+            theta,
+            dim,
+            &self.diffs,
+            &self.corr,
+            &work.weights,
+            &mut gradient[..n_theta],
+        );
+        for g in gradient[..n_theta].iter_mut() {
+            *g /= m;
+        }
+        if gradient.len() > n_theta {
+            let noise = &self.data.noise;
+            let trace: f64 = (0..n)
+                .filter(|&i| noise.get(i).is_none_or(|&v| nugget >= v))
+                .map(|i| r_inv[i * n + i] - gamma[i] * gamma[i] / sigma2)
+                .sum();
+            gradient[n_theta] = nugget * trace / m;
+        }
+        Ok(psi.ln())
+    }
+
     /// The full GLS fit at `params`, for the predictor. Consumes the workspace: its factor of
     /// R and its F̃ become the fit's, instead of n² + n·p values copied.
     pub fn into_gls(mut self, params: &[f64]) -> Result<GlsFit, KrigingError> {
@@ -329,6 +449,106 @@ impl<'a> Likelihood<'a> {
             psi,
             log_det_r,
         })
+    }
+}
+
+/// `Σ_q w_q ∂R_q/∂ln θ_j` over the pairs q for every parameter j of `correlation` (see
+/// [`Likelihood::log_psi_and_gradient`]): `diffs` input-major as in the workspace, `corr` the
+/// pairs' correlations.
+fn pair_gradient(
+    correlation: Correlation,
+    theta: &[f64],
+    dim: usize,
+    diffs: &[f64],
+    corr: &[f64],
+    weights: &[f64],
+    out: &mut [f64],
+) {
+    let n_pairs = corr.len();
+    let column = |j: usize| &diffs[j * n_pairs..(j + 1) * n_pairs];
+    let th = |j: usize| if theta.len() == 1 { theta[0] } else { theta[j] };
+    // wr_q = w_q R_q: the exponential-type families' derivative is R times a factor.
+    let wr = || weights.iter().zip(corr).map(|(w, r)| w * r);
+    match correlation {
+        Correlation::Gauss | Correlation::Exp => {
+            let wr: Vec<f64> = wr().collect();
+            for j in 0..dim {
+                let s: f64 = if correlation == Correlation::Gauss {
+                    wr.iter().zip(column(j)).map(|(a, d)| a * d * d).sum()
+                } else {
+                    wr.iter().zip(column(j)).map(|(a, d)| a * d.abs()).sum()
+                };
+                out[j] = -th(j) * s;
+            }
+        }
+        Correlation::ExpG => {
+            let wr: Vec<f64> = wr().collect();
+            let p = theta[theta.len() - 1];
+            let mut exponent = 0.0;
+            for j in 0..dim {
+                let t = if theta.len() == 2 { theta[0] } else { theta[j] };
+                let (mut s, mut sl) = (0.0, 0.0);
+                for (a, d) in wr.iter().zip(column(j)) {
+                    let ad = d.abs();
+                    if ad > 0.0 {
+                        let dp = ad.powf(p);
+                        s += a * dp;
+                        sl += a * dp * ad.ln();
+                    }
+                }
+                out[j] = -t * s;
+                exponent += t * sl;
+            }
+            out[dim] = -p * exponent;
+        }
+        Correlation::Matern32 | Correlation::Matern52 => {
+            let wr: Vec<f64> = wr().collect();
+            let five_halves = correlation == Correlation::Matern52;
+            let c = if five_halves {
+                5f64.sqrt()
+            } else {
+                3f64.sqrt()
+            };
+            for j in 0..dim {
+                let t = c * th(j);
+                out[j] = wr
+                    .iter()
+                    .zip(column(j))
+                    .map(|(w, d)| {
+                        let a = t * d.abs();
+                        let h = if five_halves {
+                            -a * a * (1.0 + a) / (3.0 + a * (3.0 + a))
+                        } else {
+                            -a * a / (1.0 + a)
+                        };
+                        w * h
+                    })
+                    .sum();
+            }
+        }
+        _ => {
+            // Compact families: a factor may be exactly 0, so no division by it; the product
+            // of the other factors from prefix and suffix products.
+            out[..dim].fill(0.0);
+            let (mut phi, mut prefix, mut dphi) =
+                (vec![0.0; dim], vec![0.0; dim + 1], vec![0.0; dim]);
+            for q in 0..n_pairs {
+                for j in 0..dim {
+                    let xi = th(j) * diffs[j * n_pairs + q].abs();
+                    phi[j] = correlation.factor(xi);
+                    dphi[j] = xi * correlation.factor_derivative(xi);
+                }
+                prefix[0] = 1.0;
+                for j in 0..dim {
+                    prefix[j + 1] = prefix[j] * phi[j];
+                }
+                let mut suffix = 1.0;
+                for j in (0..dim).rev() {
+                    out[j] += weights[q] * dphi[j] * prefix[j] * suffix;
+                    suffix *= phi[j];
+                }
+            }
+        }
     }
 }
 
@@ -485,5 +705,186 @@ mod tests {
             .expect_err("not positive definite");
         assert!(matches!(e, KrigingError::NotPositiveDefinite { .. }), "{e}");
         assert!(e.to_string().contains("not positive definite"), "{e}");
+    }
+
+    /// Scattered sites in `dim` inputs and a smooth function of them, normalised.
+    fn scattered(n: usize, dim: usize) -> TrainingSet {
+        let x: Vec<f64> = (0..n * dim)
+            .map(|i| ((i as f64 * 0.754_877_666 + 0.1).fract() - 0.3) * 4.0)
+            .collect();
+        let y: Vec<f64> = x
+            .chunks(dim)
+            .map(|r| {
+                r.iter()
+                    .enumerate()
+                    .map(|(k, v)| ((k + 1) as f64 * 0.4 * v).sin())
+                    .sum()
+            })
+            .collect();
+        TrainingSet::new(&x, &y, dim).unwrap()
+    }
+
+    /// Central finite differences of ln ψ in the log-parameters against the analytic gradient.
+    fn check_gradient(data: &TrainingSet, spec: &KrigingSpec, params: &[f64], label: &str) {
+        let mut lik = Likelihood::new(data, spec).unwrap();
+        let mut grad = vec![0.0; params.len()];
+        let f = lik.log_psi_and_gradient(params, &mut grad).unwrap();
+        assert!(f.is_finite(), "{label}");
+        assert!(
+            (f - lik.psi(params).unwrap().ln()).abs() < 1e-12,
+            "{label}: value"
+        );
+        for j in 0..params.len() {
+            let h: f64 = 1e-5;
+            let mut up = params.to_vec();
+            let mut down = params.to_vec();
+            up[j] *= h.exp();
+            down[j] *= (-h).exp();
+            let fd = (lik.psi(&up).unwrap().ln() - lik.psi(&down).unwrap().ln()) / (2.0 * h);
+            assert!(
+                (fd - grad[j]).abs() < 1e-5 * (1.0 + fd.abs()),
+                "{label}, parameter {j}: finite differences {fd} vs analytic {}",
+                grad[j]
+            );
+        }
+    }
+
+    #[test]
+    fn gradient_of_log_psi_matches_finite_differences() {
+        let data = scattered(40, 3);
+        for corr in Correlation::ALL {
+            for regression in [Regression::Constant, Regression::Linear] {
+                for nugget in [
+                    Nugget::Dace,
+                    Nugget::Fitted {
+                        initial: 1e-3,
+                        lower: 1e-10,
+                        upper: 1.0,
+                        scan: false,
+                    },
+                ] {
+                    let spec = KrigingSpec {
+                        regression,
+                        correlation: corr,
+                        nugget: nugget.clone(),
+                    };
+                    // Theta large enough that R is well conditioned (finite differences of a
+                    // rounding-dominated ψ mean nothing); compact families: small enough that
+                    // most pairs overlap.
+                    let mut params = if corr.is_compact() {
+                        vec![0.8, 1.1, 0.6]
+                    } else if corr == Correlation::Gauss {
+                        vec![6.0, 9.0, 4.0]
+                    } else {
+                        vec![1.3, 2.1, 0.9]
+                    };
+                    if corr == Correlation::ExpG {
+                        params.push(1.6);
+                    }
+                    if matches!(nugget, Nugget::Fitted { .. }) {
+                        params.push(1e-3);
+                    }
+                    check_gradient(
+                        &data,
+                        &spec,
+                        &params,
+                        &format!("{corr} {regression} {nugget:?}"),
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn gradient_with_per_site_noise_matches_finite_differences() {
+        // Noise above the nugget at some sites and below it at others: the nugget's derivative
+        // counts only the sites where it is the floor.
+        let data = scattered(30, 2);
+        let var: Vec<f64> = (0..30)
+            .map(|i| {
+                if i % 3 == 0 {
+                    0.0
+                } else {
+                    0.02 * data.std_y.powi(2) * (i % 5) as f64
+                }
+            })
+            .collect();
+        let data = data.with_noise_variance(&var).unwrap();
+        for corr in [Correlation::Gauss, Correlation::Matern52] {
+            let spec = KrigingSpec {
+                correlation: corr,
+                nugget: Nugget::Fitted {
+                    initial: 0.03,
+                    lower: 1e-10,
+                    upper: 1.0,
+                    scan: false,
+                },
+                ..Default::default()
+            };
+            check_gradient(
+                &data,
+                &spec,
+                &[0.4, 0.9, 0.03],
+                &format!("{corr} with noise"),
+            );
+        }
+    }
+
+    #[test]
+    fn zero_noise_is_the_homoscedastic_fit_and_huge_noise_drops_a_site() {
+        let data = scattered(25, 2);
+        let spec = KrigingSpec::default();
+        // Theta large enough that R is well conditioned, so that a 1e-12 weight is one.
+        let params = [3.0, 5.0];
+        let plain = Likelihood::new(&data, &spec)
+            .unwrap()
+            .into_gls(&params)
+            .unwrap();
+        let zero = data.clone().with_noise_variance(&[0.0; 25]).unwrap();
+        let same = Likelihood::new(&zero, &spec)
+            .unwrap()
+            .into_gls(&params)
+            .unwrap();
+        assert_eq!(plain.psi.to_bits(), same.psi.to_bits());
+        assert_eq!(plain.beta, same.beta);
+        // A variance 1e12 times y's at site 7: the GLS weights of the other sites are those of
+        // the data without site 7 (β to 1e-9), and its γ vanishes.
+        let mut var = vec![0.0; 25];
+        var[7] = 1e12 * data.std_y.powi(2);
+        let noisy = data.clone().with_noise_variance(&var).unwrap();
+        let with = Likelihood::new(&noisy, &spec)
+            .unwrap()
+            .into_gls(&params)
+            .unwrap();
+        let keep: Vec<usize> = (0..25).filter(|&i| i != 7).collect();
+        let x: Vec<f64> = keep
+            .iter()
+            .flat_map(|&i| data.site(i).iter().map(|v| v * 1.0))
+            .collect();
+        let y: Vec<f64> = keep.iter().map(|&i| data.y[i]).collect();
+        // The same normalised sites and values, without renormalising (mean 0, spread 1 kept).
+        let dropped = TrainingSet {
+            n: 24,
+            s: x,
+            y,
+            mean_x: vec![0.0; 2],
+            std_x: vec![1.0; 2],
+            mean_y: 0.0,
+            std_y: 1.0,
+            ..data.clone()
+        };
+        let without = Likelihood::new(&dropped, &spec)
+            .unwrap()
+            .into_gls(&params)
+            .unwrap();
+        // (1e-6: R's condition number amplifies the 1e-12 weight of the noisy site; a site
+        // that still counted would move β by O(1e-2).)
+        assert!(
+            (with.beta[0] - without.beta[0]).abs() < 1e-6,
+            "{:?} vs {:?}",
+            with.beta,
+            without.beta
+        );
+        assert!(with.gamma[7].abs() < 1e-9, "{}", with.gamma[7]);
     }
 }

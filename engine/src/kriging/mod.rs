@@ -10,11 +10,13 @@
 //! - [`model`]: the fitted predictor, its MSE and their gradients;
 //! - [`boxmin`]: DACE's pattern search for θ;
 //! - [`concurrent`]: the search's paired evaluations on two threads;
+//! - [`quasi_newton`]: projected BFGS in a box;
+//! - [`gradient_search`]: the default θ search, multi-start projected BFGS on ln ψ;
 //! - [`fit`]: the theta search over ψ and the fitted model at its end.
 //!
 //! Dependencies point one way: data, spec and linalg at the bottom, the likelihood on them,
-//! the model on the likelihood's GLS solution, the search drivers (boxmin, concurrent) on the
-//! likelihood, and `fit` on top of all.
+//! the model on the likelihood's GLS solution, the search drivers (boxmin, concurrent,
+//! quasi_newton, gradient_search) on the likelihood, and `fit` on top of all.
 
 pub mod boxmin;
 pub mod concurrent;
@@ -22,15 +24,18 @@ pub mod correlation;
 pub mod data;
 pub mod fastexp;
 pub mod fit;
+pub mod gradient_search;
 pub mod likelihood;
 mod linalg;
 pub mod model;
+pub mod quasi_newton;
 pub mod regression;
 pub mod spec;
 
 pub use correlation::Correlation;
 pub use data::TrainingSet;
-pub use fit::{fit, fit_with, FitOptions, FitReport, ThetaChoice, ThetaSearch};
+pub use fit::{fit, fit_with, FitOptions, FitReport, Optimizer, ThetaChoice, ThetaSearch};
+pub use gradient_search::GradientSearch;
 pub use model::{KrigingModel, PointPrediction, PredictWorkspace};
 pub use regression::Regression;
 pub use spec::{KrigingSpec, Nugget, EXPG_MAX_POWER};

@@ -41,6 +41,13 @@ pub struct KrigingModel {
     pub mean_y: f64,
     pub std_y: f64,
     pub gls: GlsFit,
+    /// The normalised training values, for [`KrigingModel::mean_at_sites`].
+    #[serde(default)]
+    pub y: Vec<f64>,
+    /// The per-site noise variances on R's diagonal (normalised; empty: none), see
+    /// [`TrainingSet::noise`].
+    #[serde(default)]
+    pub noise: Vec<f64>,
 }
 
 /// Reusable buffers for [`KrigingModel::predict_batch`].
@@ -75,7 +82,29 @@ impl KrigingModel {
             mean_y: data.mean_y,
             std_y: data.std_y,
             gls,
+            y: data.y.clone(),
+            noise: data.noise.clone(),
         }
+    }
+
+    /// The kriging mean at each training site, in y's units (the predictor's value there,
+    /// without evaluating n correlations per site). With `R = R₀ + D` (D the diagonal beyond the
+    /// correlations: DACE's regularisation, the nugget and the noise) and `Rγ = Y − Fβ`, the
+    /// predictor at site i is `fᵢᵀβ + (R₀γ)ᵢ = Yᵢ − Dᵢγᵢ`: an interpolating model returns the
+    /// data (to D's rounding), a noisy one its smoothed values. This is what a recommendation
+    /// by the lowest predicted value among the evaluated points needs.
+    pub fn mean_at_sites(&self) -> Vec<f64> {
+        let dace = super::spec::dace_nugget(self.n);
+        (0..self.n)
+            .map(|i| {
+                let d = dace
+                    + self
+                        .noise
+                        .get(i)
+                        .map_or(self.nugget, |&v| self.nugget.max(v));
+                self.mean_y + self.std_y * (self.y[i] - d * self.gls.gamma[i])
+            })
+            .collect()
     }
 
     /// Number of regression terms p.

@@ -8,8 +8,8 @@
 //! at the same theta, so the next proposal of a batch moves away from them.
 
 use crate::kriging::{
-    fit, Correlation, KrigingError, KrigingModel, KrigingSpec, Nugget, Regression, ThetaChoice,
-    ThetaSearch, TrainingSet,
+    fit, Correlation, GradientSearch, KrigingError, KrigingModel, KrigingSpec, Nugget, Optimizer,
+    PredictWorkspace, Regression, ThetaChoice, ThetaSearch, TrainingSet,
 };
 use serde::{Deserialize, Serialize};
 use std::str::FromStr;
@@ -105,6 +105,22 @@ pub struct SurrogateSettings {
     /// the infinitely smooth interpolant gauss does through their ripples.
     #[serde(default)]
     pub alternative_correlations: Vec<Correlation>,
+    /// The theta search: DACE's boxmin from `theta0`, or the gradient search
+    /// ([`GradientSearch`]), which starts from the theta of the last search (same family) as
+    /// well as from `gradient_local_searches` screened points.
+    #[serde(default = "boxmin")]
+    pub optimizer: Optimizer,
+    /// The gradient search's local searches from screened starts (besides the warm start).
+    #[serde(default = "default_gradient_local_searches")]
+    pub gradient_local_searches: usize,
+}
+
+fn boxmin() -> Optimizer {
+    Optimizer::Boxmin
+}
+
+fn default_gradient_local_searches() -> usize {
+    SurrogateSettings::default().gradient_local_searches
 }
 
 fn default_theta_refit_growth() -> f64 {
@@ -147,9 +163,14 @@ impl Default for SurrogateSettings {
             extra_starts: 0,
             theta_refit_growth: 0.1,
             alternative_correlations: vec![Correlation::Matern52],
+            optimizer: DEFAULT_OPTIMIZER,
+            gradient_local_searches: 1,
         }
     }
 }
+
+/// The strategies' theta search by default (see `SurrogateSettings::optimizer`).
+const DEFAULT_OPTIMIZER: Optimizer = Optimizer::Boxmin;
 
 /// A fitted surrogate and what the journal reports about it.
 pub struct Surrogate {
@@ -162,24 +183,59 @@ pub struct Surrogate {
     pub searched: bool,
 }
 
+impl Surrogate {
+    /// The kriging mean at each row of `x` (unit cube, as fitted), in the transformed scale
+    /// of the fit: below the median it is y's own scale under median capping (the default),
+    /// and `ln(1 + y − min y)` under the log transform. For a recommendation by the lowest
+    /// predicted value among the evaluated points (`best_predicted`): with noisy values (a
+    /// nugget, or per-site noise) the mean there is the model's smoothed value, not the draw.
+    pub fn mean_at(&self, x: &[Vec<f64>]) -> Vec<f64> {
+        let flat: Vec<f64> = x.iter().flatten().copied().collect();
+        let mut y = vec![0.0; x.len()];
+        self.model
+            .predict_batch(&flat, &mut y, None, &mut PredictWorkspace::default());
+        y
+    }
+}
+
 impl SurrogateSettings {
     /// The kriging data: `y` transformed, and points told more than once (a warm start given
     /// twice, a re-evaluated noisy point) merged into one site with their mean, since an
     /// interpolating model cannot pass through two values at one site (duplicate sites make R
     /// singular, and the fit would fail for the rest of the run). None when fewer distinct
     /// sites remain than the regression needs.
+    ///
+    /// `y_var`, when given, is each value's noise variance (for a mean of k replicates: their
+    /// variance over k) in y's units; it goes onto the diagonal of R ([`TrainingSet::
+    /// with_noise_variance`]) with the nugget as its floor. A merged site gets the variance of
+    /// the mean of its values, Σ var / k². Under the log transform the variances are not
+    /// transformed (the transform's slope is not known to them), so they are left out there.
     fn training_set(
         &self,
         x: &[Vec<f64>],
         y: &[f64],
+        y_var: Option<&[f64]>,
         dim: usize,
     ) -> Result<Option<TrainingSet>, KrigingError> {
         let yt = self.y_transform.apply(y);
-        let (flat, ym) = merge_duplicate_sites(x, &yt);
+        let (flat, ym, counts) = merge_duplicate_sites(x, &yt);
         if ym.len() < self.regression.n_terms(dim).max(2) {
             return Ok(None);
         }
-        TrainingSet::new(&flat, &ym, dim).map(Some)
+        let data = TrainingSet::new(&flat, &ym, dim)?;
+        match y_var {
+            Some(v) if self.y_transform != YTransform::Log => {
+                let (_, merged, _) = merge_duplicate_sites(x, v);
+                // merge_duplicate_sites averages: Σv/k, and the mean's variance is Σv/k².
+                let var: Vec<f64> = merged
+                    .iter()
+                    .zip(&counts)
+                    .map(|(m, &k)| m / k as f64)
+                    .collect();
+                data.with_noise_variance(&var).map(Some)
+            }
+            _ => Ok(Some(data)),
+        }
     }
 
     fn spec_with(&self, correlation: Correlation) -> KrigingSpec {
@@ -204,13 +260,26 @@ impl SurrogateSettings {
             Some(r) => r.len(),
             None => return Ok(None),
         };
-        let Some(data) = self.training_set(x, y, dim)? else {
+        let Some(data) = self.training_set(x, y, None, dim)? else {
             return Ok(None);
         };
-        let mut best = self.fit_family(&data, seed, self.correlation)?;
+        self.fit_families(&data, seed, None)
+    }
+
+    /// The theta search of `correlation` and each of `alternative_correlations` on `data`, the
+    /// most likely model; `warm` (a previous search's family, theta and nugget) is a start of
+    /// the gradient search for its own family.
+    fn fit_families(
+        &self,
+        data: &TrainingSet,
+        seed: u64,
+        warm: Option<&ThetaMemory>,
+    ) -> Result<Option<Surrogate>, KrigingError> {
+        let warm_for = |c: Correlation| warm.filter(|m| m.correlation == c);
+        let mut best = self.fit_family(data, seed, self.correlation, warm_for(self.correlation))?;
         for &family in &self.alternative_correlations {
             // An alternative that cannot be fitted is skipped: the main family decides.
-            if let Ok(c) = self.fit_family(&data, seed, family) {
+            if let Ok(c) = self.fit_family(data, seed, family, warm_for(family)) {
                 if c.psi < best.psi {
                     best = c;
                 }
@@ -225,18 +294,38 @@ impl SurrogateSettings {
         data: &TrainingSet,
         seed: u64,
         correlation: Correlation,
+        warm: Option<&ThetaMemory>,
     ) -> Result<Surrogate, KrigingError> {
         let dim = data.dim;
         let n_params = correlation.n_params(dim);
-        let search = ThetaSearch {
-            theta0: vec![self.theta0; n_params],
-            lower: vec![self.theta_lower; n_params],
-            upper: vec![self.theta_upper; n_params],
-            extra_starts: self.extra_starts,
-            seed,
+        let choice = match self.optimizer {
+            Optimizer::Boxmin => ThetaChoice::Search(ThetaSearch {
+                theta0: vec![self.theta0; n_params],
+                lower: vec![self.theta_lower; n_params],
+                upper: vec![self.theta_upper; n_params],
+                extra_starts: self.extra_starts,
+                seed,
+            }),
+            Optimizer::Bfgs => {
+                let mut search = GradientSearch {
+                    lower: vec![self.theta_lower; n_params],
+                    upper: vec![self.theta_upper; n_params],
+                    local_searches: self.gradient_local_searches,
+                    seed,
+                    ..GradientSearch::default_for(n_params)
+                };
+                if let Some(m) = warm.filter(|m| m.theta.len() == n_params) {
+                    let mut start = m.theta.clone();
+                    if matches!(self.nugget, Nugget::Fitted { .. }) && m.nugget > 0.0 {
+                        start.push(m.nugget);
+                    }
+                    search.warm_starts.push(start);
+                }
+                ThetaChoice::Gradient(search)
+            }
         };
         let spec = self.spec_with(correlation);
-        let (model, report) = match fit(data, &spec, &ThetaChoice::Search(search)) {
+        let (model, report) = match fit(data, &spec, &choice) {
             Ok(r) => r,
             // A degenerate data set (all values equal after capping, nearly coincident points)
             // can leave the likelihood undefined everywhere; retry with a small nugget.
@@ -287,14 +376,35 @@ impl SurrogateSettings {
         seed: u64,
         memory: &mut Option<ThetaMemory>,
     ) -> Result<Option<Surrogate>, KrigingError> {
+        self.fit_with_memory_and_noise(x, y, None, seed, memory)
+    }
+
+    /// [`fit_with_memory`](Self::fit_with_memory) with a noise variance per value (`y_var`,
+    /// in y's units; see `training_set`): for values that are means of replicates, their
+    /// variance over their count, so that the model smooths them (nugget mode "replicates").
+    pub fn fit_with_memory_and_noise(
+        &self,
+        x: &[Vec<f64>],
+        y: &[f64],
+        y_var: Option<&[f64]>,
+        seed: u64,
+        memory: &mut Option<ThetaMemory>,
+    ) -> Result<Option<Surrogate>, KrigingError> {
         if let Some(m) = memory.as_ref() {
             if !self.needs_search(Some(m), x.len()) {
-                if let Ok(Some(s)) = self.fit_fixed(x, y, m) {
+                if let Ok(Some(s)) = self.fit_fixed(x, y, y_var, m) {
                     return Ok(Some(s));
                 }
             }
         }
-        let fitted = self.fit(x, y, seed)?;
+        let dim = match x.first() {
+            Some(r) => r.len(),
+            None => return Ok(None),
+        };
+        let fitted = match self.training_set(x, y, y_var, dim)? {
+            Some(data) => self.fit_families(&data, seed, memory.as_ref())?,
+            None => None,
+        };
         if let Some(s) = &fitted {
             *memory = Some(ThetaMemory {
                 correlation: s.model.correlation,
@@ -311,13 +421,14 @@ impl SurrogateSettings {
         &self,
         x: &[Vec<f64>],
         y: &[f64],
+        y_var: Option<&[f64]>,
         memory: &ThetaMemory,
     ) -> Result<Option<Surrogate>, KrigingError> {
         let dim = match x.first() {
             Some(r) => r.len(),
             None => return Ok(None),
         };
-        let Some(data) = self.training_set(x, y, dim)? else {
+        let Some(data) = self.training_set(x, y, y_var, dim)? else {
             return Ok(None);
         };
         let mut spec = self.spec_with(memory.correlation);
@@ -341,7 +452,7 @@ impl SurrogateSettings {
     ) -> Result<Surrogate, KrigingError> {
         let dim = base.model.dim;
         let data = self
-            .training_set(x, y, dim)?
+            .training_set(x, y, None, dim)?
             .ok_or(KrigingError::TooFewSites {
                 n: x.len(),
                 needed: self.regression.n_terms(dim).max(2),
@@ -369,8 +480,9 @@ fn fixed_nugget(value: f64) -> Nugget {
 }
 
 /// The rows of `x` flattened, and `y`, with rows that are equal merged into the first one
-/// (its y the mean of theirs). Rows are compared by value (`-0.0 == 0.0`).
-fn merge_duplicate_sites(x: &[Vec<f64>], y: &[f64]) -> (Vec<f64>, Vec<f64>) {
+/// (its y the mean of theirs), and how many rows each site merges. Rows are compared by value
+/// (`-0.0 == 0.0`).
+fn merge_duplicate_sites(x: &[Vec<f64>], y: &[f64]) -> (Vec<f64>, Vec<f64>, Vec<usize>) {
     let key = |row: &[f64]| {
         row.iter()
             .map(|v| (v + 0.0).to_bits())
@@ -395,7 +507,7 @@ fn merge_duplicate_sites(x: &[Vec<f64>], y: &[f64]) -> (Vec<f64>, Vec<f64>) {
         }
     }
     let mean = sum.iter().zip(&count).map(|(s, &c)| s / c as f64).collect();
-    (flat, mean)
+    (flat, mean, count)
 }
 
 #[cfg(test)]
@@ -428,10 +540,10 @@ mod tests {
             "{at} vs mean {}",
             y[3] + 0.5
         );
-        let (flat, ym) = merge_duplicate_sites(&x, &y);
+        let (flat, ym, _) = merge_duplicate_sites(&x, &y);
         assert_eq!((flat.len(), ym.len()), (24, 12));
         // -0.0 and 0.0 are one site.
-        let (_, ym) = merge_duplicate_sites(&[vec![0.0], vec![-0.0]], &[1.0, 3.0]);
+        let (_, ym, _) = merge_duplicate_sites(&[vec![0.0], vec![-0.0]], &[1.0, 3.0]);
         assert_eq!(ym, vec![2.0]);
     }
 
