@@ -32,7 +32,7 @@ run() { # set tool round cmd...
   err=$("$@" 2>&1 >/dev/null) || { echo "$set $tool $round nan nan nan"; return; }
   local end=$EPOCHREALTIME
   local rmse psi
-  rmse=$(echo "$err" | sed -n 's/^.*rmse[^=]*= *\([0-9.eE+-]*\).*$/\1/p' | head -1)
+  rmse=$(echo "$err" | sed -n 's/^.*rmse[^0-9-]*\([0-9.eE+-]*\).*$/\1/p' | head -1)
   psi=$(echo "$err" | sed -n 's/^psi *= *//p' | head -1)
   echo "$set $tool $round $(echo "($end - $start) * 1000" | bc -l) ${rmse:-nan} ${psi:-nan}"
 }

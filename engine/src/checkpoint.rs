@@ -24,7 +24,8 @@ pub const MAGIC: [u8; 8] = *b"KRIGOPTC";
 /// 2: the candidate strategy's state remembers the theta of its last full search.
 /// 3: the surrogate's alternative correlation families, the family kept with that theta, and
 /// the candidate strategy's failure count at wide steps and its adaptive budget.
-pub const FORMAT_VERSION: u32 = 3;
+/// 4: the surrogate's theta search (`optimizer`, `gradient_local_searches`).
+pub const FORMAT_VERSION: u32 = 4;
 const HEADER: usize = 8 + 4 + 8 + 8;
 /// Refuse absurd payload sizes before allocating (a corrupt length field).
 const MAX_PAYLOAD: u64 = 1 << 32;

@@ -128,6 +128,9 @@ fn fitted_theta_matches_dace_and_out_file_is_written() {
         predict.to_str().unwrap(),
         "--correlation",
         "gauss",
+        // DACE's search (the default is the gradient search since issue 16).
+        "--optimizer",
+        "boxmin",
         "--theta0",
         "1",
         "--lower",
@@ -478,4 +481,69 @@ fn nearly_coincident_sites_give_a_warning() {
     );
     let (_, err) = fit_ok("healthy", GOOD, PRED, &["--theta", "1"]);
     assert!(!err.contains("warning"), "{err}");
+}
+
+/// `--nugget replicates`: the variance column is read (default name `y_var`, or
+/// `--y-var-column`), is not an input, and makes the predictions at the sites smooth the data;
+/// a missing column and a variance column without the mode are usage errors naming them.
+#[test]
+fn replicate_variances_are_read_and_smooth_the_data() {
+    // A smooth function of two inputs on a grid, with alternating errors of ±0.3 and the
+    // variance 0.09 that such errors have.
+    let mut train = String::from("a,b,y,y_var\n");
+    let mut truth = Vec::new();
+    for i in 0..6 {
+        for j in 0..6 {
+            let (a, b) = (i as f64 / 5.0, j as f64 / 5.0);
+            let t = (2.0 * a).sin() + b;
+            let e = if (i + j) % 2 == 0 { 0.3 } else { -0.3 };
+            train.push_str(&format!("{a},{b},{},0.09\n", t + e));
+            truth.push((a, b, t, t + e));
+        }
+    }
+    let predict: String = std::iter::once("a,b\n".to_string())
+        .chain(truth.iter().map(|(a, b, _, _)| format!("{a},{b}\n")))
+        .collect();
+    let (stdout, stderr) = fit_ok(
+        "fit-replicates",
+        &train,
+        &predict,
+        &["--nugget", "replicates"],
+    );
+    assert!(stderr.contains("2 inputs"), "{stderr}");
+    let (_, rows) = parse_prediction(&stdout);
+    let err = |k: usize| {
+        (rows
+            .iter()
+            .zip(&truth)
+            .map(|(r, t)| (r[2] - if k == 0 { t.2 } else { t.3 }).powi(2))
+            .sum::<f64>()
+            / rows.len() as f64)
+            .sqrt()
+    };
+    // Nearer the truth than the noisy data are: not an interpolation.
+    assert!(err(0) < 0.5 * 0.3, "rmse to the truth {}", err(0));
+    assert!(err(1) > 0.15, "rmse to the data {}", err(1));
+    let renamed = train.replacen("y_var", "v", 1);
+    let e = fit_error(
+        "fit-replicates-missing",
+        &renamed,
+        &predict,
+        &["--nugget", "replicates"],
+    );
+    assert!(e.contains("'y_var'") && e.contains("--y-var-column"), "{e}");
+    let (stdout, _) = fit_ok(
+        "fit-replicates-named",
+        &renamed,
+        &predict,
+        &["--nugget", "replicates", "--y-var-column", "v"],
+    );
+    assert_eq!(parse_prediction(&stdout).1.len(), 36);
+    let e = fit_error(
+        "fit-var-without-mode",
+        &renamed,
+        &predict,
+        &["--y-var-column", "v"],
+    );
+    assert!(e.contains("--nugget replicates"), "{e}");
 }

@@ -51,7 +51,8 @@ pub struct BenchArgs {
     /// `strategies`: the first seed (seeds first_seed .. first_seed + seeds − 1).
     #[arg(long, default_value_t = 1)]
     pub first_seed: u64,
-    /// `strategies`: add a row of the default candidate strategy with this setting changed
+    /// `strategies` (and `step`): add a row of (`step`: measure) the default candidate strategy
+    /// with this setting changed
     /// (KEY=VALUE, dotted path into the settings' JSON, JSON value; repeatable), e.g.
     /// `--tweak surrogate.theta_refit_growth=0 --tweak perturbed_per_dim=500`.
     #[arg(long)]
@@ -279,7 +280,12 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
     let data = sinquad5_dataset(n, 1, 5);
     let space = Space::from_bounds(&crate::testdata::SINQUAD5_BOUNDS)
         .map_err(|e| Failure::Run(e.to_string()))?;
-    let settings = CandidateSettings::default();
+    // `--tweak` changes the default settings here as in `bench strategies`.
+    let settings = if args.tweak.is_empty() {
+        CandidateSettings::default()
+    } else {
+        super::bench_strategies::tweaked_default(&args.tweak)?
+    };
     let config = OptimizerConfig {
         initial: 0,
         budget: None,

@@ -40,6 +40,7 @@ pub struct KrigingTable {
     pub y_transform: Option<String>,
     pub theta_refit_growth: Option<f64>,
     pub alternative_correlations: Option<Vec<String>>,
+    pub optimizer: Option<String>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -78,6 +79,7 @@ const KRIGING_KEYS: &[&str] = &[
     "y_transform",
     "theta_refit_growth",
     "alternative_correlations",
+    "optimizer",
 ];
 const RUN_KEYS: &[&str] = &[
     "plugin",

@@ -70,6 +70,9 @@ pub struct StrategySection {
     /// Families fitted beside `correlation`, the most likely model used (empty: only it).
     #[serde(default)]
     pub alternative_correlations: Vec<String>,
+    /// The theta search, boxmin or bfgs (empty: the preset's).
+    #[serde(default)]
+    pub optimizer: String,
     pub initial: usize,
     pub budget: usize,
     pub design: String,
@@ -115,6 +118,7 @@ impl StrategyArgs {
                 None if self.correlation.is_some() || k.correlation.is_some() => Vec::new(),
                 None => default_alternatives(&pick(&self.preset, &s.preset, "default")),
             },
+            optimizer: k.optimizer.clone().unwrap_or_default(),
             initial: self
                 .initial
                 .or(s.initial)
@@ -185,7 +189,7 @@ impl StrategySection {
         };
         // The preset decides the kriging details the flags do not name (the paper: DACE's
         // nugget only); the flags decide trend, correlation and output transform.
-        let surrogate = SurrogateSettings {
+        let mut surrogate = SurrogateSettings {
             regression,
             correlation,
             y_transform,
@@ -193,6 +197,12 @@ impl StrategySection {
             alternative_correlations,
             ..candidate.surrogate.clone()
         };
+        if !self.optimizer.is_empty() {
+            surrogate.optimizer = self
+                .optimizer
+                .parse()
+                .map_err(|e| usage(format!("[kriging] optimizer: {e}")))?;
+        }
         let strategy = match self.strategy.as_str() {
             "candidate" => StrategyConfig::Candidate(CandidateSettings {
                 surrogate,
@@ -239,6 +249,7 @@ impl StrategySection {
 mod tests {
     use super::*;
     use crate::cli::config::KrigingTable;
+    use crate::kriging::Optimizer;
 
     fn families(args: &StrategyArgs, kriging: KrigingTable) -> Result<Vec<Correlation>, String> {
         let file = FileConfig {
@@ -293,6 +304,44 @@ mod tests {
         let e = families(&none, bad).unwrap_err();
         assert!(
             e.contains("[kriging] alternative_correlations") && e.contains("maternn"),
+            "{e}"
+        );
+    }
+
+    /// `[kriging] optimizer` sets the strategies' theta search; unset, the preset decides
+    /// (the paper's is boxmin); a wrong name names the key.
+    #[test]
+    fn the_optimizer_key_sets_the_theta_search() {
+        let search = |preset: Option<&str>, key: Option<&str>| -> Result<Optimizer, String> {
+            let args = StrategyArgs {
+                preset: preset.map(Into::into),
+                ..StrategyArgs::default()
+            };
+            let file = FileConfig {
+                kriging: KrigingTable {
+                    optimizer: key.map(Into::into),
+                    ..KrigingTable::default()
+                },
+                ..FileConfig::default()
+            };
+            let section = args
+                .resolve(&file, 3, &RunDefaults::default())
+                .map_err(|f| f.message().to_string())?;
+            match section.optimizer_config().map(|c| c.strategy) {
+                Ok(StrategyConfig::Candidate(c)) => Ok(c.surrogate.optimizer),
+                _ => Err("not a candidate strategy".into()),
+            }
+        };
+        assert_eq!(
+            search(None, None),
+            Ok(SurrogateSettings::default().optimizer)
+        );
+        assert_eq!(search(Some("paper"), None), Ok(Optimizer::Boxmin));
+        assert_eq!(search(None, Some("bfgs")), Ok(Optimizer::Bfgs));
+        assert_eq!(search(Some("paper"), Some("bfgs")), Ok(Optimizer::Bfgs));
+        let e = search(None, Some("lbfgs")).unwrap_err();
+        assert!(
+            e.contains("[kriging] optimizer") && e.contains("lbfgs"),
             "{e}"
         );
     }

@@ -161,6 +161,8 @@ pub fn optimizer_config(
             .theta_refit_growth,
         // The paper's rows fit their one family; the default row is `krigopt run` unflagged.
         alternative_correlations: crate::cli::options::default_alternatives(row.preset),
+        // The preset's theta search (the paper's: boxmin).
+        optimizer: String::new(),
         initial: settings.initial,
         budget: settings.budget,
         design: "slhd".into(),

@@ -161,6 +161,12 @@ impl CandidateSettings {
             polish_steps: 0,
             surrogate: SurrogateSettings {
                 nugget: crate::kriging::Nugget::Dace,
+                // DACE's search, whatever the default preset's is (the reproduction relies on
+                // the paper preset staying bit for bit).
+                optimizer: crate::kriging::Optimizer::Boxmin,
+                theta_lower: 1e-3,
+                theta_upper: 1e2,
+                theta0: 1.0,
                 theta_refit_growth: 0.0,
                 alternative_correlations: Vec::new(),
                 ..SurrogateSettings::default()

@@ -169,7 +169,15 @@ impl Default for SurrogateSettings {
     }
 }
 
-/// The strategies' theta search by default (see `SurrogateSettings::optimizer`).
+/// The strategies' theta search by default (see `SurrogateSettings::optimizer`): boxmin, by
+/// measurement. `bench strategies --seeds 100` with the gradient search (warm-started from the
+/// last theta, θ in [1e-6, 1e2]) beside the default, seeds 1–100 / 101–200 (README,
+/// "Optimization quality"): branin and hartmann6 equal; ackley5 0.0188 / 0.0189 against 0.0171
+/// / 0.0190, rastrigin5 5.99 / 6.47 against 5.97 / 6.55, rosenbrock5 3.15 / 3.62 against 2.83 /
+/// 3.15 — worse on rosenbrock5 in both blocks, so not the default (`[kriging] optimizer =
+/// "bfgs"` selects it). With θ in [1e-3, 1e2] it was worse still (ackley5 0.0218, rastrigin5
+/// 7.96, rosenbrock5 4.02 on seeds 1–100). A higher likelihood is a better model of the data
+/// seen so far, which is not the same as a better guide for the candidate search.
 const DEFAULT_OPTIMIZER: Optimizer = Optimizer::Boxmin;
 
 /// A fitted surrogate and what the journal reports about it.
