@@ -658,4 +658,47 @@ mod tests {
         assert!(l[2] > l[0] && l[0] > l[3]);
         assert_eq!(YTransform::None.apply(&y), y.to_vec());
     }
+
+    /// Values with their noise variances (means of replicates): the model smooths them, and
+    /// `mean_at` at the evaluated points is nearer the truth than the values; without the
+    /// variances it returns the values (interpolation, to the default jitter).
+    #[test]
+    fn noise_variances_make_the_mean_at_the_points_smooth() {
+        let x: Vec<Vec<f64>> = (0..30)
+            .map(|i| {
+                let t = i as f64;
+                vec![(t * 0.618_034) % 1.0, (t * 0.414_214 + 0.05) % 1.0]
+            })
+            .collect();
+        let truth: Vec<f64> = x.iter().map(|r| (3.0 * r[0]).sin() + r[1]).collect();
+        let y: Vec<f64> = truth
+            .iter()
+            .enumerate()
+            .map(|(i, t)| t + if i % 2 == 0 { 0.2 } else { -0.2 })
+            .collect();
+        let settings = SurrogateSettings {
+            y_transform: YTransform::None,
+            alternative_correlations: Vec::new(),
+            ..SurrogateSettings::default()
+        };
+        let rmse = |a: &[f64], b: &[f64]| {
+            (a.iter().zip(b).map(|(p, q)| (p - q).powi(2)).sum::<f64>() / a.len() as f64).sqrt()
+        };
+        let var = vec![0.04; 30];
+        let noisy = settings
+            .fit_with_memory_and_noise(&x, &y, Some(&var), 1, &mut None)
+            .unwrap()
+            .unwrap();
+        let smoothed = noisy.mean_at(&x);
+        assert!(
+            rmse(&smoothed, &truth) < 0.6 * rmse(&y, &truth),
+            "{}",
+            rmse(&smoothed, &truth)
+        );
+        let plain = settings
+            .fit_with_memory(&x, &y, 1, &mut None)
+            .unwrap()
+            .unwrap();
+        assert!(rmse(&plain.mean_at(&x), &y) < 1e-3);
+    }
 }
