@@ -386,7 +386,8 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
         args.repeats
     );
     println!(
-        "theta is searched (boxmin from theta0) when the data has grown by {}% since the last",
+        "theta is searched ({}) when the data has grown by {}% since the last",
+        surrogate.optimizer,
         surrogate.theta_refit_growth * 100.0
     );
     println!("search, and otherwise refitted at the last searched theta.\n");
@@ -400,7 +401,11 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
         .map(|c| c.name())
         .collect();
     row(
-        &format!("theta search (boxmin) + GLS, {}", families.join(" and ")),
+        &format!(
+            "theta search ({}) + GLS, {}",
+            surrogate.optimizer,
+            families.join(" and ")
+        ),
         search_ms,
     );
     row(
