@@ -70,8 +70,8 @@ pub struct StrategySection {
     /// Families fitted beside `correlation`, the most likely model used (empty: only it).
     #[serde(default)]
     pub alternative_correlations: Vec<String>,
-    /// The theta search, boxmin or bfgs (empty: the preset's).
-    #[serde(default)]
+    /// The theta search, boxmin or bfgs (empty: the preset's; not written then).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
     pub optimizer: String,
     pub initial: usize,
     pub budget: usize,
