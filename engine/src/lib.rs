@@ -19,6 +19,7 @@ pub mod serve;
 pub mod settings;
 pub mod space;
 pub mod strategy;
+pub mod surrogate_panel;
 pub mod table;
 pub mod testdata;
 pub mod worker;

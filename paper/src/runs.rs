@@ -164,6 +164,8 @@ pub fn optimizer_config(
         theta_refit_growth: SurrogateSettings::default().theta_refit_growth,
         // The paper's rows fit their one family; the default row is `krigopt run` unflagged.
         alternative_correlations: default_alternatives(row.preset),
+        // The preset's theta search (the paper's: boxmin).
+        optimizer: None,
         initial: settings.initial,
         budget: settings.budget,
         design: Design::Slhd,

@@ -8,7 +8,7 @@
 use super::names::{self, opt_named, opt_named_list};
 use super::SettingsError;
 use crate::design::Design;
-use crate::kriging::{Correlation, Regression};
+use crate::kriging::{Correlation, Optimizer, Regression};
 use crate::strategy::surrogate::YTransform;
 use krigopt_evaluators::protocol::plain_serde_message;
 use serde::{Deserialize, Serialize};
@@ -50,6 +50,9 @@ pub struct KrigingTable {
     pub theta_refit_growth: Option<f64>,
     #[serde(default, deserialize_with = "opt_named_list")]
     pub alternative_correlations: Option<Vec<Correlation>>,
+    /// The strategies' theta search (`boxmin`, `bfgs`); unset: the preset's.
+    #[serde(default, deserialize_with = "opt_named")]
+    pub optimizer: Option<Optimizer>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -94,6 +97,7 @@ const KRIGING_KEYS: &[&str] = &[
     "y_transform",
     "theta_refit_growth",
     "alternative_correlations",
+    "optimizer",
 ];
 const RUN_KEYS: &[&str] = &[
     "plugin",

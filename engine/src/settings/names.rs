@@ -8,7 +8,7 @@
 //! same words.
 
 use crate::design::Design;
-use crate::kriging::{Correlation, Regression};
+use crate::kriging::{Correlation, Optimizer, Regression};
 use crate::strategy::surrogate::YTransform;
 use serde::{Deserialize, Deserializer};
 use std::fmt;
@@ -155,6 +155,14 @@ impl Named for Design {
     }
 }
 
+impl Named for Optimizer {
+    const ALL: &'static [Self] = &[Optimizer::Boxmin, Optimizer::Bfgs];
+    const WHAT: &'static str = "optimizer";
+    fn canonical(self) -> &'static str {
+        self.name()
+    }
+}
+
 impl Named for YTransform {
     const ALL: &'static [Self] = &[YTransform::None, YTransform::MedianCap, YTransform::Log];
     const WHAT: &'static str = "y transform";
@@ -270,6 +278,7 @@ mod tests {
         round_trip::<Regression>();
         round_trip::<Design>();
         round_trip::<YTransform>();
+        round_trip::<Optimizer>();
     }
 
     /// The aliases agree with the enums' own parsers (the kriging module's `FromStr`), so a

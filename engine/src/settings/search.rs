@@ -7,7 +7,7 @@ use super::file::FileConfig;
 use super::names::{Named, Preset, StrategyKind};
 use super::SettingsError;
 use crate::design::Design;
-use crate::kriging::{Correlation, Regression};
+use crate::kriging::{Correlation, Optimizer, Regression};
 use crate::optimizer::{OptimizerConfig, StrategyConfig};
 use crate::strategy::candidate::CandidateSettings;
 use crate::strategy::ei::{Acquisition, EiSettings};
@@ -27,6 +27,8 @@ pub struct SearchOverrides {
     pub y_transform: Option<YTransform>,
     pub theta_refit_growth: Option<f64>,
     pub alternative_correlations: Option<Vec<Correlation>>,
+    /// The strategies' theta search (unset: the preset's).
+    pub optimizer: Option<Optimizer>,
     pub initial: Option<usize>,
     pub budget: Option<usize>,
     pub design: Option<Design>,
@@ -46,6 +48,7 @@ impl SearchOverrides {
             y_transform: k.y_transform,
             theta_refit_growth: k.theta_refit_growth,
             alternative_correlations: k.alternative_correlations.clone(),
+            optimizer: k.optimizer,
             initial: s.initial,
             budget: s.budget,
             design: s.design,
@@ -65,6 +68,7 @@ impl SearchOverrides {
             alternative_correlations: self
                 .alternative_correlations
                 .or(other.alternative_correlations),
+            optimizer: self.optimizer.or(other.optimizer),
             initial: self.initial.or(other.initial),
             budget: self.budget.or(other.budget),
             design: self.design.or(other.design),
@@ -96,6 +100,7 @@ impl SearchOverrides {
                 None if self.correlation.is_some() => Vec::new(),
                 None => default_alternatives(preset),
             },
+            optimizer: self.optimizer,
             // An evaluator's default design shrinks when the budget cannot afford it.
             initial: self
                 .initial
@@ -130,6 +135,9 @@ pub struct SearchSettings {
     pub theta_refit_growth: f64,
     /// Families fitted beside `correlation`, the most likely model used (empty: only it).
     pub alternative_correlations: Vec<Correlation>,
+    /// The theta search; `None`: the preset's (and not written to `config.toml`, so a folder's
+    /// settings stay what the user chose).
+    pub optimizer: Option<Optimizer>,
     pub initial: usize,
     pub budget: usize,
     pub design: Design,
@@ -141,19 +149,23 @@ impl SearchSettings {
     /// name; [`FileConfig`] reads them back ([`SearchOverrides::from_file`]).
     pub fn tables(&self) -> (Value, Value) {
         let names = |l: &[Correlation]| l.iter().map(|c| c.canonical()).collect::<Vec<_>>();
+        let mut kriging = json!({
+            "correlation": self.correlation.canonical(),
+            "regression": self.regression.canonical(),
+            "y_transform": self.y_transform.canonical(),
+            "theta_refit_growth": self.theta_refit_growth,
+            "alternative_correlations": names(&self.alternative_correlations),
+        });
+        if let Some(o) = self.optimizer {
+            kriging["optimizer"] = json!(o.canonical());
+        }
         (
             json!({
                 "name": self.strategy.canonical(), "preset": self.preset.canonical(),
                 "initial": self.initial, "budget": self.budget,
                 "design": self.design.canonical(), "seed": self.seed,
             }),
-            json!({
-                "correlation": self.correlation.canonical(),
-                "regression": self.regression.canonical(),
-                "y_transform": self.y_transform.canonical(),
-                "theta_refit_growth": self.theta_refit_growth,
-                "alternative_correlations": names(&self.alternative_correlations),
-            }),
+            kriging,
         )
     }
 
@@ -183,6 +195,7 @@ impl SearchSettings {
             y_transform: self.y_transform,
             theta_refit_growth: self.theta_refit_growth,
             alternative_correlations: self.alternative_correlations.clone(),
+            optimizer: self.optimizer.unwrap_or(candidate.surrogate.optimizer),
             ..candidate.surrogate.clone()
         };
         let strategy = match self.strategy {
@@ -338,5 +351,36 @@ mod tests {
         let mut old = strategy;
         old["preset"] = json!("paper");
         assert_eq!(read(old), s);
+    }
+
+    /// `[kriging] optimizer` sets the strategies' theta search; unset, the preset decides
+    /// (the paper's is boxmin); a wrong name names the key.
+    #[test]
+    fn the_optimizer_key_sets_the_theta_search() {
+        let search = |preset: Option<Preset>, key: Option<&str>| -> Result<Optimizer, String> {
+            let mut doc = json!({"kriging": {}});
+            if let Some(k) = key {
+                doc["kriging"]["optimizer"] = json!(k);
+            }
+            let file = FileConfig::from_value(std::path::Path::new("c.toml"), &doc)
+                .map_err(|e| e.to_string())?;
+            let settings = SearchOverrides {
+                preset,
+                ..SearchOverrides::default()
+            }
+            .or(SearchOverrides::from_file(&file))
+            .resolve(3, &RunDefaults::default())
+            .map_err(|e| e.to_string())?;
+            match settings.optimizer_config().map(|c| c.strategy) {
+                Ok(StrategyConfig::Candidate(c)) => Ok(c.surrogate.optimizer),
+                _ => Err("not a candidate strategy".into()),
+            }
+        };
+        let default = SurrogateSettings::default().optimizer;
+        assert_eq!(search(None, None), Ok(default));
+        assert_eq!(search(None, Some("bfgs")), Ok(Optimizer::Bfgs));
+        assert_eq!(search(Some(Preset::RegisShoemaker), None), Ok(Optimizer::Boxmin));
+        let e = search(None, Some("newton")).unwrap_err();
+        assert!(e.contains("[kriging] optimizer") && e.contains("newton"), "{e}");
     }
 }

@@ -59,6 +59,7 @@ impl StrategyArgs {
             y_transform: self.y_transform,
             theta_refit_growth: self.theta_refit_growth,
             alternative_correlations: None,
+            optimizer: None,
             initial: self.initial,
             budget: self.budget,
             design: self.design,

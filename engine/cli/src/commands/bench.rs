@@ -21,6 +21,9 @@ pub enum BenchName {
     Strategies,
     /// Engine overhead of one adaptive step (refit + candidate scoring) at n = 150, d = 5.
     Step,
+    /// The surrogate-accuracy panel: ten sets of standard test functions (docs/benchmarks.md);
+    /// `--write-data DIR` writes them as CSV.
+    Surrogate,
 }
 
 #[derive(Args, Debug)]
@@ -48,7 +51,8 @@ pub struct BenchArgs {
     /// `strategies`: the first seed (seeds first_seed .. first_seed + seeds − 1).
     #[arg(long, default_value_t = 1)]
     pub first_seed: u64,
-    /// `strategies`: add a row of the default candidate strategy with this setting changed
+    /// `strategies` (and `step`): add a row of (`step`: measure) the default candidate strategy
+    /// with this setting changed
     /// (KEY=VALUE, dotted path into the settings' JSON, JSON value; repeatable), e.g.
     /// `--tweak surrogate.theta_refit_growth=0 --tweak perturbed_per_dim=500`.
     #[arg(long)]
@@ -62,6 +66,7 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
     match args.name {
         BenchName::Kriging => kriging(args),
         BenchName::Step => step(args),
+        BenchName::Surrogate => super::bench_surrogate::run(args.write_data.as_deref()),
         BenchName::Strategies => {
             super::bench_strategies::run(&super::bench_strategies::StrategiesArgs {
                 seeds: args.seeds,
@@ -151,6 +156,63 @@ fn kriging(args: &BenchArgs) -> Result<(), Failure> {
             pm_ms * 1e3 / N_TEST as f64,
         );
     }
+    gradient_search_table(args, N_TEST)
+}
+
+/// The gradient search (`krigopt fit`'s default) beside boxmin on the same data: time, ψ,
+/// RMSE, and the cost of one ψ with and without its gradient.
+fn gradient_search_table(args: &BenchArgs, n_test: usize) -> Result<(), Failure> {
+    use krigopt::kriging::likelihood::Likelihood;
+    use krigopt::kriging::GradientSearch;
+    println!(
+        "\nthe gradient search (bfgs, `krigopt fit`'s default: θ in [1e-6, 1e2]) beside boxmin:\n"
+    );
+    println!("| n | boxmin ms | bfgs ms | bfgs ms, 2 threads | bfgs evals | µs per ψ | µs per ψ + gradient | ψ boxmin | ψ bfgs | RMSE boxmin | RMSE bfgs |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    let run_err = |e: krigopt::kriging::KrigingError| Failure::Run(e.to_string());
+    for n in [50usize, 150, 400] {
+        let data = sinquad5_dataset(n, n_test, 3);
+        let train = TrainingSet::new(&data.x, &data.y, 5).map_err(run_err)?;
+        let spec = KrigingSpec::default();
+        let boxmin = ThetaChoice::Search(ThetaSearch::dace_default(5));
+        let bfgs = ThetaChoice::Gradient(GradientSearch::default_for(5));
+        let rmse = |choice: &ThetaChoice| -> Result<(f64, f64, usize), Failure> {
+            let (model, report) = fit(&train, &spec, choice).map_err(run_err)?;
+            let mut y = vec![0.0; n_test];
+            model.predict_batch(&data.x_test, &mut y, None, &mut PredictWorkspace::default());
+            let e = y
+                .iter()
+                .zip(&data.y_test)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>();
+            Ok(((e / n_test as f64).sqrt(), report.psi, report.evaluations))
+        };
+        let (rb, pb, _) = rmse(&boxmin)?;
+        let (rg, pg, evals) = rmse(&bfgs)?;
+        let time = |choice: &ThetaChoice, threads: usize| {
+            median_ms(args.repeats, || {
+                let _ = fit_with(&train, &spec, choice, FitOptions { threads });
+            })
+        };
+        let (tb, tg, tg2) = (time(&boxmin, 1), time(&bfgs, 1), time(&bfgs, 2));
+        let mut lik = Likelihood::new(&train, &spec).map_err(run_err)?;
+        let params = [0.2; 5];
+        let mut grad = [0.0; 5];
+        let _ = lik.log_psi_and_gradient(&params, &mut grad);
+        let psi_us = median_ms(args.repeats, || {
+            for _ in 0..10 {
+                let _ = lik.psi(&params);
+            }
+        }) * 100.0;
+        let grad_us = median_ms(args.repeats, || {
+            for _ in 0..10 {
+                let _ = lik.log_psi_and_gradient(&params, &mut grad);
+            }
+        }) * 100.0;
+        println!(
+            "| {n} | {tb:.2} | {tg:.2} | {tg2:.2} | {evals} | {psi_us:.1} | {grad_us:.1} | {pb:.6} | {pg:.6} | {rb:.4} | {rg:.4} |"
+        );
+    }
     Ok(())
 }
 
@@ -218,7 +280,12 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
     let data = sinquad5_dataset(n, 1, 5);
     let space = Space::from_bounds(&krigopt::testdata::SINQUAD5_BOUNDS)
         .map_err(|e| Failure::Run(e.to_string()))?;
-    let settings = CandidateSettings::default();
+    // `--tweak` changes the default settings here as in `bench strategies`.
+    let settings = if args.tweak.is_empty() {
+        CandidateSettings::default()
+    } else {
+        super::bench_strategies::tweaked_default(&args.tweak)?
+    };
     let config = OptimizerConfig {
         initial: 0,
         budget: None,
@@ -319,7 +386,8 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
         args.repeats
     );
     println!(
-        "theta is searched (boxmin from theta0) when the data has grown by {}% since the last",
+        "theta is searched ({}) when the data has grown by {}% since the last",
+        surrogate.optimizer,
         surrogate.theta_refit_growth * 100.0
     );
     println!("search, and otherwise refitted at the last searched theta.\n");
@@ -333,7 +401,11 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
         .map(|c| c.name())
         .collect();
     row(
-        &format!("theta search (boxmin) + GLS, {}", families.join(" and ")),
+        &format!(
+            "theta search ({}) + GLS, {}",
+            surrogate.optimizer,
+            families.join(" and ")
+        ),
         search_ms,
     );
     row(

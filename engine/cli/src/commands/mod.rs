@@ -7,6 +7,7 @@
 mod args;
 pub mod bench;
 mod bench_strategies;
+mod bench_surrogate;
 pub mod eval;
 pub mod fit;
 pub mod init;
