@@ -13,7 +13,7 @@
 //! arrived when a point is asked can make asynchronous runs differ.
 
 use crate::design::{initial_design, Design};
-use crate::space::{Space, SpaceError};
+use crate::space::{Kind, Space, SpaceError};
 use crate::strategy::candidate::{Candidate, CandidateSettings};
 use crate::strategy::ei::{EiSettings, ExpectedImprovement};
 use crate::strategy::ga::{Ga, GaSettings};
@@ -55,6 +55,83 @@ pub struct OptimizerConfig {
     pub design_best_of: usize,
     pub strategy: StrategyConfig,
     pub seed: u64,
+    /// Whether the objective is minimised (the engine's own sense) or maximised.
+    #[serde(default)]
+    pub direction: Direction,
+}
+
+/// Which way the objective is better.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Direction {
+    #[default]
+    Minimize,
+    Maximize,
+}
+
+impl Direction {
+    /// The factor that turns the objective into the value the engine minimises.
+    pub fn sign(self) -> f64 {
+        match self {
+            Direction::Minimize => 1.0,
+            Direction::Maximize => -1.0,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Direction::Minimize => "minimize",
+            Direction::Maximize => "maximize",
+        }
+    }
+}
+
+/// When a run stops before its budget (docs/cli.md, "Stopping rules"). None of them changes
+/// which points are proposed, so a stopped run is a prefix of the unstopped one.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct StopRules {
+    /// Stop once the best objective reaches this value (in the objective's own direction).
+    pub target: Option<f64>,
+    /// Stop once this many seconds of wall time are spent (all sessions of the run).
+    pub max_wall_time: Option<f64>,
+    /// Stop when the best improved by less than `rel_tol` (relative) over the last
+    /// `evaluations` adaptive evaluations.
+    pub stall: Option<Stall>,
+    /// Stop once this many trials failed in all.
+    pub max_failures: Option<usize>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Stall {
+    pub evaluations: usize,
+    pub rel_tol: f64,
+}
+
+/// Why no further trial is handed out.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    /// Every evaluation of the budget is used (or the GA ran its generations).
+    Budget,
+    Target,
+    WallTime,
+    Stall,
+    MaxFailures,
+    /// A discrete space has no unused point left.
+    Exhausted,
+}
+
+impl StopReason {
+    pub fn name(self) -> &'static str {
+        match self {
+            StopReason::Budget => "budget",
+            StopReason::Target => "target",
+            StopReason::WallTime => "wall_time",
+            StopReason::Stall => "stall",
+            StopReason::MaxFailures => "max_failures",
+            StopReason::Exhausted => "exhausted",
+        }
+    }
 }
 
 /// The strategy's state.
@@ -182,6 +259,9 @@ pub struct Optimizer {
     /// Restarts so far.
     restarts: usize,
     strategy: StrategyState,
+    stop: StopRules,
+    /// Set when an ask found no unused point of a discrete space.
+    exhausted: bool,
 }
 
 /// SplitMix64's finaliser: a bijective 64-bit mix (Steele, Lea & Flood 2014).
@@ -246,6 +326,8 @@ impl Optimizer {
             queue_origin: Origin::Design,
             restarts: 0,
             strategy,
+            stop: StopRules::default(),
+            exhausted: false,
         })
     }
 
@@ -318,16 +400,95 @@ impl Optimizer {
     }
 
     /// The best successful trial (lowest y; the earliest on ties).
+    /// The best successful trial (lowest y, highest when maximising; the earliest on ties).
     pub fn best(&self) -> Option<&Trial> {
+        let sign = self.config.direction.sign();
         let mut best: Option<(&Trial, f64)> = None;
         for t in &self.trials {
             if let Status::Ok { y } = t.status {
-                if best.is_none_or(|(_, b)| y < b) {
-                    best = Some((t, y));
+                let v = sign * y;
+                if best.is_none_or(|(_, b)| v < b) {
+                    best = Some((t, v));
                 }
             }
         }
         best.map(|b| b.0)
+    }
+
+    /// The stopping rules (they never change what is proposed).
+    pub fn stop_rules(&self) -> &StopRules {
+        &self.stop
+    }
+
+    /// Replaces the stopping rules (a resumed run may be given new ones).
+    pub fn set_stop_rules(&mut self, rules: StopRules) {
+        self.stop = rules;
+    }
+
+    /// Why no further trial would be handed out now, `elapsed` seconds into the run; None
+    /// while the run goes on.
+    pub fn stop_reason(&self, elapsed: f64) -> Option<StopReason> {
+        if self.remaining() == Some(0) || self.strategy_finished() {
+            return Some(StopReason::Budget);
+        }
+        if self.exhausted {
+            return Some(StopReason::Exhausted);
+        }
+        let sign = self.config.direction.sign();
+        let best = self.best().and_then(|t| match t.status {
+            Status::Ok { y } => Some(y),
+            _ => None,
+        });
+        if let (Some(target), Some(b)) = (self.stop.target, best) {
+            if sign * b <= sign * target {
+                return Some(StopReason::Target);
+            }
+        }
+        if self.stop.max_failures.is_some_and(|m| self.failures() >= m) {
+            return Some(StopReason::MaxFailures);
+        }
+        if let Some(st) = self.stop.stall {
+            if self.stalled(st) {
+                return Some(StopReason::Stall);
+            }
+        }
+        if self.stop.max_wall_time.is_some_and(|t| elapsed >= t) {
+            return Some(StopReason::WallTime);
+        }
+        None
+    }
+
+    /// The best (minimised) value after each told adaptive trial, in trial order, and whether
+    /// the last `evaluations` of them improved it by less than `rel_tol`.
+    fn stalled(&self, st: Stall) -> bool {
+        let sign = self.config.direction.sign();
+        let mut best = f64::INFINITY;
+        let mut history = Vec::new();
+        for t in &self.trials {
+            match &t.status {
+                Status::Ok { y } => best = best.min(sign * y),
+                Status::Failed { .. } => {}
+                Status::Pending => continue,
+            }
+            if t.origin == Origin::Strategy {
+                history.push(best);
+            }
+        }
+        if st.evaluations == 0 || history.len() <= st.evaluations {
+            return false;
+        }
+        let before = history[history.len() - 1 - st.evaluations];
+        let now = history[history.len() - 1];
+        if !before.is_finite() {
+            return false;
+        }
+        before - now <= st.rel_tol * before.abs().max(1e-300)
+    }
+
+    /// Whether no further trial will be handed out (the budget, a stopping rule at `elapsed`
+    /// seconds, or an exhausted space).
+    pub fn stopped(&self, elapsed: f64) -> bool {
+        self.stop_reason(elapsed).is_some()
     }
 
     fn remaining(&self) -> Option<usize> {
@@ -391,14 +552,22 @@ impl Optimizer {
     }
 
     /// Hands out up to `n` new trials. Fewer (possibly none) come back when the budget is
-    /// spent, or when the strategy cannot propose before pending results arrive (the GA
-    /// between generations).
+    /// spent, when the strategy cannot propose before pending results arrive (the GA
+    /// between generations), or when a discrete space has no unused point left.
+    ///
+    /// On a space with integer or ordinal inputs every point is snapped to a valid one, and a
+    /// point that rounding made equal to a trial already asked is drawn again: the strategy is
+    /// asked once more, then a uniformly random unused point is taken.
     pub fn ask(&mut self, n: usize) -> Vec<Asked> {
         let n = n.min(self.remaining().unwrap_or(usize::MAX));
         let mut out = Vec::with_capacity(n);
         while out.len() < n {
             if !self.design_queue.is_empty() {
                 let u = self.design_queue.remove(0);
+                let Some(u) = self.admit(u, false) else {
+                    self.exhausted = true;
+                    break;
+                };
                 out.push(self.push_trial(u, self.queue_origin, String::new()));
                 continue;
             }
@@ -410,16 +579,99 @@ impl Optimizer {
             if proposals.is_empty() {
                 break;
             }
+            let ga = matches!(self.strategy, StrategyState::Ga(_));
             for (u, diag) in proposals {
                 let diag = if diag.is_null() {
                     String::new()
                 } else {
                     diag.to_string()
                 };
+                // The GA snaps (and redraws) its own members, which it must keep in step with
+                // the trials it is told about.
+                let Some(u) = self.admit(u, !ga) else {
+                    self.exhausted = true;
+                    return out;
+                };
                 out.push(self.push_trial(u, Origin::Strategy, diag));
             }
         }
         out
+    }
+
+    /// Whether the snapped point `u` is already a trial's.
+    fn is_taken(&self, u: &[f64]) -> bool {
+        self.trials.iter().any(|t| t.u == u)
+    }
+
+    /// `u` snapped to a valid point (continuous spaces: unchanged), drawn again when rounding
+    /// made it a duplicate: by the strategy (`retry`), else uniformly among unused points.
+    /// `None` when no unused point is left.
+    fn admit(&mut self, u: Vec<f64>, retry: bool) -> Option<Vec<f64>> {
+        if !self.space.is_discrete() {
+            return Some(u);
+        }
+        let u = self.space.snap(&u);
+        if !self.is_taken(&u) {
+            return Some(u);
+        }
+        if retry {
+            for _ in 0..4 {
+                let again = self.propose(1).into_iter().next().map(|(u, _)| u);
+                match again {
+                    Some(v) => {
+                        let v = self.space.snap(&v);
+                        if !self.is_taken(&v) {
+                            return Some(v);
+                        }
+                    }
+                    None => break,
+                }
+            }
+        }
+        self.unused_point()
+    }
+
+    /// A uniformly random valid point no trial has, when there is one.
+    fn unused_point(&mut self) -> Option<Vec<f64>> {
+        use rand::Rng;
+        let d = self.space.dim();
+        for _ in 0..2000 {
+            let u: Vec<f64> = (0..d).map(|_| self.rng.random::<f64>()).collect();
+            let u = self.space.snap(&u);
+            if !self.is_taken(&u) {
+                return Some(u);
+            }
+        }
+        // Nearly exhausted: walk the grid of a small discrete space.
+        let total = self.space.cardinality()?;
+        if total > 1e6 {
+            return None;
+        }
+        let sizes: Vec<usize> = self
+            .space
+            .free_dims()
+            .map(|dim| match &dim.kind {
+                Kind::Integer => (dim.upper - dim.lower) as usize + 1,
+                Kind::Ordinal { levels } => levels.len(),
+                Kind::Continuous => 1,
+            })
+            .collect();
+        for k in 0..total as usize {
+            let mut rest = k;
+            let u: Vec<f64> = sizes
+                .iter()
+                .map(|&m| {
+                    let i = rest % m;
+                    rest /= m;
+                    (i as f64 + 0.5) / m as f64
+                })
+                .collect();
+            let u = self.space.snap(&u);
+            if !self.is_taken(&u) {
+                return Some(u);
+            }
+        }
+        None
     }
 
     /// A candidate-strategy restart: a fresh design when the step has collapsed and the budget
@@ -453,15 +705,17 @@ impl Optimizer {
     }
 
     fn propose(&mut self, n: usize) -> Vec<(Vec<f64>, serde_json::Value)> {
+        let sign = self.config.direction.sign();
         let mut evaluated: Vec<Evaluated> = self
             .trials
             .iter()
             .filter_map(|t| match &t.status {
                 Status::Pending => None,
+                // Strategies minimise: a maximised objective reaches them negated.
                 Status::Ok { y } => Some(Evaluated {
                     trial: t.id,
                     x: t.u.clone(),
-                    y: Some(*y),
+                    y: Some(sign * *y),
                 }),
                 Status::Failed { .. } => Some(Evaluated {
                     trial: t.id,
@@ -522,7 +776,7 @@ impl Optimizer {
             Outcome::Failed(m) => Status::Failed { message: m },
         };
         let y = match &t.status {
-            Status::Ok { y } => Some(*y),
+            Status::Ok { y } => Some(self.config.direction.sign() * *y),
             _ => None,
         };
         match &mut self.strategy {

@@ -14,7 +14,9 @@
 use crate::{write_atomic, ReproduceError, Settings};
 use krigopt::design::Design;
 use krigopt::kriging::{Correlation, Regression};
-use krigopt::optimizer::{replicate_seed, Optimizer, OptimizerConfig, Outcome, Phase, Status};
+use krigopt::optimizer::{
+    replicate_seed, Direction, Optimizer, OptimizerConfig, Outcome, Phase, Status,
+};
 use krigopt::settings::names::{Preset, StrategyKind};
 use krigopt::settings::search::{default_alternatives, SearchSettings};
 use krigopt::space::Space;
@@ -170,6 +172,7 @@ pub fn optimizer_config(
         budget: settings.budget,
         design: Design::Slhd,
         seed,
+        direction: Direction::Minimize,
     }
     .optimizer_config()
     .map_err(|f| ReproduceError::Usage(f.0))

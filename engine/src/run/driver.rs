@@ -234,7 +234,8 @@ pub fn run(
         progress.update(&snapshot(&state.optimizer, &inflight));
         loop {
             if queue.is_empty() {
-                let asked = next_asks(state, &inflight, workers);
+                let elapsed = state.elapsed_before + started.elapsed().as_secs_f64();
+                let asked = next_asks(state, &inflight, workers, elapsed);
                 if !asked.is_empty() {
                     // The new pending trials go into the checkpoint before they are evaluated,
                     // so a crash after their journal records still lets the resume tell them
@@ -400,9 +401,11 @@ fn next_asks(
     state: &mut RunState,
     inflight: &BTreeMap<u64, InFlight>,
     capacity: usize,
+    elapsed: f64,
 ) -> Vec<Asked> {
     let opt = &mut state.optimizer;
-    if opt.budget_spent() {
+    // The budget or a stopping rule: no new trial (those in flight still finish).
+    if opt.stopped(elapsed) {
         return Vec::new();
     }
     let design = opt.phase() == Phase::InitialDesign || opt.design_remaining() > 0;

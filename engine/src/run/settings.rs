@@ -5,9 +5,11 @@
 
 use super::files::CONFIG_FILE;
 use super::state::Dispatch;
+use crate::optimizer::{Direction, StopRules};
 use crate::settings::evaluator::EvaluatorChoice;
 use crate::settings::file::ProblemTable;
 use crate::settings::search::SearchSettings;
+use crate::settings::stop::run_keys;
 use serde_json::{json, Map, Value};
 use std::path::{Path, PathBuf};
 
@@ -35,6 +37,8 @@ pub struct RunSettings {
     pub max_consecutive_failures: usize,
     /// Where the run was started (absolute): external commands run there.
     pub cwd: Option<PathBuf>,
+    /// When the run stops before its budget.
+    pub stop: StopRules,
 }
 
 /// The default of `max_consecutive_failures`: enough that a few bad points in a row (a region
@@ -74,6 +78,9 @@ impl RunSettings {
         if let Some(c) = &self.cwd {
             run["cwd"] = json!(c.display().to_string());
         }
+        for (k, v) in run_keys(&self.stop) {
+            run[k] = v;
+        }
         let (strategy, kriging) = self.search.tables();
         let mut doc = json!({
             "run": run,
@@ -83,6 +90,9 @@ impl RunSettings {
         });
         if let Some(p) = &self.problem {
             doc["problem"] = serde_json::to_value(p).map_err(|x| x.to_string())?;
+        }
+        if self.search.direction == Direction::Maximize {
+            doc["problem"]["direction"] = json!(Direction::Maximize.name());
         }
         let table: toml::Table = serde_json::from_value(doc).map_err(|x| x.to_string())?;
         let body = toml::to_string(&table).map_err(|x| x.to_string())?;

@@ -17,6 +17,7 @@ use crate::settings::evaluator::{
 };
 use crate::settings::file::FileConfig;
 use crate::settings::search::SearchOverrides;
+use crate::settings::stop::StopOverrides;
 use crate::settings::SettingsError;
 use krigopt_evaluators::EvaluatorFactory;
 use std::path::{Path, PathBuf};
@@ -34,6 +35,8 @@ pub struct RunRequest {
     /// `--async`: dispatch as results arrive.
     pub async_dispatch: bool,
     pub max_consecutive_failures: Option<usize>,
+    /// Stopping rules; on resume they replace the folder's (they never change the proposals).
+    pub stop: StopOverrides,
     /// Continue the run in this folder: only `workers`, and `search.budget` to extend the run,
     /// may be given beside it (a resumed run continues exactly as its folder describes it; the
     /// command line refuses the rest).
@@ -228,6 +231,11 @@ fn prepare_in(
             .or(file.run.max_consecutive_failures)
             .unwrap_or(DEFAULT_MAX_CONSECUTIVE_FAILURES),
         cwd,
+        stop: request
+            .stop
+            .clone()
+            .or(StopOverrides::from_run_table(&file.run))
+            .resolve()?,
     };
 
     let ckpt_path = out.join(CHECKPOINT_FILE);
@@ -248,6 +256,13 @@ fn prepare_in(
             state.optimizer.config(),
             &ckpt_path,
         )?;
+        // New stopping rules (a resumed run may be given others: they never change what is
+        // proposed) go into the checkpoint and config.toml.
+        let rules_changed = state.optimizer.stop_rules() != &settings.stop;
+        if rules_changed {
+            state.optimizer.set_stop_rules(settings.stop.clone());
+        }
+        let mut rewrite = rules_changed;
         if let Some(budget) = extend_to {
             let from = settings.search.budget;
             if budget < state.optimizer.used() {
@@ -261,14 +276,17 @@ fn prepare_in(
             if budget != from {
                 state.optimizer.set_budget(Some(budget));
                 settings.search.budget = budget;
-                let text = settings.to_toml(&out).map_err(SetupError::Io)?;
-                std::fs::write(out.join(CONFIG_FILE), text)
-                    .map_err(|e| io_err(&out.join(CONFIG_FILE), e))?;
-                checkpoint::save(&state, &ckpt_path).map_err(|e| SetupError::Io(e.to_string()))?;
+                rewrite = true;
                 notes.push(format!(
                     "the budget is extended from {from} to {budget} evaluations"
                 ));
             }
+        }
+        if rewrite {
+            let text = settings.to_toml(&out).map_err(SetupError::Io)?;
+            std::fs::write(out.join(CONFIG_FILE), text)
+                .map_err(|e| io_err(&out.join(CONFIG_FILE), e))?;
+            checkpoint::save(&state, &ckpt_path).map_err(|e| SetupError::Io(e.to_string()))?;
         }
         let journal_path = out.join(JOURNAL_FILE);
         let recovery = recover_from_journal(&mut state.optimizer, &journal_path)
@@ -304,6 +322,7 @@ fn prepare_in(
     } else {
         let config = settings.search.optimizer_config()?;
         let mut optimizer = Optimizer::new(space, config).map_err(|e| usage(e.to_string()))?;
+        optimizer.set_stop_rules(settings.stop.clone());
         // The warm start first: a bad file leaves no run folder behind.
         if let Some(ws) = &warm_start_file {
             notes.extend(warm_start(&mut optimizer, ws)?);

@@ -3,7 +3,7 @@
 
 use super::state::RunState;
 use crate::journal::ResultRecord;
-use crate::optimizer::{Optimizer, Status};
+use crate::optimizer::{Optimizer, Status, StopReason};
 use crate::params::Params;
 use krigopt_evaluators::Problem;
 use serde::{Deserialize, Serialize};
@@ -23,6 +23,10 @@ pub struct Summary {
     /// Fresh designs started after the candidate strategy's step collapsed.
     #[serde(default)]
     pub restarts: usize,
+    /// Why the run stopped: `budget`, `target`, `wall_time`, `stall`, `max_failures`,
+    /// `exhausted` (None while it goes on).
+    #[serde(default)]
+    pub stop_reason: Option<StopReason>,
     pub wall_time: f64,
     pub out_dir: String,
     /// Things the user should look at (an input of the best point on its bound, ...).
@@ -134,6 +138,7 @@ pub fn summary(
         seed: opt.config().seed,
         repeats: state.repeats,
         restarts: opt.restarts(),
+        stop_reason: opt.stop_reason(state.elapsed_before + started.elapsed().as_secs_f64()),
         wall_time: state.elapsed_before + started.elapsed().as_secs_f64(),
         out_dir: out_dir.display().to_string(),
     }

@@ -321,16 +321,21 @@ impl Server {
                 None => break,
             }
         }
-        if trials.len() < n {
+        let elapsed = self.started.elapsed().as_secs_f64();
+        if trials.len() < n && !self.optimizer.stopped(elapsed) {
             trials.extend(self.optimizer.ask(n - trials.len()));
         }
-        let done =
-            self.reissue.iter().all(|a| !self.is_pending(a.trial)) && self.optimizer.budget_spent();
+        let reason = self.optimizer.stop_reason(elapsed);
+        let done = self.reissue.iter().all(|a| !self.is_pending(a.trial)) && reason.is_some();
         let trials: Vec<Value> = trials
             .into_iter()
             .map(|a| json!({"trial": a.trial, "x": a.x, "seed": a.seed}))
             .collect();
-        Ok(json!({ "trials": trials, "done": done }))
+        let mut result = json!({ "trials": trials, "done": done });
+        if let (true, Some(r)) = (done, reason) {
+            result["reason"] = json!(r.name());
+        }
+        Ok(result)
     }
 
     fn is_pending(&self, trial: u64) -> bool {
@@ -665,6 +670,9 @@ impl Server {
             seed: cfg.seed,
             repeats: 1,
             restarts: self.optimizer.restarts(),
+            stop_reason: self
+                .optimizer
+                .stop_reason(self.started.elapsed().as_secs_f64()),
             wall_time: self.started.elapsed().as_secs_f64(),
             out_dir: self
                 .out_dir

@@ -11,6 +11,7 @@ use crate::run::RunState;
 use crate::settings::evaluator::{apply_sets, build_factory, space_of, EvaluatorChoice, Hosting};
 use crate::settings::file::{FileConfig, ProblemTable};
 use crate::settings::search::SearchOverrides;
+use crate::settings::stop::StopOverrides;
 use crate::settings::SettingsError;
 use crate::space::Space;
 use krigopt_evaluators::{EvaluatorFactory, RunDefaults};
@@ -28,6 +29,9 @@ pub struct SessionRequest {
     /// `--set key=value` overrides of the plugin's options.
     pub sets: Vec<String>,
     pub search: SearchOverrides,
+    /// Stopping rules (`ask` answers `done` with the reason once one holds); they replace a
+    /// resumed checkpoint's.
+    pub stop: StopOverrides,
     pub out: Option<PathBuf>,
     /// A checkpoint file or a session folder.
     pub resume: Option<PathBuf>,
@@ -226,6 +230,14 @@ pub fn prepare(args: &SessionRequest) -> Result<PreparedSession, SettingsError> 
             ))
         }
     };
+    let mut optimizer = optimizer;
+    let rules = args
+        .stop
+        .clone()
+        .or(StopOverrides::from_run_table(&file.run));
+    if !rules.is_empty() {
+        optimizer.set_stop_rules(rules.resolve()?);
+    }
     let options = ServerOptions {
         evaluator: factory,
         out_dir,

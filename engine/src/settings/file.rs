@@ -9,6 +9,7 @@ use super::names::{self, opt_named, opt_named_list};
 use super::SettingsError;
 use crate::design::Design;
 use crate::kriging::{Correlation, Optimizer, Regression};
+use crate::optimizer::Direction;
 use crate::strategy::surrogate::YTransform;
 use krigopt_evaluators::protocol::plain_serde_message;
 use serde::{Deserialize, Serialize};
@@ -24,6 +25,9 @@ pub struct ProblemTable {
     pub inputs: Vec<InputEntry>,
     #[serde(default)]
     pub outputs: Vec<String>,
+    /// `"minimize"` (the default) or `"maximize"`: which way the objective is better.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub direction: Option<Direction>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
@@ -75,6 +79,19 @@ pub struct RunTable {
     /// The folder the run was started from: external commands run there, so a resume works
     /// from anywhere.
     pub cwd: Option<String>,
+    /// Stopping rules (docs/cli.md, "Stopping rules").
+    pub target: Option<f64>,
+    pub max_wall_time: Option<f64>,
+    pub stall: Option<StallTable>,
+    pub max_failures: Option<usize>,
+}
+
+/// `stall = { evaluations = 20, rel_tol = 1e-3 }`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StallTable {
+    pub evaluations: usize,
+    pub rel_tol: f64,
 }
 
 /// A parsed configuration file (every table optional).
@@ -89,7 +106,7 @@ pub struct FileConfig {
 }
 
 const TABLES: &[&str] = &["problem", "strategy", "kriging", "run", "evaluator"];
-const PROBLEM_KEYS: &[&str] = &["inputs", "outputs"];
+const PROBLEM_KEYS: &[&str] = &["inputs", "outputs", "direction"];
 const STRATEGY_KEYS: &[&str] = &["name", "preset", "initial", "budget", "design", "seed"];
 const KRIGING_KEYS: &[&str] = &[
     "correlation",
@@ -114,6 +131,10 @@ const RUN_KEYS: &[&str] = &[
     "async",
     "max_consecutive_failures",
     "cwd",
+    "target",
+    "max_wall_time",
+    "stall",
+    "max_failures",
 ];
 
 /// Levenshtein distance, for "did you mean" suggestions.

@@ -8,6 +8,7 @@ pub mod file;
 pub mod names;
 pub mod problem;
 pub mod search;
+pub mod stop;
 
 /// A setting that cannot be used. The message names the flag or key (and the file and line
 /// where one is known) and says what was expected and what was found.

@@ -8,7 +8,7 @@ use super::names::{Named, Preset, StrategyKind};
 use super::SettingsError;
 use crate::design::Design;
 use crate::kriging::{Correlation, Optimizer, Regression};
-use crate::optimizer::{OptimizerConfig, StrategyConfig};
+use crate::optimizer::{Direction, OptimizerConfig, StrategyConfig};
 use crate::strategy::candidate::CandidateSettings;
 use crate::strategy::ei::{Acquisition, EiSettings};
 use crate::strategy::ga::GaSettings;
@@ -33,6 +33,8 @@ pub struct SearchOverrides {
     pub budget: Option<usize>,
     pub design: Option<Design>,
     pub seed: Option<u64>,
+    /// Whether the objective is minimised or maximised (`[problem] direction`).
+    pub direction: Option<Direction>,
 }
 
 impl SearchOverrides {
@@ -53,6 +55,7 @@ impl SearchOverrides {
             budget: s.budget,
             design: s.design,
             seed: s.seed,
+            direction: file.problem.as_ref().and_then(|p| p.direction),
         }
     }
 
@@ -73,6 +76,7 @@ impl SearchOverrides {
             budget: self.budget.or(other.budget),
             design: self.design.or(other.design),
             seed: self.seed.or(other.seed),
+            direction: self.direction.or(other.direction),
         }
     }
 
@@ -109,6 +113,7 @@ impl SearchOverrides {
             budget,
             design: self.design.unwrap_or_default(),
             seed: self.seed.unwrap_or(1),
+            direction: self.direction.unwrap_or_default(),
         };
         settings.optimizer_config()?;
         Ok(settings)
@@ -142,6 +147,8 @@ pub struct SearchSettings {
     pub budget: usize,
     pub design: Design,
     pub seed: u64,
+    /// Recorded in `config.toml`'s `[problem]` table.
+    pub direction: Direction,
 }
 
 impl SearchSettings {
@@ -231,6 +238,7 @@ impl SearchSettings {
             design_best_of: 1,
             strategy,
             seed: self.seed,
+            direction: self.direction,
         })
     }
 }
@@ -379,8 +387,14 @@ mod tests {
         let default = SurrogateSettings::default().optimizer;
         assert_eq!(search(None, None), Ok(default));
         assert_eq!(search(None, Some("bfgs")), Ok(Optimizer::Bfgs));
-        assert_eq!(search(Some(Preset::RegisShoemaker), None), Ok(Optimizer::Boxmin));
+        assert_eq!(
+            search(Some(Preset::RegisShoemaker), None),
+            Ok(Optimizer::Boxmin)
+        );
         let e = search(None, Some("newton")).unwrap_err();
-        assert!(e.contains("[kriging] optimizer") && e.contains("newton"), "{e}");
+        assert!(
+            e.contains("[kriging] optimizer") && e.contains("newton"),
+            "{e}"
+        );
     }
 }

@@ -393,7 +393,9 @@ impl Candidate {
             let p = self.probability(adaptive_budget);
             let w = self.settings.weights[self.weight_index % self.settings.weights.len()];
             let center = best.clone().unwrap_or_else(|| vec![0.5; d]);
-            let cands = self.candidates(&center, p, rng);
+            // On a discrete space the candidates are valid points, so the model and the
+            // distance criterion judge what would be evaluated.
+            let cands = ctx.snap_all(self.candidates(&center, p, rng));
             let (choice, predicted) = match &model {
                 Some(m) => {
                     score_and_pick(&cands, m, &avoid, w, self.settings.min_distance, &mut ws)
@@ -404,15 +406,28 @@ impl Candidate {
             let mut predicted = predicted;
             if let (Some(m), true) = (&model, w >= 1.0 && self.settings.polish_steps > 0) {
                 let first = self.scale * self.settings.sigmas.iter().copied().fold(0.0, f64::max);
-                (x, predicted) = polish(
+                let (px, pv) = polish(
                     m,
-                    x,
+                    x.clone(),
                     predicted,
                     first,
                     self.settings.polish_steps,
                     &avoid,
                     self.settings.min_distance,
                 );
+                if ctx.space.is_some_and(|s| s.is_discrete()) {
+                    // Snapped again, the polished point is kept only if it still stays clear
+                    // of every known point.
+                    let px = ctx.snap(px);
+                    let clear = min_distances(std::slice::from_ref(&px), &avoid)[0]
+                        >= self.settings.min_distance;
+                    if px != x && clear {
+                        predicted = m.model.predict(&px);
+                        x = px;
+                    }
+                } else {
+                    (x, predicted) = (px, pv);
+                }
             }
             let diag = CandidateDiagnostics {
                 correlation: model.as_ref().map(|m| m.model.correlation),

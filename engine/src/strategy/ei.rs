@@ -155,9 +155,12 @@ impl ExpectedImprovement {
         let mut ws = PredictWorkspace::default();
         let mut out = Vec::with_capacity(n);
         for _ in 0..n {
-            let cands = self.candidates(&best_x, rng);
+            let cands = ctx.snap_all(self.candidates(&best_x, rng));
             let (x, loss, predicted) = match &model {
-                Some(m) => self.pick(&cands, m, &avoid, fmin, &mut ws),
+                Some(m) => {
+                    let (x, loss, predicted) = self.pick(&cands, m, &avoid, fmin, &mut ws);
+                    (ctx.snap(x), loss, predicted)
+                }
                 None => {
                     let x: Vec<f64> = (0..d).map(|_| rng.random::<f64>()).collect();
                     (x, f64::NAN, f64::NAN)

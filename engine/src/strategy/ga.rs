@@ -302,10 +302,29 @@ impl Ga {
         } else if self.generation_scored() {
             self.breed(rng);
         }
-        let mut out = Vec::new();
+        let mut out: Vec<Vec<f64>> = Vec::new();
+        let discrete = ctx.space.filter(|s| s.is_discrete());
         for m in self.members.iter_mut().filter(|m| m.trial.is_none()) {
             if out.len() == cap {
                 break;
+            }
+            if let Some(space) = discrete {
+                // A member is a valid point; one that rounding made equal to a known point is
+                // drawn again, uniformly (the member's genome is the point evaluated).
+                let taken = |x: &Vec<f64>, out: &[Vec<f64>]| {
+                    ctx.evaluated.iter().any(|e| &e.x == x)
+                        || ctx.pending.contains(x)
+                        || out.contains(x)
+                };
+                let mut x = space.snap(&m.x);
+                for _ in 0..100 {
+                    if !taken(&x, &out) {
+                        break;
+                    }
+                    let u: Vec<f64> = (0..self.dim).map(|_| rng.random::<f64>()).collect();
+                    x = space.snap(&u);
+                }
+                m.x = x;
             }
             m.trial = Some(ctx.next_trial + out.len() as u64);
             out.push(m.x.clone());

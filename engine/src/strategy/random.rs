@@ -22,9 +22,10 @@ impl RandomSearch {
         n: usize,
         rng: &mut ChaCha8Rng,
     ) -> Vec<Vec<f64>> {
-        (0..n)
+        let points = (0..n)
             .map(|_| (0..ctx.dim).map(|_| rng.random::<f64>()).collect())
-            .collect()
+            .collect();
+        ctx.snap_all(points)
     }
 }
 

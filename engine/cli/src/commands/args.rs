@@ -4,9 +4,11 @@
 use clap::Args;
 use krigopt::design::Design;
 use krigopt::kriging::{Correlation, Regression};
+use krigopt::optimizer::{Direction, Stall};
 use krigopt::settings::evaluator::EvaluatorOverrides;
 use krigopt::settings::names::{Preset, StrategyKind};
 use krigopt::settings::search::SearchOverrides;
+use krigopt::settings::stop::StopOverrides;
 use krigopt::strategy::surrogate::YTransform;
 use std::path::PathBuf;
 
@@ -47,6 +49,9 @@ pub struct StrategyArgs {
     /// Seed of the run [default: 1].
     #[arg(long)]
     pub seed: Option<u64>,
+    /// Maximise the objective instead of minimising it (`[problem] direction = "maximize"`).
+    #[arg(long)]
+    pub maximize: bool,
 }
 
 impl StrategyArgs {
@@ -64,6 +69,7 @@ impl StrategyArgs {
             budget: self.budget,
             design: self.design,
             seed: self.seed,
+            direction: self.maximize.then_some(Direction::Maximize),
         }
     }
 }
@@ -111,6 +117,40 @@ impl EvaluatorArgs {
             sets: self.sets.clone(),
             eval_timeout: self.eval_timeout,
             isolate: self.isolate,
+        }
+    }
+}
+
+/// The stopping rules of `run` and `serve` ([`StopOverrides`]); they never change which points
+/// are proposed, so a resumed run may be given new ones.
+#[derive(Args, Debug, Clone, Default)]
+pub struct StopArgs {
+    /// Stop once the best objective reaches this value (in the objective's direction).
+    #[arg(long, value_name = "Y", allow_hyphen_values = true)]
+    pub target: Option<f64>,
+    /// Stop once this many seconds of wall time are spent (all sessions of the run).
+    #[arg(long, value_name = "SECS")]
+    pub max_wall_time: Option<f64>,
+    /// Stop when the best improved by less than REL_TOL (relative) over the last N adaptive
+    /// evaluations, e.g. `--stall 20,1e-3`.
+    #[arg(long, value_name = "N,REL_TOL", value_parser = parse_stall)]
+    pub stall: Option<Stall>,
+    /// Stop once this many trials have failed in all.
+    #[arg(long, value_name = "N")]
+    pub max_failures: Option<usize>,
+}
+
+fn parse_stall(s: &str) -> Result<Stall, String> {
+    krigopt::settings::stop::parse_stall(s)
+}
+
+impl StopArgs {
+    pub fn overrides(&self) -> StopOverrides {
+        StopOverrides {
+            target: self.target,
+            max_wall_time: self.max_wall_time,
+            stall: self.stall,
+            max_failures: self.max_failures,
         }
     }
 }

@@ -63,6 +63,7 @@ pub fn one_run(
         design_best_of: 1,
         strategy: strategy.clone(),
         seed,
+        direction: Default::default(),
     };
     let mut opt = Optimizer::new(space, config).map_err(|e| e.to_string())?;
     let mut ask_time = 0.0;

@@ -1,6 +1,6 @@
 //! `krigopt run`: optimize with an evaluator, writing the output folder of docs/cli.md.
 
-use super::args::{EvaluatorArgs, StrategyArgs};
+use super::args::{EvaluatorArgs, StopArgs, StrategyArgs};
 use super::Failure;
 use crate::progress::{ProgressMode, StderrProgress};
 use clap::Args;
@@ -18,6 +18,8 @@ pub struct RunArgs {
     pub evaluator: EvaluatorArgs,
     #[command(flatten)]
     pub strategy: StrategyArgs,
+    #[command(flatten)]
+    pub stop: StopArgs,
     /// Evaluations per trial (their mean is told; seeds from (seed, trial, replicate))
     /// [default: the evaluator's run_defaults, else 1].
     #[arg(long)]
@@ -41,9 +43,9 @@ pub struct RunArgs {
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
     /// Continue the run in DIR from its checkpoint (its config.toml is used; nothing already
-    /// evaluated is evaluated again). Only --workers, --quiet, --progress, and --budget (to
-    /// extend a finished run) may be given with it: a resumed run continues exactly as its
-    /// folder describes it.
+    /// evaluated is evaluated again). Only --workers, --quiet, --progress, --budget (to extend
+    /// a finished run) and the stopping rules may be given with it: a resumed run continues
+    /// exactly as its folder describes it.
     #[arg(
         long,
         value_name = "DIR",
@@ -51,7 +53,7 @@ pub struct RunArgs {
             "plugin", "exec", "exec_oneshot", "builtin", "config", "out", "sets", "eval_timeout",
             "isolate", "strategy", "correlation", "preset", "regression", "y_transform",
             "theta_refit_growth", "initial", "design", "seed", "repeats", "batch",
-            "warm_start", "async_dispatch", "max_consecutive_failures",
+            "warm_start", "async_dispatch", "max_consecutive_failures", "maximize",
         ]
     )]
     pub resume: Option<PathBuf>,
@@ -78,6 +80,7 @@ impl RunArgs {
             warm_start: self.warm_start.clone(),
             async_dispatch: self.async_dispatch,
             max_consecutive_failures: self.max_consecutive_failures,
+            stop: self.stop.overrides(),
             resume: self.resume.clone(),
         }
     }

@@ -5,7 +5,7 @@
 //! server or an exit status 2 with a message on stderr — never a server that fails on its
 //! first `ask`.
 
-use super::args::StrategyArgs;
+use super::args::{StopArgs, StrategyArgs};
 use super::Failure;
 use clap::Args;
 use krigopt::run::{result_records, JOURNAL_FILE};
@@ -36,6 +36,8 @@ pub struct ServeArgs {
     pub sets: Vec<String>,
     #[command(flatten)]
     pub strategy: StrategyArgs,
+    #[command(flatten)]
+    pub stop: StopArgs,
     /// Output folder: journal.jsonl (every told result), checkpoint.bin (the state after every
     /// ask and tell) and summary.json (at the end).
     #[arg(long, value_name = "DIR")]
@@ -48,7 +50,7 @@ pub struct ServeArgs {
         value_name = "FILE|DIR",
         conflicts_with_all = [
             "strategy", "correlation", "preset", "regression", "y_transform",
-            "theta_refit_growth", "initial", "budget", "design", "seed",
+            "theta_refit_growth", "initial", "budget", "design", "seed", "maximize",
         ]
     )]
     pub resume: Option<PathBuf>,
@@ -66,6 +68,7 @@ impl ServeArgs {
             config: self.config.clone(),
             sets: self.sets.clone(),
             search: self.strategy.overrides(),
+            stop: self.stop.overrides(),
             out: self.out.clone(),
             resume: self.resume.clone(),
         }
