@@ -283,6 +283,7 @@ mod tests {
             design_best_of: 1,
             strategy: StrategyConfig::Random,
             seed: 3,
+            direction: Default::default(),
         };
         let mut opt = Optimizer::new(space, config).unwrap();
         for n in 1..=600 {
