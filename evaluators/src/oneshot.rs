@@ -10,10 +10,11 @@
 //! comma-separated numbers unless longer than 64 KiB, `KRIGOPT_OPTIONS` as JSON), and when stdout has chatter before the
 //! answer, its last non-empty line is tried too.
 
-use crate::process::{
-    check_x, describe_status, kill_group, lock, register_group, result_to_outputs,
-    spawn_stderr_drain, tail_suffix, unregister_group, wait_exited_until, StderrTail,
+use crate::process::child::{
+    describe_status, kill_group, lock, register_group, spawn_stderr_drain, tail_suffix,
+    unregister_group, wait_exited_until, StderrTail,
 };
+use crate::process::problem::{check_x, result_to_outputs};
 use crate::protocol::{parse_json_lenient, parse_special_float, EvaluateParams, EvaluateResult};
 use crate::{EvalContext, EvalError, Evaluator, EvaluatorFactory, Input, Problem, RunDefaults};
 use serde::Deserialize;
@@ -92,7 +93,7 @@ impl OneshotFactory {
         if config.command.trim().is_empty() {
             return Err("--exec-oneshot: the command is empty".into());
         }
-        let problem = crate::process::resolve_problem(
+        let problem = crate::process::problem::resolve_problem(
             Some(&config.inputs),
             config.outputs.as_deref(),
             None,

@@ -1,0 +1,270 @@
+//! `describe`: its size protocol, and the parsing and checking of the description JSON into a
+//! [`Problem`].
+
+use super::error::{c_buf_message, PluginError};
+use super::library::PluginLibrary;
+use crate::{Input, Problem, RunDefaults};
+use serde_json::Value;
+
+/// A description larger than this is refused rather than allocated (a corrupt size answer).
+const MAX_DESCRIPTION_BYTES: i64 = 64 << 20;
+
+/// The answer of `describe`: the raw JSON document and the [`Problem`] parsed from it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Described {
+    pub json: Value,
+    pub problem: Problem,
+}
+
+impl PluginLibrary {
+    /// Calls `describe` for `config` (JSON object text; "" → defaults) and validates the answer.
+    pub fn describe(&self, config: &str) -> Result<Described, PluginError> {
+        let c_config = self.config_cstring(config)?;
+        let path = &self.info.path;
+        let invalid = |what: String| PluginError::InvalidDescription {
+            path: path.clone(),
+            what,
+        };
+        let mut buf = vec![0u8; 4096];
+        // Ask, and ask again once with the size the plugin said it needs.
+        for attempt in 0..2 {
+            buf.fill(0);
+            let cap = buf.len() as i64;
+            // SAFETY: c_config is NUL-terminated; buf is valid for cap bytes.
+            let n = unsafe { (self.describe_fn)(c_config.as_ptr(), buf.as_mut_ptr().cast(), cap) };
+            if n < 0 {
+                let needed = n.checked_neg().unwrap_or(i64::MAX);
+                if needed > cap && needed <= MAX_DESCRIPTION_BYTES && attempt == 0 {
+                    // The SDK answers -(bytes needed) so the full message can be fetched.
+                    buf = vec![0u8; needed as usize];
+                    continue;
+                }
+                let message = c_buf_message(&buf);
+                let message = if message.is_empty() {
+                    format!("describe returned {n} without a message")
+                } else {
+                    message
+                };
+                return Err(PluginError::Config {
+                    path: path.clone(),
+                    message,
+                });
+            }
+            if n == 0 {
+                return Err(invalid(
+                    "describe returned 0, expected the number of bytes needed including the NUL"
+                        .into(),
+                ));
+            }
+            if n > MAX_DESCRIPTION_BYTES {
+                return Err(invalid(format!(
+                    "describe says it needs {n} bytes, more than the {MAX_DESCRIPTION_BYTES} accepted"
+                )));
+            }
+            if n > cap {
+                buf = vec![0u8; n as usize];
+                continue;
+            }
+            let text = &buf[..n as usize - 1];
+            if buf[n as usize - 1] != 0 || text.contains(&0) {
+                return Err(invalid(format!(
+                    "describe returned {n} but the text is not {} bytes followed by a NUL",
+                    n - 1
+                )));
+            }
+            let text = std::str::from_utf8(text)
+                .map_err(|e| invalid(format!("describe wrote text that is not UTF-8 ({e})")))?;
+            return parse_description(text).map_err(invalid);
+        }
+        Err(invalid(format!(
+            "describe asked for a larger buffer again after being given the {} bytes it asked for",
+            buf.len()
+        )))
+    }
+
+    /// Everything `krigopt plugin info` shows, as one JSON document: `path`, `abi`
+    /// ("1.0"), `flags` (names), `name`, `version`, `description` and `problem` (the
+    /// description JSON for `config`, as the plugin wrote it).
+    pub fn info_document(&self, config: &str) -> Result<Value, PluginError> {
+        let described = self.describe(config)?;
+        let i = &self.info;
+        Ok(serde_json::json!({
+            "path": i.path.display().to_string(),
+            "abi": format!("{}.{}", i.abi_major, i.abi_minor),
+            "flags": i.flag_names(),
+            "name": i.name,
+            "version": i.version,
+            "description": i.description,
+            "problem": described.json,
+        }))
+    }
+}
+
+/// Parses and checks a description JSON document (docs/plugin-abi.md), returning the message to put
+/// after "invalid problem description:" on failure.
+pub fn parse_description(text: &str) -> Result<Described, String> {
+    let json: Value = serde_json::from_str(text).map_err(|e| {
+        let start: String = text.chars().take(60).collect();
+        format!("describe returned text that is not JSON ({e}); it starts with {start:?}")
+    })?;
+    let doc = json
+        .as_object()
+        .ok_or_else(|| format!("expected a JSON object, found {}", kind(&json)))?;
+    for key in doc.keys() {
+        if !["inputs", "outputs", "stochastic", "run_defaults", "config"].contains(&key.as_str()) {
+            return Err(format!(
+                "unknown key `{key}`; known keys: inputs, outputs, stochastic, run_defaults, config"
+            ));
+        }
+    }
+    let inputs_v = doc
+        .get("inputs")
+        .and_then(Value::as_array)
+        .ok_or("expected an array `inputs`")?;
+    if inputs_v.is_empty() {
+        return Err("`inputs` is empty, expected at least one input".into());
+    }
+    let mut inputs = Vec::with_capacity(inputs_v.len());
+    for (i, v) in inputs_v.iter().enumerate() {
+        let name = v
+            .get("name")
+            .and_then(Value::as_str)
+            .ok_or_else(|| format!("inputs[{i}]: expected a string `name`"))?;
+        let bound = |key: &str| {
+            v.get(key)
+                .and_then(Value::as_f64)
+                .filter(|b| b.is_finite())
+                .ok_or_else(|| format!("inputs[{i}] ({name}): expected a finite number `{key}`"))
+        };
+        let (lower, upper) = (bound("lower")?, bound("upper")?);
+        if lower >= upper {
+            return Err(format!(
+                "inputs[{i}] ({name}): expected lower < upper, found lower = {lower}, upper = {upper}"
+            ));
+        }
+        if inputs.iter().any(|p: &Input| p.name == name) {
+            return Err(format!("inputs[{i}]: duplicate input name `{name}`"));
+        }
+        inputs.push(Input {
+            name: name.to_owned(),
+            lower,
+            upper,
+        });
+    }
+    let outputs_v = doc
+        .get("outputs")
+        .and_then(Value::as_array)
+        .ok_or("expected an array `outputs`")?;
+    if outputs_v.is_empty() {
+        return Err("`outputs` is empty, expected at least the objective".into());
+    }
+    let mut outputs = Vec::with_capacity(outputs_v.len());
+    for (i, v) in outputs_v.iter().enumerate() {
+        let name = v
+            .get("name")
+            .and_then(Value::as_str)
+            .ok_or_else(|| format!("outputs[{i}]: expected an object with a string `name`"))?;
+        outputs.push(name.to_owned());
+    }
+    if inputs.len() > i32::MAX as usize || outputs.len() > i32::MAX as usize {
+        return Err("too many inputs or outputs for the ABI's int32 sizes".into());
+    }
+    let stochastic = match doc.get("stochastic") {
+        None => false,
+        Some(v) => v
+            .as_bool()
+            .ok_or_else(|| format!("`stochastic`: expected true or false, found {}", kind(v)))?,
+    };
+    let run_defaults = match doc.get("run_defaults") {
+        None | Some(Value::Null) => RunDefaults::default(),
+        Some(v) => {
+            let m = v
+                .as_object()
+                .ok_or_else(|| format!("`run_defaults`: expected an object, found {}", kind(v)))?;
+            let get = |key: &str| -> Result<Option<usize>, String> {
+                match m.get(key) {
+                    None => Ok(None),
+                    Some(v) => v
+                        .as_u64()
+                        .and_then(|n| usize::try_from(n).ok())
+                        .map(Some)
+                        .ok_or_else(|| {
+                            format!(
+                                "`run_defaults.{key}`: expected a non-negative integer, found {v}"
+                            )
+                        }),
+                }
+            };
+            RunDefaults {
+                budget: get("budget")?,
+                initial: get("initial")?,
+                repeats: get("repeats")?,
+            }
+        }
+    };
+    let config = doc
+        .get("config")
+        .cloned()
+        .unwrap_or_else(|| Value::Object(Default::default()));
+    let problem = Problem {
+        inputs,
+        outputs,
+        stochastic,
+        run_defaults,
+        config,
+    };
+    Ok(Described { json, problem })
+}
+
+fn kind(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn description_parsing_checks_everything() {
+        let ok = r#"{"inputs":[{"name":"a","lower":0,"upper":1}],"outputs":[{"name":"J"},{"name":"ise"}],
+                    "stochastic":true,"run_defaults":{"budget":150,"initial":50,"repeats":10},"config":{"k":1}}"#;
+        let d = parse_description(ok).unwrap();
+        assert_eq!(d.problem.outputs, vec!["J", "ise"]);
+        assert!(d.problem.stochastic);
+        assert_eq!(d.problem.run_defaults.repeats, Some(10));
+        for (text, needle) in [
+            ("nope", "not JSON"),
+            ("[]", "expected a JSON object"),
+            (
+                r#"{"inputs":[],"outputs":[{"name":"y"}]}"#,
+                "`inputs` is empty",
+            ),
+            (
+                r#"{"inputs":[{"name":"a","lower":1,"upper":0}],"outputs":[{"name":"y"}]}"#,
+                "lower < upper",
+            ),
+            (
+                r#"{"inputs":[{"name":"a","lower":0}],"outputs":[{"name":"y"}]}"#,
+                "`upper`",
+            ),
+            (
+                r#"{"inputs":[{"name":"a","lower":0,"upper":1}],"outputs":[]}"#,
+                "`outputs` is empty",
+            ),
+            (
+                r#"{"inputs":[{"name":"a","lower":0,"upper":1}],"outputs":[{"name":"y"}],"extra":1}"#,
+                "unknown key `extra`",
+            ),
+        ] {
+            let e = parse_description(text).unwrap_err();
+            assert!(e.contains(needle), "{text}: {e}");
+        }
+    }
+}

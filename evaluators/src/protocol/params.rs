@@ -1,0 +1,226 @@
+//! The typed params and results of the methods: `initialize` of both directions, the exec
+//! methods (`evaluate`) and the declarations they carry.
+
+use super::codes::{PROTOCOL_VERSION, SUPPORTED_VERSIONS};
+use super::message::RpcError;
+use super::numbers::{lenient_f64, lenient_f64_option, lenient_f64_vec, Num};
+use serde::de::{self, Deserializer};
+use serde::ser::Serializer;
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::collections::BTreeMap;
+
+/// `{"versions":[1]}`: the versions a peer offers in `initialize`.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct VersionOffer {
+    pub versions: Vec<u32>,
+}
+
+/// `{"version":1}`: the version chosen in the `initialize` result.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct VersionChoice {
+    pub version: u32,
+}
+
+/// The highest version both sides speak; no offer means version 1 (docs/protocol.md: a driver that
+/// skips `initialize` gets version 1).
+pub fn negotiate_version(offer: Option<&VersionOffer>) -> Result<u32, RpcError> {
+    match offer {
+        None => Ok(PROTOCOL_VERSION),
+        Some(o) => o
+            .versions
+            .iter()
+            .copied()
+            .filter(|v| SUPPORTED_VERSIONS.contains(v))
+            .max()
+            .ok_or_else(|| RpcError::unsupported_version(&o.versions)),
+    }
+}
+
+/// A program's name and version (`engine`, `client`, `evaluator`).
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Software {
+    pub name: String,
+    #[serde(default)]
+    pub version: String,
+}
+
+impl Software {
+    /// This engine, as announced to workers and drivers.
+    pub fn krigopt() -> Self {
+        Software {
+            name: "krigopt".into(),
+            version: env!("CARGO_PKG_VERSION").into(),
+        }
+    }
+}
+
+/// `initialize` params of both directions: the engine sends `engine` and `options` to an exec
+/// worker; a serve driver sends `client`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InitializeParams {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub protocol: Option<VersionOffer>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub engine: Option<Software>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub client: Option<Software>,
+    /// The user's evaluator configuration, passed through untouched.
+    #[serde(default, skip_serializing_if = "Value::is_null")]
+    pub options: Value,
+}
+
+/// One input as declared on the wire (bounds read leniently so a typo'd `"inf"` bound reaches
+/// the bounds check with a clear message instead of failing to parse).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InputDecl {
+    pub name: String,
+    #[serde(with = "lenient_f64")]
+    pub lower: f64,
+    #[serde(with = "lenient_f64")]
+    pub upper: f64,
+}
+
+impl From<&crate::Input> for InputDecl {
+    fn from(i: &crate::Input) -> Self {
+        InputDecl {
+            name: i.name.clone(),
+            lower: i.lower,
+            upper: i.upper,
+        }
+    }
+}
+
+impl From<InputDecl> for crate::Input {
+    fn from(i: InputDecl) -> Self {
+        crate::Input {
+            name: i.name,
+            lower: i.lower,
+            upper: i.upper,
+        }
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct OutputDecl {
+    pub name: String,
+}
+
+/// A problem as declared on the wire: `{"inputs":[...], "outputs":[{"name":"J"}, ...]}`.
+/// `stochastic` is an optional extension (absent: the engine assumes seed-dependent results).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ProblemDecl {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inputs: Option<Vec<InputDecl>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outputs: Option<Vec<OutputDecl>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stochastic: Option<bool>,
+}
+
+/// `{"max_concurrency":N}`: how many `evaluate` requests a worker accepts at once.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Capabilities {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_concurrency: Option<usize>,
+}
+
+/// An exec worker's `initialize` result; every field is optional.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ExecInitializeResult {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub protocol: Option<VersionChoice>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub evaluator: Option<Software>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub problem: Option<ProblemDecl>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub capabilities: Option<Capabilities>,
+}
+
+/// `evaluate` params (also the one-shot stdin object).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvaluateParams {
+    pub trial: u64,
+    #[serde(default)]
+    pub replicate: u32,
+    #[serde(with = "lenient_f64_vec")]
+    pub x: Vec<f64>,
+    #[serde(default)]
+    pub seed: u64,
+}
+
+/// `evaluate` result. A model failure is data (`Failed`), not a JSON-RPC error.
+#[derive(Clone, Debug, PartialEq)]
+pub enum EvaluateResult {
+    Ok {
+        y: f64,
+        outputs: BTreeMap<String, f64>,
+    },
+    Failed {
+        message: String,
+    },
+}
+
+#[derive(Serialize, Deserialize)]
+struct RawEvaluateResult {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    status: Option<String>,
+    #[serde(
+        default,
+        with = "lenient_f64_option",
+        skip_serializing_if = "Option::is_none"
+    )]
+    y: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    outputs: Option<BTreeMap<String, Num>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    message: Option<String>,
+}
+
+impl Serialize for EvaluateResult {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let raw = match self {
+            EvaluateResult::Ok { y, outputs } => RawEvaluateResult {
+                status: Some("ok".into()),
+                y: Some(*y),
+                outputs: (!outputs.is_empty())
+                    .then(|| outputs.iter().map(|(k, v)| (k.clone(), Num(*v))).collect()),
+                message: None,
+            },
+            EvaluateResult::Failed { message } => RawEvaluateResult {
+                status: Some("failed".into()),
+                y: None,
+                outputs: None,
+                message: Some(message.clone()),
+            },
+        };
+        raw.serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for EvaluateResult {
+    /// `status` may be omitted when `y` is given (then it is a success); a failure's message
+    /// defaults to "failed".
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let raw = RawEvaluateResult::deserialize(d)?;
+        match raw.status.as_deref() {
+            Some("ok") | None => {
+                let y = raw.y.ok_or_else(|| de::Error::missing_field("y"))?;
+                let outputs = raw
+                    .outputs
+                    .unwrap_or_default()
+                    .into_iter()
+                    .map(|(k, v)| (k, v.0))
+                    .collect();
+                Ok(EvaluateResult::Ok { y, outputs })
+            }
+            Some("failed") => Ok(EvaluateResult::Failed {
+                message: raw.message.unwrap_or_else(|| "failed".into()),
+            }),
+            Some(other) => Err(de::Error::custom(format!(
+                "status must be \"ok\" or \"failed\", found {other:?}"
+            ))),
+        }
+    }
+}
