@@ -135,8 +135,8 @@ fn main() {
 
     let mut rows: Vec<(&str, f64)> = Vec::new();
     rows.push((
-        "direct Rust call  krigopt_testfns::functions::sphere(&x)",
-        measure(|i| krigopt_testfns::functions::sphere(&point(i))),
+        "direct Rust call  krigopt_functions::sphere(&x)",
+        measure(|i| krigopt_functions::sphere(&point(i))),
     ));
     rows.push((
         "built-in Evaluator::evaluate (Vec result)",

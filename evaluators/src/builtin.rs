@@ -1,5 +1,5 @@
-//! Built-in analytic evaluators (`--builtin NAME`): the functions of
-//! [`functions`] (the `krigopt_testfns::functions` source) behind the [`Evaluator`] traits, with no plugin in between.
+//! Built-in analytic evaluators (`--builtin NAME`): the functions of [`functions`] (the
+//! `krigopt-functions` crate) behind the [`Evaluator`] traits, with no plugin in between.
 //!
 //! They are cheap, deterministic and have known minima, which makes them the yardstick for the
 //! engine itself (strategy comparisons, regression tests, `docs/design.md` figures).
@@ -7,14 +7,10 @@
 use crate::{EvalError, Evaluator, EvaluatorFactory, Input, Problem, RunDefaults};
 use functions::{Spec, TestFunction};
 
-/// The test functions, compiled from the one source file of the `krigopt-testfns` crate.
-///
-/// Why a `#[path]` module instead of a dependency on the `krigopt-testfns` rlib: that rlib
-/// also carries the plugin's exported `krigopt_plugin_entry_v1` symbol, so any binary linking
-/// it together with another plugin's rlib (e.g. the microgrid's) fails with a duplicate
-/// symbol. Sharing the source keeps one definition of the functions without the symbol.
-#[path = "../../plugins/testfns/src/functions.rs"]
-pub mod functions;
+/// The test functions: the `krigopt-functions` crate, which the `testfns` plugin exports too.
+/// Not the `krigopt-testfns` crate itself: a plugin crate's rlib carries its exported
+/// `krigopt_plugin_entry_v1` symbol, and no library crate of the evaluators may depend on one.
+pub use krigopt_functions as functions;
 use std::sync::Arc;
 
 /// Why a built-in could not be made.

@@ -5,8 +5,8 @@ mod common;
 
 use krigopt_evaluators::plugin::{self, PluginError, PluginEvaluator};
 use krigopt_evaluators::{EvalError, Evaluator, EvaluatorFactory};
+use krigopt_functions::TestFunction;
 use krigopt_plugin::ffi::*;
-use krigopt_testfns::functions::TestFunction;
 use std::path::{Path, PathBuf};
 
 fn testfns() -> &'static plugin::PluginLibrary {
@@ -203,7 +203,7 @@ fn parallel_instances_on_worker_threads() {
                 for i in 0..200 {
                     let x = [t as f64 * 0.1, i as f64 * 0.01, -0.5];
                     let y = e.evaluate(&x, i).unwrap();
-                    assert!(close(y[0], krigopt_testfns::functions::rastrigin(&x)));
+                    assert!(close(y[0], krigopt_functions::rastrigin(&x)));
                 }
             });
         }

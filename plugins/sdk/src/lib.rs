@@ -110,9 +110,11 @@
 //!   symbol `krigopt_plugin_entry_v1` in your crate, and it is there in the rlib too (one rustc
 //!   run makes both crate types). A binary that depends on two plugin crates' rlibs fails to
 //!   link with "duplicate symbol: krigopt_plugin_entry_v1". Depend on a plugin's rlib only from
-//!   its own tests and benches; code that needs a plugin's model elsewhere should load the
-//!   cdylib, or share the model's source (the engine's built-ins include
-//!   `plugins/testfns/src/functions.rs` by `#[path]` for this reason).
+//!   tests and benches (a dev-dependency, one plugin per test binary); code that needs a
+//!   plugin's model elsewhere should load the cdylib, or put the model in a plain library crate
+//!   that the plugin only exports (as `krigopt-functions` is for the `testfns` plugin). No
+//!   library crate of the engine or the evaluators may depend on a plugin crate (docs/design.md,
+//!   "Dependency rules"; a test in `tests/` checks it with `cargo metadata`).
 //! - **Do not build the plugin with `panic = "abort"`.** The shims catch unwinding panics; an
 //!   aborting panic cannot be caught and takes the whole optimisation run down with it.
 //!

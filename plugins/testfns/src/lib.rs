@@ -2,8 +2,10 @@
 //!
 //! This crate is two things:
 //!
-//! 1. A library: [`functions`] holds branin, hartmann6, ackley, rastrigin, rosenbrock and sphere
-//!    with their boxes and known minima. The engine's `--builtin` evaluators call it directly.
+//! 1. A re-export: [`functions`] is the `krigopt-functions` crate (branin, hartmann6, ackley,
+//!    rastrigin, rosenbrock and sphere with their boxes and known minima), the model this plugin
+//!    exports. The engine's `--builtin` evaluators use that crate directly, never this one: a
+//!    plugin crate's rlib carries the exported `krigopt_plugin_entry_v1` symbol.
 //! 2. A worked example of a plugin written with the `krigopt-plugin` SDK: the cdylib built from
 //!    this crate (`libkrigopt_testfns.so`) exports the same functions through the C ABI. Read
 //!    the [`TestFns`] impl below top to bottom; it is everything a plugin needs.
@@ -30,7 +32,7 @@
 //!
 //! An unknown key is an error naming it and listing the known keys (docs/plugin-abi.md).
 
-pub mod functions;
+pub use krigopt_functions as functions;
 
 use functions::Spec;
 use krigopt_plugin::{config, export_plugin, Description, EvalFailure, Input, Plugin};

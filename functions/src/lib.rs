@@ -1,7 +1,8 @@
 //! Classic analytic test functions for global optimisation, with their boxes and known minima.
 //!
 //! These are the `--builtin` functions of the CLI (docs/cli.md) and the functions of the `testfns`
-//! plugin. All are minimised. Boxes and minima are the usual ones from the literature (e.g. the
+//! plugin, which both depend on this crate. It is a plain library (no cdylib, no plugin SDK), so
+//! any crate may use it without linking a plugin's exported symbol. All are minimised. Boxes and minima are the usual ones from the literature (e.g. the
 //! Surjanovic & Bingham "Virtual Library of Simulation Experiments" definitions):
 //!
 //! | function     | box               | dim      | minimum     | at                                   |
