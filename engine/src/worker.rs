@@ -8,11 +8,11 @@
 //! worker and the run goes on, at the price of one JSON line each way per evaluation.
 
 use krigopt_evaluators::protocol::{
-    method, negotiate_version, parse_params, run_server, Capabilities, EvaluateParams,
-    EvaluateResult, ExecInitializeResult, InitializeParams, OutputDecl, ProblemDecl, Request,
-    RpcError, Software, VersionChoice,
+    method, negotiate_version, parse_params, run_server, Capabilities, EvaluateBatchParams,
+    EvaluateBatchResult, EvaluateParams, EvaluateResult, ExecInitializeResult, InitializeParams,
+    OutputDecl, ProblemDecl, Request, RpcError, Software, TraceParams, TraceResult, VersionChoice,
 };
-use krigopt_evaluators::{EvalContext, EvalError, Evaluator, EvaluatorFactory};
+use krigopt_evaluators::{EvalContext, EvalError, Evaluator, EvaluatorFactory, Job, Problem};
 use serde_json::Value;
 use std::io::{self, BufRead, Write};
 
@@ -51,19 +51,38 @@ impl<'b> Worker<'b> {
             method::INITIALIZE => self.initialize(req),
             method::EVALUATE => {
                 let p: EvaluateParams = parse_params(&req.params)?;
-                if self.factory.is_none() {
-                    self.factory = Some(self.build_factory(&serde_json::Map::new())?);
-                }
-                let factory = self.factory.as_deref().ok_or_else(|| {
-                    RpcError::internal("the evaluator could not be built".to_string())
-                })?;
-                let result = evaluate(factory, &mut self.instance, &p)?;
-                serde_json::to_value(&result)
-                    .map_err(|e| RpcError::internal(format!("result not serialisable: {e}")))
+                let (factory, instance) = self.parts()?;
+                to_json(&evaluate(factory, instance, &p)?)
+            }
+            method::EVALUATE_BATCH => {
+                let p: EvaluateBatchParams = parse_params(&req.params)?;
+                let (factory, instance) = self.parts()?;
+                to_json(&evaluate_batch(factory, instance, &p)?)
+            }
+            method::TRACE => {
+                let p: TraceParams = parse_params(&req.params)?;
+                let (factory, instance) = self.parts()?;
+                to_json(&trace(factory, instance, &p)?)
             }
             method::SHUTDOWN => Ok(Value::Null),
             other => Err(RpcError::method_not_found(other)),
         }
+    }
+
+    /// The factory (built with default options if no `initialize` came first) and the
+    /// instance slot.
+    #[allow(clippy::type_complexity)]
+    fn parts(
+        &mut self,
+    ) -> Result<(&dyn EvaluatorFactory, &mut Option<Box<dyn Evaluator>>), RpcError> {
+        if self.factory.is_none() {
+            self.factory = Some(self.build_factory(&serde_json::Map::new())?);
+        }
+        let factory = self
+            .factory
+            .as_deref()
+            .ok_or_else(|| RpcError::internal("the evaluator could not be built".to_string()))?;
+        Ok((factory, &mut self.instance))
     }
 
     fn build_factory(
@@ -100,49 +119,61 @@ impl<'b> Worker<'b> {
                         .collect(),
                 ),
                 stochastic: None,
+                traces: (!problem.traces.is_empty()).then(|| problem.traces.clone()),
             }),
             capabilities: Some(Capabilities {
                 max_concurrency: Some(1),
+                batch: factory.native_batch().then_some(true),
+                traces: (!problem.traces.is_empty()).then_some(true),
             }),
         };
         self.factory = Some(factory);
         self.instance = None;
-        serde_json::to_value(&result)
-            .map_err(|e| RpcError::internal(format!("result not serialisable: {e}")))
+        to_json(&result)
     }
 }
 
-/// One `evaluate` request on `factory`'s evaluator (created on first use, recreated after a
-/// fatal error): a model failure is an `EvaluateResult::Failed`, not an RPC error. Shared by
-/// the worker and by `krigopt serve --plugin`.
-pub fn evaluate(
-    factory: &dyn EvaluatorFactory,
-    instance: &mut Option<Box<dyn Evaluator>>,
-    p: &EvaluateParams,
-) -> Result<EvaluateResult, RpcError> {
-    let problem = factory.problem();
-    if p.x.len() != problem.inputs.len() {
+fn to_json<T: serde::Serialize>(result: &T) -> Result<Value, RpcError> {
+    serde_json::to_value(result)
+        .map_err(|e| RpcError::internal(format!("result not serialisable: {e}")))
+}
+
+/// `x` must have one value per input; `what` names it in the message (`x`, `jobs[2].x`).
+fn check_x(problem: &Problem, x: &[f64], what: &str) -> Result<(), RpcError> {
+    if x.len() != problem.inputs.len() {
         return Err(RpcError::invalid_params(format!(
-            "x has {} values, the problem has {} inputs",
-            p.x.len(),
+            "{what} has {} values, the problem has {} inputs",
+            x.len(),
             problem.inputs.len()
         )));
     }
+    Ok(())
+}
+
+/// The evaluator instance, created on first use and after a fatal error.
+fn instance<'a>(
+    factory: &dyn EvaluatorFactory,
+    instance: &'a mut Option<Box<dyn Evaluator>>,
+) -> Result<&'a mut Box<dyn Evaluator>, RpcError> {
     if instance.is_none() {
         let inst = factory
             .create()
             .map_err(|e| RpcError::internal(format!("cannot create the evaluator: {e}")))?;
         *instance = Some(inst);
     }
-    let ctx = EvalContext {
-        trial: p.trial,
-        replicate: p.replicate,
-    };
-    let result = match instance.as_mut() {
-        Some(inst) => inst.evaluate_ctx(&p.x, p.seed, &ctx),
-        None => Err(EvalError::Fatal("no evaluator instance".into())),
-    };
-    Ok(match result {
+    instance
+        .as_mut()
+        .ok_or_else(|| RpcError::internal("no evaluator instance"))
+}
+
+/// One evaluator result as an `evaluate` result: a model failure is `Failed`, not an RPC
+/// error; a fatal error also drops the instance (the next request makes a fresh one).
+fn to_result(
+    problem: &Problem,
+    result: Result<Vec<f64>, EvalError>,
+    fatal: &mut bool,
+) -> EvaluateResult {
+    match result {
         Ok(values) => match values.first() {
             Some(y) if y.is_finite() => EvaluateResult::Ok {
                 y: *y,
@@ -162,13 +193,113 @@ pub fn evaluate(
             },
         },
         Err(e) => {
-            if matches!(e, EvalError::Fatal(_)) {
-                // Unusable now; the next evaluate makes a fresh instance.
-                *instance = None;
-            }
+            *fatal |= matches!(e, EvalError::Fatal(_));
             EvaluateResult::Failed {
                 message: e.to_string(),
             }
         }
+    }
+}
+
+/// One `evaluate_batch` request: every job in one [`Evaluator::evaluate_batch`] call (the
+/// evaluator's native batch where it has one), one result per job.
+pub fn evaluate_batch(
+    factory: &dyn EvaluatorFactory,
+    slot: &mut Option<Box<dyn Evaluator>>,
+    p: &EvaluateBatchParams,
+) -> Result<EvaluateBatchResult, RpcError> {
+    let problem = factory.problem();
+    for (k, j) in p.jobs.iter().enumerate() {
+        check_x(problem, &j.x, &format!("jobs[{k}].x"))?;
+    }
+    let jobs: Vec<Job<'_>> = p
+        .jobs
+        .iter()
+        .map(|j| Job {
+            x: &j.x,
+            seed: j.seed,
+            ctx: EvalContext {
+                trial: j.trial,
+                replicate: j.replicate,
+            },
+        })
+        .collect();
+    let results = instance(factory, slot)?.evaluate_batch(&jobs);
+    let mut fatal = false;
+    let results = results
+        .into_iter()
+        .map(|r| to_result(problem, r, &mut fatal))
+        .collect();
+    if fatal {
+        *slot = None;
+    }
+    Ok(EvaluateBatchResult { results })
+}
+
+/// One `trace` request: the evaluator's traces as named columns, and the evaluation's
+/// outputs; a failure is `Failed`, not an RPC error.
+pub fn trace(
+    factory: &dyn EvaluatorFactory,
+    slot: &mut Option<Box<dyn Evaluator>>,
+    p: &TraceParams,
+) -> Result<TraceResult, RpcError> {
+    let problem = factory.problem();
+    check_x(problem, &p.x, "x")?;
+    if p.every == 0 {
+        return Err(RpcError::invalid_params(
+            "every: expected a whole number ≥ 1, found 0",
+        ));
+    }
+    let every = usize::try_from(p.every).unwrap_or(usize::MAX);
+    let r = instance(factory, slot)?.trace(&p.x, p.seed, every);
+    Ok(match r {
+        Ok(t) => {
+            let mut fatal = false;
+            let (y, outputs) = match t.outputs.map(|o| to_result(problem, Ok(o), &mut fatal)) {
+                Some(EvaluateResult::Ok { y, outputs }) => (Some(y), outputs),
+                _ => (None, Default::default()),
+            };
+            TraceResult::Ok {
+                columns: t
+                    .columns
+                    .into_iter()
+                    .map(|c| (c.spec.name, c.values))
+                    .collect(),
+                y,
+                outputs,
+            }
+        }
+        Err(e) => {
+            if matches!(e, EvalError::Fatal(_)) {
+                *slot = None;
+            }
+            TraceResult::Failed {
+                message: e.to_string(),
+            }
+        }
     })
+}
+
+/// One `evaluate` request on `factory`'s evaluator (created on first use, recreated after a
+/// fatal error): a model failure is an `EvaluateResult::Failed`, not an RPC error. Shared by
+/// the worker and by `krigopt serve --plugin`.
+pub fn evaluate(
+    factory: &dyn EvaluatorFactory,
+    slot: &mut Option<Box<dyn Evaluator>>,
+    p: &EvaluateParams,
+) -> Result<EvaluateResult, RpcError> {
+    let problem = factory.problem();
+    check_x(problem, &p.x, "x")?;
+    let ctx = EvalContext {
+        trial: p.trial,
+        replicate: p.replicate,
+    };
+    let r = instance(factory, slot)?.evaluate_ctx(&p.x, p.seed, &ctx);
+    let mut fatal = false;
+    let result = to_result(problem, r, &mut fatal);
+    if fatal {
+        // Unusable now; the next request makes a fresh instance.
+        *slot = None;
+    }
+    Ok(result)
 }

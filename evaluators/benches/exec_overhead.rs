@@ -128,6 +128,7 @@ fn main() {
         stochastic: false,
         run_defaults: RunDefaults::default(),
         config: json!({}),
+        traces: Vec::new(),
     };
 
     println!("exec overhead, {DIM}-D sphere objective (best of rounds)\n");

@@ -64,7 +64,7 @@ static int32_t ev(krigopt_instance *i, const double *x, int32_t n_in, uint64_t s
     return KRIGOPT_OK;
 }
 static const krigopt_plugin_v1 T = {sizeof(krigopt_plugin_v1), 1, 0, 0u, "confined", "0", "x",
-                                    d, cr, de, ev};
+                                    d, cr, de, ev, NULL, NULL};
 int32_t krigopt_plugin_entry_v1(const krigopt_host *h, const krigopt_plugin_v1 **out) {
     if (h == NULL || out == NULL) return KRIGOPT_BAD_ARGUMENT;
     if (h->abi_major != 1) return KRIGOPT_INCOMPATIBLE;

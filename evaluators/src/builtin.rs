@@ -64,6 +64,7 @@ impl BuiltinFactory {
             stochastic: false,
             run_defaults: RunDefaults::default(),
             config: serde_json::json!({"function": spec.function.name(), "dim": spec.dim}),
+            traces: Vec::new(),
         };
         BuiltinFactory {
             spec,
@@ -167,6 +168,30 @@ mod tests {
         assert_eq!(
             builtin("hartmann6", None).unwrap().known_minimum(),
             -3.32237
+        );
+    }
+
+    /// Built-ins take the trait's defaults: a batch is the loop of single calls (no native
+    /// batch), and there are no traces.
+    #[test]
+    fn batches_loop_and_there_are_no_traces() {
+        let f = builtin("rosenbrock", Some(3)).unwrap();
+        assert!(!f.native_batch() && EvaluatorFactory::problem(&f).traces.is_empty());
+        let mut e = f.evaluator();
+        let xs = [[1.0, 1.0, 1.0], [0.0, 0.0, 0.0], [2.0, -1.0, 0.5]];
+        let jobs: Vec<crate::Job<'_>> = xs
+            .iter()
+            .map(|x| crate::Job {
+                x,
+                seed: 0,
+                ctx: crate::EvalContext::default(),
+            })
+            .collect();
+        let r = e.evaluate_batch(&jobs);
+        assert_eq!(r, xs.map(|x| Ok(vec![functions::rosenbrock(&x)])));
+        assert_eq!(r[0], Ok(vec![0.0]));
+        assert!(
+            matches!(e.trace(&xs[0], 0, 1), Err(EvalError::Failed(m)) if m.contains("no traces"))
         );
     }
 }

@@ -4,6 +4,13 @@
 //! named outputs) and calls [`Evaluator::evaluate`] with a point in user units and a seed.
 //! Hosts implement the trait for dynamic-library plugins (`plugin`), long-lived or one-shot
 //! external processes (`process`, `oneshot`) and cheap analytic functions (`builtin`).
+//!
+//! Two optional capabilities (plugin ABI 1.1, protocol `evaluate_batch` / `trace`):
+//! [`Evaluator::evaluate_batch`] takes many (x, seed) jobs at once, a trial's replicates above
+//! all, so an evaluator that can simulate them together (the microgrid's SIMD lanes) does; and
+//! [`Evaluator::trace`] returns the named time series of one evaluation that the problem
+//! declares in [`Problem::traces`]. Every host implements both: natively where the evaluator
+//! offers them, else the defaults (a loop of single calls; "no traces").
 
 use serde::{Deserialize, Serialize};
 
@@ -33,8 +40,18 @@ pub struct RunDefaults {
     pub repeats: Option<usize>,
 }
 
+/// One named time series an evaluator can record for an evaluation (plugin ABI 1.1 `traces`,
+/// protocol `problem.traces`), e.g. `{"name":"df","unit":"Hz"}`.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TraceSpec {
+    pub name: String,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unit: Option<String>,
+}
+
 /// What an evaluator optimizes: its inputs, its outputs (`outputs[0]` is the objective, the
-/// rest are observations), and whether results depend on the seed.
+/// rest are observations), whether results depend on the seed, and the time series
+/// [`Evaluator::trace`] can record (empty: none).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Problem {
     pub inputs: Vec<Input>,
@@ -44,6 +61,10 @@ pub struct Problem {
     pub run_defaults: RunDefaults,
     /// The evaluator's effective configuration (defaults filled in), kept for the record.
     pub config: serde_json::Value,
+    /// The traces [`Evaluator::trace`] records, in column order; by convention the first is
+    /// time. Empty when the evaluator records none (and absent from older JSON).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub traces: Vec<TraceSpec>,
 }
 
 impl Problem {
@@ -81,6 +102,65 @@ pub struct EvalContext {
     pub replicate: u32,
 }
 
+/// One job of [`Evaluator::evaluate_batch`]: a point (user units), its seed, and the trial and
+/// replicate it belongs to.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Job<'a> {
+    pub x: &'a [f64],
+    pub seed: u64,
+    pub ctx: EvalContext,
+}
+
+/// One recorded time series of a [`Trace`]: its declaration and its values.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TraceColumn {
+    pub spec: TraceSpec,
+    pub values: Vec<f64>,
+}
+
+/// The time series of one evaluation ([`Evaluator::trace`]): one column per declared trace, in
+/// the order of [`Problem::traces`], all of the same length, and the evaluation's outputs when
+/// the evaluator reported them (a plugin always does; an exec worker may not).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Trace {
+    pub columns: Vec<TraceColumn>,
+    pub outputs: Option<Vec<f64>>,
+}
+
+impl Trace {
+    /// Samples per column.
+    pub fn len(&self) -> usize {
+        self.columns.first().map_or(0, |c| c.values.len())
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The values of the column called `name`.
+    pub fn column(&self, name: &str) -> Option<&[f64]> {
+        self.columns
+            .iter()
+            .find(|c| c.spec.name == name)
+            .map(|c| c.values.as_slice())
+    }
+
+    /// Builds a trace from row-major samples (`rows.len()` a multiple of `specs.len()`), as a
+    /// host receives them.
+    pub fn from_rows(specs: &[TraceSpec], rows: &[f64], outputs: Option<Vec<f64>>) -> Trace {
+        let width = specs.len().max(1);
+        let columns = specs
+            .iter()
+            .enumerate()
+            .map(|(k, spec)| TraceColumn {
+                spec: spec.clone(),
+                values: rows.iter().skip(k).step_by(width).copied().collect(),
+            })
+            .collect();
+        Trace { columns, outputs }
+    }
+}
+
 /// One evaluator instance. Instances are used from one thread at a time; parallel workers each
 /// get their own from an [`EvaluatorFactory`].
 pub trait Evaluator: Send {
@@ -100,6 +180,33 @@ pub trait Evaluator: Send {
         let _ = ctx;
         self.evaluate(x, seed)
     }
+
+    /// Evaluates several jobs, one result per job in order, each equal to what
+    /// [`Evaluator::evaluate_ctx`] gives for it (bit for bit). The default is that loop; an
+    /// evaluator with a native batch ([`Evaluator::native_batch`]) runs them in one call.
+    fn evaluate_batch(&mut self, jobs: &[Job<'_>]) -> Vec<Result<Vec<f64>, EvalError>> {
+        jobs.iter()
+            .map(|j| self.evaluate_ctx(j.x, j.seed, &j.ctx))
+            .collect()
+    }
+
+    /// Whether [`Evaluator::evaluate_batch`] is more than the loop of single calls, i.e. worth
+    /// handing a trial's replicates to one instance at once instead of spreading them over
+    /// workers.
+    fn native_batch(&self) -> bool {
+        false
+    }
+
+    /// Evaluates `x` with `seed` and records the problem's [`traces`](Problem::traces) of that
+    /// evaluation, keeping every `every`-th sample (≥ 1) of the evaluator's own sampling
+    /// (documented by the evaluator; the microgrid: one accepted 0.01 s step). The default is an
+    /// error: the evaluator records no traces.
+    fn trace(&mut self, x: &[f64], seed: u64, every: usize) -> Result<Trace, EvalError> {
+        let _ = (x, seed, every);
+        Err(EvalError::Failed(
+            "this evaluator records no traces (its problem declares none)".into(),
+        ))
+    }
 }
 
 /// Builds independent evaluator instances, one per worker.
@@ -110,6 +217,12 @@ pub trait EvaluatorFactory: Send + Sync {
     /// How many instances may evaluate concurrently (1 when the evaluator forbids parallelism).
     fn max_parallel(&self) -> usize {
         usize::MAX
+    }
+    /// Whether the instances have a native [`Evaluator::evaluate_batch`] (see
+    /// [`Evaluator::native_batch`]); the run loop then gives a trial's replicates to one
+    /// instance as one batch.
+    fn native_batch(&self) -> bool {
+        false
     }
     /// The run is stopping (a signal): end evaluations in flight if that is possible. Exec
     /// pools shut their workers down; in-process evaluators cannot be stopped, and finish.

@@ -103,6 +103,9 @@ impl OneshotFactory {
         let problem = Problem {
             stochastic: config.stochastic,
             run_defaults: RunDefaults::default(),
+            // One process per evaluation answers with outputs only: no traces, and batches are
+            // the trait's loop of single runs.
+            traces: Vec::new(),
             ..problem
         };
         Ok(OneshotFactory {

@@ -43,8 +43,10 @@ fn rust_plugin_negotiates_and_matches_the_analytic_functions() {
     let lib = testfns();
     let info = lib.info();
     assert_eq!(info.name, "testfns");
-    assert_eq!((info.abi_major, info.abi_minor), (1, 0));
-    assert_eq!(info.struct_size as usize, KRIGOPT_PLUGIN_V1_0_SIZE);
+    assert_eq!((info.abi_major, info.abi_minor), (1, 1));
+    assert_eq!(info.struct_size as usize, KRIGOPT_PLUGIN_V1_1_SIZE);
+    // An SDK plugin that switches on neither 1.1 entry offers neither: the host loops.
+    assert!(!info.batch && !info.trace);
     assert!(info.parallel(), "flags {:?}", info.flag_names());
     assert!(info.path.is_absolute());
 
@@ -82,7 +84,8 @@ fn info_document_for_plugin_info() {
     let doc = testfns()
         .info_document(r#"{"function":"hartmann6"}"#)
         .unwrap();
-    assert_eq!(doc["abi"], "1.0");
+    assert_eq!(doc["abi"], "1.1");
+    assert_eq!(doc["entries"], serde_json::json!([]));
     assert_eq!(doc["name"], "testfns");
     assert_eq!(
         doc["flags"],
@@ -92,7 +95,7 @@ fn info_document_for_plugin_info() {
     assert_eq!(doc["problem"]["config"]["function"], "hartmann6");
     let text = testfns().info().to_string();
     assert!(
-        text.contains("abi:         1.0") && text.contains("name:        testfns"),
+        text.contains("abi:         1.1\n") && text.contains("name:        testfns"),
         "{text}"
     );
     let spec = common::testfns_cdylib(false);
@@ -341,7 +344,7 @@ static int32_t tiny_evaluate(krigopt_instance *i, const double *x, int32_t n_in,
 static const krigopt_plugin_v1 TABLE = {
     TABLE_SIZE, TABLE_MAJOR, KRIGOPT_ABI_MINOR, FLAGS,
     PLUGIN_NAME, "1.2.3", "a tiny test plugin",
-    tiny_describe, tiny_create, tiny_destroy, tiny_evaluate,
+    tiny_describe, tiny_create, tiny_destroy, tiny_evaluate, NULL, NULL,
 };
 
 int32_t ENTRY_NAME(const krigopt_host *host, const krigopt_plugin_v1 **out);

@@ -15,6 +15,10 @@ Options (the `[evaluator]` table / `--set key=value`, sent in `initialize`):
   sleep           seconds to sleep per evaluation, to mimic an expensive simulator (default 0)
   max_concurrency requests this worker accepts at once; > 1 evaluates on threads (default 1)
   report_pid      add an observation "pid" (the worker's process id) to every result
+  batch           declare "capabilities":{"batch":true} and answer evaluate_batch (default false)
+  traces          declare problem.traces and "capabilities":{"traces":true} and answer trace:
+                  the function along the segment from the box centre to x, 11 samples of
+                  "s" (0..1) and "f" (noise-free value there; the last is f(x)) (default false)
 """
 import json
 import math
@@ -90,38 +94,100 @@ def initialize(params):
     outputs = [{"name": "f"}]
     if opts.get("report_pid"):
         outputs.append({"name": "pid"})
+    state["bounds"] = [(lo, hi) for _, lo, hi in inputs(dim)]
     print("%s: initialized %s in %d-D, max_concurrency %d" % (NAME, name, dim, conc), file=sys.stderr)
+    problem = {
+        "inputs": [{"name": n, "lower": lo, "upper": hi} for n, lo, hi in inputs(dim)],
+        "outputs": outputs,
+        "stochastic": float(opts.get("noise", 0)) > 0,
+    }
+    capabilities = {"max_concurrency": conc}
+    if opts.get("batch"):
+        capabilities["batch"] = True
+    if opts.get("traces"):
+        problem["traces"] = [{"name": "s"}, {"name": "f"}]
+        capabilities["traces"] = True
     return {
         "protocol": {"version": 1},
         "evaluator": {"name": NAME, "version": VERSION},
-        "problem": {
-            "inputs": [{"name": n, "lower": lo, "upper": hi} for n, lo, hi in inputs(dim)],
-            "outputs": outputs,
-            "stochastic": float(opts.get("noise", 0)) > 0,
-        },
-        "capabilities": {"max_concurrency": conc},
+        "problem": problem,
+        "capabilities": capabilities,
     }
 
 
-def evaluate(id_, params):
-    x = params.get("x")
+def check_x(id_, x, what="x"):
+    """The x of a request as floats, or None after answering with INVALID_PARAMS."""
     if not isinstance(x, list) or len(x) != state["dim"]:
         n = len(x) if isinstance(x, list) else 0
-        error(id_, -32602, "x has %d values, the problem has %d inputs" % (n, state["dim"]))
-        return
+        error(id_, -32602, "%s has %d values, the problem has %d inputs" % (what, n, state["dim"]))
+        return None
+    return [float("nan") if v is None else float(v) for v in x]
+
+
+def result_for(x, seed):
+    """The evaluate result for one point (a model failure is data)."""
     opts = state["options"]
-    x = [float("nan") if v is None else float(v) for v in x]
     delay = float(opts.get("sleep", 0))
     if delay > 0:
         time.sleep(delay)
-    y = state["func"](x)
+    try:
+        y = state["func"](x)
+    except Exception as e:
+        return {"status": "failed", "message": "%s: %s" % (type(e).__name__, e)}
     noise = float(opts.get("noise", 0))
     if noise > 0:
-        y += random.Random(int(params.get("seed", 0))).gauss(0.0, noise)
+        y += random.Random(int(seed)).gauss(0.0, noise)
     outputs = {}
     if opts.get("report_pid"):
         outputs["pid"] = os.getpid()
-    reply(id_, {"status": "ok", "y": finite_or_none(y), "outputs": outputs})
+    return {"status": "ok", "y": finite_or_none(y), "outputs": outputs}
+
+
+def evaluate_batch(id_, params):
+    """All jobs in one request; each result is what `evaluate` answers for that job."""
+    jobs = params.get("jobs")
+    if not isinstance(jobs, list):
+        error(id_, -32602, "jobs: expected an array")
+        return
+    xs = []
+    for k, job in enumerate(jobs):
+        x = check_x(id_, job.get("x") if isinstance(job, dict) else None, "jobs[%d].x" % k)
+        if x is None:
+            return
+        xs.append((x, job.get("seed", 0)))
+    print("%s: evaluate_batch of %d jobs" % (NAME, len(xs)), file=sys.stderr)
+    reply(id_, {"results": [result_for(x, seed) for x, seed in xs]})
+
+
+def trace(id_, params):
+    """The function along the segment from the box centre to x: 11 samples, every `every`-th."""
+    x = check_x(id_, params.get("x"))
+    if x is None:
+        return
+    every = int(params.get("every", 1))
+    if every < 1:
+        error(id_, -32602, "every: expected a whole number >= 1, found %d" % every)
+        return
+    centre = [(lo + hi) / 2 for lo, hi in state["bounds"]]
+    s_col, f_col = [], []
+    for k in range(0, 11, every):
+        s = k / 10
+        p = [c + s * (v - c) for c, v in zip(centre, x)]
+        s_col.append(s)
+        f_col.append(finite_or_none(state["func"](p)))
+    result = result_for(x, params.get("seed", 0))
+    if result["status"] != "ok":
+        reply(id_, result)
+        return
+    result["columns"] = {"s": s_col, "f": f_col}
+    reply(id_, result)
+
+
+def evaluate(id_, params):
+    x = check_x(id_, params.get("x"))
+    if x is None:
+        return
+    reply(id_, result_for(x, params.get("seed", 0)))
 
 
 def handle(msg):
@@ -136,6 +202,10 @@ def handle(msg):
                 state["pool"].submit(evaluate_safely, id_, params)
             else:
                 evaluate_safely(id_, params)
+        elif method == "evaluate_batch" and state["options"].get("batch"):
+            evaluate_batch(id_, params)
+        elif method == "trace" and state["options"].get("traces"):
+            trace(id_, params)
         elif method == "shutdown":
             reply(id_, None)
         else:

@@ -40,7 +40,7 @@ fn testfns_info_shows_abi_flags_and_description() {
     );
     assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
     let doc = stdout_json(&out);
-    assert_eq!(doc["abi"], "1.0");
+    assert_eq!(doc["abi"], "1.1");
     assert_eq!(doc["name"], "testfns");
     assert!(doc["version"].as_str().is_some_and(|v| !v.is_empty()));
     let flags: Vec<&str> = doc["flags"]
@@ -55,7 +55,7 @@ fn testfns_info_shows_abi_flags_and_description() {
     // The human summary on stderr.
     let err = stderr_text(&out);
     assert!(
-        err.contains("abi:") && err.contains("1.0") && err.contains("flags:"),
+        err.contains("abi:") && err.contains("1.1") && err.contains("flags:"),
         "{err}"
     );
 
@@ -262,7 +262,7 @@ static int32_t e(krigopt_instance *i, const double *x, int32_t n_in, uint64_t se
 }}
 static const krigopt_plugin_v1 T = {{
     sizeof(krigopt_plugin_v1), {abi_major}, 0, 0, "broken", "0.0.1", "a test library",
-    d, c, x, e,
+    d, c, x, e, NULL, NULL,
 }};
 int32_t {entry_name}(const krigopt_host *host, const krigopt_plugin_v1 **out) {{
     (void)host;

@@ -279,6 +279,7 @@ mod tests {
             stochastic: false,
             run_defaults: RunDefaults::default(),
             config: Value::Null,
+            traces: Vec::new(),
         }
     }
 

@@ -3,7 +3,7 @@
 
 use super::error::{c_buf_message, PluginError};
 use super::library::PluginLibrary;
-use crate::{Input, Problem, RunDefaults};
+use crate::{Input, Problem, RunDefaults, TraceSpec};
 use serde_json::Value;
 
 /// A description larger than this is refused rather than allocated (a corrupt size answer).
@@ -74,7 +74,10 @@ impl PluginLibrary {
             }
             let text = std::str::from_utf8(text)
                 .map_err(|e| invalid(format!("describe wrote text that is not UTF-8 ({e})")))?;
-            return parse_description(text).map_err(invalid);
+            let mut described = parse_description(text).map_err(invalid)?;
+            self.reconcile_traces(&mut described.problem)
+                .map_err(invalid)?;
+            return Ok(described);
         }
         Err(invalid(format!(
             "describe asked for a larger buffer again after being given the {} bytes it asked for",
@@ -82,15 +85,31 @@ impl PluginLibrary {
         )))
     }
 
+    /// The traces a host can ask for: none at a negotiated minor 0 (a 1.0 table has no trace
+    /// entry, whatever its description says); at 1.1 the declared ones, which need the entry.
+    fn reconcile_traces(&self, problem: &mut Problem) -> Result<(), String> {
+        if self.info.abi_minor == 0 {
+            problem.traces.clear();
+        } else if !problem.traces.is_empty() && self.trace_fn.is_none() {
+            return Err(format!(
+                "declares {} traces but its function table has no `trace` entry",
+                problem.traces.len()
+            ));
+        }
+        Ok(())
+    }
+
     /// Everything `krigopt plugin info` shows, as one JSON document: `path`, `abi`
-    /// ("1.0"), `flags` (names), `name`, `version`, `description` and `problem` (the
-    /// description JSON for `config`, as the plugin wrote it).
+    /// ("1.1"), `entries` (the ABI 1.1 entries offered: `evaluate_batch`, `trace`), `flags`
+    /// (names), `name`, `version`, `description` and `problem` (the description JSON for
+    /// `config`, as the plugin wrote it).
     pub fn info_document(&self, config: &str) -> Result<Value, PluginError> {
         let described = self.describe(config)?;
         let i = &self.info;
         Ok(serde_json::json!({
             "path": i.path.display().to_string(),
             "abi": format!("{}.{}", i.abi_major, i.abi_minor),
+            "entries": i.entries_1_1(),
             "flags": i.flag_names(),
             "name": i.name,
             "version": i.version,
@@ -111,9 +130,19 @@ pub fn parse_description(text: &str) -> Result<Described, String> {
         .as_object()
         .ok_or_else(|| format!("expected a JSON object, found {}", kind(&json)))?;
     for key in doc.keys() {
-        if !["inputs", "outputs", "stochastic", "run_defaults", "config"].contains(&key.as_str()) {
+        if ![
+            "inputs",
+            "outputs",
+            "stochastic",
+            "run_defaults",
+            "config",
+            "traces",
+        ]
+        .contains(&key.as_str())
+        {
             return Err(format!(
-                "unknown key `{key}`; known keys: inputs, outputs, stochastic, run_defaults, config"
+                "unknown key `{key}`; known keys: inputs, outputs, stochastic, run_defaults, \
+                 config, traces"
             ));
         }
     }
@@ -206,14 +235,63 @@ pub fn parse_description(text: &str) -> Result<Described, String> {
         .get("config")
         .cloned()
         .unwrap_or_else(|| Value::Object(Default::default()));
+    let traces = match doc.get("traces") {
+        None | Some(Value::Null) => Vec::new(),
+        Some(v) => parse_traces(v)?,
+    };
     let problem = Problem {
         inputs,
         outputs,
         stochastic,
         run_defaults,
         config,
+        traces,
     };
     Ok(Described { json, problem })
+}
+
+/// `"traces":[{"name":"t","unit":"s"}, ...]` (ABI 1.1): unique non-empty names, optional units.
+fn parse_traces(v: &Value) -> Result<Vec<TraceSpec>, String> {
+    let items = v
+        .as_array()
+        .ok_or_else(|| format!("`traces`: expected an array, found {}", kind(v)))?;
+    let mut traces: Vec<TraceSpec> = Vec::with_capacity(items.len());
+    for (i, t) in items.iter().enumerate() {
+        let obj = t
+            .as_object()
+            .ok_or_else(|| format!("traces[{i}]: expected an object, found {}", kind(t)))?;
+        if let Some(key) = obj.keys().find(|k| *k != "name" && *k != "unit") {
+            return Err(format!(
+                "traces[{i}]: unknown key `{key}`; known keys: name, unit"
+            ));
+        }
+        let name = obj
+            .get("name")
+            .and_then(Value::as_str)
+            .filter(|n| !n.trim().is_empty())
+            .ok_or_else(|| format!("traces[{i}]: expected a non-empty string `name`"))?;
+        let unit = match obj.get("unit") {
+            None | Some(Value::Null) => None,
+            Some(Value::String(u)) => Some(u.clone()),
+            Some(other) => {
+                return Err(format!(
+                    "traces[{i}] ({name}): `unit` must be a string, found {}",
+                    kind(other)
+                ))
+            }
+        };
+        if traces.iter().any(|t| t.name == name) {
+            return Err(format!("traces[{i}]: duplicate trace name `{name}`"));
+        }
+        traces.push(TraceSpec {
+            name: name.to_owned(),
+            unit,
+        });
+    }
+    if traces.len() > i32::MAX as usize {
+        return Err("too many traces for the ABI's int32 sizes".into());
+    }
+    Ok(traces)
 }
 
 fn kind(v: &Value) -> &'static str {
@@ -237,6 +315,23 @@ mod tests {
                     "stochastic":true,"run_defaults":{"budget":150,"initial":50,"repeats":10},"config":{"k":1}}"#;
         let d = parse_description(ok).unwrap();
         assert_eq!(d.problem.outputs, vec!["J", "ise"]);
+        assert!(d.problem.traces.is_empty());
+        let traced = r#"{"inputs":[{"name":"a","lower":0,"upper":1}],"outputs":[{"name":"J"}],
+                    "traces":[{"name":"t","unit":"s"},{"name":"df"}]}"#;
+        let t = parse_description(traced).unwrap();
+        assert_eq!(
+            t.problem.traces,
+            [
+                TraceSpec {
+                    name: "t".into(),
+                    unit: Some("s".into())
+                },
+                TraceSpec {
+                    name: "df".into(),
+                    unit: None
+                }
+            ]
+        );
         assert!(d.problem.stochastic);
         assert_eq!(d.problem.run_defaults.repeats, Some(10));
         for (text, needle) in [
@@ -261,6 +356,22 @@ mod tests {
             (
                 r#"{"inputs":[{"name":"a","lower":0,"upper":1}],"outputs":[{"name":"y"}],"extra":1}"#,
                 "unknown key `extra`",
+            ),
+            (
+                r#"{"inputs":[{"name":"a","lower":0,"upper":1}],"outputs":[{"name":"y"}],"traces":{}}"#,
+                "`traces`: expected an array",
+            ),
+            (
+                r#"{"inputs":[{"name":"a","lower":0,"upper":1}],"outputs":[{"name":"y"}],"traces":[{"name":"t"},{"name":"t"}]}"#,
+                "duplicate trace name `t`",
+            ),
+            (
+                r#"{"inputs":[{"name":"a","lower":0,"upper":1}],"outputs":[{"name":"y"}],"traces":[{"name":""}]}"#,
+                "traces[0]: expected a non-empty string `name`",
+            ),
+            (
+                r#"{"inputs":[{"name":"a","lower":0,"upper":1}],"outputs":[{"name":"y"}],"traces":[{"name":"t","units":"s"}]}"#,
+                "unknown key `units`",
             ),
         ] {
             let e = parse_description(text).unwrap_err();

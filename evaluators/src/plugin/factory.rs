@@ -1,11 +1,13 @@
 //! The [`Evaluator`] face of a plugin: [`PluginFactory`] for one library and config, and
 //! [`PluginEvaluator`], which recreates its instance after a fatal error.
 
+use super::backend::{Backend, SendInstance, ThreadInstance};
+use super::batch::{owned_jobs, JobOutcome};
 use super::error::PluginError;
 use super::info::PluginInfo;
-use super::instance::{Backend, RawInstance, SendInstance, ThreadInstance};
+use super::instance::RawInstance;
 use super::library::{open, PluginLibrary};
-use crate::{EvalError, Evaluator, EvaluatorFactory, Problem};
+use crate::{EvalError, Evaluator, EvaluatorFactory, Job, Problem, Trace};
 use serde_json::Value;
 use std::ffi::CString;
 use std::fmt;
@@ -110,6 +112,10 @@ impl EvaluatorFactory for PluginFactory {
             1
         }
     }
+
+    fn native_batch(&self) -> bool {
+        self.lib.info.batch
+    }
 }
 
 /// One plugin instance behind the [`Evaluator`] trait. After a `KRIGOPT_FATAL` (a caught panic
@@ -146,12 +152,9 @@ impl PluginEvaluator {
     }
 }
 
-impl Evaluator for PluginEvaluator {
-    fn problem(&self) -> &Problem {
-        &self.problem
-    }
-
-    fn evaluate(&mut self, x: &[f64], seed: u64) -> Result<Vec<f64>, EvalError> {
+impl PluginEvaluator {
+    /// The live instance, recreated first if a fatal error destroyed it.
+    fn backend(&mut self) -> Result<&mut Backend, EvalError> {
         if self.backend.is_none() {
             let b = self.make_backend().map_err(|e| {
                 EvalError::Fatal(format!(
@@ -161,14 +164,93 @@ impl Evaluator for PluginEvaluator {
             self.recreations += 1;
             self.backend = Some(b);
         }
-        let backend = self
-            .backend
+        self.backend
             .as_mut()
-            .ok_or_else(|| EvalError::Fatal("no instance".into()))?;
-        let r = backend.evaluate(x, seed);
+            .ok_or_else(|| EvalError::Fatal("no instance".into()))
+    }
+}
+
+impl Evaluator for PluginEvaluator {
+    fn problem(&self) -> &Problem {
+        &self.problem
+    }
+
+    fn evaluate(&mut self, x: &[f64], seed: u64) -> Result<Vec<f64>, EvalError> {
+        let r = self.backend()?.evaluate(x, seed);
         if matches!(r, Err(EvalError::Fatal(_))) {
             // Destroy now (the plugin said the instance is unusable); recreate lazily so the
             // cost falls on the next call and a failing create is reported there.
+            self.backend = None;
+        }
+        r
+    }
+
+    /// One `evaluate_batch` call where the negotiated table offers it, else the loop of single
+    /// calls; either way each result equals [`Evaluator::evaluate`]'s. Jobs with the wrong
+    /// number of inputs fail on their own without reaching the plugin, and the jobs the batch
+    /// could not settle (those after a fatal job, or all of a refused call) are evaluated again
+    /// singly, recreating the instance first where it was lost (src/plugin/batch.rs).
+    fn evaluate_batch(&mut self, jobs: &[Job<'_>]) -> Vec<Result<Vec<f64>, EvalError>> {
+        let n_in = self.problem.dim();
+        if !self.lib.info.batch {
+            return jobs.iter().map(|j| self.evaluate(j.x, j.seed)).collect();
+        }
+        let (good, bad): (Vec<usize>, Vec<usize>) =
+            (0..jobs.len()).partition(|&k| jobs[k].x.len() == n_in);
+        let mut results: Vec<Option<Result<Vec<f64>, EvalError>>> =
+            (0..jobs.len()).map(|_| None).collect();
+        for k in bad {
+            results[k] = Some(Err(EvalError::Failed(format!(
+                "plugin {} expects {n_in} inputs, got {}",
+                self.lib.info.name,
+                jobs[k].x.len()
+            ))));
+        }
+        let batch: Vec<Job<'_>> = good.iter().map(|&k| jobs[k]).collect();
+        let outcome = match self.backend() {
+            Ok(b) => b.evaluate_batch(owned_jobs(&batch)),
+            Err(e) => {
+                return results
+                    .into_iter()
+                    .map(|r| r.unwrap_or_else(|| Err(e.clone())))
+                    .collect()
+            }
+        };
+        if outcome.instance_lost {
+            self.backend = None;
+        }
+        for (&k, o) in good.iter().zip(outcome.jobs) {
+            results[k] = Some(match o {
+                JobOutcome::Done(r) => r,
+                JobOutcome::Rerun => self.evaluate(jobs[k].x, jobs[k].seed),
+            });
+        }
+        results
+            .into_iter()
+            .map(|r| r.unwrap_or_else(|| Err(EvalError::Fatal("a batch job got no result".into()))))
+            .collect()
+    }
+
+    fn native_batch(&self) -> bool {
+        self.lib.info.batch
+    }
+
+    /// The plugin's `trace` entry (ABI 1.1) for the traces its description declares; `every`
+    /// counts the plugin's own samples (the microgrid: accepted 0.01 s steps).
+    fn trace(&mut self, x: &[f64], seed: u64, every: usize) -> Result<Trace, EvalError> {
+        if self.problem.traces.is_empty() {
+            return Err(EvalError::Failed(format!(
+                "plugin {} records no traces (its description declares none{})",
+                self.lib.info.name,
+                if self.lib.info.abi_minor == 0 {
+                    ", or it was loaded as ABI 1.0"
+                } else {
+                    ""
+                }
+            )));
+        }
+        let r = self.backend()?.trace(x, seed, every);
+        if matches!(r, Err(EvalError::Fatal(_))) {
             self.backend = None;
         }
         r

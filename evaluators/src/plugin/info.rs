@@ -18,6 +18,10 @@ pub struct PluginInfo {
     pub name: String,
     pub version: String,
     pub description: String,
+    /// The negotiated table offers `evaluate_batch` (ABI 1.1) and the host uses it.
+    pub batch: bool,
+    /// The negotiated table offers `trace` (ABI 1.1).
+    pub trace: bool,
 }
 
 impl PluginInfo {
@@ -51,6 +55,18 @@ impl PluginInfo {
     pub fn instance_send(&self) -> bool {
         self.flags & KRIGOPT_FLAG_INSTANCE_SEND != 0
     }
+
+    /// The ABI 1.1 entries the negotiated table offers, e.g. `["evaluate_batch", "trace"]`.
+    pub fn entries_1_1(&self) -> Vec<&'static str> {
+        let mut e = Vec::new();
+        if self.batch {
+            e.push("evaluate_batch");
+        }
+        if self.trace {
+            e.push("trace");
+        }
+        e
+    }
 }
 
 impl fmt::Display for PluginInfo {
@@ -59,7 +75,18 @@ impl fmt::Display for PluginInfo {
         writeln!(f, "version:     {}", self.version)?;
         writeln!(f, "description: {}", self.description)?;
         writeln!(f, "file:        {}", self.path.display())?;
-        writeln!(f, "abi:         {}.{}", self.abi_major, self.abi_minor)?;
+        let entries = self.entries_1_1();
+        if entries.is_empty() {
+            writeln!(f, "abi:         {}.{}", self.abi_major, self.abi_minor)?;
+        } else {
+            writeln!(
+                f,
+                "abi:         {}.{} ({})",
+                self.abi_major,
+                self.abi_minor,
+                entries.join(", ")
+            )?;
+        }
         let flags = self.flag_names();
         write!(
             f,

@@ -1,5 +1,12 @@
 //! Loading and negotiation: dlopen, the entry point, the version and size checks, the table's
-//! strings and function pointers; one [`PluginLibrary`] per file for the life of the process.
+//! strings and function pointers; one [`PluginLibrary`] per file (and host minor) for the life
+//! of the process.
+//!
+//! Negotiation (docs/plugin-abi.md): the host offers its minor (1, or what [`LoadOptions`] asks
+//! for); the negotiated minor is the smaller of that and the table's `abi_minor`. The host copies
+//! the table only up to the last field that both the negotiated minor and the plugin's
+//! `struct_size` cover, so it never reads an appended field a plugin did not promise (nor into
+//! the middle of one); an appended entry that is NULL is simply not offered.
 
 use super::discovery::{absolute, resolve};
 use super::error::{status_name, PluginError};
@@ -19,6 +26,9 @@ pub struct PluginLibrary {
     pub(super) create_fn: CreateFn,
     pub(super) destroy_fn: DestroyFn,
     pub(super) evaluate_fn: EvaluateFn,
+    /// ABI 1.1 entries, when negotiated and offered.
+    pub(super) evaluate_batch_fn: Option<EvaluateBatchFn>,
+    pub(super) trace_fn: Option<TraceFn>,
     /// Held around each evaluation when the plugin does not allow parallel instances.
     pub(super) serial: Option<Mutex<()>>,
     /// Keeps the code mapped; never dropped (see the module docs).
@@ -33,8 +43,26 @@ impl fmt::Debug for PluginLibrary {
     }
 }
 
-fn registry() -> &'static Mutex<HashMap<PathBuf, &'static PluginLibrary>> {
-    static REGISTRY: OnceLock<Mutex<HashMap<PathBuf, &'static PluginLibrary>>> = OnceLock::new();
+/// How to load a plugin: the ABI minor the host offers. The default is this host's own (1.1);
+/// `abi_minor: 0` makes the host behave as a 1.0 host (no batch entry, no traces), to compare
+/// the two paths or to check that a plugin still answers a 1.0 host.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LoadOptions {
+    pub abi_minor: u32,
+}
+
+impl Default for LoadOptions {
+    fn default() -> Self {
+        LoadOptions {
+            abi_minor: KRIGOPT_ABI_MINOR,
+        }
+    }
+}
+
+type Registry = Mutex<HashMap<(PathBuf, u32), &'static PluginLibrary>>;
+
+fn registry() -> &'static Registry {
+    static REGISTRY: OnceLock<Registry> = OnceLock::new();
     REGISTRY.get_or_init(Default::default)
 }
 
@@ -45,6 +73,13 @@ pub fn open(spec: &str) -> Result<&'static PluginLibrary, PluginError> {
 /// Loads and negotiates the plugin file at `path`; loading the same file again returns the
 /// same library. The path is made absolute first.
 pub fn load(path: &Path) -> Result<&'static PluginLibrary, PluginError> {
+    load_with(path, LoadOptions::default())
+}
+
+/// [`load`] with a host minor of choice (a minor above this host's is lowered to it). The same
+/// file loaded with two minors is two negotiated libraries over one mapping of the code.
+pub fn load_with(path: &Path, opts: LoadOptions) -> Result<&'static PluginLibrary, PluginError> {
+    let minor = opts.abi_minor.min(KRIGOPT_ABI_MINOR);
     let path = absolute(path);
     if path.exists() && !path.is_file() {
         return Err(PluginError::NotAFile { path });
@@ -54,7 +89,7 @@ pub fn load(path: &Path) -> Result<&'static PluginLibrary, PluginError> {
     }
     // Holding the lock while loading also serialises dlopen + negotiation of one file.
     let mut reg = registry().lock().unwrap_or_else(|p| p.into_inner());
-    if let Some(lib) = reg.get(&path) {
+    if let Some(lib) = reg.get(&(path.clone(), minor)) {
         return Ok(lib);
     }
     // SAFETY: loading a library runs its initialisers; that is the point of a plugin, and the
@@ -68,8 +103,8 @@ pub fn load(path: &Path) -> Result<&'static PluginLibrary, PluginError> {
             })
         }
     };
-    let lib: &'static PluginLibrary = Box::leak(Box::new(negotiate(&path, library)?));
-    reg.insert(path, lib);
+    let lib: &'static PluginLibrary = Box::leak(Box::new(negotiate(&path, library, minor)?));
+    reg.insert((path, minor), lib);
     Ok(lib)
 }
 
@@ -103,7 +138,11 @@ unsafe fn table_str(path: &Path, p: *const c_char, field: &str) -> Result<String
         .map_err(|e| bad(format!("`{field}` is not valid UTF-8 ({e})")))
 }
 
-fn negotiate(path: &Path, library: &'static Library) -> Result<PluginLibrary, PluginError> {
+fn negotiate(
+    path: &Path,
+    library: &'static Library,
+    host_minor: u32,
+) -> Result<PluginLibrary, PluginError> {
     // SAFETY: the symbol's type is fixed by the ABI; a library lying about it is beyond any
     // check a host can make.
     let entry: EntryFn = match unsafe { library.get::<EntryFn>(KRIGOPT_ENTRY_SYMBOL) } {
@@ -115,7 +154,7 @@ fn negotiate(path: &Path, library: &'static Library) -> Result<PluginLibrary, Pl
             })
         }
     };
-    let host = KrigoptHost::current();
+    let host = KrigoptHost::with_minor(host_minor);
     let mut table: *const KrigoptPluginV1 = std::ptr::null();
     // SAFETY: both pointers are valid for the call.
     let code = unsafe { entry(&host, &mut table) };
@@ -126,7 +165,7 @@ fn negotiate(path: &Path, library: &'static Library) -> Result<PluginLibrary, Pl
     };
     if code == KRIGOPT_INCOMPATIBLE {
         return Err(incompatible(
-            format!("a plugin accepting ABI {KRIGOPT_ABI_MAJOR}.{KRIGOPT_ABI_MINOR}"),
+            format!("a plugin accepting ABI {KRIGOPT_ABI_MAJOR}.{host_minor}"),
             "krigopt_plugin_entry_v1 answered KRIGOPT_INCOMPATIBLE".into(),
         ));
     }
@@ -148,11 +187,11 @@ fn negotiate(path: &Path, library: &'static Library) -> Result<PluginLibrary, Pl
     if !table.is_aligned() {
         return Err(invalid(format!("the table at {table:p} is misaligned")));
     }
-    // Before reading anything else: the first two fields exist in every version of the table.
-    // SAFETY: non-NULL and aligned; every table starts with these two u32 fields.
-    let (struct_size, abi_major) = unsafe {
+    // Before reading anything else: the first three fields exist in every version of the table.
+    // SAFETY: non-NULL and aligned; every table starts with these three u32 fields.
+    let (struct_size, abi_major, table_minor) = unsafe {
         let head = table.cast::<u32>();
-        (head.read(), head.add(1).read())
+        (head.read(), head.add(1).read(), head.add(2).read())
     };
     if abi_major != KRIGOPT_ABI_MAJOR {
         return Err(incompatible(
@@ -166,13 +205,24 @@ fn negotiate(path: &Path, library: &'static Library) -> Result<PluginLibrary, Pl
              (sizeof(krigopt_plugin_v1) of ABI 1.0)"
         )));
     }
-    // SAFETY: the plugin declares at least the 1.0 size; copy the 1.0 fields only.
-    let t: KrigoptPluginV1 = unsafe { table.read() };
-    // A plugin must answer a minor <= the host's; one claiming more still carries every 1.0
-    // field (minors only append), so the host uses it as 1.0 rather than refusing it.
-    // (`min` is a no-op while the host's minor is 0; it stops being one when the host grows.)
-    #[allow(clippy::unnecessary_min_or_max)]
-    let abi_minor = t.abi_minor.min(KRIGOPT_ABI_MINOR);
+    // A plugin must answer a minor <= the host's; one claiming more still carries every field
+    // of the host's minor (minors only append), so the host uses it at its own minor rather
+    // than refusing it.
+    let abi_minor = table_minor.min(host_minor);
+    let copy = KrigoptPluginV1::FIELD_ENDS
+        .iter()
+        .filter(|&&(minor, end)| minor <= abi_minor && end <= struct_size as usize)
+        .map(|&(_, end)| end)
+        .max()
+        .unwrap_or(KRIGOPT_PLUGIN_V1_0_SIZE);
+    // SAFETY: all-zero is a valid KrigoptPluginV1 (integers, NULL pointers, `None` function
+    // pointers); the plugin's table is valid for `struct_size >= copy` bytes and `copy` ends on
+    // a field boundary, so the copy yields whole fields and leaves the rest `None`.
+    let t: KrigoptPluginV1 = unsafe {
+        let mut t = std::mem::MaybeUninit::<KrigoptPluginV1>::zeroed();
+        std::ptr::copy_nonoverlapping(table.cast::<u8>(), t.as_mut_ptr().cast::<u8>(), copy);
+        t.assume_init()
+    };
     // SAFETY: static strings of the library, per the ABI.
     let (name, version, description) = unsafe {
         (
@@ -195,6 +245,8 @@ fn negotiate(path: &Path, library: &'static Library) -> Result<PluginLibrary, Pl
         name,
         version,
         description,
+        batch: t.evaluate_batch.is_some(),
+        trace: t.trace.is_some(),
     };
     let serial = (t.flags & KRIGOPT_FLAG_INSTANCES_PARALLEL == 0).then(|| Mutex::new(()));
     Ok(PluginLibrary {
@@ -203,6 +255,8 @@ fn negotiate(path: &Path, library: &'static Library) -> Result<PluginLibrary, Pl
         create_fn,
         destroy_fn,
         evaluate_fn,
+        evaluate_batch_fn: t.evaluate_batch,
+        trace_fn: t.trace,
         serial,
         _library: library,
     })

@@ -20,9 +20,13 @@
 //!
 //! Files: `error` (errors, status names), `discovery` (search directories, resolution),
 //! `listing` (`plugin list`), `info` (what negotiation found), `library` (dlopen and
-//! negotiation), `describe` (the description protocol and its JSON), `instance` (C instances
-//! and their threads), `factory` (the [`crate::Evaluator`] face).
+//! negotiation), `describe` (the description protocol and its JSON), `instance` (a C instance
+//! and its status mapping), `batch` and `trace` (the ABI 1.1 entries on an instance), `backend`
+//! (an instance moved with its evaluator or confined to a thread), `factory` (the
+//! [`crate::Evaluator`] face).
 
+mod backend;
+mod batch;
 mod describe;
 mod discovery;
 mod error;
@@ -31,6 +35,7 @@ mod info;
 mod instance;
 mod library;
 mod listing;
+mod trace;
 
 pub use describe::{parse_description, Described};
 pub use discovery::{
@@ -40,5 +45,6 @@ pub use discovery::{
 pub use error::{status_name, PluginError};
 pub use factory::{factory, PluginEvaluator, PluginFactory};
 pub use info::PluginInfo;
-pub use library::{load, open, PluginLibrary};
+pub use library::{load, load_with, open, LoadOptions, PluginLibrary};
 pub use listing::{list_plugins, PluginListing};
+pub use trace::MAX_TRACE_VALUES;

@@ -6,8 +6,8 @@ use super::config::{ExecConfig, ExecError, Reporter};
 use super::pool::{shutdown_workers, Pool, PoolState, Slot};
 use super::problem::resolve_problem;
 use super::worker::{spawn_worker, SpawnSpec, Worker};
-use crate::protocol::{ExecInitializeResult, Software};
-use crate::{EvalContext, EvalError, Evaluator, EvaluatorFactory, Problem};
+use crate::protocol::{Capabilities, ExecInitializeResult, Software};
+use crate::{EvalContext, EvalError, Evaluator, EvaluatorFactory, Job, Problem, Trace};
 use serde_json::Value;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
@@ -105,6 +105,17 @@ impl ExecFactory {
                 return Err(ExecError::Problem(msg));
             }
         }
+        let caps = workers
+            .first()
+            .and_then(|(_, i)| i.capabilities.clone())
+            .unwrap_or_default();
+        let (batch, traces) = match optional_methods(&problem, &caps) {
+            Ok(m) => m,
+            Err(e) => {
+                abort(workers);
+                return Err(ExecError::Problem(e));
+            }
+        };
         let cap = config.max_concurrency.unwrap_or(usize::MAX).max(1);
         let evaluator = workers.first().and_then(|(_, i)| i.evaluator.clone());
         let slots = workers
@@ -126,6 +137,8 @@ impl ExecFactory {
         let pool = Pool {
             spec,
             problem: Arc::new(problem),
+            batch,
+            traces,
             eval_timeout: config.eval_timeout,
             grace,
             cap,
@@ -175,6 +188,30 @@ impl ExecFactory {
     }
 }
 
+/// Which optional methods the worker answers (`evaluate_batch`, `trace`), from its
+/// capabilities; traces need both `capabilities.traces` and `problem.traces`.
+fn optional_methods(problem: &Problem, caps: &Capabilities) -> Result<(bool, bool), String> {
+    let batch = caps.batch == Some(true);
+    let traces = caps.traces == Some(true);
+    match (traces, problem.traces.is_empty()) {
+        (true, true) => Err(
+            "the worker declares \"capabilities\":{\"traces\":true} but no problem.traces \
+             (the names of its columns)"
+                .into(),
+        ),
+        (false, false) => Err(format!(
+            "the worker declares problem.traces ({}) but not \"capabilities\":{{\"traces\":true}}",
+            problem
+                .traces
+                .iter()
+                .map(|t| t.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        )),
+        _ => Ok((batch, traces)),
+    }
+}
+
 impl Drop for ExecFactory {
     fn drop(&mut self) {
         self.pool.shutdown();
@@ -198,6 +235,10 @@ impl EvaluatorFactory for ExecFactory {
 
     fn max_parallel(&self) -> usize {
         self.capacity()
+    }
+
+    fn native_batch(&self) -> bool {
+        self.pool.batch
     }
 }
 
@@ -231,5 +272,20 @@ impl Evaluator for ExecEvaluator {
         ctx: &EvalContext,
     ) -> Result<Vec<f64>, EvalError> {
         self.pool.evaluate(x, seed, *ctx)
+    }
+
+    /// One `evaluate_batch` request when the worker declares `capabilities.batch`, else one
+    /// `evaluate` per job.
+    fn evaluate_batch(&mut self, jobs: &[Job<'_>]) -> Vec<Result<Vec<f64>, EvalError>> {
+        self.pool.evaluate_batch(jobs)
+    }
+
+    fn native_batch(&self) -> bool {
+        self.pool.batch
+    }
+
+    /// A `trace` request when the worker declares `capabilities.traces`.
+    fn trace(&mut self, x: &[f64], seed: u64, every: usize) -> Result<Trace, EvalError> {
+        self.pool.trace(x, seed, every)
     }
 }

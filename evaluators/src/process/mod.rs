@@ -35,11 +35,14 @@
 //!
 //! Files: `config` (what to run), `child` (process groups, stderr drains; shared with
 //! `oneshot`), `worker` (one process and its reader thread), `problem` (the run's problem and
-//! result mapping), `pool` (leases, restarts, retries, shutdown), `factory` (the public face).
+//! result mapping), `pool` (leases, restarts, retries, shutdown), `methods` (the requests:
+//! `evaluate`, and `evaluate_batch` and `trace` where the worker declares them), `factory` (the
+//! public face).
 
 pub(crate) mod child;
 mod config;
 mod factory;
+mod methods;
 mod pool;
 pub(crate) mod problem;
 mod worker;

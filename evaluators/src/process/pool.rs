@@ -2,10 +2,10 @@
 //! back-off, the exclusive retry after a death, and the staged shutdown.
 
 use super::child::lock;
-use super::problem::{check_x, resolve_problem, result_to_outputs};
+use super::problem::resolve_problem;
 use super::worker::{spawn_worker, CallError, SpawnSpec, Worker};
-use crate::protocol::{self, EvaluateParams, EvaluateResult, ExecInitializeResult};
-use crate::{EvalContext, EvalError, Input, Problem};
+use crate::protocol::{self, ExecInitializeResult, RpcError};
+use crate::{EvalError, Input, Problem};
 use serde_json::Value;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -40,6 +40,9 @@ pub(super) struct PoolState {
 pub(super) struct Pool {
     pub(super) spec: SpawnSpec,
     pub(super) problem: Arc<Problem>,
+    /// The first worker declared `capabilities.batch` / `capabilities.traces`.
+    pub(super) batch: bool,
+    pub(super) traces: bool,
     pub(super) eval_timeout: Option<Duration>,
     pub(super) grace: Duration,
     pub(super) cap: usize,
@@ -72,10 +75,19 @@ impl Drop for Lease<'_> {
     }
 }
 
-enum Attempt {
-    Done(Result<Vec<f64>, EvalError>),
+enum Attempt<T> {
+    Done(T),
     /// The worker died under this request; the reason.
     Died(String),
+}
+
+/// One request the pool sends: the method, its params, its timeout, and what it is in words
+/// ("this evaluation", "a batch of 10 evaluations") for messages.
+pub(super) struct Call<'a> {
+    pub(super) method: &'static str,
+    pub(super) params: Value,
+    pub(super) timeout: Option<Duration>,
+    pub(super) what: &'a str,
 }
 
 impl Pool {
@@ -240,61 +252,52 @@ impl Pool {
         }
     }
 
-    fn attempt(&self, params: &Value, exclusive: bool) -> Result<Attempt, EvalError> {
-        let lease = self.acquire(exclusive)?;
+    /// One try of `call` on a worker with room (an idle one for an `exclusive` try): sends the
+    /// request and waits for its reply, the timeout or the worker's death. A timeout kills the
+    /// worker; its death is left to the caller to retry.
+    fn attempt<T>(
+        &self,
+        call: &Call<'_>,
+        exclusive: bool,
+        decode: &dyn Fn(usize, Result<Value, RpcError>) -> T,
+        failed: &dyn Fn(EvalError) -> T,
+    ) -> Attempt<T> {
+        let lease = match self.acquire(exclusive) {
+            Ok(l) => l,
+            Err(e) => return Attempt::Done(failed(e)),
+        };
         let w = &lease.worker;
         let slot = lease.slot;
-        let r = match w.call(
-            protocol::method::EVALUATE,
-            params.clone(),
-            self.eval_timeout,
-        ) {
-            Ok(resp) => match resp.outcome {
-                Ok(v) => match protocol::decode_at_path::<EvaluateResult>(&v) {
-                    Ok(res) => Attempt::Done(result_to_outputs(&self.problem, res)),
-                    Err(e) => Attempt::Done(Err(EvalError::Failed(format!(
-                        "worker {slot} returned a malformed evaluate result: {e}"
-                    )))),
-                },
-                Err(e) => Attempt::Done(Err(EvalError::Failed(format!(
-                    "worker {slot} rejected the evaluate request: {} (code {})",
-                    e.message, e.code
-                )))),
-            },
+        match w.call(call.method, call.params.clone(), call.timeout) {
+            Ok(resp) => Attempt::Done(decode(slot, resp.outcome)),
             Err(CallError::Timeout) => {
-                let secs = self.eval_timeout.map_or(0.0, |t| t.as_secs_f64());
+                let secs = call.timeout.map_or(0.0, |t| t.as_secs_f64());
                 w.kill(format!(
-                    "worker {slot} was killed: an evaluation exceeded the {secs:.3} s timeout"
+                    "worker {slot} was killed: {} exceeded the {secs:.3} s timeout",
+                    call.what
                 ));
-                Attempt::Done(Err(EvalError::Timeout(secs)))
+                Attempt::Done(failed(EvalError::Timeout(secs)))
             }
             Err(CallError::Died(reason)) => Attempt::Died(reason),
-        };
-        Ok(r)
+        }
     }
 
-    pub(super) fn evaluate(
+    /// Sends `call` to a worker and decodes the reply; when the worker dies under it, retries
+    /// once on a worker claimed exclusively (docs/protocol.md "Engine-side guarantees").
+    pub(super) fn call<T>(
         &self,
-        x: &[f64],
-        seed: u64,
-        ctx: EvalContext,
-    ) -> Result<Vec<f64>, EvalError> {
-        check_x(&self.problem, x)?;
-        let params = EvaluateParams {
-            trial: ctx.trial,
-            replicate: ctx.replicate,
-            x: x.to_vec(),
-            seed,
-        };
-        let params = serde_json::to_value(&params)
-            .map_err(|e| EvalError::Fatal(format!("cannot encode evaluate params: {e}")))?;
-        match self.attempt(&params, false)? {
+        call: Call<'_>,
+        decode: &dyn Fn(usize, Result<Value, RpcError>) -> T,
+        failed: &dyn Fn(EvalError) -> T,
+    ) -> T {
+        match self.attempt(&call, false, decode, failed) {
             Attempt::Done(r) => r,
-            Attempt::Died(first) => match self.attempt(&params, true)? {
+            Attempt::Died(first) => match self.attempt(&call, true, decode, failed) {
                 Attempt::Done(r) => r,
-                Attempt::Died(second) => Err(EvalError::Failed(format!(
-                    "the worker died or misbehaved on this evaluation twice (it was retried once on a \
-                     fresh worker); first: {first}; then: {second}"
+                Attempt::Died(second) => failed(EvalError::Failed(format!(
+                    "the worker died or misbehaved on {} twice (it was retried once on a fresh \
+                     worker); first: {first}; then: {second}",
+                    call.what
                 ))),
             },
         }

@@ -112,6 +112,7 @@ pub fn resolve_problem(
         stochastic: declared.and_then(|d| d.stochastic).unwrap_or(true),
         run_defaults: RunDefaults::default(),
         config: options.clone(),
+        traces: declared.and_then(|d| d.traces.clone()).unwrap_or_default(),
     })
 }
 

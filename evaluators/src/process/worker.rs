@@ -9,7 +9,7 @@ use super::child::{
 use super::config::Reporter;
 use crate::protocol::{
     self, ExecInitializeResult, InitializeParams, LineReader, Request, Response, Software,
-    VersionOffer, METHOD_NOT_FOUND, PROTOCOL_VERSION,
+    VersionOffer, MAX_LINE_BYTES, MAX_TRACE_LINE_BYTES, METHOD_NOT_FOUND, PROTOCOL_VERSION,
 };
 use serde_json::Value;
 use std::collections::HashMap;
@@ -39,8 +39,14 @@ pub(super) enum CallError {
     Died(String),
 }
 
+/// A request waiting for its reply, and the longest reply line it accepts.
+struct Waiter {
+    tx: SyncSender<Reply>,
+    max_line: usize,
+}
+
 struct Pending {
-    waiting: HashMap<i64, SyncSender<Reply>>,
+    waiting: HashMap<i64, Waiter>,
     /// Set once, with the reason, when the worker is found dead or killed.
     dead: Option<String>,
 }
@@ -74,8 +80,8 @@ impl Worker {
             return;
         }
         self.dead.store(true, Ordering::Release);
-        for (_, tx) in p.waiting.drain() {
-            let _ = tx.try_send(Reply::Died(reason.clone()));
+        for (_, w) in p.waiting.drain() {
+            let _ = w.tx.try_send(Reply::Died(reason.clone()));
         }
         p.dead = Some(reason);
     }
@@ -111,7 +117,8 @@ impl Worker {
         true
     }
 
-    /// Sends a request; returns the id and the channel its reply arrives on.
+    /// Sends a request; returns the id and the channel its reply arrives on. Replies are
+    /// limited to [`MAX_LINE_BYTES`] except those to `trace` ([`MAX_TRACE_LINE_BYTES`]).
     pub(super) fn send(
         self: &Arc<Self>,
         method: &str,
@@ -124,7 +131,12 @@ impl Worker {
             if let Some(reason) = &p.dead {
                 return Err(reason.clone());
             }
-            p.waiting.insert(id, tx);
+            let max_line = if method == protocol::method::TRACE {
+                MAX_TRACE_LINE_BYTES
+            } else {
+                MAX_LINE_BYTES
+            };
+            p.waiting.insert(id, Waiter { tx, max_line });
         }
         let line = Request::new(id, method, params).to_line();
         if line.len() <= INLINE_WRITE {
@@ -357,7 +369,8 @@ fn reader_loop(
     reporter: Reporter,
 ) {
     let slot = worker.slot;
-    let mut lines = LineReader::new(stdout);
+    // The longest line any reply may be; each reply is then held to its request's own limit.
+    let mut lines = LineReader::with_limit(stdout, MAX_TRACE_LINE_BYTES);
     let mut bad: Option<String> = None;
     loop {
         let line = match lines.next_line() {
@@ -372,6 +385,20 @@ fn reader_loop(
                 break;
             }
         };
+        if line.len() > MAX_LINE_BYTES
+            && !lock(&worker.pending)
+                .waiting
+                .values()
+                .any(|w| line.len() <= w.max_line)
+        {
+            // No request in flight may get a line this long (only `trace` replies may):
+            // refused unread, as the line reader refuses any line over its limit.
+            bad = Some(format!(
+                "line of {} bytes exceeds the limit of {MAX_LINE_BYTES} bytes",
+                line.len()
+            ));
+            break;
+        }
         let resp = match protocol::parse_response(line) {
             Ok(r) => r,
             Err(rej) => {
@@ -383,13 +410,26 @@ fn reader_loop(
                 break;
             }
         };
-        let tx = match &resp.id {
+        let waiter = match &resp.id {
             Some(protocol::Id::Num(n)) => lock(&worker.pending).waiting.remove(n),
             _ => None,
         };
-        match tx {
-            Some(tx) => {
-                let _ = tx.try_send(Reply::Response(resp));
+        match waiter {
+            Some(w) if line.len() > w.max_line => {
+                let _ = w.tx.try_send(Reply::Died(format!(
+                    "worker {slot} sent a line of {} bytes, over the limit of {} bytes",
+                    line.len(),
+                    w.max_line
+                )));
+                bad = Some(format!(
+                    "line of {} bytes exceeds the limit of {} bytes",
+                    line.len(),
+                    w.max_line
+                ));
+                break;
+            }
+            Some(w) => {
+                let _ = w.tx.try_send(Reply::Response(resp));
             }
             None => {
                 bad = Some(format!(

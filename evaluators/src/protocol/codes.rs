@@ -9,6 +9,10 @@ pub const PROTOCOL_VERSION: u32 = 1;
 pub const SUPPORTED_VERSIONS: &[u32] = &[PROTOCOL_VERSION];
 /// Longest accepted line in bytes, not counting the `\n` / `\r\n` terminator.
 pub const MAX_LINE_BYTES: usize = 1 << 20;
+/// Longest accepted response to a `trace` request: a trace at full rate is larger than an
+/// ordinary message (the microgrid's 22 001 samples × 13 columns are about 5 MB of JSON), so
+/// this one response may be up to 64 MiB.
+pub const MAX_TRACE_LINE_BYTES: usize = 64 << 20;
 
 /// Invalid JSON (the response's `id` is then null).
 pub const PARSE_ERROR: i64 = -32700;
@@ -27,6 +31,11 @@ pub const ALREADY_TOLD: i64 = -32003;
 pub mod method {
     pub const INITIALIZE: &str = "initialize";
     pub const EVALUATE: &str = "evaluate";
+    /// Optional (a worker that declares `capabilities.batch`): many `evaluate`s in one request.
+    pub const EVALUATE_BATCH: &str = "evaluate_batch";
+    /// Optional (a worker that declares `capabilities.traces`): the time series of one
+    /// evaluation.
+    pub const TRACE: &str = "trace";
     pub const SHUTDOWN: &str = "shutdown";
     pub const ASK: &str = "ask";
     pub const TELL: &str = "tell";

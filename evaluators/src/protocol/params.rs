@@ -1,9 +1,11 @@
 //! The typed params and results of the methods: `initialize` of both directions, the exec
-//! methods (`evaluate`) and the declarations they carry.
+//! methods (`evaluate`, and the optional `evaluate_batch` and `trace`) and the declarations they
+//! carry.
 
 use super::codes::{PROTOCOL_VERSION, SUPPORTED_VERSIONS};
 use super::message::RpcError;
 use super::numbers::{lenient_f64, lenient_f64_option, lenient_f64_vec, Num};
+use crate::TraceSpec;
 use serde::de::{self, Deserializer};
 use serde::ser::Serializer;
 use serde::{Deserialize, Serialize};
@@ -116,13 +118,24 @@ pub struct ProblemDecl {
     pub outputs: Option<Vec<OutputDecl>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stochastic: Option<bool>,
+    /// The time series `trace` records, in column order: `[{"name":"t","unit":"s"}, ...]`.
+    /// Declared together with `capabilities.traces`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub traces: Option<Vec<TraceSpec>>,
 }
 
-/// `{"max_concurrency":N}`: how many `evaluate` requests a worker accepts at once.
+/// `{"max_concurrency":N, "batch":true, "traces":true}`: how many requests a worker accepts
+/// at once, and which optional methods it answers (absent: false).
 #[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Capabilities {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_concurrency: Option<usize>,
+    /// The worker answers `evaluate_batch`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub batch: Option<bool>,
+    /// The worker answers `trace` (its problem declares `traces`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub traces: Option<bool>,
 }
 
 /// An exec worker's `initialize` result; every field is optional.
@@ -216,6 +229,135 @@ impl<'de> Deserialize<'de> for EvaluateResult {
                 Ok(EvaluateResult::Ok { y, outputs })
             }
             Some("failed") => Ok(EvaluateResult::Failed {
+                message: raw.message.unwrap_or_else(|| "failed".into()),
+            }),
+            Some(other) => Err(de::Error::custom(format!(
+                "status must be \"ok\" or \"failed\", found {other:?}"
+            ))),
+        }
+    }
+}
+
+/// `evaluate_batch` params: `{"jobs":[<evaluate params>, ...]}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvaluateBatchParams {
+    pub jobs: Vec<EvaluateParams>,
+}
+
+/// `evaluate_batch` result: `{"results":[<evaluate result>, ...]}`, one per job, in order.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvaluateBatchResult {
+    pub results: Vec<EvaluateResult>,
+}
+
+fn one() -> u64 {
+    1
+}
+
+/// `trace` params: `{"x":[...], "seed":123, "every":1}` (`every` defaults to 1: every sample
+/// of the worker's own sampling).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TraceParams {
+    #[serde(with = "lenient_f64_vec")]
+    pub x: Vec<f64>,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default = "one")]
+    pub every: u64,
+}
+
+/// `trace` result: `{"status":"ok", "columns":{"t":[...], "df":[...]}, "y":0.01,
+/// "outputs":{...}}` (`y` and `outputs` optional: the evaluation's results), or
+/// `{"status":"failed", "message":"..."}`. Column values follow the number rules (`null` is
+/// NaN).
+#[derive(Clone, Debug, PartialEq)]
+pub enum TraceResult {
+    Ok {
+        columns: BTreeMap<String, Vec<f64>>,
+        y: Option<f64>,
+        outputs: BTreeMap<String, f64>,
+    },
+    Failed {
+        message: String,
+    },
+}
+
+#[derive(Serialize, Deserialize)]
+struct RawTraceResult {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    status: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    columns: Option<BTreeMap<String, Vec<Num>>>,
+    #[serde(
+        default,
+        with = "lenient_f64_option",
+        skip_serializing_if = "Option::is_none"
+    )]
+    y: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    outputs: Option<BTreeMap<String, Num>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    message: Option<String>,
+}
+
+impl Serialize for TraceResult {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        let raw = match self {
+            TraceResult::Ok {
+                columns,
+                y,
+                outputs,
+            } => RawTraceResult {
+                status: Some("ok".into()),
+                columns: Some(
+                    columns
+                        .iter()
+                        .map(|(k, v)| (k.clone(), v.iter().map(|x| Num(*x)).collect()))
+                        .collect(),
+                ),
+                y: *y,
+                outputs: (!outputs.is_empty())
+                    .then(|| outputs.iter().map(|(k, v)| (k.clone(), Num(*v))).collect()),
+                message: None,
+            },
+            TraceResult::Failed { message } => RawTraceResult {
+                status: Some("failed".into()),
+                columns: None,
+                y: None,
+                outputs: None,
+                message: Some(message.clone()),
+            },
+        };
+        raw.serialize(s)
+    }
+}
+
+impl<'de> Deserialize<'de> for TraceResult {
+    /// `status` may be omitted when `columns` is given; a failure's message defaults to
+    /// "failed".
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let raw = RawTraceResult::deserialize(d)?;
+        match raw.status.as_deref() {
+            Some("ok") | None => {
+                let columns = raw
+                    .columns
+                    .ok_or_else(|| de::Error::missing_field("columns"))?
+                    .into_iter()
+                    .map(|(k, v)| (k, v.into_iter().map(|n| n.0).collect()))
+                    .collect();
+                let outputs = raw
+                    .outputs
+                    .unwrap_or_default()
+                    .into_iter()
+                    .map(|(k, v)| (k, v.0))
+                    .collect();
+                Ok(TraceResult::Ok {
+                    columns,
+                    y: raw.y,
+                    outputs,
+                })
+            }
+            Some("failed") => Ok(TraceResult::Failed {
                 message: raw.message.unwrap_or_else(|| "failed".into()),
             }),
             Some(other) => Err(de::Error::custom(format!(

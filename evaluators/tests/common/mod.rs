@@ -8,6 +8,8 @@ use std::sync::OnceLock;
 
 /// Overrides the testfns cdylib path (skips the nested cargo build).
 pub const TESTFNS_ENV: &str = "KRIGOPT_TESTFNS_CDYLIB";
+/// Overrides the microgrid cdylib path (skips the nested cargo build).
+pub const MICROGRID_ENV: &str = "KRIGOPT_MICROGRID_CDYLIB";
 
 pub fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -29,6 +31,20 @@ pub fn testfns_cdylib(release: bool) -> PathBuf {
             return PathBuf::from(p);
         }
         build_cdylib("krigopt-testfns", release)
+    })
+    .clone()
+}
+
+/// The cdylib of `krigopt-microgrid`, built on demand like [`testfns_cdylib`].
+pub fn microgrid_cdylib(release: bool) -> PathBuf {
+    static DEBUG: OnceLock<PathBuf> = OnceLock::new();
+    static RELEASE: OnceLock<PathBuf> = OnceLock::new();
+    let cell = if release { &RELEASE } else { &DEBUG };
+    cell.get_or_init(|| {
+        if let Some(p) = std::env::var_os(MICROGRID_ENV) {
+            return PathBuf::from(p);
+        }
+        build_cdylib("krigopt-microgrid", release)
     })
     .clone()
 }
@@ -105,6 +121,23 @@ pub fn c_compiler() -> Option<String> {
 /// Compiles C source `src` into the shared library `dir/file_name` against the plugin header,
 /// with -Wall -Wextra -Werror. Returns None (after saying so) when no C compiler exists.
 pub fn compile_c_plugin(dir: &Path, file_name: &str, src: &str) -> Option<PathBuf> {
+    compile_c_plugin_with(
+        dir,
+        file_name,
+        src,
+        &workspace_root().join("plugins/include"),
+    )
+}
+
+/// [`compile_c_plugin`] against the header in `include` (a copy of `#include "krigopt_plugin.h"`
+/// next to the source would win over it, so the source is written to `dir`, which has none
+/// unless the caller put one there).
+pub fn compile_c_plugin_with(
+    dir: &Path,
+    file_name: &str,
+    src: &str,
+    include: &Path,
+) -> Option<PathBuf> {
     let Some(cc) = c_compiler() else {
         eprintln!("SKIPPED: no C compiler (set CC or install gcc) to build {file_name}");
         return None;
@@ -124,7 +157,7 @@ pub fn compile_c_plugin(dir: &Path, file_name: &str, src: &str) -> Option<PathBu
             "-Werror",
             "-I",
         ])
-        .arg(workspace_root().join("plugins/include"))
+        .arg(include)
         .arg("-o")
         .arg(&out_path)
         .arg(&src_path)
@@ -144,4 +177,13 @@ pub fn cquad(dir: &Path) -> Option<PathBuf> {
     let src = std::fs::read_to_string(workspace_root().join("examples/c_plugin/cquad.c"))
         .expect("read examples/c_plugin/cquad.c");
     compile_c_plugin(dir, "libkrigopt_cquad.so", &src)
+}
+
+/// The ABI 1.0 C example as it was (`evaluators/tests/fixtures/abi_1_0/cquad.c`), compiled
+/// against the frozen 1.0 header beside it, into `dir`: a real ABI 1.0 plugin.
+pub fn cquad_1_0(dir: &Path) -> Option<PathBuf> {
+    let fixture = workspace_root().join("evaluators/tests/fixtures/abi_1_0");
+    let src = std::fs::read_to_string(fixture.join("cquad.c"))
+        .expect("read evaluators/tests/fixtures/abi_1_0/cquad.c");
+    compile_c_plugin_with(dir, "libkrigopt_cquad10.so", &src, &fixture)
 }

@@ -560,7 +560,8 @@ impl Config {
 
     /// The problem description JSON of docs/plugin-abi.md: inputs with names and bounds, outputs,
     /// `stochastic`, `run_defaults` (the paper's protocol: 150 evaluations, 50 initial, 10
-    /// realizations each) and the effective config.
+    /// realizations each), the effective config and (ABI 1.1) the traces of
+    /// [`crate::TRACE_COLUMNS`].
     pub fn describe(&self) -> serde_json::Value {
         let inputs: Vec<serde_json::Value> = self
             .input_names()
@@ -578,12 +579,20 @@ impl Config {
             .iter()
             .map(|n| serde_json::json!({ "name": n }))
             .collect();
+        let traces: Vec<serde_json::Value> = crate::TRACE_COLUMNS
+            .iter()
+            .map(|(name, unit)| match unit {
+                Some(u) => serde_json::json!({"name": name, "unit": u}),
+                None => serde_json::json!({ "name": name }),
+            })
+            .collect();
         serde_json::json!({
             "inputs": inputs,
             "outputs": outputs,
             "stochastic": self.noise,
             "run_defaults": {"budget": 150, "initial": 50, "repeats": 10},
             "config": self.to_json_value(),
+            "traces": traces,
         })
     }
 }

@@ -60,6 +60,24 @@ use sim::{Aux, NoSink, Sink};
 /// Names of the outputs, in order (the objective first).
 pub const OUTPUT_NAMES: [&str; 5] = ["J", "ise", "isu", "max_abs_df", "unstable"];
 
+/// The plugin's traces (ABI 1.1), in column order, with units: the fields of [`Trace`] under
+/// their description names. One sample is one accepted step (dt = 0.01 s by default).
+pub const TRACE_COLUMNS: [(&str, Option<&str>); 13] = [
+    ("t", Some("s")),
+    ("df", Some("Hz")),
+    ("u", Some("pu")),
+    ("p_fc", Some("pu")),
+    ("p_deg", Some("pu")),
+    ("p_fess", Some("pu")),
+    ("p_bess", Some("pu")),
+    ("switch", None),
+    ("dp", Some("pu")),
+    ("p_w_in", Some("pu")),
+    ("p_wtg", Some("pu")),
+    ("p_pv", Some("pu")),
+    ("p_l", Some("pu")),
+];
+
 /// An error from config parsing or an evaluation's inputs.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Error {

@@ -8,13 +8,13 @@
 //! pointer has the layout of a nullable C pointer, which lets a host represent (and reject) a
 //! table with a NULL entry from a C plugin instead of calling through it.
 
-use std::ffi::{c_char, CStr};
+use std::ffi::{c_char, c_void, CStr};
 use std::marker::{PhantomData, PhantomPinned};
 
 /// The ABI major version this crate implements.
 pub const KRIGOPT_ABI_MAJOR: u32 = 1;
 /// The highest ABI minor version this crate implements.
-pub const KRIGOPT_ABI_MINOR: u32 = 0;
+pub const KRIGOPT_ABI_MINOR: u32 = 1;
 
 /// Success.
 pub const KRIGOPT_OK: i32 = 0;
@@ -50,12 +50,18 @@ pub struct KrigoptHost {
 }
 
 impl KrigoptHost {
-    /// The host struct of an ABI 1.0 host (this crate's version).
+    /// The host struct of a host of this crate's version (ABI 1.1).
     pub const fn current() -> Self {
+        Self::with_minor(KRIGOPT_ABI_MINOR)
+    }
+
+    /// The host struct of a host that understands minors up to `abi_minor` (a host that wants
+    /// the 1.0 behaviour of a plugin asks with 0).
+    pub const fn with_minor(abi_minor: u32) -> Self {
         KrigoptHost {
             struct_size: std::mem::size_of::<KrigoptHost>() as u32,
             abi_major: KRIGOPT_ABI_MAJOR,
-            abi_minor: KRIGOPT_ABI_MINOR,
+            abi_minor,
         }
     }
 }
@@ -87,6 +93,38 @@ pub type EvaluateFn = unsafe extern "C" fn(
     x: *const f64,
     n_in: i32,
     seed: u64,
+    y: *mut f64,
+    n_out: i32,
+    err: *mut c_char,
+    err_cap: i64,
+) -> i32;
+/// `krigopt_trace_sink` (ABI 1.1): receives one sample of `n_traces` values; returns
+/// `KRIGOPT_OK` to go on, anything else to stop the trace.
+pub type TraceSinkFn =
+    unsafe extern "C" fn(sink_ctx: *mut c_void, row: *const f64, n_traces: i32) -> i32;
+/// `evaluate_batch` (ABI 1.1): see [`KrigoptPluginV1::evaluate_batch`].
+pub type EvaluateBatchFn = unsafe extern "C" fn(
+    instance: *mut KrigoptInstance,
+    n_jobs: i64,
+    x: *const f64,
+    n_in: i32,
+    seeds: *const u64,
+    y: *mut f64,
+    n_out: i32,
+    status: *mut i32,
+    err: *mut c_char,
+    err_cap: i64,
+) -> i32;
+/// `trace` (ABI 1.1): see [`KrigoptPluginV1::trace`].
+pub type TraceFn = unsafe extern "C" fn(
+    instance: *mut KrigoptInstance,
+    x: *const f64,
+    n_in: i32,
+    seed: u64,
+    every: i64,
+    sink: Option<TraceSinkFn>,
+    sink_ctx: *mut c_void,
+    n_traces: i32,
     y: *mut f64,
     n_out: i32,
     err: *mut c_char,
@@ -124,9 +162,36 @@ pub struct KrigoptPluginV1 {
     pub destroy: Option<DestroyFn>,
     /// Evaluates one point into `y` (pre-filled with NaN by the host).
     pub evaluate: Option<EvaluateFn>,
+    // ---- ABI 1.1: read only when the negotiated minor is >= 1 and `struct_size` covers them.
+    /// Evaluates `n_jobs` (x, seed) jobs in one call, with a status and an error slot per job;
+    /// each job's result equals `evaluate`'s bit for bit. `None`: not offered.
+    pub evaluate_batch: Option<EvaluateBatchFn>,
+    /// Evaluates one (x, seed) and streams its declared traces to a host callback, one row per
+    /// recorded sample, during that one simulation. `None`: not offered.
+    pub trace: Option<TraceFn>,
 }
 
-/// `sizeof(krigopt_plugin_v1)` of ABI 1.0: the least `struct_size` a host accepts.
-pub const KRIGOPT_PLUGIN_V1_0_SIZE: usize = std::mem::size_of::<KrigoptPluginV1>();
+/// `sizeof(krigopt_plugin_v1)` of ABI 1.0 (the offset of the first 1.1 field): the least
+/// `struct_size` a host accepts.
+pub const KRIGOPT_PLUGIN_V1_0_SIZE: usize = std::mem::offset_of!(KrigoptPluginV1, evaluate_batch);
+/// `sizeof(krigopt_plugin_v1)` of ABI 1.1.
+pub const KRIGOPT_PLUGIN_V1_1_SIZE: usize = std::mem::size_of::<KrigoptPluginV1>();
+
+impl KrigoptPluginV1 {
+    /// Where each field a minor appended ends, in order: a host copies a table up to the last of
+    /// these that the plugin's `struct_size` covers (never into the middle of a field).
+    pub const FIELD_ENDS: [(u32, usize); 3] = [
+        (0, KRIGOPT_PLUGIN_V1_0_SIZE),
+        (
+            1,
+            std::mem::offset_of!(KrigoptPluginV1, evaluate_batch)
+                + std::mem::size_of::<Option<EvaluateBatchFn>>(),
+        ),
+        (
+            1,
+            std::mem::offset_of!(KrigoptPluginV1, trace) + std::mem::size_of::<Option<TraceFn>>(),
+        ),
+    ];
+}
 /// `sizeof(krigopt_host)` of ABI 1.0: the least `struct_size` a plugin accepts.
 pub const KRIGOPT_HOST_V1_0_SIZE: usize = std::mem::size_of::<KrigoptHost>();

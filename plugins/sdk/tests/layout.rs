@@ -32,6 +32,11 @@ int main(void) {
     P("plugin.create", offsetof(krigopt_plugin_v1, create));
     P("plugin.destroy", offsetof(krigopt_plugin_v1, destroy));
     P("plugin.evaluate", offsetof(krigopt_plugin_v1, evaluate));
+    P("plugin.evaluate_batch", offsetof(krigopt_plugin_v1, evaluate_batch));
+    P("plugin.trace", offsetof(krigopt_plugin_v1, trace));
+    P("plugin.evaluate_batch.size", sizeof(((krigopt_plugin_v1 *)0)->evaluate_batch));
+    P("plugin.trace.size", sizeof(((krigopt_plugin_v1 *)0)->trace));
+    P("trace_sink.size", sizeof(krigopt_trace_sink));
     P("KRIGOPT_ABI_MAJOR", KRIGOPT_ABI_MAJOR);
     P("KRIGOPT_ABI_MINOR", KRIGOPT_ABI_MINOR);
     P("KRIGOPT_OK", KRIGOPT_OK);
@@ -157,6 +162,18 @@ fn rust_mirror_matches_the_c_header() {
             "plugin.evaluate",
             offset_of!(KrigoptPluginV1, evaluate) as i64,
         ),
+        // ABI 1.1, appended: the 1.0 size is where the first of them starts.
+        (
+            "plugin.evaluate_batch",
+            offset_of!(KrigoptPluginV1, evaluate_batch) as i64,
+        ),
+        ("plugin.trace", offset_of!(KrigoptPluginV1, trace) as i64),
+        (
+            "plugin.evaluate_batch.size",
+            size_of::<Option<EvaluateBatchFn>>() as i64,
+        ),
+        ("plugin.trace.size", size_of::<Option<TraceFn>>() as i64),
+        ("trace_sink.size", size_of::<Option<TraceSinkFn>>() as i64),
         ("KRIGOPT_ABI_MAJOR", KRIGOPT_ABI_MAJOR as i64),
         ("KRIGOPT_ABI_MINOR", KRIGOPT_ABI_MINOR as i64),
         ("KRIGOPT_OK", KRIGOPT_OK as i64),
@@ -174,6 +191,20 @@ fn rust_mirror_matches_the_c_header() {
         ),
         ("KRIGOPT_FLAG_STOCHASTIC", KRIGOPT_FLAG_STOCHASTIC as i64),
     ];
+    // The constants hosts negotiate with are the header's sizes.
+    assert_eq!(
+        KRIGOPT_PLUGIN_V1_0_SIZE as i64, c["plugin.evaluate_batch"],
+        "the 1.0 table ends where the first 1.1 field starts"
+    );
+    assert_eq!(KRIGOPT_PLUGIN_V1_1_SIZE as i64, c["plugin.size"]);
+    assert_eq!(
+        KrigoptPluginV1::FIELD_ENDS.map(|(_, end)| end as i64),
+        [
+            c["plugin.evaluate_batch"],
+            c["plugin.evaluate_batch"] + c["plugin.evaluate_batch.size"],
+            c["plugin.trace"] + c["plugin.trace.size"],
+        ]
+    );
     let mut mismatches = Vec::new();
     for (key, value) in &rust {
         match c.get(*key) {

@@ -1,5 +1,6 @@
 //! The `export_plugin!` shims, called through the generated entry point in-process (no cdylib
-//! needed): describe's size protocol, error truncation, panics and poisoning.
+//! needed): describe's size protocol, error truncation, panics and poisoning, and what a plugin
+//! that implements neither ABI 1.1 method gets (no 1.1 entries: a 1.0 plugin in a 1.1 table).
 
 use krigopt_plugin::ffi::*;
 use krigopt_plugin::{config, export_plugin, Description, EvalFailure, Input, Plugin};
@@ -48,8 +49,11 @@ impl Plugin for Toy {
 export_plugin!(Toy);
 
 fn table() -> KrigoptPluginV1 {
+    table_for(KrigoptHost::current())
+}
+
+fn table_for(host: KrigoptHost) -> KrigoptPluginV1 {
     let mut t: *const KrigoptPluginV1 = std::ptr::null();
-    let host = KrigoptHost::current();
     assert_eq!(
         unsafe { krigopt_plugin_entry_v1(&host, &mut t) },
         KRIGOPT_OK
@@ -64,11 +68,29 @@ fn text(buf: &[u8]) -> &str {
 #[test]
 fn table_fields() {
     let t = table();
-    assert_eq!(t.struct_size as usize, KRIGOPT_PLUGIN_V1_0_SIZE);
+    assert_eq!(t.struct_size as usize, KRIGOPT_PLUGIN_V1_1_SIZE);
     assert_eq!(
         (t.abi_major, t.abi_minor, t.flags),
-        (1, 0, KRIGOPT_FLAG_INSTANCE_SEND)
+        (1, 1, KRIGOPT_FLAG_INSTANCE_SEND)
     );
+    // Toy switches on neither 1.1 entry: the host loops over evaluate, as for a 1.0 plugin.
+    assert!(t.evaluate_batch.is_none() && t.trace.is_none());
+    // A 1.0 host gets the 1.0 table: its size and minor, and no appended entries.
+    for old in [
+        KrigoptHost::with_minor(0),
+        // A host struct too short to have abi_minor is a 1.0 host.
+        KrigoptHost {
+            struct_size: 8,
+            abi_major: 1,
+            abi_minor: 99,
+        },
+    ] {
+        let t0 = table_for(old);
+        assert_eq!(t0.struct_size as usize, KRIGOPT_PLUGIN_V1_0_SIZE);
+        assert_eq!((t0.abi_major, t0.abi_minor), (1, 0));
+        assert!(t0.evaluate_batch.is_none() && t0.trace.is_none());
+        assert_eq!(unsafe { CStr::from_ptr(t0.name) }, c"toy");
+    }
     assert_eq!(unsafe { CStr::from_ptr(t.name) }, c"toy");
     assert_eq!(
         unsafe { CStr::from_ptr(t.version) }.to_str().unwrap(),
@@ -83,6 +105,11 @@ fn table_fields() {
     assert_eq!(
         unsafe { krigopt_plugin_entry_v1(&future, &mut p) },
         KRIGOPT_OK
+    );
+    assert_eq!(
+        unsafe { (*p).abi_minor },
+        1,
+        "a newer host gets the newest table"
     );
     let old = KrigoptHost {
         struct_size: 12,
@@ -198,4 +225,48 @@ fn evaluate_codes_and_poisoning() {
     assert_eq!(code, KRIGOPT_BAD_ARGUMENT);
     assert!(inst.is_null());
     assert!(text(&err).contains("`nope`"));
+}
+
+/// The trait's default batch, as a plugin that sets `BATCH` without overriding it gets: the
+/// loop over `evaluate`, stopping at the first fatal job.
+#[test]
+fn default_batch_is_the_single_call_loop_up_to_a_fatal_job() {
+    use krigopt_plugin::Job;
+    let mut toy = Toy::create("", 0).unwrap();
+    // Seeds: 0 ok, 1 failed, 0 ok, 2 fatal, 0 (not run after the fatal one).
+    let seeds = [0u64, 1, 0, 2, 0];
+    let xs: Vec<[f64; 2]> = (0..5).map(|j| [0.1 * j as f64, 1.0]).collect();
+    let mut ys = [[f64::NAN; 2]; 5];
+    let mut jobs: Vec<Job<'_>> = xs
+        .iter()
+        .zip(&seeds)
+        .zip(ys.iter_mut())
+        .map(|((x, &seed), y)| Job { x, seed, y })
+        .collect();
+    let r = toy.evaluate_batch(&mut jobs);
+    assert_eq!(
+        r,
+        [
+            Ok(()),
+            Err(EvalFailure::Failed("no value here".into())),
+            Ok(()),
+            Err(EvalFailure::Fatal("broken".into())),
+            Err(EvalFailure::Fatal(
+                "not run: the instance became unusable at job 3 of this batch".into()
+            )),
+        ]
+    );
+    // The ok jobs hold what evaluate gives: x0 + x1 and the call count at that point.
+    assert_eq!(ys[0], [1.0, 1.0]);
+    assert_eq!(ys[2], [1.2, 3.0]);
+    assert!(ys[4][0].is_nan(), "a job not run keeps its NaN");
+    assert_eq!(toy.calls, 4, "the job after the fatal one did not run");
+    // The default trace says there are none.
+    let mut never = |_: &[f64]| -> bool { panic!("no row expected") };
+    let mut sink = krigopt_plugin::TraceSink::new(0, &mut never);
+    let mut y = [f64::NAN; 2];
+    assert_eq!(
+        toy.trace(&[0.0, 0.0], 0, 1, &mut sink, &mut y),
+        Err(EvalFailure::Failed("plugin toy records no traces".into()))
+    );
 }
