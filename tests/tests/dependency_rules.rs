@@ -21,8 +21,9 @@ const CHECKED: &[&str] = &[
     "krigopt",
     "krigopt-evaluators",
     "krigopt-functions",
-    "krigopt-cli",
+    "krigopt-report",
     "krigopt-paper",
+    "krigopt-cli",
 ];
 
 /// The plugin SDK: every host may depend on it (it is the ABI's Rust mirror, not a plugin).
@@ -30,10 +31,14 @@ const SDK: &str = "krigopt-plugin";
 
 /// (crate, plugin crate) pairs tolerated for now.
 ///
-/// TODO(issue 13): the engine still links the microgrid for `reproduce` (its lanes and traces);
-/// that goes once `reproduce` reaches the microgrid through the plugin ABI 1.1. Delete this entry
-/// then, and the test holds the line.
-const KNOWN_EXCEPTIONS: &[(&str, &str)] = &[("krigopt", "krigopt-microgrid")];
+/// TODO(issue 13): the paper crate still links the microgrid for the reproduction (its lanes
+/// and traces), and the CLI links the paper crate; both go once the reproduction reaches the
+/// microgrid through the plugin ABI 1.1 (`Evaluator::evaluate_batch` and `Evaluator::trace` on
+/// `libkrigopt_microgrid.so`). Delete these entries then, and the test holds the line.
+const KNOWN_EXCEPTIONS: &[(&str, &str)] = &[
+    ("krigopt-paper", "krigopt-microgrid"),
+    ("krigopt-cli", "krigopt-microgrid"),
+];
 
 struct Package {
     name: String,
@@ -277,7 +282,7 @@ fn the_check_catches_direct_transitive_and_sdk_only_plugins() {
         ("krigopt-testfns", true, &[(SDK, None)]),
         ("krigopt-microgrid", true, &[(SDK, None)]),
     ]);
-    let v = violations(&meta, CHECKED, KNOWN_EXCEPTIONS);
+    let v = violations(&meta, CHECKED, &[("krigopt", "krigopt-microgrid")]);
     assert_eq!(
         v,
         [

@@ -1,0 +1,189 @@
+//! `krigopt eval`: evaluate one point with any evaluator and print what it gave.
+//!
+//! The point of the command is to answer "what does my simulator say at this x?" without
+//! starting a run, and to replay one trial of a run exactly. So the evaluator is chosen and
+//! configured exactly as for `run` (the same flattened [`EvaluatorArgs`], config file and
+//! `--set`), and the seeds are the ones a run would use:
+//!
+//! - replicate `r` gets `replicate_seed(--seed, --trial, r)` ([`replicate_seed`]), with
+//!   `--trial` 0 by default. So `krigopt eval --seed S --trial T --repeats R --x X` evaluates
+//!   with exactly the seeds trial T of `krigopt run --seed S --repeats R` used; with the
+//!   default trial 0 it reproduces a run's first trial. A deterministic evaluator ignores seeds.
+//! - the printed `y` is the mean of the replicates' objectives and `outputs` the means of the
+//!   observations, as a run tells them; if any replicate fails, the evaluation fails (as a run
+//!   fails the trial), `y` is null and the exit status is 1.
+//!
+//! stdout gets one JSON document:
+//! `{"x":[...], "seed":S, "trial":T, "status":"ok"|"failed", "message":null|"...", "y":...,
+//!   "outputs":{...}, "replicates":[{"replicate":0, "seed":..., "y":..., "outputs":{...},
+//!   "status":"ok", "message":null, "wall_time":...}, ...]}`.
+
+use super::args::EvaluatorArgs;
+use super::Failure;
+use clap::Args;
+use krigopt::evaluate::evaluate_point;
+use krigopt::settings::evaluator::{build_factory, Hosting};
+use krigopt_evaluators::Problem;
+
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    #[command(flatten)]
+    pub evaluator: EvaluatorArgs,
+    /// The point, one value per input in the problem's order, comma-separated (user units).
+    #[arg(long = "x", value_name = "V1,V2,...", allow_hyphen_values = true)]
+    pub x: String,
+    /// Run seed the replicate seeds derive from (as `run --seed`) [default: the config file's
+    /// [strategy] seed, else 1].
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Evaluations of the point (their mean is printed) [default: the config file's [run]
+    /// repeats, else the evaluator's run_defaults, else 1].
+    #[arg(long)]
+    pub repeats: Option<usize>,
+    /// The trial number whose seeds to use, to replay trial T of a run with the same --seed.
+    #[arg(long, default_value_t = 0)]
+    pub trial: u64,
+}
+
+/// Parses `--x` against the problem: the right number of finite values, each inside its bounds.
+fn parse_point(text: &str, problem: &Problem) -> Result<Vec<f64>, Failure> {
+    let usage = Failure::Usage;
+    let cells: Vec<&str> = text.split(',').map(str::trim).collect();
+    let d = problem.dim();
+    let names = || {
+        problem
+            .inputs
+            .iter()
+            .map(|i| i.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if cells.len() != d {
+        return Err(usage(format!(
+            "--x {text}: expected {d} values (the inputs {}), found {}",
+            names(),
+            cells.len()
+        )));
+    }
+    let mut x = Vec::with_capacity(d);
+    for (k, (cell, input)) in cells.iter().zip(&problem.inputs).enumerate() {
+        let v: f64 = cell.parse().map_err(|_| {
+            usage(format!(
+                "--x {text}: value {} ('{cell}', input {}) is not a number",
+                k + 1,
+                input.name
+            ))
+        })?;
+        if !v.is_finite() {
+            return Err(usage(format!(
+                "--x {text}: value {} (input {}) is {v}, expected a finite number",
+                k + 1,
+                input.name
+            )));
+        }
+        if v < input.lower || v > input.upper {
+            return Err(usage(format!(
+                "--x {text}: value {} (input {}) is {v}, outside its bounds [{}, {}]",
+                k + 1,
+                input.name,
+                input.lower,
+                input.upper
+            )));
+        }
+        x.push(v);
+    }
+    Ok(x)
+}
+
+pub fn run(args: &EvalArgs) -> Result<(), Failure> {
+    let ev = &args.evaluator.overrides();
+    let file = ev.file()?;
+    let choice = ev.choice(&file)?;
+    let options = ev.options(&file)?;
+    let timeout = ev.timeout(&file)?;
+    // One point: one instance (one exec worker), and worker stderr goes to ours (no log dir).
+    let hosting = Hosting {
+        workers: 1,
+        timeout,
+        log_dir: None,
+        isolate: ev.isolate(&file),
+        working_dir: None,
+    };
+    let factory = build_factory(&choice, &options, file.problem.as_ref(), hosting)?;
+    let problem = factory.problem().clone();
+    let x = parse_point(&args.x, &problem)?;
+    let seed = args.seed.or(file.strategy.seed).unwrap_or(1);
+    let repeats = args
+        .repeats
+        .or(file.run.repeats)
+        .or(problem.run_defaults.repeats)
+        .unwrap_or(1);
+    if repeats == 0 {
+        return Err(Failure::Usage(
+            "--repeats 0: expected at least 1 evaluation".into(),
+        ));
+    }
+    let point = evaluate_point(factory.as_ref(), &problem, &x, seed, args.trial, repeats)
+        .map_err(|e| Failure::Run(e.0))?;
+    let (doc, failure) = (point.document, point.failure);
+    super::plugin::print_json(&doc)?;
+    match failure {
+        Some(m) => Err(Failure::Run(format!("the evaluation failed: {m}"))),
+        None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use krigopt_evaluators::{Input, RunDefaults};
+    use serde_json::Value;
+
+    fn problem() -> Problem {
+        Problem {
+            inputs: vec![
+                Input {
+                    name: "a".into(),
+                    lower: -1.0,
+                    upper: 1.0,
+                },
+                Input {
+                    name: "b".into(),
+                    lower: 0.0,
+                    upper: 2.0,
+                },
+            ],
+            outputs: vec!["f".into()],
+            stochastic: false,
+            run_defaults: RunDefaults::default(),
+            config: Value::Null,
+            traces: Vec::new(),
+        }
+    }
+
+    fn usage_message(r: Result<Vec<f64>, Failure>) -> String {
+        match r {
+            Err(Failure::Usage(m)) => m,
+            other => panic!("expected a usage error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn parses_a_point_and_names_what_is_wrong() {
+        let p = problem();
+        assert_eq!(parse_point("-0.5, 1.5", &p).unwrap(), vec![-0.5, 1.5]);
+        let m = usage_message(parse_point("0.1", &p));
+        assert!(
+            m.contains("--x") && m.contains("expected 2") && m.contains("found 1"),
+            "{m}"
+        );
+        let m = usage_message(parse_point("0,3", &p));
+        assert!(m.contains("input b") && m.contains("[0, 2]"), "{m}");
+        let m = usage_message(parse_point("0,zz", &p));
+        assert!(m.contains("not a number"), "{m}");
+        let m = usage_message(parse_point("nan,1", &p));
+        assert!(m.contains("finite"), "{m}");
+        let m = usage_message(parse_point("", &p));
+        assert!(m.contains("found 1"), "{m}");
+    }
+}

@@ -1,0 +1,150 @@
+//! `krigopt run`: optimize with an evaluator, writing the output folder of docs/cli.md.
+
+use super::args::{EvaluatorArgs, StrategyArgs};
+use super::Failure;
+use crate::progress::{ProgressMode, StderrProgress};
+use clap::Args;
+use krigopt::progress::{Progress, Silent};
+use krigopt::run::{
+    prepare, run, write_summary, RunError, RunRequest, SetupError, CONVERGENCE_FILE, SUMMARY_FILE,
+};
+use krigopt_report::write_convergence;
+use std::path::PathBuf;
+
+#[derive(Args, Debug)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub evaluator: EvaluatorArgs,
+    #[command(flatten)]
+    pub strategy: StrategyArgs,
+    /// Evaluations per trial (their mean is told; seeds from (seed, trial, replicate))
+    /// [default: the evaluator's run_defaults, else 1].
+    #[arg(long)]
+    pub repeats: Option<usize>,
+    /// Parallel evaluations [default: available cores]. Results do not depend on it.
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Points proposed per adaptive step [default: the evaluations that run at once, i.e.
+    /// --workers (times an exec worker's max_concurrency)].
+    #[arg(long)]
+    pub batch: Option<usize>,
+    /// Ask a new point as soon as any trial finishes, so every worker stays busy; the trials
+    /// then depend on timing (without it, the same seed and config.toml give the same trials).
+    #[arg(long = "async")]
+    pub async_dispatch: bool,
+    /// Stop (exit 1) after this many trials in a row failed with the same message; 0 never
+    /// stops [default: 5].
+    #[arg(long, value_name = "N")]
+    pub max_consecutive_failures: Option<usize>,
+    /// Output folder [default: runs/<timestamp>].
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Continue the run in DIR from its checkpoint (its config.toml is used; nothing already
+    /// evaluated is evaluated again). Only --workers, --quiet, --progress, and --budget (to
+    /// extend a finished run) may be given with it: a resumed run continues exactly as its
+    /// folder describes it.
+    #[arg(
+        long,
+        value_name = "DIR",
+        conflicts_with_all = [
+            "plugin", "exec", "exec_oneshot", "builtin", "config", "out", "sets", "eval_timeout",
+            "isolate", "strategy", "correlation", "preset", "regression", "y_transform",
+            "theta_refit_growth", "initial", "design", "seed", "repeats", "batch",
+            "warm_start", "async_dispatch", "max_consecutive_failures",
+        ]
+    )]
+    pub resume: Option<PathBuf>,
+    /// Points evaluated beforehand: CSV with the input columns, then the objective.
+    #[arg(long, value_name = "FILE.csv")]
+    pub warm_start: Option<PathBuf>,
+    /// No progress and no summary on stderr.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Progress on stderr.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub progress: ProgressMode,
+}
+
+impl RunArgs {
+    fn request(&self) -> RunRequest {
+        RunRequest {
+            evaluator: self.evaluator.overrides(),
+            search: self.strategy.overrides(),
+            repeats: self.repeats,
+            workers: self.workers,
+            batch: self.batch,
+            out: self.out.clone(),
+            warm_start: self.warm_start.clone(),
+            async_dispatch: self.async_dispatch,
+            max_consecutive_failures: self.max_consecutive_failures,
+            resume: self.resume.clone(),
+        }
+    }
+}
+
+pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
+    let mut prepared = prepare(&args.request()).map_err(|e| match e {
+        SetupError::Settings(s) => Failure::Usage(s.0),
+        SetupError::Io(m) => Failure::Run(m),
+    })?;
+    if !args.quiet {
+        for note in &prepared.notes {
+            eprintln!("{note}");
+        }
+    }
+    let out = prepared.out.clone();
+    let progress: Box<dyn Progress> = match args.quiet {
+        true => Box::new(Silent),
+        false => Box::new(StderrProgress::new(
+            args.progress,
+            prepared.state.optimizer.config().budget,
+        )),
+    };
+    krigopt::interrupt::install();
+    let result = run(
+        &mut prepared.state,
+        prepared.factory.as_ref(),
+        &prepared.options,
+        progress.as_ref(),
+    );
+    let summary = result.map_err(|e| {
+        let message = format!(
+            "{e}\n{} evaluations are saved in {}; continue with `krigopt run --resume {}`",
+            prepared.state.optimizer.evaluations(),
+            out.display(),
+            out.display()
+        );
+        match e {
+            RunError::Interrupted { signal } => Failure::Interrupted { signal, message },
+            _ => Failure::Run(message),
+        }
+    })?;
+    let io = |p: &std::path::Path, e: std::io::Error| Failure::Run(format!("{}: {e}", p.display()));
+    write_summary(&summary, &out.join(SUMMARY_FILE)).map_err(|e| io(&out.join(SUMMARY_FILE), e))?;
+    write_convergence(&prepared.state.optimizer, &out.join(CONVERGENCE_FILE))
+        .map_err(Failure::Run)?;
+    let text = serde_json::to_string_pretty(&summary).map_err(|e| Failure::Run(e.to_string()))?;
+    println!("{text}");
+    match &summary.best {
+        Some(b) => {
+            if !args.quiet {
+                eprintln!(
+                    "best y = {} at trial {} (x = {:?}); {} evaluations, {} failed; files in {}",
+                    b.y,
+                    b.trial,
+                    b.x,
+                    summary.evaluations,
+                    summary.failures,
+                    out.display()
+                );
+            }
+            Ok(())
+        }
+        // Scripts must be able to tell: a run without one successful evaluation failed.
+        None => Err(Failure::Run(format!(
+            "no successful evaluation ({} failed); the reasons are in {}",
+            summary.failures,
+            out.join(krigopt::run::JOURNAL_FILE).display()
+        ))),
+    }
+}

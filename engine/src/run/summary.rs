@@ -1,0 +1,148 @@
+//! `summary.json`: what a finished (or stopped) run found, by name: the best trial's inputs and
+//! outputs (with their spread over the replicates), the inputs that sit on a bound, restarts.
+
+use super::state::RunState;
+use crate::journal::ResultRecord;
+use crate::optimizer::{Optimizer, Status};
+use crate::params::Params;
+use krigopt_evaluators::Problem;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::Instant;
+
+/// The summary written to `summary.json` and stdout.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Summary {
+    pub best: Option<BestPoint>,
+    pub evaluations: usize,
+    pub failures: usize,
+    pub budget: Option<usize>,
+    pub strategy: String,
+    pub seed: u64,
+    pub repeats: usize,
+    /// Fresh designs started after the candidate strategy's step collapsed.
+    #[serde(default)]
+    pub restarts: usize,
+    pub wall_time: f64,
+    pub out_dir: String,
+    /// Things the user should look at (an input of the best point on its bound, ...).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub warnings: Vec<String>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct BestPoint {
+    pub trial: u64,
+    pub x: Vec<f64>,
+    pub y: f64,
+    /// `x` by input name.
+    #[serde(default)]
+    pub params: Params,
+    /// The objective's sample standard deviation over the replicates.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y_std: Option<f64>,
+    /// Every observation of the best trial (mean over its replicates).
+    #[serde(default)]
+    pub outputs: Params,
+    /// Inputs of the best point that lie on a bound of the search box (the optimum may be
+    /// outside it: widen the bound).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub on_bound: Vec<String>,
+}
+
+/// Best-so-far after each told trial, in trial order (failed trials repeat the previous best).
+pub fn best_so_far(opt: &Optimizer) -> Vec<Option<f64>> {
+    let mut best: Option<f64> = None;
+    opt.trials()
+        .iter()
+        .filter(|t| t.status != Status::Pending)
+        .map(|t| {
+            if let Status::Ok { y } = t.status {
+                if best.is_none_or(|b| y < b) {
+                    best = Some(y);
+                }
+            }
+            best
+        })
+        .collect()
+}
+
+/// Writes `summary.json` (pretty-printed, newline-terminated).
+pub fn write_summary(summary: &Summary, path: &Path) -> std::io::Result<()> {
+    let text = serde_json::to_string_pretty(summary).map_err(std::io::Error::other)?;
+    std::fs::write(path, text + "\n")
+}
+
+/// The warnings for inputs of the best point on a bound of the search box.
+pub fn bound_warnings(names: &[String]) -> Vec<String> {
+    names
+        .iter()
+        .map(|n| {
+            format!(
+                "the best point has {n} on a bound of the search box: the optimum may lie \
+                 outside it (widen that bound)"
+            )
+        })
+        .collect()
+}
+
+/// The run's summary (also after a resume: wall time accumulates). `records` are the journal's
+/// result records, which hold each trial's outputs and replicate spread.
+pub fn summary(
+    state: &RunState,
+    started: Instant,
+    out_dir: &Path,
+    problem: &Problem,
+    records: &[ResultRecord],
+) -> Summary {
+    let opt = &state.optimizer;
+    let names: Vec<&str> = problem.inputs.iter().map(|i| i.name.as_str()).collect();
+    let best = opt.best().and_then(|t| match t.status {
+        Status::Ok { y } => {
+            let record = records.iter().rev().find(|r| r.trial == t.id);
+            Some(BestPoint {
+                trial: t.id,
+                x: t.x.clone(),
+                y,
+                params: Params::zip(&names, &t.x),
+                y_std: record.and_then(|r| r.y_std),
+                outputs: record.map_or_else(Params::default, |r| {
+                    Params(
+                        state
+                            .outputs
+                            .iter()
+                            .skip(1)
+                            .filter_map(|n| r.outputs.get(n).map(|v| (n.clone(), *v)))
+                            .collect(),
+                    )
+                }),
+                on_bound: opt.space().on_bounds(&t.x),
+            })
+        }
+        _ => None,
+    });
+    Summary {
+        warnings: best
+            .as_ref()
+            .map(|b| bound_warnings(&b.on_bound))
+            .unwrap_or_default(),
+        best,
+        evaluations: opt.evaluations(),
+        failures: opt.failures(),
+        budget: opt.config().budget,
+        strategy: opt.config().strategy.name().into(),
+        seed: opt.config().seed,
+        repeats: state.repeats,
+        restarts: opt.restarts(),
+        wall_time: state.elapsed_before + started.elapsed().as_secs_f64(),
+        out_dir: out_dir.display().to_string(),
+    }
+}
+
+/// The best objective so far.
+pub fn best_y(opt: &Optimizer) -> Option<f64> {
+    opt.best().and_then(|t| match t.status {
+        Status::Ok { y } => Some(y),
+        _ => None,
+    })
+}
