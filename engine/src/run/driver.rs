@@ -14,6 +14,15 @@
 //!   believer). Throughput over bit-reproducibility: which results are in when a point is asked
 //!   depends on timing.
 //!
+//! **Replicates**: each replicate is one job for the next free worker, except when the evaluator
+//! has a native batch ([`EvaluatorFactory::native_batch`]: a plugin with the ABI 1.1 batch entry,
+//! an exec worker with `capabilities.batch`) and a trial has several replicates: then the trial's
+//! replicates go to one worker as one [`Evaluator::evaluate_batch`] call (the microgrid runs
+//! them in SIMD lanes). The seeds are the same `replicate_seed(run seed, trial, r)` and each
+//! result equals the single call's, so the journal's values are the same either way; only the
+//! replicates' `wall_time` differs (a batch's time is split evenly over its replicates). In
+//! async dispatch one trial then fills one evaluation slot, not `repeats` of them.
+//!
 //! **Failing fast**: a run stops (exit status 1) after `max_consecutive_failures` trials in a
 //! row failed with the same message (a broken worker, a missing input file), instead of
 //! spending the budget on failures; the trials in flight are left pending for `--resume`.
@@ -33,7 +42,7 @@ use crate::journal::{Journal, JournalError, Record, ReplicateRecord, ResultRecor
 use crate::optimizer::{replicate_seed, Asked, Optimizer, Origin, Outcome, Phase, Status};
 use crate::params::Params;
 use crate::progress::{Progress, Snapshot, Waiting};
-use krigopt_evaluators::{EvalContext, EvalError, Evaluator, EvaluatorFactory};
+use krigopt_evaluators::{EvalContext, EvalError, Evaluator, EvaluatorFactory, Job as BatchJob};
 use std::collections::{BTreeMap, VecDeque};
 use std::path::PathBuf;
 use std::sync::mpsc;
@@ -84,12 +93,12 @@ fn hint(logs: &Option<PathBuf>) -> String {
     }
 }
 
-/// One evaluation to run: a replicate of a trial.
+/// Work for one worker: one replicate of a trial, or (native batch) all of a trial's
+/// replicates as (replicate, seed) pairs, evaluated in one call.
 struct Job {
     trial: u64,
-    replicate: u64,
+    replicates: Vec<(u64, u64)>,
     x: Vec<f64>,
-    seed: u64,
 }
 
 struct JobResult {
@@ -183,6 +192,8 @@ pub fn run(
     let input_names: Vec<String> = problem.inputs.iter().map(|i| i.name.clone()).collect();
     let csv = TrialsCsv::new(&opts.out_dir, &input_names, &state.outputs);
     let workers = opts.workers.max(1).min(factory.max_parallel().max(1));
+    // A trial's replicates as one batch call when the evaluator does better than a loop.
+    let batch_replicates = factory.native_batch() && state.repeats > 1;
     let mut streak = Streak::of(&state.optimizer);
     let budget = state.optimizer.config().budget;
 
@@ -234,7 +245,7 @@ pub fn run(
         progress.update(&snapshot(&state.optimizer, &inflight));
         loop {
             if queue.is_empty() {
-                let asked = next_asks(state, &inflight, workers);
+                let asked = next_asks(state, &inflight, workers, batch_replicates);
                 if !asked.is_empty() {
                     // The new pending trials go into the checkpoint before they are evaluated,
                     // so a crash after their journal records still lets the resume tell them
@@ -244,14 +255,27 @@ pub fn run(
                 }
             }
             for asked in queue.drain(..) {
-                for r in 0..state.repeats as u64 {
-                    let seed = replicate_seed(state.optimizer.config().seed, asked.trial, r);
-                    let job = Job {
+                let run_seed = state.optimizer.config().seed;
+                let replicates: Vec<(u64, u64)> = (0..state.repeats as u64)
+                    .map(|r| (r, replicate_seed(run_seed, asked.trial, r)))
+                    .collect();
+                let jobs: Vec<Job> = if batch_replicates {
+                    vec![Job {
                         trial: asked.trial,
-                        replicate: r,
+                        replicates,
                         x: asked.x.clone(),
-                        seed,
-                    };
+                    }]
+                } else {
+                    replicates
+                        .into_iter()
+                        .map(|rs| Job {
+                            trial: asked.trial,
+                            replicates: vec![rs],
+                            x: asked.x.clone(),
+                        })
+                        .collect()
+                };
+                for job in jobs {
                     if job_tx.send(job).is_err() {
                         return Err(RunError::Evaluator("all workers stopped".into()));
                     }
@@ -395,11 +419,12 @@ fn tell_what_finished(
 
 /// The next trials to evaluate. Batch: the whole remaining design at once, then `batch`
 /// points, each time the previous batch is told. Async: the design at once, then one point for
-/// every free slot.
+/// every free slot (a trial takes `repeats` slots, or one when its replicates go as one batch).
 fn next_asks(
     state: &mut RunState,
     inflight: &BTreeMap<u64, InFlight>,
     capacity: usize,
+    batch_replicates: bool,
 ) -> Vec<Asked> {
     let opt = &mut state.optimizer;
     if opt.budget_spent() {
@@ -424,7 +449,11 @@ fn next_asks(
         }
         Dispatch::Async => {
             // Enough trials that every evaluation slot is busy.
-            let per_trial = state.repeats.max(1);
+            let per_trial = if batch_replicates {
+                1
+            } else {
+                state.repeats.max(1)
+            };
             let slots = capacity.div_ceil(per_trial).max(1);
             let want = match opt.natural_batch() {
                 Some(g) if inflight.is_empty() => g,
@@ -461,40 +490,79 @@ fn worker(
             return;
         }
         let t = Instant::now();
-        let ctx = EvalContext {
-            trial: job.trial,
-            replicate: job.replicate as u32,
-        };
-        // A panicking evaluator (a bug in a built-in or host) must not lose the job: the main
-        // loop waits for every replicate. It becomes a failed evaluation and a fresh instance.
-        let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            instance.evaluate_ctx(&job.x, job.seed, &ctx)
-        }))
-        .unwrap_or_else(|p| {
+        let outcomes = evaluate_job(instance.as_mut(), &job);
+        if outcomes
+            .iter()
+            .any(|o| matches!(o, Err(EvalError::Fatal(_))))
+        {
+            // The instance is unusable: replace it (the failed evaluations stay failed).
+            if let Ok(fresh) = factory.create() {
+                instance = fresh;
+            }
+        }
+        // A batch's time, split evenly over its replicates.
+        let wall_time = t.elapsed().as_secs_f64() / job.replicates.len().max(1) as f64;
+        for (&(replicate, seed), outcome) in job.replicates.iter().zip(outcomes) {
+            let r = JobResult {
+                trial: job.trial,
+                outcome: ReplicateOutcome {
+                    replicate,
+                    seed,
+                    outcome,
+                    wall_time,
+                },
+            };
+            if results.send(r).is_err() {
+                return;
+            }
+        }
+    }
+}
+
+/// The outcomes of a job's replicates, in order: one `evaluate_ctx`, or one `evaluate_batch`
+/// for several. A panicking evaluator (a bug in a built-in or host) must not lose the job (the
+/// main loop waits for every replicate): each replicate becomes a failed evaluation, and the
+/// worker makes a fresh instance.
+fn evaluate_job(instance: &mut dyn Evaluator, job: &Job) -> Vec<Result<Vec<f64>, EvalError>> {
+    let n = job.replicates.len();
+    let ctx = |replicate: u64| EvalContext {
+        trial: job.trial,
+        replicate: replicate as u32,
+    };
+    let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match job.replicates[..] {
+        [(r, seed)] => vec![instance.evaluate_ctx(&job.x, seed, &ctx(r))],
+        _ => {
+            let batch: Vec<BatchJob<'_>> = job
+                .replicates
+                .iter()
+                .map(|&(r, seed)| BatchJob {
+                    x: &job.x,
+                    seed,
+                    ctx: ctx(r),
+                })
+                .collect();
+            instance.evaluate_batch(&batch)
+        }
+    }));
+    match run {
+        Ok(v) if v.len() == n => v,
+        Ok(v) => (0..n)
+            .map(|_| {
+                Err(EvalError::Fatal(format!(
+                    "the evaluator returned {} results for a batch of {n}",
+                    v.len()
+                )))
+            })
+            .collect(),
+        Err(p) => {
             let msg = p
                 .downcast_ref::<&str>()
                 .map(|s| s.to_string())
                 .or_else(|| p.downcast_ref::<String>().cloned())
                 .unwrap_or_else(|| "unknown panic".into());
-            Err(EvalError::Fatal(format!("the evaluator panicked: {msg}")))
-        });
-        if matches!(outcome, Err(EvalError::Fatal(_))) {
-            // The instance is unusable: replace it (the failed evaluation stays failed).
-            if let Ok(fresh) = factory.create() {
-                instance = fresh;
-            }
-        }
-        let r = JobResult {
-            trial: job.trial,
-            outcome: ReplicateOutcome {
-                replicate: job.replicate,
-                seed: job.seed,
-                outcome,
-                wall_time: t.elapsed().as_secs_f64(),
-            },
-        };
-        if results.send(r).is_err() {
-            return;
+            (0..n)
+                .map(|_| Err(EvalError::Fatal(format!("the evaluator panicked: {msg}"))))
+                .collect()
         }
     }
 }
