@@ -19,6 +19,9 @@ Options (the `[evaluator]` table / `--set key=value`, sent in `initialize`):
   traces          declare problem.traces and "capabilities":{"traces":true} and answer trace:
                   the function along the segment from the box centre to x, 11 samples of
                   "s" (0..1) and "f" (noise-free value there; the last is f(x)) (default false)
+  report_times    add observations "t_start" and "t_end" (wall-clock seconds) to every result
+  sleep_jitter    up to this many extra seconds of sleep, drawn at random (not from the seed),
+                  to vary the timing from run to run
 """
 import json
 import math
@@ -95,6 +98,8 @@ def initialize(params):
     if opts.get("report_pid"):
         outputs.append({"name": "pid"})
     state["bounds"] = [(lo, hi) for _, lo, hi in inputs(dim)]
+    if opts.get("report_times"):
+        outputs += [{"name": "t_start"}, {"name": "t_end"}]
     print("%s: initialized %s in %d-D, max_concurrency %d" % (NAME, name, dim, conc), file=sys.stderr)
     problem = {
         "inputs": [{"name": n, "lower": lo, "upper": hi} for n, lo, hi in inputs(dim)],
@@ -127,7 +132,8 @@ def check_x(id_, x, what="x"):
 def result_for(x, seed):
     """The evaluate result for one point (a model failure is data)."""
     opts = state["options"]
-    delay = float(opts.get("sleep", 0))
+    started = time.time()
+    delay = float(opts.get("sleep", 0)) + random.random() * float(opts.get("sleep_jitter", 0))
     if delay > 0:
         time.sleep(delay)
     try:
@@ -140,6 +146,8 @@ def result_for(x, seed):
     outputs = {}
     if opts.get("report_pid"):
         outputs["pid"] = os.getpid()
+    if opts.get("report_times"):
+        outputs.update(t_start=started, t_end=time.time())
     return {"status": "ok", "y": finite_or_none(y), "outputs": outputs}
 
 
