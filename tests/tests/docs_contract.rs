@@ -150,7 +150,10 @@ fn the_readme_worker_is_the_one_init_writes() {
     let start = readme
         .find("# mysim/worker.py")
         .expect("the README shows mysim/worker.py");
-    let block = &readme[start..readme[start..].find("```").map_or(readme.len(), |e| start + e)];
+    let block = &readme[start
+        ..readme[start..]
+            .find("```")
+            .map_or(readme.len(), |e| start + e)];
     let dir = krigopt_tests::scratch_dir("readme-init");
     let out = krigopt(&["init", dir.to_str().expect("utf-8")]);
     assert!(out.status.success(), "{}", krigopt_tests::describe(&out));
@@ -169,6 +172,9 @@ fn the_readme_worker_is_the_one_init_writes() {
             "README worker line not in init's worker.py: {c:?}"
         );
     }
-    assert!(shown >= 12, "only {shown} code lines found in the README's worker");
+    assert!(
+        shown >= 12,
+        "only {shown} code lines found in the README's worker"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -94,6 +94,59 @@
 //! directory of `KRIGOPT_PLUGIN_PATH`, next to the `krigopt` executable, or in
 //! `../lib/krigopt` relative to it. `krigopt plugin info PATH` shows what the host sees.
 //!
+//! # ABI 1.1: batches and traces
+//!
+//! Both are optional and off by default (a plugin that sets neither is a 1.0 plugin). Switch
+//! one on with its constant and implement its method:
+//!
+//! ```
+//! use krigopt_plugin::{export_plugin, Description, EvalFailure, Input, Job, Plugin, TraceSink, TraceSpec};
+//! use std::ffi::CStr;
+//!
+//! /// A decaying oscillation; its trace is the signal itself.
+//! pub struct Ring;
+//!
+//! fn y_of(x: &[f64], seed: u64) -> f64 {
+//!     x[0] * x[0] + (seed % 10) as f64 * 1e-3
+//! }
+//!
+//! impl Plugin for Ring {
+//!     const NAME: &'static CStr = c"ring";
+//!     const VERSION: &'static CStr = krigopt_plugin::pkg_version!();
+//!     const DESCRIPTION: &'static CStr = c"batches and traces, a sketch";
+//!     const BATCH: bool = true; // the host hands a trial's replicates over in one call
+//!     const TRACE: bool = true; // the host may ask for the declared traces
+//!
+//!     fn describe(_: &str) -> Result<Description, String> {
+//!         Ok(Description::new(vec![Input::new("a", -1.0, 1.0)], vec!["y".into()])
+//!             .with_traces(vec![TraceSpec::new("t", Some("s")), TraceSpec::new("v", None)]))
+//!     }
+//!     fn create(_: &str, _: u64) -> Result<Self, String> {
+//!         Ok(Ring)
+//!     }
+//!     fn evaluate(&mut self, x: &[f64], seed: u64, y: &mut [f64]) -> Result<(), EvalFailure> {
+//!         y[0] = y_of(x, seed);
+//!         Ok(())
+//!     }
+//!     // Each job's y must equal what evaluate writes, bit for bit.
+//!     fn evaluate_batch(&mut self, jobs: &mut [Job<'_>]) -> Vec<Result<(), EvalFailure>> {
+//!         jobs.iter_mut().map(|j| { j.y[0] = y_of(j.x, j.seed); Ok(()) }).collect()
+//!     }
+//!     // One row per kept sample, during this one evaluation; nothing is kept afterwards.
+//!     fn trace(&mut self, x: &[f64], seed: u64, every: usize, sink: &mut TraceSink<'_>,
+//!              y: &mut [f64]) -> Result<(), EvalFailure> {
+//!         for k in (0..100).step_by(every) {
+//!             let t = k as f64 * 0.1;
+//!             sink.row(&[t, x[0] * (-t).exp() * t.cos()])?;
+//!         }
+//!         self.evaluate(x, seed, y)
+//!     }
+//! }
+//!
+//! export_plugin!(Ring);
+//! # fn main() {}
+//! ```
+//!
 //! # Rules your implementation must follow
 //!
 //! - **Seeds.** Draw every random number of an evaluation from the `seed` argument of
