@@ -103,6 +103,7 @@ fn run_once(native: bool, tag: &str) -> (Vec<Record>, Vec<usize>) {
         design_best_of: 1,
         strategy: StrategyConfig::Candidate(CandidateSettings::default()),
         seed: 7,
+        direction: Default::default(),
     };
     let mut state = RunState {
         optimizer: Optimizer::new(space, config).unwrap(),

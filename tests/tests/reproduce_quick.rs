@@ -56,7 +56,17 @@ fn check_svg(path: &Path, title: &str) {
         "{name}: unbalanced <svg> elements"
     );
     assert!(svg.contains(title), "{name} has no title '{title}'");
-    assert!(svg.contains("<polyline"), "{name} draws no line");
+    // A data line: a path of at least two segments, stroked, not filled (krigopt-report draws
+    // series as `<path d="M…L…L…" fill="none" stroke=…>`).
+    let lines = svg
+        .split("<path d=\"M")
+        .skip(1)
+        .filter(|p| {
+            let d = p.split('"').next().unwrap_or("");
+            d.matches('L').count() >= 2 && p.contains("fill=\"none\" stroke=")
+        })
+        .count();
+    assert!(lines >= 1, "{name} draws no line");
 }
 
 #[test]

@@ -360,11 +360,19 @@ fn a_checkpoint_from_another_run_and_flags_on_resume_are_refused() {
         "summary untouched"
     );
 
-    let out = krigopt(&["run", "--resume", b.to_str().unwrap(), "--budget", "20"]);
+    // --budget may extend a resumed run (issue 18), but not shrink it below what was used.
+    let out = krigopt(&["run", "--resume", b.to_str().unwrap(), "--budget", "5"]);
     assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
     let e = String::from_utf8_lossy(&out.stderr);
     assert!(
-        e.contains("--resume") && e.contains("--budget") && e.contains("cannot be used with"),
+        e.contains("--budget 5") && e.contains("12 evaluations"),
+        "{e}"
+    );
+    let out = krigopt(&["run", "--resume", b.to_str().unwrap(), "--strategy", "ga"]);
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("--resume") && e.contains("--strategy") && e.contains("cannot be used with"),
         "{e}"
     );
     for flag in [

@@ -120,13 +120,19 @@ impl InFlight {
 }
 
 /// Consecutive failed trials with the same message (digits ignored, so "worker 3 died" and
-/// "worker 4 died" count as one cause).
+/// "worker 4 died" count as one cause): the sign of a broken evaluator rather than of bad
+/// points. Failures of design points after the evaluator has worked once do not count: a
+/// design is ordered (a Latin hypercube's rows by their first input), so a simulator that
+/// fails in one region of the box fails several design points in a row, and that is the data
+/// the run exists to find, not a broken worker.
 #[derive(Default)]
 struct Streak {
     count: usize,
     first_trial: u64,
     message: String,
     key: String,
+    /// Whether any trial has succeeded.
+    worked: bool,
 }
 
 fn failure_key(m: &str) -> String {
@@ -151,13 +157,14 @@ impl Streak {
     fn of(opt: &Optimizer) -> Streak {
         let mut s = Streak::default();
         for t in opt.trials() {
-            s.observe(t.id, &t.status);
+            s.observe(t.id, &t.status, t.origin);
         }
         s
     }
 
-    fn observe(&mut self, trial: u64, status: &Status) {
+    fn observe(&mut self, trial: u64, status: &Status, origin: Origin) {
         match status {
+            Status::Failed { .. } if self.worked && origin.is_design() => {}
             Status::Failed { message } => {
                 let key = failure_key(message);
                 if self.count > 0 && key == self.key {
@@ -168,10 +175,16 @@ impl Streak {
                         first_trial: trial,
                         message: message.clone(),
                         key,
+                        worked: self.worked,
                     };
                 }
             }
-            Status::Ok { .. } => *self = Streak::default(),
+            Status::Ok { .. } => {
+                *self = Streak {
+                    worked: true,
+                    ..Streak::default()
+                }
+            }
             Status::Pending => {}
         }
     }
@@ -344,7 +357,7 @@ pub fn run(
                 tell_trial(state, done, &mut journal, &ctx)?;
                 checkpoint::save(&*state, &ckpt_path)?;
                 if let Some(t) = state.optimizer.trial(trial) {
-                    streak.observe(trial, &t.status);
+                    streak.observe(trial, &t.status, t.origin);
                 }
                 let limit = state.max_consecutive_failures;
                 if limit > 0 && streak.count >= limit {
@@ -656,6 +669,34 @@ fn tell_trial(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A worker that never works stops the run however the failures fall; once it has worked,
+    /// failures in a row count only among the strategy's points (a design is ordered, so a
+    /// region where the simulator fails fails design points in a row).
+    #[test]
+    fn streaks_count_a_broken_evaluator_not_a_failing_region() {
+        let fail = |m: &str| Status::Failed {
+            message: m.to_string(),
+        };
+        let mut s = Streak::default();
+        for t in 0..5 {
+            s.observe(t, &fail(&format!("worker {t} died")), Origin::Design);
+        }
+        assert_eq!((s.count, s.first_trial), (5, 0));
+        let mut s = Streak::default();
+        s.observe(0, &Status::Ok { y: 1.0 }, Origin::Design);
+        for t in 1..8 {
+            s.observe(t, &fail("diverged"), Origin::Design);
+        }
+        assert_eq!(s.count, 0, "design failures after a success do not count");
+        for t in 8..11 {
+            s.observe(t, &fail("diverged"), Origin::Strategy);
+        }
+        s.observe(11, &fail("another cause"), Origin::Strategy);
+        assert_eq!((s.count, s.first_trial), (1, 11));
+        s.observe(12, &Status::Ok { y: 0.5 }, Origin::Strategy);
+        assert_eq!(s.count, 0);
+    }
 
     #[test]
     fn failure_keys_ignore_numbers_but_not_words() {
