@@ -1,0 +1,50 @@
+"""The ECDF figure: fraction of (problem, target) pairs reached against evaluations / d."""
+
+from __future__ import annotations
+
+from typing import Dict, Sequence
+
+import numpy as np
+
+from problems import BUDGET_PER_DIM, Key
+from results import Record
+from score import ecdf_curve
+
+STYLE = {
+    "krigopt": ("#d62728", "-"),
+    "egobox": ("#1f77b4", "-"),
+    "pysot": ("#2ca02c", "--"),
+    "optuna": ("#9467bd", "-."),
+    "random": ("#7f7f7f", ":"),
+}
+
+
+def ecdf_figure(runs: Dict[str, Dict[Key, Record]], methods: Sequence[str], keys: Sequence[Key],
+                title: str, paths: Sequence[str]) -> None:
+    """Writes one line per method to each of `paths` (the format follows the extension)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    # Reproducible SVG: fixed ids, no date.
+    matplotlib.rcParams["svg.hashsalt"] = "bbob"
+    x = np.geomspace(1.0 / max(k.dim for k in keys), BUDGET_PER_DIM, 300)
+    fig, ax = plt.subplots(figsize=(7.0, 4.6))
+    for m in methods:
+        color, ls = STYLE.get(m, (None, "-"))
+        recs = [runs[m][k] for k in keys]
+        ax.step(x, ecdf_curve(recs, x), where="post", label=m, color=color, linestyle=ls,
+                linewidth=2.0 if m == "krigopt" else 1.5)
+    ax.set_xscale("log")
+    ax.set_xlim(1.0 / max(k.dim for k in keys), BUDGET_PER_DIM)
+    ax.set_ylim(0.0, 1.0)
+    ax.set_xlabel("evaluations / d")
+    ax.set_ylabel("fraction of (problem, target) pairs reached")
+    ax.set_title(title, fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="upper left")
+    fig.tight_layout()
+    for p in paths:
+        fig.savefig(p, metadata={"Date": None} if p.endswith(".svg") else None)
+    plt.close(fig)

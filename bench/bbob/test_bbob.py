@@ -1,0 +1,118 @@
+"""Tests of the benchmark's scoring, cache and problem set (no optimizer runs).
+
+    /work/venv-peers/bin/python -m unittest -v bench/bbob/test_bbob.py
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import tempfile
+import unittest
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import numpy as np  # noqa: E402
+
+import problems  # noqa: E402
+import results  # noqa: E402
+import score  # noqa: E402
+from problems import Key  # noqa: E402
+
+
+def record(values, f_opt=0.0, key=Key(1, 3, 2)):
+    return results.Record(method="m", key=key, seed=key.seed, budget=len(values),
+                          evaluations=len(values), wall_s=0.0, cpu_s=0.0, f_opt=f_opt, version="v",
+                          trace=results.improvements(values))
+
+
+class Targets(unittest.TestCase):
+    def test_the_51_targets_are_10_to_the_2_down_to_minus_8(self):
+        self.assertEqual(score.TARGET_DELTAS.size, 51)
+        self.assertAlmostEqual(score.TARGET_DELTAS[0], 100.0)
+        self.assertAlmostEqual(score.TARGET_DELTAS[-1], 1e-8)
+        steps = np.diff(score.TARGET_EXPONENTS)
+        self.assertTrue(np.allclose(steps, -0.2))
+
+    def test_fraction_counts_targets_at_or_above_the_gap(self):
+        # delta 1e-3 reaches k = 2, 1.8, ..., -3: 26 targets (k = -3 itself included).
+        self.assertAlmostEqual(score.fraction_reached(1e-3), 26 / 51)
+        self.assertAlmostEqual(score.fraction_reached(0.0), 1.0)
+        self.assertAlmostEqual(score.fraction_reached(-1e-12), 1.0)
+        self.assertAlmostEqual(score.fraction_reached(100.0), 1 / 51)
+        self.assertAlmostEqual(score.fraction_reached(100.1), 0.0)
+        self.assertAlmostEqual(score.fraction_reached(float("inf")), 0.0)
+        self.assertAlmostEqual(score.fraction_reached(float("nan")), 0.0)
+        # Just above 10^-1 misses it: 15 targets (k = 2 .. -0.8).
+        self.assertAlmostEqual(score.fraction_reached(0.1000001), 15 / 51)
+
+    def test_run_score_uses_the_best_within_the_evaluations_considered(self):
+        r = record([50.0, 200.0, 0.5, 1e-9], f_opt=-10.0)
+        # Values are absolute; the gap is f - f_opt.
+        self.assertAlmostEqual(score.run_score(r, 1), score.fraction_reached(60.0))
+        self.assertAlmostEqual(score.run_score(r, 2), score.fraction_reached(60.0))
+        self.assertAlmostEqual(score.run_score(r, 3), score.fraction_reached(10.5))
+        self.assertAlmostEqual(score.run_score(r), score.fraction_reached(10.000000001))
+        self.assertEqual(score.run_score(r, 0), 0.0)
+
+    def test_ecdf_curve_maps_evaluations_per_dim_to_counts(self):
+        d2 = record([1.0, 1e-9, 1e-9, 1e-9], key=Key(1, 3, 2))
+        # x = 0.5 -> 1 evaluation (delta 1: 11 targets); x = 1 -> 2 evaluations (all 51).
+        curve = score.ecdf_curve([d2], [0.4, 0.5, 1.0])
+        self.assertEqual(curve[0], 0.0)
+        self.assertAlmostEqual(curve[1], 11 / 51)
+        self.assertAlmostEqual(curve[2], 1.0)
+
+
+class Cache(unittest.TestCase):
+    def test_improvements_keep_the_running_minimum(self):
+        vals = [5.0, 7.0, 3.0, 3.0, 4.0, -1.0]
+        t = results.improvements(vals)
+        self.assertEqual(t, ((1, 5.0), (3, 3.0), (6, -1.0)))
+        r = record(vals)
+        for n in range(1, len(vals) + 1):
+            self.assertEqual(r.best_at(n), min(vals[:n]))
+        self.assertEqual(r.best_at(0), math.inf)
+
+    def test_save_and_load_round_trip_bit_for_bit(self):
+        rng = np.random.default_rng(7)
+        vals = list(rng.normal(size=40) * 10.0 ** rng.uniform(-12, 4, size=40))
+        recs = {Key(3, 4, 5): record(vals, f_opt=-247.11, key=Key(3, 4, 5)),
+                Key(1, 3, 2): record([1.0 / 3.0], key=Key(1, 3, 2))}
+        recs = {k: results.Record(**{**r.__dict__, "method": "x"}) for k, r in recs.items()}
+        with tempfile.TemporaryDirectory() as tmp:
+            results.save(tmp, "x", recs)
+            back = results.load(tmp, "x")
+        self.assertEqual(back, recs)
+
+    def test_a_non_improving_trace_is_rejected_with_its_place(self):
+        with self.assertRaisesRegex(ValueError, "here: trace is not a strictly improving"):
+            results.decode_trace("1:3.0;2:4.0", "here")
+
+
+class Problems(unittest.TestCase):
+    def test_f_opt_is_the_minimum_bbob_value(self):
+        # The BBOB generator rounds f_opt to 2 decimals (Hansen et al. 2009, RR-6829); the
+        # sphere's value at x_opt is exactly f_opt and every other point is above it.
+        key = Key(1, 3, 5)
+        fopt = problems.f_opt(key)
+        self.assertEqual(round(fopt, 2), fopt)
+        p = problems.problem(key)
+        rng = np.random.default_rng(1)
+        for x in rng.uniform(-5, 5, size=(50, 5)):
+            self.assertGreater(p(x), fopt)
+
+    def test_f_opt_leaves_no_file_behind(self):
+        before = set(os.listdir("."))
+        problems.f_opt(Key(8, 4, 2))
+        self.assertEqual(set(os.listdir(".")), before)
+
+    def test_seeds_are_per_function_and_instance(self):
+        self.assertEqual(Key(7, 3, 2).seed, Key(7, 3, 10).seed)
+        seeds = {Key(f, i, 2).seed for f in problems.FUNCTIONS for i in problems.INSTANCES}
+        self.assertEqual(len(seeds), 24 * 5)
+
+
+if __name__ == "__main__":
+    unittest.main()
