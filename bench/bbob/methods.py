@@ -78,8 +78,9 @@ def _timed(key: Key, body: Callable[[Recorder], None]) -> Run:
     body(rec)
     wall = time.perf_counter() - start
     cpu = _cpu_seconds() - cpu0
-    if len(rec.values) < key.budget:
-        raise RuntimeError(f"{key}: the method stopped after {rec.calls} of {key.budget} evaluations")
+    # A method may stop before the budget (egobox's Egor declares convergence when its infill
+    # points fall onto existing data, e.g. at f5's optimal corner): its best value then stands
+    # for the rest of the budget, and the report counts such runs.
     return Run(values=rec.values, evaluations=rec.calls, wall_s=wall, cpu_s=cpu)
 
 
@@ -95,15 +96,25 @@ def _cpu_seconds() -> float:
 
 
 def krigopt_version(binary: str) -> str:
-    """`krigopt --version`, and the commit of the repository the binary was built in when it
-    lies inside one (the version number alone does not change between engine commits)."""
+    """`krigopt --version`, and, when the binary lies inside a git checkout, the last commit
+    that changed the engine's sources there (a `-dirty` mark when they have uncommitted
+    changes): the version number alone does not change between engine commits. The binary is
+    assumed to be built from those sources (`cargo build --release -p krigopt`)."""
     out = subprocess.run([binary, "--version"], capture_output=True, text=True, check=True)
     text = out.stdout.strip()
     here = os.path.dirname(os.path.realpath(binary))
-    git = subprocess.run(["git", "-C", here, "describe", "--always", "--dirty", "--abbrev=10"],
+    top = subprocess.run(["git", "-C", here, "rev-parse", "--show-toplevel"],
                          capture_output=True, text=True)
-    if git.returncode == 0 and git.stdout.strip():
-        text += f" ({git.stdout.strip()})"
+    if top.returncode != 0:
+        return text
+    root = top.stdout.strip()
+    sources = ["engine", "plugins", "evaluators", "Cargo.toml", "Cargo.lock"]
+    commit = subprocess.run(["git", "-C", root, "log", "-1", "--format=%h", "--abbrev=10",
+                             "--", *sources], capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(["git", "-C", root, "status", "--porcelain", "--", *sources],
+                           capture_output=True, text=True).stdout.strip()
+    if commit:
+        text += f" (engine {commit}{'-dirty' if dirty else ''})"
     return text
 
 

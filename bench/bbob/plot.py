@@ -31,14 +31,17 @@ def ecdf_figure(runs: Dict[str, Dict[Key, Record]], methods: Sequence[str], keys
     matplotlib.rcParams["svg.hashsalt"] = "bbob"
     x = np.geomspace(1.0 / max(k.dim for k in keys), BUDGET_PER_DIM, 300)
     fig, ax = plt.subplots(figsize=(7.0, 4.6))
+    top = 0.0
     for m in methods:
         color, ls = STYLE.get(m, (None, "-"))
-        recs = [runs[m][k] for k in keys]
-        ax.step(x, ecdf_curve(recs, x), where="post", label=m, color=color, linestyle=ls,
+        curve = ecdf_curve([runs[m][k] for k in keys], x)
+        top = max(top, max(curve))
+        ax.step(x, curve, where="post", label=m, color=color, linestyle=ls,
                 linewidth=2.0 if m == "krigopt" else 1.5)
     ax.set_xscale("log")
     ax.set_xlim(1.0 / max(k.dim for k in keys), BUDGET_PER_DIM)
-    ax.set_ylim(0.0, 1.0)
+    # The curves end far below 1 at 30·d evaluations; a 0..1 axis would flatten them.
+    ax.set_ylim(0.0, min(1.0, np.ceil(top * 12.0) / 10.0))
     ax.set_xlabel("evaluations / d")
     ax.set_ylabel("fraction of (problem, target) pairs reached")
     ax.set_title(title, fontsize=10)

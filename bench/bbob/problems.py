@@ -69,11 +69,39 @@ class Key:
 
 
 def keys(functions: Iterable[int], instances: Iterable[int], dims: Iterable[int]) -> List[Key]:
-    """All triples, ordered by dimension, then function, then instance (cheap ones first)."""
+    """All triples, ordered by dimension, then instance, then function: cheap dimensions
+    first, and a run cut short (egobox) leaves whole instances done."""
     return sorted(
         (Key(f, i, d) for d in dims for f in functions for i in instances),
-        key=lambda k: (k.dim, k.fid, k.iid),
+        key=lambda k: (k.dim, k.iid, k.fid),
     )
+
+
+def describe(ks: Iterable[Key]) -> str:
+    """`d = 2: f1-24, instances 3-7; d = 5: ...` for a set of problems."""
+    ks = list(ks)
+    parts = []
+    for d in sorted({k.dim for k in ks}):
+        sub = [k for k in ks if k.dim == d]
+        grid = len({k.fid for k in sub}) * len({k.iid for k in sub})
+        parts.append(f"d = {d}: {_ranges(k.fid for k in sub)}, "
+                     f"instances {_ranges(k.iid for k in sub).lstrip('f')}"
+                     + ("" if len(sub) == grid else f" ({len(sub)} of these {grid})"))
+    return "; ".join(parts)
+
+
+def _ranges(values: Iterable[int]) -> str:
+    vs = sorted(set(values))
+    out = []
+    start = prev = vs[0]
+    for v in vs[1:] + [None]:
+        if v is not None and v == prev + 1:
+            prev = v
+            continue
+        out.append(f"{start}" if start == prev else f"{start}-{prev}")
+        if v is not None:
+            start = prev = v
+    return "f" + ",".join(out)
 
 
 _SUITE = None

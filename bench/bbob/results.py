@@ -1,7 +1,8 @@
 """The per-run results cache: one CSV file per method under bench/bbob/results/.
 
 A row is one run: method, problem (fid, iid, dim), seed, budget, evaluations made (may exceed
-the budget), wall and CPU time, f_opt, the method's version, and the best-so-far trace within the budget.
+the budget), wall and CPU time, f_opt, the method's version, and the best-so-far trace within
+the budget.
 The trace is stored as its improvements, `n:f;n:f;...` (1-based evaluation index and the new
 best value, printed with repr so it reads back bit for bit): the best-so-far value at any
 evaluation is the last improvement at or before it, so nothing is lost against storing all

@@ -82,7 +82,8 @@ def method_keys(args: argparse.Namespace, method: str) -> List[Key]:
     return problems.keys(args.functions, args.instances, args.dims)
 
 
-def run_method(args: argparse.Namespace, method: str, label: str, rerun: bool) -> Dict[Key, results.Record]:
+def run_method(args: argparse.Namespace, method: str, label: str,
+               rerun: bool) -> Dict[Key, results.Record]:
     """Runs `method` on its problems that are not cached (all of them when `rerun`), saving
     after every run so that an interrupted benchmark loses at most one run."""
     cached = results.load(args.results, label)
@@ -116,7 +117,9 @@ def report(args: argparse.Namespace, runs: Dict[str, Dict[Key, results.Record]])
     from plot import ecdf_figure
 
     base = args.label
-    shown = [m for m in runs if runs[m]]
+    order = [base] + list(PEERS)
+    shown = sorted((m for m in runs if runs[m]), key=lambda m: order.index(m) if m in order
+                   else len(order))
     full = problems.keys(args.functions, args.instances, args.dims)
     out: List[str] = []
 
@@ -127,18 +130,16 @@ def report(args: argparse.Namespace, runs: Dict[str, Dict[Key, results.Record]])
         if base not in ms or not keys:
             return
         out.append(f"### {title}\n")
-        dims = sorted({k.dim for k in keys})
-        inst = sorted({k.iid for k in keys})
-        out.append(f"{len(keys)} problems: {len(sorted({k.fid for k in keys}))} functions, "
-                   f"instances {inst[0]}-{inst[-1]}, d = {', '.join(map(str, dims))}, "
-                   f"budget 30·d. ECDF at the budget (mean fraction of the 51 targets reached).\n")
+        out.append(f"{len(keys)} problems ({problems.describe(keys)}), budget 30·d. ECDF at "
+                   "the budget: the mean fraction of the 51 targets reached.\n")
         out.append(score.score_table(runs, ms, keys, base=base) + "\n")
         out.append("Wall time (whole optimizer run, objective included):\n")
         out.append(score.time_table(runs, ms, keys, base=base) + "\n")
         out.append(score.overrun_note(runs, ms, keys) + ".\n")
-        paths = [os.path.join(args.results, f"{plot_name}.svg")]
+        stem = plot_name if base == "krigopt" else f"{plot_name}-{base}"
+        paths = [os.path.join(args.results, f"{stem}.svg")]
         if args.png:
-            paths.append(os.path.join(args.results, f"{plot_name}.png"))
+            paths.append(os.path.join(args.results, f"{stem}.png"))
         ecdf_figure(runs, ms, keys, f"BBOB, {title}", paths)
         out.append(f"ECDF plot: `{os.path.relpath(paths[0], methods.ROOT)}`.\n")
 

@@ -130,7 +130,7 @@ def gap_table(runs: Dict[str, Dict[Key, Record]], peer: str, keys: Sequence[Key]
     total = sum(r[0] for r in rows) / max(1, len({(k.fid, k.dim) for k in keys}))
     return (_table(["function", "d", base, peer, "gap"], body)
             + f"\n\n{len(rows)} of {len({(k.fid, k.dim) for k in keys})} (function, d) cells below"
-            f" {peer}; their gaps sum to {total:.3f} of the mean ECDF.")
+            f" {peer}; over all cells, these gaps cost {base} {total:.3f} of its mean ECDF.")
 
 
 def time_table(runs: Dict[str, Dict[Key, Record]], methods: Sequence[str],
@@ -158,7 +158,8 @@ def time_table(runs: Dict[str, Dict[Key, Record]], methods: Sequence[str],
 
 def overrun_note(runs: Dict[str, Dict[Key, Record]], methods: Sequence[str],
                  keys: Sequence[Key]) -> str:
-    """How many runs evaluated past the budget (their extra values are not scored)."""
+    """Runs that evaluated past the budget (the extra values are not scored) or stopped
+    before it."""
     parts = []
     for m in methods:
         over = [runs[m][k].evaluations - runs[m][k].budget for k in keys
@@ -166,4 +167,9 @@ def overrun_note(runs: Dict[str, Dict[Key, Record]], methods: Sequence[str],
         if over:
             parts.append(f"{m}: {len(over)} of {len(keys)} runs evaluated past the budget "
                          f"(by {min(over)}..{max(over)}), cut at the budget")
-    return "; ".join(parts) if parts else "no method evaluated past the budget"
+        short = sorted(f"f{k.fid} i{k.iid} d{k.dim} after {runs[m][k].evaluations}"
+                       for k in keys if runs[m][k].evaluations < runs[m][k].budget)
+        if short:
+            parts.append(f"{m}: {len(short)} of {len(keys)} runs stopped before the budget "
+                         f"(its best value stands for the rest): {', '.join(short)}")
+    return "; ".join(parts) if parts else "every run used exactly its budget"
