@@ -96,17 +96,30 @@ def score_table(runs: Dict[str, Dict[Key, Record]], methods: Sequence[str], keys
     return _table(header, rows)
 
 
+def _median_delta(records: Sequence[Record]) -> str:
+    if not records:
+        return "–"
+    return f"{statistics.median(max(r.best_at(r.budget) - r.f_opt, 0.0) for r in records):.1e}"
+
+
 def function_dim_table(runs: Dict[str, Dict[Key, Record]], methods: Sequence[str],
-                       keys: Sequence[Key]) -> str:
-    """ECDF at the budget per (function, dimension): the breakdown behind the per-function rows."""
+                       keys: Sequence[Key], cell: str = "ecdf") -> str:
+    """Per (function, dimension): the ECDF at the budget (`cell="ecdf"`), the breakdown behind
+    the per-function rows, or the median final gap f - f_opt over the instances
+    (`cell="delta"`), which shows the precision reached where the ECDF saturates.
+
+    A method that ran on only part of `keys` (egobox) is scored on the problems it ran; a cell
+    where it ran on none shows a dash, and a dimension none of it ran on has no column."""
     dims = sorted({k.dim for k in keys})
-    header = ["function"] + [f"{m} d={d}" for d in dims for m in methods]
+    cols = [(m, d) for d in dims for m in methods
+            if any(k in runs[m] for k in keys if k.dim == d)]
+    header = ["function"] + [f"{m} d={d}" for m, d in cols]
     rows = []
     for f in sorted({k.fid for k in keys}):
         cells = [f"f{f}"]
-        for d in dims:
-            sub = [k for k in keys if k.fid == f and k.dim == d]
-            cells += [_fmt(mean_score([runs[m][k] for k in sub])) for m in methods]
+        for m, d in cols:
+            sub = [runs[m][k] for k in keys if k.fid == f and k.dim == d and k in runs[m]]
+            cells.append(_fmt(mean_score(sub)) if cell == "ecdf" else _median_delta(sub))
         rows.append(cells)
     return _table(header, rows)
 

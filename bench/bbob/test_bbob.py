@@ -65,6 +65,59 @@ class Targets(unittest.TestCase):
         self.assertAlmostEqual(curve[2], 1.0)
 
 
+class Tables(unittest.TestCase):
+    """Synthetic runs with known fractions: the tables aggregate them as stated."""
+
+    def setUp(self):
+        # krigopt reaches delta 1e-3 (26/51) on f1 and 1e2 (1/51) on f8; egobox 1e-8 (51/51)
+        # on f1 only (it ran d = 2 alone); pysot delta 1 (11/51) everywhere.
+        keys = [Key(1, 3, 2), Key(8, 3, 2), Key(1, 3, 5), Key(8, 3, 5)]
+        delta_k = {1: 1e-3, 8: 100.0}
+        self.keys = keys
+        self.runs = {
+            "krigopt": {k: record([delta_k[k.fid]], key=k) for k in keys},
+            "egobox": {k: record([1e-8], key=k) for k in keys if k.dim == 2},
+            "pysot": {k: record([1.0], key=k) for k in keys},
+        }
+
+    def row(self, table, label):
+        for line in table.splitlines():
+            cells = [c.strip() for c in line.strip("|").split("|")]
+            if cells[0] == label:
+                return cells
+        self.fail(f"no row {label!r} in\n{table}")
+
+    def test_score_table_means_and_ratios(self):
+        t = score.score_table(self.runs, ["krigopt", "pysot"], self.keys)
+        k_all = (26 / 51 + 1 / 51) / 2
+        self.assertEqual(self.row(t, "**all**"),
+                         ["**all**", "4", f"{k_all:.3f}", f"{11 / 51:.3f}",
+                          f"{k_all / (11 / 51):.2f}×"])
+        self.assertEqual(self.row(t, "f1 sphere")[2], f"{26 / 51:.3f}")
+        self.assertEqual(self.row(t, "moderate f6-9")[1], "2")
+
+    def test_gap_table_lists_only_the_cells_krigopt_loses(self):
+        sub = [k for k in self.keys if k.dim == 2]
+        t = score.gap_table(self.runs, "egobox", sub)
+        self.assertEqual(self.row(t, "f8 Rosenbrock")[1:], ["2", f"{1 / 51:.3f}", "1.000",
+                                                           f"{50 / 51:.3f}"])
+        self.assertIn("2 of 2 (function, d) cells below egobox", t)
+        self.assertIn(f"cost krigopt {((25 / 51) + (50 / 51)) / 2:.3f}", t)
+
+    def test_function_dim_table_dashes_where_a_method_did_not_run(self):
+        t = score.function_dim_table(self.runs, ["krigopt", "egobox"], self.keys)
+        header = t.splitlines()[0]
+        self.assertIn("egobox d=2", header)
+        self.assertNotIn("egobox d=5", header)
+        self.assertEqual(self.row(t, "f1"), ["f1", f"{26 / 51:.3f}", "1.000", f"{26 / 51:.3f}"])
+
+    def test_delta_table_shows_the_median_final_gap(self):
+        runs = {"m": {Key(1, i, 2): record([g], key=Key(1, i, 2))
+                      for i, g in zip((3, 4, 5), (1e-2, 5e-6, 3.0))}}
+        t = score.function_dim_table(runs, ["m"], list(runs["m"]), cell="delta")
+        self.assertEqual(self.row(t, "f1"), ["f1", "1.0e-02"])
+
+
 class Cache(unittest.TestCase):
     def test_improvements_keep_the_running_minimum(self):
         vals = [5.0, 7.0, 3.0, 3.0, 4.0, -1.0]
