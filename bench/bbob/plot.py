@@ -19,9 +19,16 @@ STYLE = {
 }
 
 
+BASE_STYLE = ("#d62728", "-")
+BASELINE_STYLE = ("#ff9896", "--")
+
+
 def ecdf_figure(runs: Dict[str, Dict[Key, Record]], methods: Sequence[str], keys: Sequence[Key],
-                title: str, paths: Sequence[str]) -> None:
-    """Writes one line per method to each of `paths` (the format follows the extension)."""
+                title: str, paths: Sequence[str], base: str = "krigopt") -> None:
+    """Writes one line per method to each of `paths` (the format follows the extension).
+
+    `base` (the krigopt results under test) is drawn thick red; the committed "krigopt"
+    baseline, when it is shown beside another label, light red and dashed."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -33,11 +40,16 @@ def ecdf_figure(runs: Dict[str, Dict[Key, Record]], methods: Sequence[str], keys
     fig, ax = plt.subplots(figsize=(7.0, 4.6))
     top = 0.0
     for m in methods:
-        color, ls = STYLE.get(m, (None, "-"))
+        if m == base:
+            color, ls = BASE_STYLE
+        elif m == "krigopt":
+            color, ls = BASELINE_STYLE
+        else:
+            color, ls = STYLE.get(m, (None, "-"))
         curve = ecdf_curve([runs[m][k] for k in keys], x)
         top = max(top, max(curve))
         ax.step(x, curve, where="post", label=m, color=color, linestyle=ls,
-                linewidth=2.0 if m == "krigopt" else 1.5)
+                linewidth=2.0 if m == base else 1.5)
     ax.set_xscale("log")
     ax.set_xlim(1.0 / max(k.dim for k in keys), BUDGET_PER_DIM)
     # The curves end far below 1 at 30·d evaluations; a 0..1 axis would flatten them.

@@ -117,7 +117,7 @@ def report(args: argparse.Namespace, runs: Dict[str, Dict[Key, results.Record]])
     from plot import ecdf_figure
 
     base = args.label
-    order = [base] + list(PEERS)
+    order = [base, "krigopt"] + list(PEERS)
     shown = sorted((m for m in runs if runs[m]), key=lambda m: order.index(m) if m in order
                    else len(order))
     full = problems.keys(args.functions, args.instances, args.dims)
@@ -140,7 +140,7 @@ def report(args: argparse.Namespace, runs: Dict[str, Dict[Key, results.Record]])
         paths = [os.path.join(args.results, f"{stem}.svg")]
         if args.png:
             paths.append(os.path.join(args.results, f"{stem}.png"))
-        ecdf_figure(runs, ms, keys, f"BBOB, {title}", paths)
+        ecdf_figure(runs, ms, keys, f"BBOB, {title}", paths, base=base)
         out.append(f"ECDF plot: `{os.path.relpath(paths[0], methods.ROOT)}`.\n")
 
     cheap = complete([m for m in shown if m != "egobox"], full)
@@ -183,6 +183,9 @@ def main(argv: Sequence[str]) -> int:
             runs[label] = run_method(args, m, label, rerun=args.rerun or m == args.only)
         else:
             runs[label] = results.load(args.results, label)
+    if args.label != "krigopt" and "krigopt" in report_set:
+        # A new engine build under its own label is reported beside the committed baseline.
+        runs["krigopt"] = results.load(args.results, "krigopt")
     text = report(args, runs)
     print(text)
     with open(os.path.join(args.results, "report.md" if args.label == "krigopt"

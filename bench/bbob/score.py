@@ -52,7 +52,7 @@ def ecdf_curve(records: Sequence[Record], evals_per_dim: Sequence[float]) -> Lis
 # ------------------------------------------------------------------------------------------
 
 BASE = "krigopt"
-RATIO_PEERS = ("egobox", "pysot")
+RATIO_PEERS = ("krigopt", "egobox", "pysot")  # "krigopt": the baseline beside a new label
 
 
 def _fmt(v: float) -> str:
