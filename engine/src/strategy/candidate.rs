@@ -17,6 +17,7 @@
 //! since the last search; in between the model is refitted at that theta.
 
 use super::distance::min_distances;
+use super::local::{LocalSettings, TrustRegion};
 use super::surrogate::{Surrogate, SurrogateSettings, ThetaMemory};
 use super::{Evaluated, ProposalContext};
 use crate::kriging::{Correlation, PredictWorkspace};
@@ -75,6 +76,15 @@ pub struct CandidateSettings {
     /// scale, halved whenever it fails); 0 keeps the candidate as drawn.
     #[serde(default)]
     pub polish_steps: usize,
+    /// The local phase ([`super::local`]): at the pure-exploitation weight, the minimiser of a
+    /// local kriging model's mean in a trust region around the incumbent replaces the
+    /// candidate choice (which stays the fallback when the phase has nothing to propose).
+    /// The candidate steps alone cannot get closer than `min_distance` to a known point, so
+    /// on smooth basins they stall at about that resolution (COCO/BBOB f1 reached 0.61 of its
+    /// targets, egobox 0.95); the trust region's distance floor shrinks with its radius.
+    /// None (the paper preset): the candidate steps only.
+    #[serde(default)]
+    pub local: Option<LocalSettings>,
     /// Candidates closer than this (unit cube) to a known point are excluded.
     pub min_distance: f64,
     pub surrogate: SurrogateSettings,
@@ -139,6 +149,7 @@ impl Default for CandidateSettings {
             shrinks_to_restart: 4,
             restarts: true,
             polish_steps: 20,
+            local: Some(LocalSettings::default()),
             min_distance: 1e-3,
             surrogate: SurrogateSettings::default(),
         }
@@ -160,6 +171,7 @@ impl CandidateSettings {
             wide_step_failures: None,
             shrinks_to_restart: 5,
             polish_steps: 0,
+            local: None,
             surrogate: SurrogateSettings {
                 nugget: crate::kriging::Nugget::Dace,
                 // DACE's search, whatever the default preset's is (the reproduction relies on
@@ -201,6 +213,9 @@ pub struct Candidate {
     theta_memory: Option<ThetaMemory>,
     /// Evaluations after the initial design (None: unbounded), known from the first proposal.
     adaptive_budget: Option<usize>,
+    /// The local phase's trust region (see `CandidateSettings::local`).
+    #[serde(default)]
+    trust_region: TrustRegion,
 }
 
 /// What one proposal did, for the journal.
@@ -219,6 +234,9 @@ pub struct CandidateDiagnostics {
     pub cycle: usize,
     /// Whether theta was searched at this step (false: refitted at the last searched theta).
     pub theta_searched: bool,
+    /// The trust region's radius when the point is a local-phase step (None: a candidate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub local_radius: Option<f64>,
 }
 
 impl Candidate {
@@ -239,6 +257,7 @@ impl Candidate {
             restarts_done: 0,
             theta_memory: None,
             adaptive_budget: None,
+            trust_region: TrustRegion::default(),
         }
     }
 
@@ -300,6 +319,7 @@ impl Candidate {
         self.cycle_best = None;
         self.restarts_done += 1;
         self.theta_memory = None;
+        self.trust_region.reset();
     }
 
     /// A told result. Results of the strategy's own proposals drive the step schedule.
@@ -317,6 +337,10 @@ impl Candidate {
         if !own {
             return;
         }
+        let local_improved = match &self.settings.local {
+            Some(s) => self.trust_region.observe(s, trial, y) && s.defer_restart,
+            None => false,
+        };
         let success = match (y, before) {
             (Some(v), Some(b)) => v < b - self.settings.success_tolerance * b.abs(),
             (Some(_), None) => true,
@@ -339,6 +363,10 @@ impl Candidate {
                 self.shrinks_without_success += 1;
             }
         }
+        if local_improved {
+            // The basin is still being refined: its cycle goes on.
+            self.shrinks_without_success = 0;
+        }
     }
 
     /// Proposes up to `n` points (unit cube). Returns the points and one diagnostics record
@@ -351,6 +379,8 @@ impl Candidate {
     ) -> Vec<(Vec<f64>, serde_json::Value)> {
         let d = self.dim;
         let (mut xs, mut ys, best) = cycle_data(ctx.evaluated, self.cycle_start);
+        let best_value = ys.iter().copied().reduce(f64::min);
+        let discrete = ctx.space.is_some_and(|s| s.is_discrete());
         // Every known point repels candidates: evaluated (any cycle, failed too) and pending.
         let mut avoid: Vec<Vec<f64>> = ctx.evaluated.iter().map(|e| e.x.clone()).collect();
         avoid.extend(ctx.pending.iter().cloned());
@@ -404,7 +434,27 @@ impl Candidate {
             };
             let mut x = cands[choice].clone();
             let mut predicted = predicted;
-            if let (Some(m), true) = (&model, w >= 1.0 && self.settings.polish_steps > 0) {
+            let mut local_step = None;
+            if let (Some(ls), Some(b), true) = (&self.settings.local, &best, w >= 1.0 && !discrete)
+            {
+                let best_y = best_value.unwrap_or(f64::INFINITY);
+                local_step = self.trust_region.propose(
+                    ls,
+                    &self.settings.surrogate,
+                    b,
+                    best_y,
+                    ctx.evaluated,
+                    &avoid,
+                    seed ^ (i as u64 + 1),
+                );
+                if let Some(p) = &local_step {
+                    self.trust_region
+                        .record(ctx.next_trial + i as u64, best_y, p);
+                }
+            }
+            if let Some(p) = &local_step {
+                (x, predicted) = (p.x.clone(), p.predicted);
+            } else if let (Some(m), true) = (&model, w >= 1.0 && self.settings.polish_steps > 0) {
                 let first = self.scale * self.settings.sigmas.iter().copied().fold(0.0, f64::max);
                 let (px, pv) = polish(
                     m,
@@ -439,6 +489,7 @@ impl Candidate {
                 candidates: cands.len(),
                 predicted,
                 cycle: self.restarts_done,
+                local_radius: local_step.as_ref().and(self.trust_region.radius()),
                 theta_searched: i == 0 && model.as_ref().is_some_and(|m| m.searched),
             };
             self.weight_index += 1;

@@ -8,6 +8,7 @@ pub mod candidate;
 pub mod distance;
 pub mod ei;
 pub mod ga;
+pub mod local;
 pub mod polish;
 pub mod random;
 pub mod surrogate;

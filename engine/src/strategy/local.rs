@@ -1,0 +1,455 @@
+//! The local phase of the candidate strategy: a trust region on a local kriging model of the
+//! incumbent's neighbourhood.
+//!
+//! The candidate steps explore well but cannot reach high precision: their candidates keep
+//! `min_distance` (1e-3 of the unit cube) from every known point and their steps are a few
+//! fixed fractions of the box, so on a smooth basin the incumbent stalls at about that
+//! resolution. At the pure-exploitation weight the strategy instead fits a kriging model to
+//! the `neighbors` evaluated points nearest the incumbent (DACE normalises their coordinates
+//! and values, so the model has the resolution of the neighbourhood, whatever its size) and
+//! proposes the minimiser of its mean within a box of half-width `radius` around the
+//! incumbent, found by projected BFGS. The radius follows the classical trust-region rule
+//! (Conn, Gould & Toint 2000, *Trust-Region Methods*, alg. 6.1.1; Powell's UOBYQA and
+//! BOBYQA use the same with interpolation models): with ρ the actual over the predicted
+//! decrease, the radius doubles when ρ ≥ `expand_ratio` and the step reached the boundary,
+//! halves when ρ < `shrink_ratio` or the step failed. The proposal only has to keep
+//! `min_distance_fraction·radius` from known points, so the reachable precision shrinks with
+//! the radius instead of stopping at a fixed floor.
+
+use super::distance::min_distance;
+use super::surrogate::{Surrogate, SurrogateSettings, YTransform};
+use super::Evaluated;
+use crate::kriging::quasi_newton::{minimize_in_box, Stopping};
+use serde::{Deserialize, Serialize};
+
+/// Settings of the local phase (see the module documentation).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LocalSettings {
+    /// Points of the local model: `neighbors_per_input·(d + 1)` nearest the incumbent.
+    pub neighbors_per_input: usize,
+    /// The first radius of a cycle, as a fraction of the neighbourhood's half-width (the
+    /// largest coordinate distance of a neighbour from the incumbent).
+    pub initial_radius: f64,
+    /// The radius never exceeds this (unit cube).
+    pub max_radius: f64,
+    /// Below this radius (unit cube) the local phase has converged and stops proposing.
+    pub min_radius: f64,
+    pub expand_ratio: f64,
+    pub shrink_ratio: f64,
+    /// A local proposal keeps this fraction of the radius from every known point.
+    pub min_distance_fraction: f64,
+    /// Objective evaluations of the BFGS minimisation of the local mean.
+    pub max_evaluations: usize,
+    /// Whether an improvement of the cycle's best by a local step postpones the restart
+    /// (resets the count of halvings without success): a basin that is still being refined
+    /// keeps its cycle.
+    pub defer_restart: bool,
+}
+
+impl Default for LocalSettings {
+    fn default() -> Self {
+        LocalSettings {
+            neighbors_per_input: 4,
+            initial_radius: 0.5,
+            max_radius: 0.2,
+            min_radius: 1e-9,
+            expand_ratio: 0.75,
+            shrink_ratio: 0.25,
+            min_distance_fraction: 1e-3,
+            max_evaluations: 60,
+            defer_restart: true,
+        }
+    }
+}
+
+/// A local proposal waiting for its value.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct Step {
+    trial: u64,
+    best_before: f64,
+    predicted: f64,
+    /// Whether the step reached the trust region's boundary.
+    on_boundary: bool,
+}
+
+/// The state of the local phase (part of the strategy state, so it is checkpointed).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrustRegion {
+    /// None until the first local step of the cycle.
+    radius: Option<f64>,
+    pending: Vec<Step>,
+}
+
+/// What a local proposal found: the point, the local mean there, and whether it lies on the
+/// trust region's boundary.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LocalProposal {
+    pub x: Vec<f64>,
+    pub predicted: f64,
+    pub on_boundary: bool,
+}
+
+impl TrustRegion {
+    pub fn radius(&self) -> Option<f64> {
+        self.radius
+    }
+
+    /// Forgets the radius (a new cycle starts from its own neighbourhood).
+    pub fn reset(&mut self) {
+        *self = TrustRegion::default();
+    }
+
+    /// Whether the local phase has converged (the radius fell below `min_radius`).
+    pub fn converged(&self, s: &LocalSettings) -> bool {
+        self.radius.is_some_and(|r| r < s.min_radius)
+    }
+
+    /// Proposes the minimiser of a local kriging mean around `center` (the incumbent, value
+    /// `best`), or None when there are too few neighbours, the model cannot be fitted, the
+    /// phase has converged, or the model predicts no decrease at the allowed distance from the
+    /// known points (the radius then halves). `data` are the evaluated points the model may
+    /// use; `avoid` every known point.
+    #[allow(clippy::too_many_arguments)]
+    pub fn propose(
+        &mut self,
+        s: &LocalSettings,
+        surrogate: &SurrogateSettings,
+        center: &[f64],
+        best: f64,
+        data: &[Evaluated],
+        avoid: &[Vec<f64>],
+        seed: u64,
+    ) -> Option<LocalProposal> {
+        if self.converged(s) {
+            return None;
+        }
+        let d = center.len();
+        let k = s.neighbors_per_input * (d + 1);
+        let mut near: Vec<(f64, &[f64], f64)> = data
+            .iter()
+            .filter_map(|e| {
+                let y = e.y?;
+                let dist =
+                    e.x.iter()
+                        .zip(center)
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0, f64::max);
+                Some((dist, e.x.as_slice(), y))
+            })
+            .collect();
+        if near.len() < k {
+            return None;
+        }
+        near.sort_by(|a, b| a.0.total_cmp(&b.0));
+        near.truncate(k);
+        let spread = near.last().map_or(0.0, |n| n.0);
+        if spread <= 0.0 {
+            return None;
+        }
+        let radius = *self
+            .radius
+            .get_or_insert((s.initial_radius * spread).min(s.max_radius));
+        let xs: Vec<Vec<f64>> = near.iter().map(|n| n.1.to_vec()).collect();
+        let ys: Vec<f64> = near.iter().map(|n| n.2).collect();
+        // The neighbourhood is one basin: no capping, one search at every step.
+        let local = SurrogateSettings {
+            y_transform: YTransform::None,
+            theta_refit_growth: 0.0,
+            ..surrogate.clone()
+        };
+        let model = local.fit(&xs, &ys, seed).ok().flatten()?;
+        let found = minimise_mean(&model, center, radius, s.max_evaluations);
+        let clear = min_distance(&found.x, avoid) >= s.min_distance_fraction * radius;
+        if !(clear && found.predicted < best && found.predicted.is_finite()) {
+            self.radius = Some(radius * 0.5);
+            return None;
+        }
+        Some(found)
+    }
+
+    /// Remembers a local proposal that became `trial`.
+    pub fn record(&mut self, trial: u64, best_before: f64, p: &LocalProposal) {
+        self.pending.push(Step {
+            trial,
+            best_before,
+            predicted: p.predicted,
+            on_boundary: p.on_boundary,
+        });
+    }
+
+    /// A told result; returns whether it was a local step that improved on the best value
+    /// it started from. Updates the radius by the trust-region rule.
+    pub fn observe(&mut self, s: &LocalSettings, trial: u64, y: Option<f64>) -> bool {
+        let Some(i) = self.pending.iter().position(|p| p.trial == trial) else {
+            return false;
+        };
+        let step = self.pending.swap_remove(i);
+        let Some(radius) = self.radius else {
+            return false;
+        };
+        let predicted_decrease = step.best_before - step.predicted;
+        let (rho, improved) = match y {
+            Some(v) if predicted_decrease > 0.0 => (
+                (step.best_before - v) / predicted_decrease,
+                v < step.best_before,
+            ),
+            Some(v) => (0.0, v < step.best_before),
+            None => (f64::NEG_INFINITY, false),
+        };
+        let r = if rho >= s.expand_ratio && step.on_boundary {
+            (radius * 2.0).min(s.max_radius)
+        } else if rho < s.shrink_ratio {
+            radius * 0.5
+        } else {
+            radius
+        };
+        self.radius = Some(r);
+        improved
+    }
+}
+
+/// The minimiser of the model's mean over the box `center ± radius` (clipped to the unit
+/// cube) by projected BFGS from `center`, in box coordinates z ∈ [−1, 1]^d (x = center +
+/// radius·z) so that the minimiser's tolerances do not depend on the radius.
+fn minimise_mean(
+    model: &Surrogate,
+    center: &[f64],
+    radius: f64,
+    max_evaluations: usize,
+) -> LocalProposal {
+    let d = center.len();
+    let lower: Vec<f64> = center
+        .iter()
+        .map(|c| ((c - radius).max(0.0) - c) / radius)
+        .collect();
+    let upper: Vec<f64> = center
+        .iter()
+        .map(|c| ((c + radius).min(1.0) - c) / radius)
+        .collect();
+    let to_x = |z: &[f64]| -> Vec<f64> {
+        z.iter()
+            .zip(center)
+            .map(|(zi, c)| (c + radius * zi).clamp(0.0, 1.0))
+            .collect()
+    };
+    // Values relative to the centre's, scaled by the model's own spread, so that the
+    // tolerances are relative.
+    let m0 = model.model.predict(center);
+    let scale = model.model.std_y.max(f64::MIN_POSITIVE);
+    let mut objective = |z: &[f64], g: &mut [f64]| -> f64 {
+        let p = model.model.predict_with_gradients(&to_x(z));
+        for (gi, dy) in g.iter_mut().zip(&p.dy) {
+            *gi = dy * radius / scale;
+        }
+        (p.y - m0) / scale
+    };
+    let min = minimize_in_box(
+        &vec![0.0; d],
+        &lower,
+        &upper,
+        &mut objective,
+        Stopping {
+            max_evaluations,
+            gradient_tolerance: 1e-10,
+            value_tolerance: 0.0,
+        },
+    );
+    let on_boundary = min
+        .x
+        .iter()
+        .zip(lower.iter().zip(&upper))
+        .any(|(z, (lo, hi))| (z - lo).abs() < 1e-6 || (hi - z).abs() < 1e-6);
+    let x = to_x(&min.x);
+    LocalProposal {
+        predicted: model.model.predict(&x),
+        x,
+        on_boundary,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn quadratic_data(center: &[f64], n: usize) -> Vec<Evaluated> {
+        (0..n)
+            .map(|i| {
+                let t = i as f64;
+                let x = vec![(t * 0.618_034 + 0.05) % 1.0, (t * 0.414_214 + 0.1) % 1.0];
+                let y = 3.0 * (x[0] - center[0]).powi(2) + (x[1] - center[1]).powi(2) + 7.0;
+                Evaluated {
+                    trial: i as u64,
+                    x,
+                    y: Some(y),
+                }
+            })
+            .collect()
+    }
+
+    /// On a quadratic whose minimiser lies inside the box, the minimisation lands on the
+    /// analytic minimiser of the model's mean: the mean's gradient vanishes there, and the
+    /// point is where the true quadratic's minimum is (the gauss model of a quadratic from 30
+    /// points reproduces it closely).
+    #[test]
+    fn the_minimiser_of_the_mean_is_found_to_high_precision() {
+        let truth = [0.37, 0.61];
+        let data = quadratic_data(&truth, 30);
+        let xs: Vec<Vec<f64>> = data.iter().map(|e| e.x.clone()).collect();
+        let ys: Vec<f64> = data.iter().map(|e| e.y.unwrap_or(f64::NAN)).collect();
+        let settings = SurrogateSettings {
+            y_transform: YTransform::None,
+            alternative_correlations: Vec::new(),
+            ..SurrogateSettings::default()
+        };
+        let m = settings.fit(&xs, &ys, 1).unwrap().unwrap();
+        let p = minimise_mean(&m, &[0.3, 0.5], 0.2, 200);
+        let g = m.model.predict_with_gradients(&p.x).dy;
+        let gnorm = g.iter().map(|v| v * v).sum::<f64>().sqrt();
+        assert!(gnorm < 1e-5, "gradient {g:?} at {:?}", p.x);
+        assert!(!p.on_boundary);
+        assert!(
+            (p.x[0] - truth[0]).abs() < 1e-3 && (p.x[1] - truth[1]).abs() < 1e-3,
+            "{:?}",
+            p.x
+        );
+        // Any small move from it raises the mean.
+        for dz in [[1e-4, 0.0], [0.0, 1e-4], [-1e-4, 0.0], [0.0, -1e-4]] {
+            let q = [p.x[0] + dz[0], p.x[1] + dz[1]];
+            assert!(m.model.predict(&q) > p.predicted);
+        }
+        // A box that excludes the minimiser: the solution is on its boundary, the nearest
+        // edge in the direction of the minimiser.
+        let p = minimise_mean(&m, &[0.1, 0.61], 0.05, 200);
+        assert!(p.on_boundary);
+        assert!((p.x[0] - 0.15).abs() < 1e-9, "{:?}", p.x);
+        assert!((p.x[1] - 0.61).abs() < 0.01, "{:?}", p.x);
+    }
+
+    /// The radius rule: it starts at `initial_radius` of the neighbourhood, doubles after a
+    /// step to the boundary that delivered the predicted decrease, stays after a good interior
+    /// step, halves after a poor step or a failure, and is capped at `max_radius`.
+    #[test]
+    fn the_radius_expands_and_shrinks_by_the_ratio_of_actual_to_predicted_decrease() {
+        let s = LocalSettings::default();
+        let truth = [0.37, 0.61];
+        let data = quadratic_data(&truth, 30);
+        let avoid: Vec<Vec<f64>> = data.iter().map(|e| e.x.clone()).collect();
+        let best = data
+            .iter()
+            .filter_map(|e| e.y.map(|y| (y, e.x.clone())))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap();
+        let mut tr = TrustRegion::default();
+        let p = tr
+            .propose(
+                &s,
+                &SurrogateSettings::default(),
+                &best.1,
+                best.0,
+                &data,
+                &avoid,
+                1,
+            )
+            .expect("a local step");
+        // The 12 nearest of 30 points: the radius is half their spread, capped at 0.2.
+        let k = s.neighbors_per_input * 3;
+        let mut dist: Vec<f64> = avoid
+            .iter()
+            .map(|x| (x[0] - best.1[0]).abs().max((x[1] - best.1[1]).abs()))
+            .collect();
+        dist.sort_by(f64::total_cmp);
+        let r0 = (0.5 * dist[k - 1]).min(0.2);
+        assert_eq!(tr.radius(), Some(r0));
+        assert!(p.predicted < best.0);
+        let step = |tr: &mut TrustRegion, trial: u64, predicted: f64, edge: bool, y: f64| {
+            let q = LocalProposal {
+                x: vec![0.5, 0.5],
+                predicted,
+                on_boundary: edge,
+            };
+            tr.record(trial, 10.0, &q);
+            tr.observe(&s, trial, Some(y))
+        };
+        // Predicted decrease 1, actual 0.9 on the boundary: doubles.
+        assert!(step(&mut tr, 100, 9.0, true, 9.1));
+        assert_eq!(tr.radius(), Some((2.0 * r0).min(0.2)));
+        let r1 = tr.radius().unwrap();
+        // The same inside the region: unchanged.
+        assert!(step(&mut tr, 101, 9.0, false, 9.1));
+        assert_eq!(tr.radius(), Some(r1));
+        // Actual 0.1 of the predicted 1 (an improvement still): halves.
+        assert!(step(&mut tr, 102, 9.0, false, 9.9));
+        assert_eq!(tr.radius(), Some(r1 / 2.0));
+        // Worse than the start: halves, not an improvement.
+        assert!(!step(&mut tr, 103, 9.0, true, 10.5));
+        assert_eq!(tr.radius(), Some(r1 / 4.0));
+        // A failed evaluation halves.
+        tr.record(104, 10.0, &p);
+        assert!(!tr.observe(&s, 104, None));
+        assert_eq!(tr.radius(), Some(r1 / 8.0));
+        // Trials that are not local steps leave it alone.
+        assert!(!tr.observe(&s, 7, Some(0.0)));
+        assert_eq!(tr.radius(), Some(r1 / 8.0));
+        // Expansion stops at max_radius.
+        for t in 200..220 {
+            step(&mut tr, t, 9.0, true, 9.0);
+        }
+        assert_eq!(tr.radius(), Some(s.max_radius));
+        // Below min_radius the phase has converged and proposes nothing.
+        tr.radius = Some(s.min_radius / 2.0);
+        assert!(tr.converged(&s));
+        assert!(tr
+            .propose(
+                &s,
+                &SurrogateSettings::default(),
+                &best.1,
+                best.0,
+                &data,
+                &avoid,
+                1
+            )
+            .is_none());
+    }
+
+    /// When every point of the box is too close to a known point to be proposed (here the
+    /// distance floor, 3 radii, exceeds the box's half-diagonal √2 radii from the incumbent),
+    /// nothing is proposed and the radius halves, so the next attempt looks closer.
+    #[test]
+    fn no_room_for_a_step_halves_the_radius() {
+        let s = LocalSettings {
+            min_distance_fraction: 3.0,
+            ..LocalSettings::default()
+        };
+        let data = quadratic_data(&[0.37, 0.61], 30);
+        let avoid: Vec<Vec<f64>> = data.iter().map(|e| e.x.clone()).collect();
+        let (best, center) = data
+            .iter()
+            .filter_map(|e| e.y.map(|y| (y, e.x.clone())))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap();
+        let mut tr = TrustRegion::default();
+        let sur = SurrogateSettings::default();
+        assert!(tr
+            .propose(&s, &sur, &center, best, &data, &avoid, 1)
+            .is_none());
+        let r0 = tr.radius().unwrap();
+        assert!(tr
+            .propose(&s, &sur, &center, best, &data, &avoid, 1)
+            .is_none());
+        assert_eq!(tr.radius(), Some(r0 / 2.0));
+        // With the usual floor there is room, and the step is predicted to improve.
+        let mut tr = TrustRegion::default();
+        let p = tr
+            .propose(
+                &LocalSettings::default(),
+                &sur,
+                &center,
+                best,
+                &data,
+                &avoid,
+                1,
+            )
+            .expect("a step");
+        assert!(p.predicted < best);
+    }
+}
