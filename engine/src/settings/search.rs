@@ -179,7 +179,7 @@ impl SearchSettings {
     /// The candidate-point settings of the preset.
     pub fn preset_settings(preset: Preset) -> CandidateSettings {
         match preset {
-            Preset::Default => dev_tweak(CandidateSettings::default()),
+            Preset::Default => CandidateSettings::default(),
             Preset::RegisShoemaker => CandidateSettings::paper(),
         }
     }
@@ -397,23 +397,4 @@ mod tests {
             "{e}"
         );
     }
-}
-
-// DEV-ONLY (remove before merge)
-fn dev_tweak(c: CandidateSettings) -> CandidateSettings {
-    let Ok(t) = std::env::var("KRIGOPT_DEV_TWEAK") else {
-        return c;
-    };
-    let mut v = serde_json::to_value(&c).unwrap();
-    for kv in t.split_whitespace() {
-        let (path, value) = kv.split_once('=').unwrap();
-        let value: serde_json::Value =
-            serde_json::from_str(value).unwrap_or(serde_json::Value::String(value.into()));
-        let mut slot = &mut v;
-        for k in path.split('.') {
-            slot = slot.get_mut(k).unwrap();
-        }
-        *slot = value;
-    }
-    serde_json::from_value(v).unwrap()
 }

@@ -434,9 +434,35 @@ impl Candidate {
             };
             let mut x = cands[choice].clone();
             let mut predicted = predicted;
+            if let (Some(m), true) = (&model, w >= 1.0 && self.settings.polish_steps > 0) {
+                let first = self.scale * self.settings.sigmas.iter().copied().fold(0.0, f64::max);
+                let (px, pv) = polish(
+                    m,
+                    x.clone(),
+                    predicted,
+                    first,
+                    self.settings.polish_steps,
+                    &avoid,
+                    self.settings.min_distance,
+                );
+                if discrete {
+                    // Snapped again, the polished point is kept only if it still stays clear
+                    // of every known point.
+                    let px = ctx.snap(px);
+                    let clear = min_distances(std::slice::from_ref(&px), &avoid)[0]
+                        >= self.settings.min_distance;
+                    if px != x && clear {
+                        predicted = m.model.predict(&px);
+                        x = px;
+                    }
+                } else {
+                    (x, predicted) = (px, pv);
+                }
+            }
             let mut local_step = None;
-            if let (Some(ls), Some(b), true) = (&self.settings.local, &best, w >= 1.0 && !discrete)
-            {
+            let local_settings = (self.settings.local.as_ref())
+                .filter(|ls| w >= 1.0 && !discrete && self.scale <= ls.max_step_scale);
+            if let (Some(ls), Some(b)) = (local_settings, &best) {
                 let best_y = best_value.unwrap_or(f64::INFINITY);
                 local_step = self.trust_region.propose(
                     ls,
@@ -450,33 +476,7 @@ impl Candidate {
                 if let Some(p) = &local_step {
                     self.trust_region
                         .record(ctx.next_trial + i as u64, best_y, p);
-                }
-            }
-            if let Some(p) = &local_step {
-                (x, predicted) = (p.x.clone(), p.predicted);
-            } else if let (Some(m), true) = (&model, w >= 1.0 && self.settings.polish_steps > 0) {
-                let first = self.scale * self.settings.sigmas.iter().copied().fold(0.0, f64::max);
-                let (px, pv) = polish(
-                    m,
-                    x.clone(),
-                    predicted,
-                    first,
-                    self.settings.polish_steps,
-                    &avoid,
-                    self.settings.min_distance,
-                );
-                if ctx.space.is_some_and(|s| s.is_discrete()) {
-                    // Snapped again, the polished point is kept only if it still stays clear
-                    // of every known point.
-                    let px = ctx.snap(px);
-                    let clear = min_distances(std::slice::from_ref(&px), &avoid)[0]
-                        >= self.settings.min_distance;
-                    if px != x && clear {
-                        predicted = m.model.predict(&px);
-                        x = px;
-                    }
-                } else {
-                    (x, predicted) = (px, pv);
+                    (x, predicted) = (p.x.clone(), p.predicted);
                 }
             }
             let diag = CandidateDiagnostics {
@@ -773,6 +773,65 @@ mod tests {
             (p[0] - 0.3).abs() < 0.1 && (p[1] - 0.6).abs() < 0.1,
             "{p:?}"
         );
+    }
+
+    /// Runs the strategy on a 2-d quadratic (minimum 5 at (0.3, 0.7), an offset like
+    /// COCO/BBOB's) for `budget` evaluations after a 6-point design; returns the best gap.
+    fn gap_on_quadratic(settings: CandidateSettings, budget: usize) -> f64 {
+        let f = |x: &[f64]| 5.0 + (x[0] - 0.3).powi(2) + 3.0 * (x[1] - 0.7).powi(2);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut evaluated: Vec<Evaluated> = (0..6)
+            .map(|i| {
+                let x = vec![rng.random::<f64>(), rng.random::<f64>()];
+                Evaluated {
+                    trial: i,
+                    y: Some(f(&x)),
+                    x,
+                }
+            })
+            .collect();
+        let mut c = Candidate::new(settings, 2, 6);
+        for e in &evaluated {
+            c.observe(e.trial, e.y);
+        }
+        while evaluated.len() < budget {
+            let ctx = ProposalContext {
+                dim: 2,
+                evaluated: &evaluated,
+                pending: &[],
+                next_trial: evaluated.len() as u64,
+                remaining: Some(budget - evaluated.len()),
+                budget: Some(budget),
+                space: None,
+            };
+            let (x, _) = c.propose(&ctx, 1, &mut rng).remove(0);
+            let trial = evaluated.len() as u64;
+            let y = Some(f(&x));
+            c.observe(trial, y);
+            evaluated.push(Evaluated { trial, x, y });
+        }
+        evaluated
+            .iter()
+            .filter_map(|e| e.y)
+            .fold(f64::INFINITY, f64::min)
+            - 5.0
+    }
+
+    /// The candidate steps keep 1e-3 from known points, which bounds their precision on a
+    /// smooth basin (a gap of order 1e-6 at best); the local phase goes far below it.
+    #[test]
+    fn the_local_phase_reaches_precision_the_candidate_steps_cannot() {
+        let without = gap_on_quadratic(
+            CandidateSettings {
+                local: None,
+                ..CandidateSettings::default()
+            },
+            60,
+        );
+        let with = gap_on_quadratic(CandidateSettings::default(), 60);
+        assert!(with < 1e-8, "with the local phase: {with:e}");
+        assert!(with < 1e-2 * without, "{with:e} vs {without:e}");
+        assert_eq!(CandidateSettings::paper().local, None);
     }
 
     #[test]

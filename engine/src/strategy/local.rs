@@ -44,20 +44,46 @@ pub struct LocalSettings {
     /// (resets the count of halvings without success): a basin that is still being refined
     /// keeps its cycle.
     pub defer_restart: bool,
+
+    /// The local phase runs only while the candidate steps' scale is at most this (1: always):
+    /// while the steps are wide the run is still choosing its basin, and the polished
+    /// candidate, which may move far along a valley, serves the w = 1 step better.
+    pub max_step_scale: f64,
 }
 
 impl Default for LocalSettings {
+    /// The default preset's, chosen with `bench/bbob/run.py --only krigopt --dims 2,5` (the
+    /// egobox subset: f1–f24, instances 3–7, d = 2, 5, budget 30·d; ECDF at the budget, the
+    /// engine without the local phase 0.234, egobox 0.258) and `krigopt bench strategies
+    /// --seeds 100` (medians; without the phase: ackley 0.0171, rastrigin 5.97, rosenbrock
+    /// 2.83, hartmann6 −3.3223 [q75 −3.266]):
+    ///
+    /// - the phase at every w = 1 step, radius floor 1e-9: BBOB 0.257 (f1 sphere 0.61 → 1.00),
+    ///   ackley 0.0072, but rosenbrock 6.75 and hartmann6's q75 −3.203;
+    /// - only once the candidate scale is ≤ 1/4 (`max_step_scale`): BBOB 0.261, ackley 0.0110,
+    ///   rosenbrock 3.20 (1/8: rosenbrock 3.34 on 30 seeds; 1/2: 4.84);
+    /// - and a radius floor of 1e-3 (`min_radius`; the phase then stops instead of crowding
+    ///   the global model with near-duplicates): BBOB 0.259 (f1 0.96), rosenbrock 2.97; a
+    ///   floor of 1e-2: rosenbrock 2.79 but BBOB 0.252 (f1 0.83).
+    ///
+    /// Not kept: no restart deferral (BBOB 0.246, f1 0.69: with BBOB's offset optima the
+    /// success test `1e-3·|best|` counts the refinement as failures and restarts the basin;
+    /// hartmann6's q75 back to −3.266); deferral only in the second half of the budget (BBOB
+    /// 0.248, hartmann6 q75 still −3.203); skipping the next local step after a poor one
+    /// (BBOB 0.248); the local step only when its prediction is below the polished
+    /// candidate's (rosenbrock 3.97); 8·(d + 1) neighbours (rosenbrock 5.35 on 30 seeds).
     fn default() -> Self {
         LocalSettings {
             neighbors_per_input: 4,
             initial_radius: 0.5,
             max_radius: 0.2,
-            min_radius: 1e-9,
+            min_radius: 1e-3,
             expand_ratio: 0.75,
             shrink_ratio: 0.25,
             min_distance_fraction: 1e-3,
             max_evaluations: 60,
             defer_restart: true,
+            max_step_scale: 0.25,
         }
     }
 }
