@@ -15,6 +15,11 @@
 //! halvings without a success (the paper: 5) the strategy asks for a restart from a fresh
 //! design. Theta is searched only when the cycle's data has grown by `theta_refit_growth`
 //! since the last search; in between the model is refitted at that theta.
+//!
+//! The default preset adds a local phase ([`super::local`]): once the step scale is at most
+//! 1/4, the w = 1 step is the minimiser of a local kriging mean in a trust region around the
+//! incumbent, which reaches the precision the candidates (kept `min_distance` from every known
+//! point) cannot.
 
 use super::distance::min_distances;
 use super::local::{LocalSettings, TrustRegion};
@@ -82,9 +87,10 @@ pub struct CandidateSettings {
     /// The candidate steps alone cannot get closer than `min_distance` to a known point, so
     /// on smooth basins they stall at about that resolution (COCO/BBOB f1 reached 0.61 of its
     /// targets, egobox 0.95); the trust region's distance floor shrinks with its radius.
-    /// None (the paper preset): the candidate steps only.
+    /// None (the paper preset): the candidate steps only. (Boxed: it would make
+    /// `StrategyConfig::Candidate` much larger than the other variants.)
     #[serde(default)]
-    pub local: Option<LocalSettings>,
+    pub local: Option<Box<LocalSettings>>,
     /// Candidates closer than this (unit cube) to a known point are excluded.
     pub min_distance: f64,
     pub surrogate: SurrogateSettings,
@@ -133,6 +139,11 @@ impl Default for CandidateSettings {
     ///   median on seeds 1–10 was 25); gauss alone with 12 to 15 failures, ackley5 0.07–0.11.
     ///   The wide count is capped at a tenth of the adaptive budget, so short runs (30
     ///   evaluations) refine as soon as before.
+    /// - **The local phase** ([`LocalSettings`], issue 19): COCO/BBOB egobox subset 0.234 →
+    ///   0.259 (f1 sphere 0.61 → 0.96); `bench strategies --seeds 100` ackley5 0.0171 →
+    ///   0.0137, rastrigin5 5.97 → 5.97, rosenbrock5 2.83 → 2.97, hartmann6 in the global basin
+    ///   71 → 65 of 100 (the restart deferral keeps some local-basin runs refining). The
+    ///   variants tried are in `LocalSettings::default`'s comment.
     fn default() -> Self {
         CandidateSettings {
             perturbed_per_dim: 100,
@@ -149,7 +160,7 @@ impl Default for CandidateSettings {
             shrinks_to_restart: 4,
             restarts: true,
             polish_steps: 20,
-            local: Some(LocalSettings::default()),
+            local: Some(Box::default()),
             min_distance: 1e-3,
             surrogate: SurrogateSettings::default(),
         }
