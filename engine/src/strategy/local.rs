@@ -44,7 +44,6 @@ pub struct LocalSettings {
     /// (resets the count of halvings without success): a basin that is still being refined
     /// keeps its cycle.
     pub defer_restart: bool,
-
     /// The local phase runs only while the candidate steps' scale is at most this (1: always):
     /// while the steps are wide the run is still choosing its basin, and the polished
     /// candidate, which may move far along a valley, serves the w = 1 step better.
@@ -61,7 +60,7 @@ impl Default for LocalSettings {
     /// - the phase at every w = 1 step, radius floor 1e-9: BBOB 0.257 (f1 sphere 0.61 → 1.00),
     ///   ackley 0.0072, but rosenbrock 6.75 and hartmann6's q75 −3.203;
     /// - only once the candidate scale is ≤ 1/4 (`max_step_scale`): BBOB 0.261, ackley 0.0110,
-    ///   rosenbrock 3.20 (1/8: rosenbrock 3.34 on 30 seeds; 1/2: 4.84);
+    ///   rosenbrock 3.20 (on 30 seeds, 1/8: rosenbrock 3.34; 1/2: 4.84);
     /// - and a radius floor of 1e-3 (`min_radius`; the phase then stops instead of crowding
     ///   the global model with near-duplicates): BBOB 0.259 (f1 0.96), rosenbrock 2.97; a
     ///   floor of 1e-2: rosenbrock 2.79 but BBOB 0.252 (f1 0.83).
@@ -71,7 +70,8 @@ impl Default for LocalSettings {
     /// hartmann6's q75 back to −3.266); deferral only in the second half of the budget (BBOB
     /// 0.248, hartmann6 q75 still −3.203); skipping the next local step after a poor one
     /// (BBOB 0.248); the local step only when its prediction is below the polished
-    /// candidate's (rosenbrock 3.97); 8·(d + 1) neighbours (rosenbrock 5.35 on 30 seeds).
+    /// candidate's (rosenbrock 3.97); 8·(d + 1) neighbours (with the phase at every w = 1
+    /// step; on 30 seeds rosenbrock 5.35, without the phase 2.79).
     fn default() -> Self {
         LocalSettings {
             neighbors_per_input: 4,
