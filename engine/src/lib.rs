@@ -22,4 +22,5 @@ pub mod strategy;
 pub mod surrogate_panel;
 pub mod table;
 pub mod testdata;
+pub mod trace;
 pub mod worker;

@@ -230,15 +230,21 @@ else:
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// `--resume DIR --budget N` extends a finished run, and the extended run equals a run made
-/// with the larger budget from the start, bit for bit.
-#[test]
-fn an_extended_run_equals_the_longer_run() {
-    let dir = scratch_dir("extend");
+/// The trials of a run's journal as (trial, x, y, seed).
+fn journal_trials(d: &Path) -> Vec<Value> {
+    journal_results(d)
+        .iter()
+        .map(|r| serde_json::json!([r["trial"], r["x"], r["y"], r["seed"]]))
+        .collect()
+}
+
+/// Runs hartmann6 to 25 evaluations, extends it with `--resume DIR --budget 45`, and runs 45
+/// from the start; returns (extended, straight, short before the extension).
+fn extend_and_compare(dir: &Path, strategy: &[&str]) -> (Vec<Value>, Vec<Value>, Vec<Value>) {
     let short = dir.join("short");
     let long = dir.join("long");
     for (d, budget) in [(&short, "25"), (&long, "45")] {
-        let out = run(&[
+        let mut args = vec![
             "run",
             "--builtin",
             "hartmann6",
@@ -247,9 +253,13 @@ fn an_extended_run_equals_the_longer_run() {
             "--quiet",
             "--out",
             path_str(d),
-        ]);
+        ];
+        args.extend_from_slice(strategy);
+        let out = run(&args);
         assert!(out.status.success(), "{}", describe(&out));
     }
+    let before = journal_trials(&short);
+    assert_eq!(before.len(), 25);
     let out = run(&[
         "run",
         "--resume",
@@ -259,23 +269,38 @@ fn an_extended_run_equals_the_longer_run() {
         "--quiet",
     ]);
     assert!(out.status.success(), "{}", describe(&out));
-    assert!(
-        stderr_text(&out).is_empty() || !stderr_text(&out).contains("error"),
-        "{}",
-        describe(&out)
-    );
-    let trials = |d: &Path| -> Vec<Value> {
-        journal_results(d)
-            .iter()
-            .map(|r| serde_json::json!([r["trial"], r["x"], r["y"], r["seed"]]))
-            .collect()
-    };
-    let (a, b) = (trials(&short), trials(&long));
+    assert!(!stderr_text(&out).contains("error"), "{}", describe(&out));
+    (journal_trials(&short), journal_trials(&long), before)
+}
+
+/// `--resume DIR --budget N` extends a finished run. With a strategy whose proposals do not
+/// depend on the budget (EI), the extended run equals a run made with the larger budget from
+/// the start, bit for bit; with the default candidate strategy, whose DYCORS schedule is a
+/// function of the budget (docs/cli.md, "Determinism"), the first trials are kept as they
+/// were and the extension continues from them to the new budget.
+#[test]
+fn an_extended_run_equals_the_longer_run() {
+    let dir = scratch_dir("extend");
+    let (a, b, _) = extend_and_compare(&dir.join("ei"), &["--strategy", "ei"]);
     assert_eq!(a.len(), 45);
     if let Some(i) = (0..45).find(|&i| a[i] != b[i]) {
         panic!("trial {i} differs:\n extended {}\n straight {}", a[i], b[i]);
     }
+    let (a, b, before) = extend_and_compare(&dir.join("candidate"), &[]);
+    assert_eq!(a.len(), 45);
+    assert_eq!(
+        a[..25],
+        before[..],
+        "the extension rewrote the first 25 trials"
+    );
+    // The straight run agrees up to the end of the initial design (which does not depend on
+    // the budget); the trial numbers of the extension follow on without a gap.
+    assert_eq!(a[..14], b[..14]);
+    for (i, t) in a.iter().enumerate() {
+        assert_eq!(t[0], serde_json::json!(i), "trial numbers: {a:?}");
+    }
     // A budget below what was used is refused.
+    let short = dir.join("candidate").join("short");
     let out = run(&[
         "run",
         "--resume",

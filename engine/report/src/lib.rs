@@ -5,10 +5,12 @@
 
 pub mod run_report;
 pub mod svg;
+pub mod trace_plot;
 
-pub use run_report::{RunReport, REPORT_FILE};
+pub use run_report::{BestTrace, RunReport, REPORT_FILE};
 pub use svg::PALETTE;
 use svg::{Axis, Chart, Mark, Scale};
+pub use trace_plot::trace_svg;
 
 /// One line series for [`line_chart_svg`].
 pub struct Series<'a> {

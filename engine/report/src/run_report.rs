@@ -3,12 +3,15 @@
 //! name with its outputs, the run's facts and warnings, the best trials), self-contained (no
 //! script or style from elsewhere), so it opens from a mail attachment as well as from disk.
 
-use crate::svg::{tick_label, Axis, Chart, Mark, Scale, Shape, PALETTE};
+use crate::svg::{esc, tick_label, Axis, Chart, Mark, Scale, Shape, PALETTE};
+use crate::trace_plot::trace_svg;
 use krigopt::journal::ResultRecord;
 use krigopt::kriging::{Correlation, KrigingModel};
-use krigopt::optimizer::{Optimizer, Origin, Status};
+use krigopt::optimizer::{Direction, Optimizer, Origin, Status};
 use krigopt::run::Summary;
 use krigopt::strategy::surrogate::{SurrogateSettings, YTransform};
+use krigopt::trace::{to_csv, BEST_TRACE_CSV, BEST_TRACE_SVG};
+use krigopt_evaluators::Trace;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
@@ -29,6 +32,29 @@ pub struct RunReport<'a> {
     pub records: &'a [ResultRecord],
     /// `config.toml`, shown at the end of the page.
     pub config: Option<&'a str>,
+    /// The best trial's time series, when the evaluator records traces.
+    pub trace: Option<BestTrace<'a>>,
+}
+
+/// The trace of the best trial's replicate, with what identifies it.
+pub struct BestTrace<'a> {
+    pub trace: &'a Trace,
+    pub trial: u64,
+    pub replicate: u64,
+    pub seed: u64,
+}
+
+impl BestTrace<'_> {
+    fn svg(&self, title: &str) -> Option<String> {
+        let note = format!(
+            "trial {}, replicate {} (seed {}): {} samples",
+            self.trial,
+            self.replicate,
+            self.seed,
+            self.trace.len()
+        );
+        trace_svg(self.trace, title, &note)
+    }
 }
 
 /// The robust top of the y axis: values beyond Q3 + 3·IQR (in the axis's own scale) are drawn
@@ -83,8 +109,34 @@ fn design_spans(opt: &Optimizer) -> Vec<(u64, u64, String)> {
 }
 
 impl RunReport<'_> {
+    fn direction(&self) -> Direction {
+        self.optimizer.config().direction
+    }
+
     fn title(&self, what: &str) -> String {
-        format!("{what}: {} ({}, minimised)", self.problem, self.objective)
+        format!(
+            "{what}: {} ({}, {})",
+            self.problem,
+            self.objective,
+            self.sense()
+        )
+    }
+
+    fn sense(&self) -> &'static str {
+        match self.direction() {
+            Direction::Minimize => "minimised",
+            Direction::Maximize => "maximised",
+        }
+    }
+
+    /// [`clip_top`] when lower is better. When higher is better the outliers worth clipping
+    /// (diverged, failed-like values) are the low ones and the best values are at the top, so
+    /// nothing is clipped: capping would cut off the very values the run looks for.
+    fn clip(&self, values: &[f64], scale: Scale) -> f64 {
+        match self.direction() {
+            Direction::Minimize => clip_top(values, scale),
+            Direction::Maximize => f64::INFINITY,
+        }
     }
 
     /// Best so far as a staircase over every evaluation as a dot, failures as crosses at the
@@ -106,11 +158,18 @@ impl RunReport<'_> {
             .copied()
             .filter(|y| scale != Scale::Log || *y > 0.0)
             .collect();
-        let top = clip_top(&drawable, scale);
+        let top = self.clip(&drawable, scale);
         let shown: Vec<f64> = drawable.iter().copied().filter(|y| *y <= top).collect();
         let n = opt.trials().len().max(1) as f64;
         let mut y_axis = Axis::covering(
-            &format!("{} (lower is better)", self.objective),
+            &format!(
+                "{} ({} is better)",
+                self.objective,
+                match self.direction() {
+                    Direction::Minimize => "lower",
+                    Direction::Maximize => "higher",
+                }
+            ),
             scale,
             &shown,
         );
@@ -172,16 +231,15 @@ impl RunReport<'_> {
                 label: Some("failed".into()),
             });
         }
+        let sign = self.direction().sign();
         let mut best = f64::INFINITY;
         let mut stairs = Vec::new();
         for t in opt.trials() {
             if let Status::Ok { y } = t.status {
-                if y < best {
-                    best = y;
-                }
+                best = best.min(sign * y);
             }
             if best.is_finite() {
-                stairs.push(((t.id + 1) as f64, best.min(edge)));
+                stairs.push(((t.id + 1) as f64, (sign * best).min(edge)));
             }
         }
         if let Some(&(_, last)) = stairs.last() {
@@ -213,7 +271,7 @@ impl RunReport<'_> {
             return None;
         }
         let ys: Vec<f64> = ok.iter().map(|p| p.1).collect();
-        let top = clip_top(&ys, Scale::Linear);
+        let top = self.clip(&ys, Scale::Linear);
         let x: Vec<Vec<f64>> = ok.iter().map(|p| p.0.to_vec()).collect();
         let y: Vec<f64> = ys.iter().map(|v| v.min(top)).collect();
         let settings = SurrogateSettings {
@@ -352,11 +410,14 @@ impl RunReport<'_> {
             w / 2.0,
             esc(&self.title("The surrogate through the best point")),
             w / 2.0,
-            esc(&format!(
-                "dashed: the best trial ({}); values above {} capped for the fit",
-                best.id,
-                tick_label(top)
-            ))
+            esc(&match top.is_finite() {
+                true => format!(
+                    "dashed: the best trial ({}); values above {} capped for the fit",
+                    best.id,
+                    tick_label(top)
+                ),
+                false => format!("dashed: the best trial ({})", best.id),
+            })
         );
         for (i, p) in panels.iter().enumerate() {
             let (cx, cy) = ((i % cols) as f64 * pw, 50.0 + (i / cols) as f64 * ph);
@@ -386,6 +447,12 @@ impl RunReport<'_> {
         if let Some(s) = &slices {
             put(SLICES_FILE, s)?;
         }
+        if let Some(t) = &self.trace {
+            put(BEST_TRACE_CSV, &to_csv(t.trace))?;
+            if let Some(svg) = t.svg(&self.title("The best trial's trace")) {
+                put(BEST_TRACE_SVG, &svg)?;
+            }
+        }
         let html = self.html(&convergence, importance.as_deref(), slices.as_deref());
         put(REPORT_FILE, &html)?;
         Ok(written)
@@ -407,9 +474,10 @@ body{{font-family:sans-serif;max-width:1320px;margin:2em auto;padding:0 1em;colo
 table{{border-collapse:collapse;margin:0.5em 0 1.5em}}td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}
 th{{background:#f3f3f3}}td.l,th.l{{text-align:left}}figure{{margin:1em 0}}svg{{max-width:100%;height:auto}}
 .warn{{background:#fff4e5;border-left:4px solid #e69500;padding:6px 10px;margin:4px 0}}pre{{background:#f6f6f6;padding:8px;overflow:auto}}
-</style></head><body><h1>{p}: {obj}, minimised</h1>"#,
+</style></head><body><h1>{p}: {obj}, {sense}</h1>"#,
             p = esc(self.problem),
-            obj = esc(self.objective)
+            obj = esc(self.objective),
+            sense = self.sense()
         );
         for w in &s.warnings {
             let _ = write!(o, r#"<p class="warn">{}</p>"#, esc(w));
@@ -477,6 +545,16 @@ th{{background:#f3f3f3}}td.l,th.l{{text-align:left}}figure{{margin:1em 0}}svg{{m
             let _ = write!(
                 o,
                 r#"<h2>Surrogate slices</h2><figure id="fig-slices">{svg}</figure>"#
+            );
+        }
+        if let Some(svg) = self
+            .trace
+            .as_ref()
+            .and_then(|t| t.svg(&self.title("The best trial's trace")))
+        {
+            let _ = write!(
+                o,
+                r#"<h2>The best trial's trace</h2><p>The time series of the best trial's evaluation, also in <a href="{BEST_TRACE_CSV}">{BEST_TRACE_CSV}</a>.</p><figure id="fig-trace">{svg}</figure>"#
             );
         }
         self.best_trials_table(&mut o);
@@ -554,11 +632,4 @@ fn num(v: f64) -> String {
     } else {
         format!("{v:.5e}")
     }
-}
-
-fn esc(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
 }

@@ -250,7 +250,8 @@ pub struct Chart {
     pub note: Option<String>,
 }
 
-fn esc(s: &str) -> String {
+/// Escapes text for SVG and HTML content and attribute values.
+pub fn esc(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

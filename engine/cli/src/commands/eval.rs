@@ -17,13 +17,21 @@
 //! `{"x":[...], "seed":S, "trial":T, "status":"ok"|"failed", "message":null|"...", "y":...,
 //!   "outputs":{...}, "replicates":[{"replicate":0, "seed":..., "y":..., "outputs":{...},
 //!   "status":"ok", "message":null, "wall_time":...}, ...]}`.
+//!
+//! `--trace FILE.csv` records replicate 0 again through the evaluator's trace entry (plugin ABI
+//! 1.1 `trace`, protocol `trace`), with the same point and seed, and adds
+//! `"trace":{"file", "plot", "samples", "columns", "seed"}` to the document; a trace that cannot
+//! be recorded is `"trace":{"error":...}` and exit status 1.
 
 use super::args::EvaluatorArgs;
 use super::Failure;
 use clap::Args;
 use krigopt::evaluate::evaluate_point;
+use krigopt::optimizer::replicate_seed;
 use krigopt::settings::evaluator::{build_factory, Hosting};
+use krigopt::trace;
 use krigopt_evaluators::Problem;
+use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
 pub struct EvalArgs {
@@ -43,6 +51,13 @@ pub struct EvalArgs {
     /// The trial number whose seeds to use, to replay trial T of a run with the same --seed.
     #[arg(long, default_value_t = 0)]
     pub trial: u64,
+    /// Also record the time series of replicate 0 (same point and seed) into FILE.csv, and
+    /// their plot beside it (FILE.svg); for evaluators that declare traces.
+    #[arg(long, value_name = "FILE.csv")]
+    pub trace: Option<PathBuf>,
+    /// With --trace: keep every N-th sample of the evaluator's own sampling.
+    #[arg(long, value_name = "N", default_value_t = 1, requires = "trace")]
+    pub trace_every: usize,
 }
 
 /// Parses `--x` against the problem: the right number of finite values, each inside its bounds.
@@ -123,14 +138,78 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
             "--repeats 0: expected at least 1 evaluation".into(),
         ));
     }
+    if args.trace.is_some() && problem.traces.is_empty() {
+        return Err(Failure::Usage(format!(
+            "--trace: {} declares no traces (`krigopt plugin info` lists what an evaluator \
+             records)",
+            choice.display_name()
+        )));
+    }
+    if let Some(f) = args
+        .trace
+        .as_ref()
+        .filter(|f| f.extension().is_some_and(|e| e == "svg"))
+    {
+        return Err(Failure::Usage(format!(
+            "--trace {}: expected the CSV file's name (the plot is written beside it as .svg)",
+            f.display()
+        )));
+    }
+    if args.trace_every == 0 {
+        return Err(Failure::Usage(
+            "--trace-every 0: expected at least 1 (keep every sample)".into(),
+        ));
+    }
     let point = evaluate_point(factory.as_ref(), &problem, &x, seed, args.trial, repeats)
         .map_err(|e| Failure::Run(e.0))?;
-    let (doc, failure) = (point.document, point.failure);
+    let (mut doc, mut failure) = (point.document, point.failure);
+    if let Some(file) = &args.trace {
+        let rseed = replicate_seed(seed, args.trial, 0);
+        match trace::record(factory.as_ref(), &x, rseed, args.trace_every) {
+            Ok(t) => {
+                let svg = write_trace(&t, file, &choice.display_name(), args.trial, rseed)?;
+                doc["trace"] = serde_json::json!({
+                    "file": file.display().to_string(),
+                    "plot": svg.map(|p| p.display().to_string()),
+                    "samples": t.len(),
+                    "columns": t.columns.iter().map(|c| c.spec.name.clone()).collect::<Vec<_>>(),
+                    "seed": rseed,
+                });
+            }
+            Err(m) => {
+                doc["trace"] = serde_json::json!({ "error": m });
+                failure.get_or_insert(m);
+            }
+        }
+    }
     super::plugin::print_json(&doc)?;
     match failure {
         Some(m) => Err(Failure::Run(format!("the evaluation failed: {m}"))),
         None => Ok(()),
     }
+}
+
+/// Writes the trace's CSV to `file` and its plot beside it (the same name with `.svg`);
+/// returns the plot's path when there was something to draw.
+fn write_trace(
+    t: &krigopt_evaluators::Trace,
+    file: &Path,
+    problem: &str,
+    trial: u64,
+    seed: u64,
+) -> Result<Option<PathBuf>, Failure> {
+    let io = |p: &Path, e: std::io::Error| Failure::Run(format!("--trace {}: {e}", p.display()));
+    std::fs::write(file, trace::to_csv(t)).map_err(|e| io(file, e))?;
+    let note = format!(
+        "trial {trial}, replicate 0 (seed {seed}): {} samples",
+        t.len()
+    );
+    let Some(svg) = krigopt_report::trace_svg(t, &format!("Trace: {problem}"), &note) else {
+        return Ok(None);
+    };
+    let plot = file.with_extension("svg");
+    std::fs::write(&plot, svg).map_err(|e| io(&plot, e))?;
+    Ok(Some(plot))
 }
 
 #[cfg(test)]

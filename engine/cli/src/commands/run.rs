@@ -9,7 +9,8 @@ use krigopt::run::{
     prepare, result_records, run, write_summary, RunError, RunRequest, SetupError, CONFIG_FILE,
     JOURNAL_FILE, SUMMARY_FILE,
 };
-use krigopt_report::RunReport;
+use krigopt::trace::{best_trial, BEST_TRACE_CSV};
+use krigopt_report::{BestTrace, RunReport};
 use std::path::PathBuf;
 
 #[derive(Args, Debug)]
@@ -63,6 +64,10 @@ pub struct RunArgs {
     /// No progress and no summary on stderr.
     #[arg(long)]
     pub quiet: bool,
+    /// Do not record the best trial's trace at the end (best_trace.csv and .svg, written when
+    /// the evaluator declares traces; recording it is one more evaluation).
+    #[arg(long)]
+    pub no_trace: bool,
     /// Progress on stderr.
     #[arg(long, value_enum, default_value = "auto")]
     pub progress: ProgressMode,
@@ -129,6 +134,10 @@ pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
         result_records(&out.join(JOURNAL_FILE)).map_err(|e| Failure::Run(e.to_string()))?;
     let config = std::fs::read_to_string(out.join(CONFIG_FILE)).ok();
     let outputs = &prepared.state.outputs;
+    let best_trace = match args.no_trace {
+        true => None,
+        false => record_best_trace(&prepared, args.quiet),
+    };
     RunReport {
         problem: &prepared.settings.choice.display_name(),
         objective: outputs.first().map_or("y", String::as_str),
@@ -136,6 +145,12 @@ pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
         summary: &summary,
         records: &records,
         config: config.as_deref(),
+        trace: best_trace.as_ref().map(|b| BestTrace {
+            trace: &b.trace,
+            trial: b.trial,
+            replicate: 0,
+            seed: b.seed,
+        }),
     }
     .write(&out)
     .map_err(|e| io(&out, e))?;
@@ -162,5 +177,33 @@ pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
             summary.failures,
             out.join(JOURNAL_FILE).display()
         ))),
+    }
+}
+
+/// The best trial's trace, when the evaluator records traces. A trace that cannot be recorded
+/// is a warning, not a failed run: the run's results are all written already.
+fn record_best_trace(
+    prepared: &krigopt::run::PreparedRun,
+    quiet: bool,
+) -> Option<krigopt::trace::BestTrace> {
+    let state = &prepared.state;
+    match best_trial(prepared.factory.as_ref(), &state.optimizer, state.repeats)? {
+        Ok(b) => {
+            if let Some(w) = &b.warning {
+                eprintln!("warning: {w}");
+            } else if !quiet {
+                eprintln!(
+                    "recorded the best trial's trace (trial {}, {} samples) in {}",
+                    b.trial,
+                    b.trace.len(),
+                    prepared.out.join(BEST_TRACE_CSV).display()
+                );
+            }
+            Some(b)
+        }
+        Err(e) => {
+            eprintln!("warning: no trace of the best trial: {e}");
+            None
+        }
     }
 }

@@ -109,6 +109,7 @@ pub fn run(args: &ServeArgs) -> Result<(), Failure> {
             summary: &summary,
             records: &records,
             config: None,
+            trace: None,
         }
         .write(&dir)
         .map_err(|e| {
