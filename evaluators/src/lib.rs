@@ -91,6 +91,12 @@ pub enum EvalError {
     /// waste it, so the run stops, leaving the trial pending for a resume.
     #[error("evaluator unavailable: {0}")]
     Unavailable(String),
+    /// The evaluator broke its protocol: a result of the wrong shape (`y` an array, a string
+    /// where a number belongs). That is a bug in the evaluator, not a property of the point,
+    /// and every evaluation would hit it, so a run stops at once, quoting it, and leaves the
+    /// trial pending for a resume once the evaluator is fixed (docs/protocol.md).
+    #[error("{0}")]
+    Protocol(String),
 }
 
 /// Which trial and replicate an evaluation belongs to. Out-of-process evaluators pass it on

@@ -19,7 +19,7 @@ Off unless given in `regions` (the mistakes new workers make, for the fail-fast 
 Elsewhere y = sum(x_i^2). Inputs: x0 in [0, 10], x1 in [0, 1].
 
 Options:
-  regions       {"crash":[lo,hi], ...} replaces any of the defaults (null disables one)
+  regions       {"crash":[lo,hi], ...} replaces any of the defaults (false or null disables one)
   nan_style     "null" (default), "string" ("nan"), "literal" (Python's non-JSON NaN)
   stderr_bytes  bytes of chatter written to stderr per evaluation (tests pipe draining)
   pid_dir       write an empty file worker-<pid> (and grandchild-<pid>) there
@@ -46,6 +46,7 @@ REGIONS = {
     "noflush": None,
 }
 opts = {}
+NOFLUSH_OUT = None
 
 
 def send_line(line):
@@ -65,7 +66,7 @@ def touch(kind, pid):
 
 def region(x0):
     for name, bounds in REGIONS.items():
-        if bounds is not None and bounds[0] <= x0 < bounds[1]:
+        if bounds and bounds[0] <= x0 < bounds[1]:
             return name
     return None
 
@@ -111,8 +112,13 @@ def evaluate(id_, params):
     if kind == "debug":
         send_line("computing x=%r" % (x,))
     if kind == "noflush":
-        sys.stdout.write(json.dumps({"jsonrpc": "2.0", "id": id_,
-                                     "result": {"status": "ok", "y": y}}) + "\n")
+        # A block-buffered writer of its own on fd 1 (what stdout is for a C program, or for
+        # Python without PYTHONUNBUFFERED, on a pipe): the line waits for 64 KiB that never come.
+        global NOFLUSH_OUT
+        if NOFLUSH_OUT is None:
+            NOFLUSH_OUT = open(1, "w", buffering=1 << 16, closefd=False)
+        NOFLUSH_OUT.write(json.dumps({"jsonrpc": "2.0", "id": id_,
+                                      "result": {"status": "ok", "y": y}}) + "\n")
         return
     reply(id_, {"status": "ok", "y": y})
 

@@ -37,6 +37,12 @@ fn python_worker_finds_the_branin_minimum() {
             "30",
             "--workers",
             "2",
+            // One point per adaptive step, as when this test was written (the default batch
+            // now follows --workers): what is checked is that the exec path reaches what the
+            // sequential method reaches on branin in 30 evaluations; the quality of batches is
+            // a benchmark's business, not one seed's.
+            "--batch",
+            "1",
             "--quiet",
             "--out",
             path_str(&out_dir),
@@ -196,6 +202,12 @@ fn oneshot_shell_evaluator_with_a_problem_file() {
             "30",
             "--workers",
             "2",
+            // One point per adaptive step, as when this test was written (the default batch
+            // now follows --workers): what is checked is that the exec path reaches what the
+            // sequential method reaches on branin in 30 evaluations; the quality of batches is
+            // a benchmark's business, not one seed's.
+            "--batch",
+            "1",
             "--quiet",
             "--out",
             path_str(&out_dir),

@@ -19,7 +19,7 @@ fn run(args: &[&str]) -> std::process::Output {
 /// The faulty worker with every default fault band off and `kind` over the whole box.
 fn faulty_everywhere(kind: &str) -> String {
     format!(
-        r#"regions={{"crash":null,"hang":null,"garbage":null,"nan":null,"fail":null,"error":null,"{kind}":[0,10.01]}}"#
+        r#"regions={{"crash":false,"hang":false,"garbage":false,"nan":false,"fail":false,"error":false,"{kind}":[0,10.01]}}"#
     )
 }
 
@@ -238,16 +238,22 @@ fn journal_trials(d: &Path) -> Vec<Value> {
         .collect()
 }
 
-/// Runs hartmann6 to 25 evaluations, extends it with `--resume DIR --budget 45`, and runs 45
-/// from the start; returns (extended, straight, short before the extension).
+/// Runs hartmann6 to 26 evaluations, extends it with `--resume DIR --budget 46`, and runs 46
+/// from the start, two points per adaptive step (the 14-point design plus 6 steps: the
+/// extension starts on a step boundary); returns (extended, straight, short before the
+/// extension).
 fn extend_and_compare(dir: &Path, strategy: &[&str]) -> (Vec<Value>, Vec<Value>, Vec<Value>) {
     let short = dir.join("short");
     let long = dir.join("long");
-    for (d, budget) in [(&short, "25"), (&long, "45")] {
+    for (d, budget) in [(&short, "26"), (&long, "46")] {
         let mut args = vec![
             "run",
             "--builtin",
             "hartmann6",
+            "--workers",
+            "2",
+            "--batch",
+            "2",
             "--budget",
             budget,
             "--quiet",
@@ -259,13 +265,13 @@ fn extend_and_compare(dir: &Path, strategy: &[&str]) -> (Vec<Value>, Vec<Value>,
         assert!(out.status.success(), "{}", describe(&out));
     }
     let before = journal_trials(&short);
-    assert_eq!(before.len(), 25);
+    assert_eq!(before.len(), 26);
     let out = run(&[
         "run",
         "--resume",
         path_str(&short),
         "--budget",
-        "45",
+        "46",
         "--quiet",
     ]);
     assert!(out.status.success(), "{}", describe(&out));
@@ -274,24 +280,24 @@ fn extend_and_compare(dir: &Path, strategy: &[&str]) -> (Vec<Value>, Vec<Value>,
 }
 
 /// `--resume DIR --budget N` extends a finished run. With a strategy whose proposals do not
-/// depend on the budget (EI), the extended run equals a run made with the larger budget from
-/// the start, bit for bit; with the default candidate strategy, whose DYCORS schedule is a
+/// depend on the budget (EI), and the extension starting on a batch boundary, the extended run
+/// equals a run made with the larger budget from the start, bit for bit; with the default candidate strategy, whose DYCORS schedule is a
 /// function of the budget (docs/cli.md, "Determinism"), the first trials are kept as they
 /// were and the extension continues from them to the new budget.
 #[test]
 fn an_extended_run_equals_the_longer_run() {
     let dir = scratch_dir("extend");
     let (a, b, _) = extend_and_compare(&dir.join("ei"), &["--strategy", "ei"]);
-    assert_eq!(a.len(), 45);
-    if let Some(i) = (0..45).find(|&i| a[i] != b[i]) {
+    assert_eq!(a.len(), 46);
+    if let Some(i) = (0..46).find(|&i| a[i] != b[i]) {
         panic!("trial {i} differs:\n extended {}\n straight {}", a[i], b[i]);
     }
     let (a, b, before) = extend_and_compare(&dir.join("candidate"), &[]);
-    assert_eq!(a.len(), 45);
+    assert_eq!(a.len(), 46);
     assert_eq!(
-        a[..25],
+        a[..26],
         before[..],
-        "the extension rewrote the first 25 trials"
+        "the extension rewrote the first 26 trials"
     );
     // The straight run agrees up to the end of the initial design (which does not depend on
     // the budget); the trial numbers of the extension follow on without a gap.

@@ -72,6 +72,9 @@ pub enum RunError {
     },
     #[error("cannot create an evaluator: {0}")]
     Evaluator(String),
+    /// The evaluator can no longer run or broke its protocol: the run stopped at once.
+    #[error("{0}")]
+    EvaluatorStopped(String),
     #[error("{0}")]
     Inconsistent(String),
     #[error("interrupted by {}", crate::interrupt::name(*signal))]
@@ -325,12 +328,26 @@ pub fn run(
                     }
                 }
             };
-            if let Err(EvalError::Unavailable(m)) = &res.outcome.outcome {
+            match &res.outcome.outcome {
                 // Not told: the trial stays pending in the checkpoint for a resume.
-                return Err(RunError::Evaluator(format!(
-                    "trial {}: {m}; the run stopped (the trials in flight are left pending)",
-                    res.trial
-                )));
+                Err(EvalError::Unavailable(m)) => {
+                    return Err(RunError::EvaluatorStopped(format!(
+                        "trial {}: {m}; the run stopped (the trials in flight are left \
+                         pending){}",
+                        res.trial,
+                        hint(&opts.log_dir.clone().filter(|d| d.is_dir()))
+                    )))
+                }
+                Err(EvalError::Protocol(m)) => {
+                    return Err(RunError::EvaluatorStopped(format!(
+                        "trial {}: {m}\n  a malformed result is a bug in the evaluator: the \
+                         run stopped at once (the trials in flight are left pending; fix the \
+                         evaluator, then `--resume`){}",
+                        res.trial,
+                        hint(&opts.log_dir.clone().filter(|d| d.is_dir()))
+                    )))
+                }
+                _ => {}
             }
             if let Some(f) = inflight.get_mut(&res.trial) {
                 let slot = res.outcome.replicate as usize;

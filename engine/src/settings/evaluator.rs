@@ -307,9 +307,32 @@ pub fn apply_sets(
             return Err(SettingsError(format!("--set '{s}': empty key")));
         }
         let value = serde_json::from_str(v.trim()).unwrap_or_else(|_| Value::String(v.to_string()));
+        if let Some(at) = null_at(&value, k) {
+            return Err(SettingsError(format!(
+                "--set '{s}': {at} is null, which config.toml cannot keep (TOML has no null); \
+                 leave the key out or use false"
+            )));
+        }
         table.insert(k.to_string(), value);
     }
     Ok(())
+}
+
+/// The path of the first null in `v` (`regions.crash`, `list[2]`), `v` being at `path`. The
+/// evaluator table is written to `config.toml` so a run can be resumed and rerun; a null would
+/// make that write fail after the run folder exists, so it is refused where the user typed it.
+fn null_at(v: &Value, path: &str) -> Option<String> {
+    match v {
+        Value::Null => Some(path.to_string()),
+        Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .find_map(|(i, e)| null_at(e, &format!("{path}[{i}]"))),
+        Value::Object(o) => o
+            .iter()
+            .find_map(|(k, e)| null_at(e, &format!("{path}.{k}"))),
+        _ => None,
+    }
 }
 
 /// `s` as one word for `sh`: single quotes, with each `'` written `'\''`.
@@ -340,5 +363,14 @@ mod tests {
         assert_eq!(t["T_fc"], 0.312);
         assert_eq!(t["dim"], 3);
         assert!(apply_sets(&mut t, &["nokey".into()]).is_err());
+        let e = apply_sets(&mut t, &[r#"regions={"crash":null,"b":[1,null]}"#.into()])
+            .unwrap_err()
+            .0;
+        assert!(
+            e.contains("regions.crash is null") && e.contains("TOML"),
+            "{e}"
+        );
+        let e = apply_sets(&mut t, &["v=[0,null]".into()]).unwrap_err().0;
+        assert!(e.contains("v[1] is null"), "{e}");
     }
 }

@@ -25,14 +25,25 @@ fn decode_evaluate(
     match outcome {
         Ok(v) => match protocol::decode_at_path::<EvaluateResult>(&v) {
             Ok(res) => result_to_outputs(problem, res),
-            Err(e) => Err(EvalError::Failed(format!(
-                "worker {slot} returned a malformed evaluate result: {e}"
+            Err(e) => Err(EvalError::Protocol(format!(
+                "worker {slot} returned a malformed evaluate result {}: {e} (docs/protocol.md, \
+                 \"evaluate\": y is a number, or null / \"nan\" for no value)",
+                quote(&v)
             ))),
         },
         Err(e) => Err(EvalError::Failed(format!(
             "worker {slot} rejected the evaluate request: {} (code {})",
             e.message, e.code
         ))),
+    }
+}
+
+/// A reply as the user should see it: its JSON text, cut at 200 characters.
+fn quote(v: &Value) -> String {
+    let text = v.to_string();
+    match text.char_indices().nth(200) {
+        Some((at, _)) => format!("{}...", &text[..at]),
+        None => text,
     }
 }
 

@@ -447,7 +447,10 @@ fn reader_loop(
                 "krigopt: exec worker {slot}: invalid line, restarting the worker: {what}"
             ));
         }
-        worker.kill(format!("worker {slot} sent an invalid line: {what}"));
+        worker.kill(format!(
+            "worker {slot} sent an invalid line: {what} (stdout carries only protocol lines: \
+             log to stderr)"
+        ));
     }
     // EOF: the worker is exiting (or closed stdout and lingers: give it a moment, then kill).
     wait_exited_until(worker.pid, Instant::now() + Duration::from_secs(1));

@@ -35,6 +35,8 @@ pub fn plain_serde_message(message: &str) -> String {
         ("expected f64", "expected a number"),
         ("expected a sequence", "expected an array"),
         ("expected a map", "expected an object"),
+        ("invalid type: sequence", "invalid type: an array"),
+        ("invalid type: map", "invalid type: an object"),
     ] {
         m = m.replace(rust, plain);
     }
