@@ -294,7 +294,17 @@ fn run_writes_every_file_and_the_summary_on_stdout() {
     let best = stdout["best"]["y"].as_f64().unwrap();
     assert!(best < 0.45, "branin best {best} after 40 evaluations");
     let svg = std::fs::read_to_string(dir.join("convergence.svg")).unwrap();
-    assert!(svg.starts_with("<svg") && svg.contains("</svg>") && svg.contains("evaluations"));
+    assert!(svg.starts_with("<svg") && svg.contains("</svg>"));
+    // The convergence chart's parts, by their legend entries: every evaluation a dot, the best
+    // so far a staircase.
+    assert!(
+        svg.contains(">evaluation<") && svg.contains(">best so far<"),
+        "{svg}"
+    );
+    // One marker per evaluation: a dot, or a triangle at the top edge for a clipped outlier.
+    let dots = svg.matches(r#"fill-opacity="0.55"/>"#).count();
+    let clipped = svg.matches(r#"h-8z" fill="#).count();
+    assert_eq!(dots + clipped, 40, "one marker per evaluation");
     // The effective configuration reruns.
     let cfg = std::fs::read_to_string(dir.join("config.toml")).unwrap();
     assert!(

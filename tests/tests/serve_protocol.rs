@@ -509,7 +509,10 @@ fn batch_ask_with_pending_points_tell_in_any_order_until_done() {
     assert_eq!(last["trials"].as_array().unwrap().len(), 4, "{last}");
     assert_eq!(last["done"], true);
     let empty = s.ok("ask", json!({}));
-    assert_eq!(empty, json!({"trials": [], "done": true}));
+    assert_eq!(
+        empty,
+        json!({"trials": [], "done": true, "reason": "budget"})
+    );
     assert_eq!(s.ok("status", json!({}))["phase"], "adaptive");
     for i in 0..4 {
         s.ok(

@@ -80,13 +80,25 @@ pub enum RunError {
     #[error("interrupted by {}", crate::interrupt::name(*signal))]
     Interrupted { signal: i32 },
     /// Trials kept failing the same way: the evaluator is broken, not the points.
-    #[error("{count} trials in a row failed with the same error; the run stopped (trials in flight are left pending):\n  trial {first_trial}: {message}{}", hint(logs))]
+    #[error("{count} trials in a row failed with the same error; the run stopped (trials in flight are left pending):\n  trial {first_trial}: {message}{}{}", advice.map_or(String::new(), |a| format!("\n  {a}")), hint(logs))]
     RepeatedFailure {
         count: usize,
         first_trial: u64,
         message: String,
+        /// What the failure usually means, when it is a known trap.
+        advice: Option<&'static str>,
         logs: Option<PathBuf>,
     },
+}
+
+/// The known trap behind a streak of failures. Timeouts of a line-protocol worker (an exec
+/// worker: the run has a workers' log folder) are most often a reply that was written but
+/// never flushed, which looks exactly like a slow evaluation from the outside.
+fn advice(timed_out: bool, line_worker: bool) -> Option<&'static str> {
+    (timed_out && line_worker).then_some(
+        "if the worker had finished, its reply may be stuck in its output buffer: flush stdout \
+         after every line (Python: print(..., flush=True); C: fflush(stdout))",
+    )
 }
 
 fn hint(logs: &Option<PathBuf>) -> String {
@@ -136,6 +148,8 @@ struct Streak {
     key: String,
     /// Whether any trial has succeeded.
     worked: bool,
+    /// Whether the streak's first trial failed by a timeout.
+    timed_out: bool,
 }
 
 fn failure_key(m: &str) -> String {
@@ -179,6 +193,7 @@ impl Streak {
                         message: message.clone(),
                         key,
                         worked: self.worked,
+                        timed_out: false,
                     };
                 }
             }
@@ -371,19 +386,29 @@ pub fn run(
                 let Some(done) = inflight.remove(&trial) else {
                     continue;
                 };
+                let timed_out = done
+                    .results
+                    .iter()
+                    .flatten()
+                    .any(|r| matches!(r.outcome, Err(EvalError::Timeout(_))));
                 tell_trial(state, done, &mut journal, &ctx)?;
                 checkpoint::save(&*state, &ckpt_path)?;
                 if let Some(t) = state.optimizer.trial(trial) {
                     streak.observe(trial, &t.status, t.origin);
+                    if streak.count == 1 {
+                        streak.timed_out = timed_out;
+                    }
                 }
                 let limit = state.max_consecutive_failures;
                 if limit > 0 && streak.count >= limit {
                     factory.interrupt();
+                    let logs = opts.log_dir.clone().filter(|d| d.is_dir());
                     return Err(RunError::RepeatedFailure {
                         count: streak.count,
                         first_trial: streak.first_trial,
                         message: streak.message.clone(),
-                        logs: opts.log_dir.clone().filter(|d| d.is_dir()),
+                        advice: advice(streak.timed_out, logs.is_some()),
+                        logs,
                     });
                 }
                 progress.update(&snapshot(&state.optimizer, &inflight));

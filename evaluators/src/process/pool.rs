@@ -276,13 +276,7 @@ impl Pool {
                     "worker {slot} was killed: {} exceeded the {secs:.3} s timeout",
                     call.what
                 ));
-                // An exec worker that computed its result but never flushed stdout looks
-                // exactly like a slow one; say so where the user reads the failure.
-                Attempt::Done(failed(EvalError::Failed(format!(
-                    "{} (if the worker had finished, its reply is stuck in its output buffer: \
-                     flush stdout after every line, e.g. print(..., flush=True))",
-                    EvalError::Timeout(secs)
-                ))))
+                Attempt::Done(failed(EvalError::Timeout(secs)))
             }
             Err(CallError::Died(reason)) => Attempt::Died(reason),
         }
