@@ -177,6 +177,10 @@ fn quick_reproduction_writes_complete_tables_and_figures_and_resumes() {
         "1",
         "--workers",
         "2",
+        // The reproduction asks one point per step, as the paper's method does (the default
+        // batch follows --workers).
+        "--batch",
+        "1",
         "--out",
         &run_s,
         "--quiet",
