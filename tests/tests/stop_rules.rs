@@ -76,14 +76,11 @@ fn each_rule_stops_a_run_that_is_a_prefix_of_the_full_one() {
             all[..got.len()],
             "{tag}: not a prefix of the full run"
         );
-        match tag {
+        if tag == "target" {
             // It stops at the first trial that reaches the target.
-            "target" => {
-                let first = ys.iter().position(|y| *y <= target).unwrap();
-                assert_eq!(got.len(), first + 1, "{tag}");
-                assert!(s["best"]["y"].as_f64().unwrap() <= target);
-            }
-            _ => {}
+            let first = ys.iter().position(|y| *y <= target).unwrap();
+            assert_eq!(got.len(), first + 1, "{tag}");
+            assert!(s["best"]["y"].as_f64().unwrap() <= target);
         }
     }
 
