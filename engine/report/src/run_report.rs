@@ -9,6 +9,7 @@ use krigopt::journal::ResultRecord;
 use krigopt::kriging::{Correlation, KrigingModel};
 use krigopt::optimizer::{Direction, Optimizer, Origin, Status};
 use krigopt::run::Summary;
+use krigopt::space::{Dimension, Scale as SpaceScale};
 use krigopt::strategy::surrogate::{SurrogateSettings, YTransform};
 use krigopt::trace::{to_csv, BEST_TRACE_CSV, BEST_TRACE_SVG};
 use krigopt_evaluators::Trace;
@@ -312,11 +313,11 @@ impl RunReport<'_> {
 
     /// A bar per input: how fast the fitted model varies along it.
     pub fn importance_svg(&self, model: &KrigingModel) -> String {
+        // One θ per searched input: fixed inputs have none.
         let names: Vec<String> = self
             .optimizer
             .space()
-            .dims()
-            .iter()
+            .free_dims()
             .map(|d| d.name.clone())
             .collect();
         let rel = Self::relevance(model);
@@ -352,21 +353,38 @@ impl RunReport<'_> {
     pub fn slices_svg(&self, model: &KrigingModel, top: f64) -> Option<String> {
         let opt = self.optimizer;
         let best = opt.best()?;
-        let dims = opt.space().dims();
+        let space = opt.space();
+        // The searched inputs with their index in a user point (fixed inputs have no slice).
+        let dims: Vec<(usize, &Dimension)> = space
+            .dims()
+            .iter()
+            .enumerate()
+            .filter(|(_, d)| d.fixed.is_none())
+            .collect();
+        if dims.is_empty() {
+            return None;
+        }
         let cols = if dims.len() <= 2 { dims.len() } else { 3 };
         let rows = dims.len().div_ceil(cols);
         let (pw, ph) = (420.0, 300.0);
         let mut panels = Vec::new();
-        for (k, d) in dims.iter().enumerate() {
+        for (k, &(full, d)) in dims.iter().enumerate() {
             let steps = 80;
-            let mut xs = Vec::new();
+            let mut xs: Vec<f64> = Vec::new();
             let (mut mu, mut lo, mut hi) = (Vec::new(), Vec::new(), Vec::new());
             for i in 0..=steps {
                 let mut u = best.u.clone();
                 u[k] = i as f64 / steps as f64;
+                // The model is judged where a point would be evaluated: an integer or a level
+                // (snapped), in user units on the input's own scale.
+                let u = space.snap(&u);
+                let x = space.from_unit(&u)[full];
+                if xs.last() == Some(&x) {
+                    continue;
+                }
                 let (m, mse) = model.predict_with_mse(&u);
                 let s = 2.0 * mse.max(0.0).sqrt();
-                xs.push(d.lower + u[k] * (d.upper - d.lower));
+                xs.push(x);
                 mu.push(m);
                 lo.push(m - s);
                 hi.push(m + s);
@@ -376,7 +394,10 @@ impl RunReport<'_> {
             all.extend(&hi);
             let x_axis = Axis {
                 label: d.name.clone(),
-                scale: Scale::Linear,
+                scale: match d.scale {
+                    SpaceScale::Log => Scale::Log,
+                    SpaceScale::Linear => Scale::Linear,
+                },
                 lo: d.lower,
                 hi: d.upper,
             };
@@ -399,7 +420,7 @@ impl RunReport<'_> {
                 label: (k == 0).then(|| "kriging mean".to_string()),
             });
             c.marks.push(Mark::VLine {
-                x: best.x[k],
+                x: best.x[full],
                 color: PALETTE[3].into(),
             });
             panels.push(c.render());
