@@ -1,7 +1,7 @@
 //! `krigopt run` end to end: determinism across worker counts, kill -9 then `--resume` at
 //! several cut points, and corrupt checkpoints.
 
-use krigopt_tests::{describe, krigopt, krigopt_bin, scratch_dir, workspace_root};
+use krigopt_tests::{describe, journal_results, krigopt, krigopt_bin, scratch_dir, workspace_root};
 use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -479,6 +479,111 @@ fn warm_start_rows_are_journaled_and_bad_files_leave_no_run_folder() {
         "a refused warm start left {}",
         run2.display()
     );
+}
+
+/// `--warm-start DIR` takes an earlier run's `trials.csv`: every trial it told comes back with
+/// the same point and value (failed ones as failed); a CSV's columns are matched by name in
+/// any order; a missing input column is named.
+#[test]
+fn warm_start_from_a_run_folder_and_columns_by_name() {
+    let dir = scratch_dir("warm-start-folder");
+    let first = dir.join("first");
+    let out = krigopt(&[
+        "run",
+        "--builtin",
+        "branin",
+        "--budget",
+        "10",
+        "--quiet",
+        "--no-trace",
+        "--out",
+        first.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", describe(&out));
+    let second = dir.join("second");
+    let out = krigopt(&[
+        "run",
+        "--builtin",
+        "branin",
+        "--budget",
+        "14",
+        "--quiet",
+        "--no-trace",
+        "--warm-start",
+        first.to_str().unwrap(),
+        "--out",
+        second.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", describe(&out));
+    let key = |r: &Value| serde_json::json!([r["x"], r["y"], r["status"]]);
+    let before: Vec<Value> = journal_results(&first).iter().map(key).collect();
+    let warm: Vec<Value> = journal_results(&second)
+        .iter()
+        .filter(|r| r["origin"] == "warm_start")
+        .map(key)
+        .collect();
+    assert_eq!(warm, before);
+    assert_eq!(journal_results(&second).len(), 14);
+
+    // Columns in another order, with an extra one.
+    let csv = dir.join("shuffled.csv");
+    std::fs::write(
+        &csv,
+        "note,y,x2,x1
+a,21.6,2.0,1.0
+b,30.1,3.0,-1.0
+",
+    )
+    .unwrap();
+    let third = dir.join("third");
+    let out = krigopt(&[
+        "run",
+        "--builtin",
+        "branin",
+        "--budget",
+        "8",
+        "--quiet",
+        "--no-trace",
+        "--warm-start",
+        csv.to_str().unwrap(),
+        "--out",
+        third.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", describe(&out));
+    let warm: Vec<Value> = journal_results(&third)
+        .into_iter()
+        .filter(|r| r["origin"] == "warm_start")
+        .collect();
+    assert_eq!(warm[0]["x"], serde_json::json!([1.0, 2.0]));
+    assert_eq!(warm[1]["y"], 30.1);
+
+    let bad = dir.join("bad.csv");
+    std::fs::write(
+        &bad,
+        "x1,y
+1.0,2.0
+",
+    )
+    .unwrap();
+    let out = krigopt(&[
+        "run",
+        "--builtin",
+        "branin",
+        "--budget",
+        "8",
+        "--quiet",
+        "--warm-start",
+        bad.to_str().unwrap(),
+        "--out",
+        dir.join("fourth").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains("bad.csv") && e.contains("no column for input x2"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A journal that lost results (its last line cut, a line garbled) is repaired on resume from

@@ -58,8 +58,9 @@ pub struct RunArgs {
         ]
     )]
     pub resume: Option<PathBuf>,
-    /// Points evaluated beforehand: CSV with the input columns, then the objective.
-    #[arg(long, value_name = "FILE.csv")]
+    /// Points evaluated beforehand: a CSV with a column per input and `y` (matched by name), or
+    /// a run folder (its trials.csv).
+    #[arg(long, value_name = "FILE.csv|DIR")]
     pub warm_start: Option<PathBuf>,
     /// No progress and no summary on stderr.
     #[arg(long)]
