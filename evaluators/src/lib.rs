@@ -20,6 +20,10 @@ pub mod plugin;
 pub mod oneshot;
 pub mod process;
 pub mod protocol;
+/// "Did you mean" suggestions, the plugin SDK's rule (one rule for every message).
+pub mod suggest {
+    pub use krigopt_plugin::config::nearest;
+}
 
 /// One bounded, named input of a problem (user units).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -232,9 +232,11 @@ pub fn build_factory(
                         })? as usize)
                     }
                     other => {
+                        let hint = krigopt_evaluators::suggest::nearest(other, &["dim"])
+                            .map_or(String::new(), |k| format!("did you mean '{k}'? "));
                         return Err(usage(format!(
-                            "builtin {name}: unknown option '{other}' (known options: dim)"
-                        )))
+                            "builtin {name}: unknown option '{other}' ({hint}known options: dim)"
+                        )));
                     }
                 }
             }
@@ -363,7 +365,7 @@ mod tests {
         assert_eq!(t["T_fc"], 0.312);
         assert_eq!(t["dim"], 3);
         assert!(apply_sets(&mut t, &["nokey".into()]).is_err());
-        let e = apply_sets(&mut t, &[r#"regions={"crash":null,"b":[1,null]}"#.into()])
+        let e = apply_sets(&mut t, &[r#"regions={"crash":null,"hang":[0,1]}"#.into()])
             .unwrap_err()
             .0;
         assert!(

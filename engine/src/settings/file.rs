@@ -137,29 +137,12 @@ const RUN_KEYS: &[&str] = &[
     "max_failures",
 ];
 
-/// Levenshtein distance, for "did you mean" suggestions.
-fn edit_distance(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut prev: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut cur = vec![i + 1; b.len() + 1];
-        for (j, cb) in b.iter().enumerate() {
-            cur[j + 1] = (prev[j] + usize::from(ca != *cb))
-                .min(prev[j + 1] + 1)
-                .min(cur[j] + 1);
-        }
-        prev = cur;
+/// " (did you mean 'K'?" when `key` looks like a typo of a known key `K`, else "(".
+fn did_you_mean(key: &str, known: &[&str]) -> String {
+    match krigopt_evaluators::suggest::nearest(key, known) {
+        Some(k) => format!(" (did you mean '{k}'? "),
+        None => " (".to_string(),
     }
-    prev[b.len()]
-}
-
-/// The known key closest to `key`.
-pub fn nearest<'a>(key: &str, known: &[&'a str]) -> &'a str {
-    known
-        .iter()
-        .min_by_key(|k| edit_distance(key, k))
-        .copied()
-        .unwrap_or("")
 }
 
 fn check_keys(
@@ -176,9 +159,9 @@ fn check_keys(
                 .and_then(|text| toml_key_line(text, section, key))
                 .map_or(String::new(), |l| format!(":{l}"));
             return Err(SettingsError(format!(
-                "{}{line}: unknown key '{key}' in {where_} (did you mean '{}'? known keys: {})",
+                "{}{line}: unknown key '{key}' in {where_}{}known keys: {})",
                 path.display(),
-                nearest(key, known),
+                did_you_mean(key, known),
                 known.join(", ")
             )));
         }

@@ -376,14 +376,8 @@ impl Config {
             return Err(Error::Config("config must be a JSON object".into()));
         };
         let known = Config::known_keys();
-        for key in map.keys() {
-            if !known.iter().any(|k| k == key) {
-                return Err(Error::Config(format!(
-                    "unknown config key `{key}`; known keys: {}",
-                    known.join(", ")
-                )));
-            }
-        }
+        let known: Vec<&str> = known.iter().map(String::as_str).collect();
+        krigopt_plugin::config::reject_unknown(map, &known).map_err(Error::Config)?;
         let cfg: Config = serde_json::from_value(value.clone()).map_err(|e| {
             // serde_json does not say which key failed: find it by parsing the keys one at a
             // time (every key has a default, so a one-key object fails only on its own value).

@@ -33,8 +33,12 @@ pub fn reject_unknown(config: &Map<String, Value>, known: &[&str]) -> Result<(),
     }
     unknown.sort_unstable();
     let plural = if unknown.len() == 1 { "key" } else { "keys" };
+    let hint = match unknown.as_slice() {
+        [one] => nearest(one, known).map_or(String::new(), |k| format!(" (did you mean `{k}`?)")),
+        _ => String::new(),
+    };
     Err(format!(
-        "unknown config {plural} {}; known keys: {}",
+        "unknown config {plural} {}{hint}; known keys: {}",
         unknown
             .iter()
             .map(|k| format!("`{k}`"))
@@ -42,6 +46,34 @@ pub fn reject_unknown(config: &Map<String, Value>, known: &[&str]) -> Result<(),
             .join(", "),
         known.join(", ")
     ))
+}
+
+/// Levenshtein distance (insertions, deletions and substitutions, by character).
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut prev: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut cur = vec![i + 1; b.len() + 1];
+        for (j, cb) in b.iter().enumerate() {
+            cur[j + 1] = (prev[j] + usize::from(ca != *cb))
+                .min(prev[j + 1] + 1)
+                .min(cur[j] + 1);
+        }
+        prev = cur;
+    }
+    prev[b.len()]
+}
+
+/// The known word a typo most likely meant, for "did you mean" messages: the closest by edit
+/// distance, ignoring case, when it is close enough to be a typo (at most a third of the
+/// word's length, and at least 1, edits away); `None` for a word unlike any known one.
+pub fn nearest<'a>(word: &str, known: &[&'a str]) -> Option<&'a str> {
+    let w = word.to_lowercase();
+    let (best, d) = known
+        .iter()
+        .map(|k| (*k, edit_distance(&w, &k.to_lowercase())))
+        .min_by_key(|(_, d)| *d)?;
+    (d <= (word.chars().count() / 3).max(1)).then_some(best)
 }
 
 /// `config[key]` as a number, `None` if absent; an error naming the key if it is not a number.
@@ -118,9 +150,23 @@ mod tests {
     fn unknown_keys_are_named_with_the_known_ones() {
         let cfg = parse_object(r#"{"dim":2,"dimm":3}"#).unwrap();
         let e = reject_unknown(&cfg, &["function", "dim"]).unwrap_err();
-        assert_eq!(e, "unknown config key `dimm`; known keys: function, dim");
+        assert_eq!(
+            e,
+            "unknown config key `dimm` (did you mean `dim`?); known keys: function, dim"
+        );
         assert!(get_usize(&cfg, "dim").unwrap() == Some(2));
         let cfg = parse_object(r#"{"dim":-1}"#).unwrap();
         assert!(get_usize(&cfg, "dim").unwrap_err().contains("`dim`"));
+    }
+
+    #[test]
+    fn nearest_suggests_typos_only() {
+        let known = ["T_fc", "T_g", "fess_rate", "bess_rate", "controller"];
+        assert_eq!(nearest("T_fcc", &known), Some("T_fc"));
+        assert_eq!(nearest("t_FC", &known), Some("T_fc"));
+        assert_eq!(nearest("fess_rat", &known), Some("fess_rate"));
+        assert_eq!(nearest("controler", &known), Some("controller"));
+        assert_eq!(nearest("seed", &known), None);
+        assert_eq!(nearest("x", &[]), None);
     }
 }
