@@ -93,7 +93,7 @@ fn fixed_theta_prediction_matches_dace() {
     ]);
     assert!(out.status.success(), "{}", describe(&out));
     let (header, data) = parse_prediction(&String::from_utf8_lossy(&out.stdout));
-    assert_eq!(header, ["x1", "x2", "x3", "x4", "x5", "y", "mse"]);
+    assert_eq!(header, ["x1", "x2", "x3", "x4", "x5", "y", "mse", "std"]);
     let y_ref = floats(&c["fixed"]["y_pred"]);
     let mse_ref = floats(&c["fixed"]["mse"]);
     let ys = floats(&set["Y"]);
@@ -109,6 +109,11 @@ fn fixed_theta_prediction_matches_dace() {
             y_ref[i]
         );
         assert!((row[6] - mse_ref[i]).abs() < 1e-10 * mse_scale, "mse[{i}]");
+        assert_eq!(
+            row[7],
+            row[6].max(0.0).sqrt(),
+            "std[{i}] is the root of mse"
+        );
     }
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("psi"), "{stderr}");
@@ -263,6 +268,34 @@ fn fit_ok(tag: &str, train: &str, predict: &str, flags: &[&str]) -> (String, Str
 const GOOD: &str = "a,b,y\n0,0,1\n1,0,2\n0,1,3\n1,1,5\n0.5,0.2,2\n";
 const PRED: &str = "a,b\n0.3,0.3\n";
 
+/// A predict file with the true values gets them back beside the predictions (`y_true`), and
+/// the RMSE on stderr is the one those columns give.
+#[test]
+fn the_output_keeps_the_true_values_beside_the_predictions() {
+    let pred = "a,b,y\n0.3,0.3,2.0\n0.7,0.1,2.1\n0.9,0.9,4.6\n";
+    let (out, err) = fit_ok("truth", GOOD, pred, &[]);
+    let mut lines = out.lines();
+    assert_eq!(lines.next(), Some("a,b,y,mse,std,y_true"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(
+        rows.iter().map(|r| r[5]).collect::<Vec<_>>(),
+        [2.0, 2.1, 4.6]
+    );
+    let rmse = (rows.iter().map(|r| (r[2] - r[5]).powi(2)).sum::<f64>() / 3.0).sqrt();
+    let printed: f64 = err
+        .lines()
+        .find_map(|l| l.strip_prefix("rmse against column 'y' = "))
+        .expect("an rmse line")
+        .parse()
+        .unwrap();
+    assert!(
+        (printed - rmse).abs() <= 1e-12 * rmse.max(1e-300),
+        "{printed} vs {rmse}"
+    );
+}
+
 #[test]
 fn ragged_csv_names_file_and_line() {
     let e = fit_error("ragged", "a,b,y\n0,0,1\n1,0\n0,1,3\n", PRED, &[]);
@@ -408,7 +441,7 @@ fn header_problems_are_named() {
     // A byte-order mark is not part of the first column's name, in either file.
     let bom = format!("\u{feff}{GOOD}");
     let (out, _) = fit_ok("bom", &bom, &format!("\u{feff}{PRED}"), &[]);
-    assert!(out.starts_with("a,b,y,mse\n"), "{out}");
+    assert!(out.starts_with("a,b,y,mse,std\n"), "{out}");
     fit_ok("bom-train", &bom, PRED, &[]);
 }
 

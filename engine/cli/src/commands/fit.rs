@@ -320,12 +320,21 @@ fn run_with(
     model.predict_batch_parallel(&px, &mut yp, Some(&mut mse), threads);
     let predicted_at = started.elapsed();
 
+    // The inputs, the prediction, its mse and standard deviation (what an error bar needs),
+    // and the true value beside them when the predict file has one, so the file alone holds
+    // the residuals.
     let mut header: Vec<&str> = predict.header[..dim].iter().map(String::as_str).collect();
-    header.extend(["y", "mse"]);
+    header.extend(["y", "mse", "std"]);
+    let true_y: Option<Vec<f64>> = truth.map(|col| predict.column(col));
+    if true_y.is_some() {
+        header.push("y_true");
+    }
     let cell = |i: usize, j: usize| match j {
         j if j < dim => px[i * dim + j],
         j if j == dim => yp[i],
-        _ => mse[i],
+        j if j == dim + 1 => mse[i],
+        j if j == dim + 2 => mse[i].max(0.0).sqrt(),
+        _ => true_y.as_ref().map_or(f64::NAN, |t| t[i]),
     };
     let csv = if threads >= 2 && m >= 2 {
         // Formatting 14,000 floats is a sizeable part of the job: half on each thread.
