@@ -596,19 +596,36 @@ class Result:
     status: Dict[str, Any]
 
 
-Bounds = Union[Mapping[str, Sequence[float]], Sequence[Sequence[float]]]
+Bounds = Union[Mapping[str, Any], Sequence[Sequence[float]]]
+
+
+#: The keys of a typed input (docs/design.md, "Problem model").
+_INPUT_KEYS = ("lower", "upper", "type", "scale", "levels", "fixed")
 
 
 def _space_toml(space: Bounds) -> str:
     """A ``[problem]`` table for ``serve --space``: ``{"Kp": (0, 5), ...}`` keeps the names,
-    ``[(0, 5), ...]`` names the inputs x0, x1, ..."""
+    ``[(0, 5), ...]`` names the inputs x0, x1, ... An input may also be a dict of the problem
+    model's keys: ``{"n": {"type": "integer", "lower": 0, "upper": 25}}``,
+    ``{"k": {"lower": 1e-3, "upper": 10, "scale": "log"}}``,
+    ``{"order": {"type": "ordinal", "levels": [1, 2, 4, 8]}}``, ``{"w": {"fixed": 0.7, ...}}``."""
     items = (space.items() if isinstance(space, Mapping)
              else ((f"x{i}", b) for i, b in enumerate(space)))
     out = []
-    for name, bounds in items:
-        lo, hi = (float(bounds[0]), float(bounds[1]))
-        out.append(f'[[problem.inputs]]\nname = {json.dumps(str(name))}\nlower = {lo!r}\n'
-                   f'upper = {hi!r}\n')
+    for name, spec in items:
+        lines = [f"[[problem.inputs]]", f"name = {json.dumps(str(name))}"]
+        if isinstance(spec, Mapping):
+            unknown = sorted(set(spec) - set(_INPUT_KEYS))
+            if unknown:
+                raise ValueError(f"input {name!r}: unknown key(s) {unknown}; known: "
+                                 f"{list(_INPUT_KEYS)}")
+            for key in _INPUT_KEYS:
+                if key in spec:
+                    lines.append(f"{key} = {json.dumps(spec[key])}")
+        else:
+            lo, hi = (float(spec[0]), float(spec[1]))
+            lines += [f"lower = {lo!r}", f"upper = {hi!r}"]
+        out.append("\n".join(lines) + "\n")
     if not out:
         raise ValueError("minimize needs at least one input in space")
     return "\n".join(out)
