@@ -6,6 +6,7 @@
 
 pub mod driver;
 pub mod files;
+pub mod recommend;
 pub mod recovery;
 pub mod settings;
 pub mod setup;

@@ -1,6 +1,7 @@
 //! `summary.json`: what a finished (or stopped) run found, by name: the best trial's inputs and
 //! outputs (with their spread over the replicates), the inputs that sit on a bound, restarts.
 
+use super::recommend::BestPredicted;
 use super::state::RunState;
 use crate::journal::ResultRecord;
 use crate::optimizer::{Optimizer, Status, StopReason};
@@ -14,6 +15,11 @@ use std::time::Instant;
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
 pub struct Summary {
     pub best: Option<BestPoint>,
+    /// The evaluated point with the lowest kriging mean, the noise smoothed
+    /// ([`super::recommend`]): with a noisy objective a better recommendation than `best`,
+    /// the lowest draw.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub best_predicted: Option<BestPredicted>,
     pub evaluations: usize,
     pub failures: usize,
     pub budget: Option<usize>,
@@ -131,6 +137,7 @@ pub fn summary(
             .map(|b| bound_warnings(&b.on_bound))
             .unwrap_or_default(),
         best,
+        best_predicted: super::recommend::best_predicted(opt, records, state.repeats),
         evaluations: opt.evaluations(),
         failures: opt.failures(),
         budget: opt.config().budget,

@@ -663,6 +663,7 @@ impl Server {
         let cfg = self.optimizer.config();
         Summary {
             best: self.best_point(),
+            best_predicted: crate::run::recommend::best_predicted(&self.optimizer, &[], 1),
             evaluations: self.optimizer.evaluations(),
             failures: self.optimizer.failures(),
             budget: cfg.budget,
