@@ -13,6 +13,7 @@
 //! figures) uses one fixed set of common seeds ([`common_seeds`]) that no optimization used, so
 //! differences between controllers and perturbations are not Monte-Carlo noise between seed sets.
 
+pub mod calibrate;
 pub mod claims;
 pub mod figures;
 pub mod paper;
@@ -32,6 +33,8 @@ pub enum Target {
     Table4,
     Figures,
     All,
+    /// The fidelity calibration ([`calibrate`]).
+    Calibrate,
 }
 
 impl std::str::FromStr for Target {
@@ -43,8 +46,9 @@ impl std::str::FromStr for Target {
             "table4" => Ok(Target::Table4),
             "figures" => Ok(Target::Figures),
             "all" => Ok(Target::All),
+            "calibrate" => Ok(Target::Calibrate),
             other => Err(format!(
-                "unknown target '{other}', expected table2, table3, table4, figures or all"
+                "unknown target '{other}', expected table2, table3, table4, figures, all or calibrate"
             )),
         }
     }
@@ -107,7 +111,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ReproduceError> {
 }
 
 /// The 1-, 5- and 15-minute load averages (Linux), for the timing record.
-fn load_average() -> String {
+pub(crate) fn load_average() -> String {
     std::fs::read_to_string("/proc/loadavg")
         .ok()
         .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
@@ -115,7 +119,7 @@ fn load_average() -> String {
 }
 
 /// The CPU model (Linux), for the timing record.
-fn cpu_model() -> String {
+pub(crate) fn cpu_model() -> String {
     std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {
@@ -129,6 +133,9 @@ fn cpu_model() -> String {
 
 /// Runs a reproduction and returns the summary document printed on stdout.
 pub fn reproduce(target: Target, settings: &Settings) -> Result<Value, ReproduceError> {
+    if target == Target::Calibrate {
+        return calibrate::calibrate(settings, &calibrate::CalibrationSettings::default());
+    }
     krigopt::kriging::sequential_linear_algebra();
     let started = Instant::now();
     let load_start = load_average();

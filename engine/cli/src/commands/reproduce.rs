@@ -1,16 +1,18 @@
-//! `krigopt reproduce table2|table3|table4|figures|all`: the paper's experiments on the
-//! microgrid model (see [`krigopt_paper`]). Thin: parse, call the library, print the summary
-//! document on stdout.
+//! `krigopt reproduce table2|table3|table4|figures|all|calibrate`: the paper's experiments on
+//! the microgrid model (see [`krigopt_paper`]) and the fidelity calibration
+//! ([`krigopt_paper::calibrate`]). Thin: parse, call the library, print the summary document on
+//! stdout.
 
 use super::Failure;
 use clap::Args;
 use krigopt::settings::evaluator::apply_sets;
+use krigopt_paper::calibrate::CalibrationSettings;
 use krigopt_paper::{self as reproduce, ReproduceError, Settings, Target};
 use std::path::PathBuf;
 
 #[derive(Args, Debug, Clone)]
 pub struct ReproduceArgs {
-    /// table2 | table3 | table4 | figures | all
+    /// table2 | table3 | table4 | figures | all | calibrate
     #[arg(value_parser = parse_target)]
     pub target: Target,
     /// Independent runs per optimizer and controller (the paper: 30).
@@ -45,6 +47,18 @@ pub struct ReproduceArgs {
     /// refreshed from the output folder's files after the run (e.g. REPRODUCTION.md).
     #[arg(long, value_name = "FILE")]
     pub update_doc: Option<PathBuf>,
+    /// calibrate: trials of the calibration search (the literal model's warm start included).
+    #[arg(long, default_value_t = CalibrationSettings::default().budget)]
+    pub calib_budget: usize,
+    /// calibrate: initial space-filling design of the search.
+    #[arg(long, default_value_t = CalibrationSettings::default().initial)]
+    pub calib_initial: usize,
+    /// calibrate: realizations averaged for each J of the objective.
+    #[arg(long, default_value_t = CalibrationSettings::default().realizations)]
+    pub calib_realizations: usize,
+    /// calibrate: seed of the search.
+    #[arg(long, default_value_t = CalibrationSettings::default().seed)]
+    pub calib_seed: u64,
 }
 
 fn parse_target(s: &str) -> Result<Target, String> {
@@ -100,12 +114,33 @@ pub fn run(args: &ReproduceArgs) -> Result<(), Failure> {
     };
     let map = |e: ReproduceError| match e {
         ReproduceError::Usage(m) => Failure::Usage(m),
+        ReproduceError::Run(m) if args.target == Target::Calibrate => Failure::Run(format!(
+            "{m} (the search and the finished held-out runs are kept in {}; rerun the same \
+             command to resume)",
+            args.out.display()
+        )),
         ReproduceError::Run(m) => Failure::Run(format!(
             "{m} (finished runs are kept in {}; rerun the same command to resume)",
             args.out.join("runs").display()
         )),
     };
-    let summary = reproduce::reproduce(args.target, &settings).map_err(map)?;
+    let summary = match args.target {
+        Target::Calibrate => {
+            if args.calib_realizations == 0 {
+                return Err(usage("--calib-realizations must be at least 1".into()));
+            }
+            // Ctrl-C stops the search cleanly (its run folder resumes); a kill resumes too.
+            krigopt::interrupt::install();
+            let calib = CalibrationSettings {
+                budget: args.calib_budget,
+                initial: args.calib_initial,
+                realizations: args.calib_realizations,
+                seed: args.calib_seed,
+            };
+            reproduce::calibrate::calibrate(&settings, &calib).map_err(map)?
+        }
+        _ => reproduce::reproduce(args.target, &settings).map_err(map)?,
+    };
     if let Some(doc) = &args.update_doc {
         let n = reproduce::update_document(doc, &args.out).map_err(map)?;
         eprintln!(
