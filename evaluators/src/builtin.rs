@@ -1,5 +1,5 @@
-//! Built-in analytic evaluators (`--builtin NAME`): the functions of
-//! [`functions`] (the `krigopt_testfns::functions` source) behind the [`Evaluator`] traits, with no plugin in between.
+//! Built-in analytic evaluators (`--builtin NAME`): the functions of [`functions`] (the
+//! `krigopt-functions` crate) behind the [`Evaluator`] traits, with no plugin in between.
 //!
 //! They are cheap, deterministic and have known minima, which makes them the yardstick for the
 //! engine itself (strategy comparisons, regression tests, `docs/design.md` figures).
@@ -7,14 +7,10 @@
 use crate::{EvalError, Evaluator, EvaluatorFactory, Input, Problem, RunDefaults};
 use functions::{Spec, TestFunction};
 
-/// The test functions, compiled from the one source file of the `krigopt-testfns` crate.
-///
-/// Why a `#[path]` module instead of a dependency on the `krigopt-testfns` rlib: that rlib
-/// also carries the plugin's exported `krigopt_plugin_entry_v1` symbol, so any binary linking
-/// it together with another plugin's rlib (e.g. the microgrid's) fails with a duplicate
-/// symbol. Sharing the source keeps one definition of the functions without the symbol.
-#[path = "../../plugins/testfns/src/functions.rs"]
-pub mod functions;
+/// The test functions: the `krigopt-functions` crate, which the `testfns` plugin exports too.
+/// Not the `krigopt-testfns` crate itself: a plugin crate's rlib carries its exported
+/// `krigopt_plugin_entry_v1` symbol, and no library crate of the evaluators may depend on one.
+pub use krigopt_functions as functions;
 use std::sync::Arc;
 
 /// Why a built-in could not be made.
@@ -68,6 +64,7 @@ impl BuiltinFactory {
             stochastic: false,
             run_defaults: RunDefaults::default(),
             config: serde_json::json!({"function": spec.function.name(), "dim": spec.dim}),
+            traces: Vec::new(),
         };
         BuiltinFactory {
             spec,
@@ -171,6 +168,30 @@ mod tests {
         assert_eq!(
             builtin("hartmann6", None).unwrap().known_minimum(),
             -3.32237
+        );
+    }
+
+    /// Built-ins take the trait's defaults: a batch is the loop of single calls (no native
+    /// batch), and there are no traces.
+    #[test]
+    fn batches_loop_and_there_are_no_traces() {
+        let f = builtin("rosenbrock", Some(3)).unwrap();
+        assert!(!f.native_batch() && EvaluatorFactory::problem(&f).traces.is_empty());
+        let mut e = f.evaluator();
+        let xs = [[1.0, 1.0, 1.0], [0.0, 0.0, 0.0], [2.0, -1.0, 0.5]];
+        let jobs: Vec<crate::Job<'_>> = xs
+            .iter()
+            .map(|x| crate::Job {
+                x,
+                seed: 0,
+                ctx: crate::EvalContext::default(),
+            })
+            .collect();
+        let r = e.evaluate_batch(&jobs);
+        assert_eq!(r, xs.map(|x| Ok(vec![functions::rosenbrock(&x)])));
+        assert_eq!(r[0], Ok(vec![0.0]));
+        assert!(
+            matches!(e.trace(&xs[0], 0, 1), Err(EvalError::Failed(m)) if m.contains("no traces"))
         );
     }
 }
