@@ -245,6 +245,35 @@ pub fn reproduce(target: Target, settings: &Settings) -> Result<Value, Reproduce
 /// numbers are the command's output rather than hand copies. Markers count only as whole lines,
 /// so prose can mention them. Returns how many blocks were replaced.
 pub fn update_document(doc: &Path, out: &Path) -> Result<usize, ReproduceError> {
+    update_document_blocks(doc, out, |_| true)
+}
+
+/// [`update_document`] for a calibration's output folder: `out` is a subfolder of the
+/// reproduction's folder (e.g. `reproduction/calibrate`), and the document includes its files
+/// relative to that parent (`<!-- include: calibrate/verdict.md -->`), beside blocks of the
+/// reproduction itself. Only the blocks whose file lies in `out` are refreshed; the others are
+/// left as they are (they belong to another command's output).
+pub fn update_document_subfolder(doc: &Path, out: &Path) -> Result<usize, ReproduceError> {
+    let root = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let Some(name) = out.file_name().and_then(|n| n.to_str()) else {
+        return Err(ReproduceError::Usage(format!(
+            "--update-doc: --out {} has no folder name to include files under",
+            out.display()
+        )));
+    };
+    let prefix = format!("{name}/");
+    update_document_blocks(doc, root, |file| file.starts_with(&prefix))
+}
+
+/// Refreshes the include blocks of `doc` whose file name `refresh` accepts, from `root`.
+fn update_document_blocks(
+    doc: &Path,
+    out: &Path,
+    refresh: impl Fn(&str) -> bool,
+) -> Result<usize, ReproduceError> {
     const OPEN: &str = "<!-- include: ";
     const END: &str = "<!-- end include -->";
     let err = |p: &Path, e: std::io::Error| ReproduceError::Run(format!("{}: {e}", p.display()));
@@ -259,6 +288,9 @@ pub fn update_document(doc: &Path, out: &Path) -> Result<usize, ReproduceError> 
         let Some(name) = t.strip_prefix(OPEN).and_then(|r| r.strip_suffix("-->")) else {
             continue;
         };
+        if !refresh(name.trim()) {
+            continue;
+        }
         let path = out.join(name.trim());
         let content = std::fs::read_to_string(&path).map_err(|e| err(&path, e))?;
         result.push_str(content.trim_end());
@@ -374,6 +406,26 @@ mod tests {
         assert_eq!(std::fs::read_to_string(&doc).unwrap(), got);
         std::fs::write(&doc, "<!-- include: t.md -->\nno end\n").unwrap();
         assert!(update_document(&doc, &dir).is_err());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// A calibration's folder refreshes its own blocks (named from the parent folder) and leaves
+    /// the reproduction's blocks untouched, even where a file of the same name exists in it.
+    #[test]
+    fn a_subfolder_refreshes_only_its_own_blocks() {
+        let dir = std::env::temp_dir().join(format!("krigopt-docsub-{}", std::process::id()));
+        let sub = dir.join("calibrate");
+        std::fs::create_dir_all(&sub).unwrap();
+        std::fs::write(sub.join("verdict.md"), "new verdict\n").unwrap();
+        std::fs::write(sub.join("timing.md"), "calibration timing\n").unwrap();
+        let doc = dir.join("DOC.md");
+        let text = "<!-- include: timing.md -->\nreproduction timing\n<!-- end include -->\n<!-- include: calibrate/verdict.md -->\nold\n<!-- end include -->\n";
+        std::fs::write(&doc, text).unwrap();
+        assert_eq!(update_document_subfolder(&doc, &sub).unwrap(), 1);
+        assert_eq!(
+            std::fs::read_to_string(&doc).unwrap(),
+            "<!-- include: timing.md -->\nreproduction timing\n<!-- end include -->\n<!-- include: calibrate/verdict.md -->\nnew verdict\n<!-- end include -->\n"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 

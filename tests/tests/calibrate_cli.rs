@@ -1,8 +1,11 @@
 //! `krigopt reproduce calibrate` end to end, tiny (a 36-trial search on 2 realizations per J, a
-//! held-out re-optimisation of 1 run of 12 evaluations): it writes every file of its report,
-//! a calibration killed with SIGKILL and started again finishes with exactly the trials and
-//! report of an uninterrupted one, a finished calibration rerun computes nothing new, and
-//! another seed searches other points.
+//! held-out re-optimisation of 2 runs of 12 evaluations, and a 30 s simulated horizon instead of
+//! 220 s so that the debug build stays quick; the objective itself is checked against direct
+//! simulations in the paper crate's unit tests): it writes every file of its report, no trial
+//! leaves the knob ranges docs/microgrid.md documents, the held-out Table 2 is the statistics
+//! of the stored re-optimisation runs, a calibration killed with SIGKILL and started again
+//! finishes with exactly the trials and report of an uninterrupted one, a finished calibration
+//! rerun computes nothing new, and a folder of other settings is refused.
 
 use krigopt_tests::{describe, krigopt, krigopt_bin, scratch_dir};
 use serde_json::Value;
@@ -11,6 +14,8 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const BUDGET: usize = 36;
+/// Held-out runs per row and controller.
+const RUNS: usize = 2;
 
 fn args(out: &Path, seed: &str) -> Vec<String> {
     [
@@ -27,7 +32,7 @@ fn args(out: &Path, seed: &str) -> Vec<String> {
         "--calib-seed",
         seed,
         "--runs",
-        "1",
+        "2",
         "--budget",
         "12",
         "--initial",
@@ -38,6 +43,12 @@ fn args(out: &Path, seed: &str) -> Vec<String> {
         "10",
         "--workers",
         "2",
+        // A short horizon (cost window 20-30 s): the command's behaviour, not the paper's
+        // numbers, is under test here.
+        "--set",
+        "t_end=30",
+        "--set",
+        "t_cost=20",
     ]
     .iter()
     .map(|s| s.to_string())
@@ -75,7 +86,11 @@ fn trials(out: &Path) -> Vec<(u64, Vec<u64>, Option<u64>)> {
 
 fn result_lines(out: &Path) -> usize {
     std::fs::read_to_string(out.join("search/journal.jsonl"))
-        .map(|t| t.lines().filter(|l| l.contains("\"kind\":\"result\"")).count())
+        .map(|t| {
+            t.lines()
+                .filter(|l| l.contains("\"kind\":\"result\""))
+                .count()
+        })
         .unwrap_or(0)
 }
 
@@ -111,15 +126,26 @@ fn a_killed_calibration_resumes_to_the_same_result_and_the_report_is_complete() 
         assert!(full.join(f).is_file(), "{f} missing");
     }
     let knobs = read(&full.join("knobs.md"));
-    for k in ["fo_integral", "storage_rate", "noise_hold", "N_d", "participation"] {
+    for k in [
+        "fo_integral",
+        "storage_rate",
+        "noise_hold",
+        "N_d",
+        "participation",
+    ] {
         assert!(knobs.contains(&format!("| {k} |")), "knobs.md lacks {k}");
     }
+    knobs_stay_in_their_documented_ranges(&full);
+    heldout_table2_is_computed_from_the_stored_runs(&full.join("heldout/literal"));
     let heldout = read(&full.join("heldout.md"));
     assert!(heldout.contains("Table 4 at the paper's controllers: directions agreeing"));
     assert!(full.join("heldout/literal/table2.md").is_file());
     // The preset's --set line is accepted by the reproduction (keys and values valid).
     let sets = read(&full.join("calibrated.sets"));
-    assert!(sets.trim().is_empty() || sets.starts_with("--set "), "{sets}");
+    assert!(
+        sets.trim().is_empty() || sets.starts_with("--set "),
+        "{sets}"
+    );
 
     // Kill -9 during the design and during the strategy phase, then start again.
     for cut in [6usize, 30] {
@@ -164,17 +190,136 @@ fn a_killed_calibration_resumes_to_the_same_result_and_the_report_is_complete() 
     assert_eq!(s["search_trials_computed"], 0);
     assert_eq!(trials(&full), reference);
 
-    // Another seed: other design points.
-    let other = base.join("seed4");
-    let out = run(&other, "4");
-    assert!(out.status.success(), "{}", describe(&out));
-    assert_ne!(trials(&other)[1].1, reference[1].1);
+    // Another seed searches other points: the paper crate's search test (the design alone
+    // differs, without a whole calibration here).
     // Another --calib-realizations in a calibration's folder is refused, not resumed.
     let mut a = args(&full, "3");
-    let i = a.iter().position(|s| s == "--calib-realizations").expect("flag");
+    let i = a
+        .iter()
+        .position(|s| s == "--calib-realizations")
+        .expect("flag");
     a[i + 1] = "3".into();
     let refused = krigopt(&a.iter().map(String::as_str).collect::<Vec<_>>());
     assert_eq!(refused.status.code(), Some(2), "{}", describe(&refused));
     assert!(String::from_utf8_lossy(&refused.stderr).contains("other settings"));
     let _ = std::fs::remove_dir_all(&base);
+}
+
+/// The knob table of docs/microgrid.md ("Calibration"): knob name → number of levels
+/// (structural) or [lower, upper] (continuous), parsed from the document itself.
+#[derive(Debug)]
+enum DocRange {
+    Levels(usize),
+    Interval(f64, f64),
+}
+
+fn documented_knobs() -> Vec<(String, DocRange)> {
+    let doc = read(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/microgrid.md"));
+    let section = doc
+        .split("## Calibration")
+        .nth(1)
+        .expect("docs/microgrid.md has a Calibration section");
+    let mut knobs = Vec::new();
+    for line in section.lines().filter(|l| l.starts_with("| `")) {
+        // Cells split on unescaped pipes ("\|" separates levels inside a cell).
+        let cells: Vec<String> = line
+            .replace("\\|", "\u{1}")
+            .split('|')
+            .map(|c| c.trim().to_string())
+            .collect();
+        let name = cells[1].trim_matches('`').to_string();
+        let range = cells[3].replace('\u{1}', "|");
+        let parsed = if let Some(inner) = range.strip_prefix('[') {
+            let nums: Vec<f64> = inner
+                .split(']')
+                .next()
+                .expect("closing bracket")
+                .split(',')
+                .map(|v| v.trim().parse().expect("a number in a range"))
+                .collect();
+            DocRange::Interval(nums[0], nums[1])
+        } else {
+            DocRange::Levels(range.split('|').count())
+        };
+        knobs.push((name, parsed));
+    }
+    knobs
+}
+
+fn knobs_stay_in_their_documented_ranges(out: &Path) {
+    let documented = documented_knobs();
+    assert_eq!(documented.len(), 13, "{documented:?}");
+    let csv = read(&out.join("search/trials.csv"));
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), BUDGET);
+    for (name, range) in &documented {
+        let col = header
+            .iter()
+            .position(|h| h == name)
+            .unwrap_or_else(|| panic!("trials.csv has no column for the documented knob {name}"));
+        let mut moved = false;
+        for r in &rows {
+            let v: f64 = r[col].parse().expect("a knob value");
+            match range {
+                DocRange::Levels(n) => {
+                    assert!(
+                        v.fract() == 0.0 && v >= 0.0 && (v as usize) < *n,
+                        "{name} = {v}"
+                    )
+                }
+                DocRange::Interval(lo, hi) => assert!(v >= *lo && v <= *hi, "{name} = {v}"),
+            }
+            moved |= r[col] != rows[0][col];
+        }
+        assert!(moved, "the search never moved {name}");
+    }
+}
+
+fn heldout_table2_is_computed_from_the_stored_runs(dir: &Path) {
+    let csv = read(&dir.join("table2.csv"));
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).expect(n);
+    let mut checked = 0;
+    for line in lines {
+        let cells: Vec<&str> = line.split(',').collect();
+        let controller = cells[col("controller")];
+        // The paper's row names (Table 2) and the folders of their runs.
+        let id = match cells[col("optimizer")] {
+            "Exponential" => "exp",
+            "Gaussian" => "gauss",
+            "Linear" => "lin",
+            "Sphere" => "spherical",
+            "Spline" => "spline",
+            "GA" => "ga",
+            other => panic!("table2.csv: unexpected optimizer row {other}"),
+        };
+        let label = id;
+        let best: Vec<f64> = std::fs::read_dir(dir.join("runs").join(id).join(controller))
+            .expect("the row's runs folder")
+            .flatten()
+            .map(|f| {
+                let v: Value = serde_json::from_str(&read(&f.path())).expect("run JSON");
+                assert_eq!(
+                    (v["row"].as_str(), v["controller"].as_str()),
+                    (Some(id), Some(controller))
+                );
+                v["best_y"].as_f64().expect("best_y")
+            })
+            .collect();
+        assert_eq!(best.len(), RUNS, "{label} {controller}: stored runs");
+        let j_min: f64 = cells[col("J_min")].parse().expect("J_min");
+        let mean: f64 = cells[col("mean")].parse().expect("mean");
+        let want_min = best.iter().copied().fold(f64::INFINITY, f64::min);
+        let want_mean = best.iter().sum::<f64>() / best.len() as f64;
+        assert_eq!(j_min, want_min, "{label} {controller}");
+        assert!(
+            (mean - want_mean).abs() <= 1e-12 * want_mean,
+            "{label} {controller}"
+        );
+        checked += 1;
+    }
+    assert_eq!(checked, 12, "six rows by two controllers");
 }

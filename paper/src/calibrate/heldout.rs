@@ -13,7 +13,7 @@
 
 use super::objective::{log_ratio, mean_outputs, model_config};
 use crate::paper::{self, TABLE4};
-use crate::runs::{self, RunRecord, Row};
+use crate::runs::{self, Row, RunRecord};
 use crate::tables::{self, Direction, Table2, Table4Row};
 use crate::{common_seeds, write_atomic, ReproduceError, Settings};
 use serde_json::{Map, Value};
@@ -433,11 +433,8 @@ mod tests {
     #[test]
     fn table4_at_the_papers_controllers() {
         let seeds = common_seeds(2);
-        let map = super::super::knobs::config_map(
-            &Map::new(),
-            &super::super::knobs::literal(),
-        )
-        .unwrap();
+        let map =
+            super::super::knobs::config_map(&Map::new(), &super::super::knobs::literal()).unwrap();
         let xs = paper_spline_controllers();
         let rows = table4_at(&map, &xs, &seeds, 2).unwrap();
         assert_eq!(rows.len(), 16);

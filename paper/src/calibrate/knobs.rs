@@ -439,8 +439,10 @@ mod tests {
     fn the_literal_knobs_are_the_default_config() {
         let m = config_map(&Map::new(), &literal()).unwrap();
         for c in ["pid", "fopid"] {
-            let mut want = Config::default();
-            want.controller = config(&Map::new(), c).unwrap().controller;
+            let want = Config {
+                controller: config(&Map::new(), c).unwrap().controller,
+                ..Config::default()
+            };
             assert_eq!(config(&m, c).unwrap(), want, "{c}");
         }
     }
@@ -469,7 +471,11 @@ mod tests {
                     assert!(m.contains_key(*key), "{} does not set {key}", k.name);
                 }
             }
-            assert!(changed >= 1, "{}: no end of its range changes the model", k.name);
+            assert!(
+                changed >= 1,
+                "{}: no end of its range changes the model",
+                k.name
+            );
             let outside = match k.range {
                 Range::Levels(l) => vec![l.len() as f64, -1.0, 0.5],
                 Range::Continuous { lower, upper, .. } => {
@@ -517,7 +523,10 @@ mod tests {
         let d = Config::default();
         assert_eq!((d.fc_rate, d.deg_rate), (1.0, 0.5));
         assert_eq!((d.n_ora, d.omega_b, d.omega_h), (2, 1e-2, 1e2));
-        assert_eq!((d.dt, d.t_end, d.t_cost, d.w, d.kn), (0.01, 220.0, 100.0, 0.7, 1e4));
+        assert_eq!(
+            (d.dt, d.t_end, d.t_cost, d.w, d.kn),
+            (0.01, 220.0, 100.0, 0.7, 1e4)
+        );
         // No fixed key is also a knob's.
         let knob_keys = controlled_keys();
         for f in FIXED {

@@ -263,10 +263,12 @@ mod tests {
         let f = fit(&map, &targets, &seeds, 2).unwrap();
         let mut sq = 0.0;
         for t in &targets {
-            let mut cfg = krigopt_microgrid::Config::default();
-            cfg.controller = match t.controller {
-                "pid" => krigopt_microgrid::config::ControllerKind::Pid,
-                _ => krigopt_microgrid::config::ControllerKind::Fopid,
+            let cfg = krigopt_microgrid::Config {
+                controller: match t.controller {
+                    "pid" => krigopt_microgrid::config::ControllerKind::Pid,
+                    _ => krigopt_microgrid::config::ControllerKind::Fopid,
+                },
+                ..krigopt_microgrid::Config::default()
             };
             let js: Vec<f64> = seeds
                 .iter()

@@ -191,26 +191,88 @@ impl Report<'_> {
             self.settings.repeats
         );
         let names: Vec<&str> = self.variants.iter().map(|v| v.name).collect();
-        md.push_str(&format!("| check | paper | {} |\n|---|---|{}\n", names.join(" | "), "---|".repeat(names.len())));
+        md.push_str(&format!(
+            "| check | paper | {} |\n|---|---|{}\n",
+            names.join(" | "),
+            "---|".repeat(names.len())
+        ));
         let row = |md: &mut String, name: &str, paper: String, f: &dyn Fn(&Metrics) -> String| {
             let vals: Vec<String> = self.variants.iter().map(|v| f(&v.metrics)).collect();
             md.push_str(&format!("| {name} | {paper} | {} |\n", vals.join(" | ")));
         };
         let dirs = |t: (usize, usize, usize)| format!("{} of {} ({} flat)", t.0, t.2, t.1);
-        row(&mut md, "Table 4 at the paper's controllers: directions agreeing", "32 of 32".into(), &|m| dirs(m.t4_paper));
-        row(&mut md, "Table 4 at the paper's controllers: RMS ln(J / paper J), 32 values", "0".into(), &|m| format!("{:.3}", m.t4_paper_rms));
-        row(&mut md, "Table 4 at the re-optimised controllers: directions agreeing", "32 of 32".into(), &|m| dirs(m.t4_reopt));
-        row(&mut md, "Table 2: RMS ln(J / paper J) of J_min and mean, 24 values", "0".into(), &|m| format!("{:.3}", m.t2_level_rms));
-        row(&mut md, "Table 2: RMS ln(std / paper std), 12 values", "0".into(), &|m| format!("{:.3}", m.t2_std_rms));
-        row(&mut md, "FOPID/PID ratio of J_min, spline row", fmt_sig(p.ratio_spline_min), &|m| fmt_sig(m.ratio_spline_min));
-        row(&mut md, "FOPID/PID ratio of the mean, spline row", fmt_sig(p.ratio_spline_mean), &|m| fmt_sig(m.ratio_spline_mean));
-        row(&mut md, "FOPID/PID ratio of J_min: RMS ln(ratio / paper ratio), 6 rows", "0".into(), &|m| format!("{:.3}", m.ratio_rms));
-        row(&mut md, "best FOPIDs with λ < 1 and μ < 1", format!("{} of 6", p.fopid_orders_below_one), &|m| format!("{} of 6", m.fopid_orders_below_one));
-        row(&mut md, "mean Kd of the best PIDs", format!("{:.3}", p.pid_kd_mean), &|m| format!("{:.3}", m.pid_kd_mean));
-        row(&mut md, "RMS normalised distance of the best x to the paper's (gains / 5, orders / 2)", "0".into(), &|m| format!("{:.3}", m.optima_distance));
+        row(
+            &mut md,
+            "Table 4 at the paper's controllers: directions agreeing",
+            "32 of 32".into(),
+            &|m| dirs(m.t4_paper),
+        );
+        row(
+            &mut md,
+            "Table 4 at the paper's controllers: RMS ln(J / paper J), 32 values",
+            "0".into(),
+            &|m| format!("{:.3}", m.t4_paper_rms),
+        );
+        row(
+            &mut md,
+            "Table 4 at the re-optimised controllers: directions agreeing",
+            "32 of 32".into(),
+            &|m| dirs(m.t4_reopt),
+        );
+        row(
+            &mut md,
+            "Table 2: RMS ln(J / paper J) of J_min and mean, 24 values",
+            "0".into(),
+            &|m| format!("{:.3}", m.t2_level_rms),
+        );
+        row(
+            &mut md,
+            "Table 2: RMS ln(std / paper std), 12 values",
+            "0".into(),
+            &|m| format!("{:.3}", m.t2_std_rms),
+        );
+        row(
+            &mut md,
+            "FOPID/PID ratio of J_min, spline row",
+            fmt_sig(p.ratio_spline_min),
+            &|m| fmt_sig(m.ratio_spline_min),
+        );
+        row(
+            &mut md,
+            "FOPID/PID ratio of the mean, spline row",
+            fmt_sig(p.ratio_spline_mean),
+            &|m| fmt_sig(m.ratio_spline_mean),
+        );
+        row(
+            &mut md,
+            "FOPID/PID ratio of J_min: RMS ln(ratio / paper ratio), 6 rows",
+            "0".into(),
+            &|m| format!("{:.3}", m.ratio_rms),
+        );
+        row(
+            &mut md,
+            "best FOPIDs with λ < 1 and μ < 1",
+            format!("{} of 6", p.fopid_orders_below_one),
+            &|m| format!("{} of 6", m.fopid_orders_below_one),
+        );
+        row(
+            &mut md,
+            "mean Kd of the best PIDs",
+            format!("{:.3}", p.pid_kd_mean),
+            &|m| format!("{:.3}", m.pid_kd_mean),
+        );
+        row(
+            &mut md,
+            "RMS normalised distance of the best x to the paper's (gains / 5, orders / 2)",
+            "0".into(),
+            &|m| format!("{:.3}", m.optima_distance),
+        );
 
         // Table 2 side by side.
-        md.push_str(&format!("\nTable 2 after re-optimisation ({} runs), beside the paper:\n\n", self.settings.runs));
+        md.push_str(&format!(
+            "\nTable 2 after re-optimisation ({} runs), beside the paper:\n\n",
+            self.settings.runs
+        ));
         let cols = ["J_min", "mean", "std"];
         let mut head = String::from("| optimizer | controller |");
         let mut sep = String::from("|---|---|");
@@ -225,12 +287,19 @@ impl Report<'_> {
         md.push_str(&format!("{head}\n{sep}\n"));
         for r in heldout::paper_rows() {
             for c in crate::runs::CONTROLLERS {
-                let Some(pp) = paper::table2(r.id, c) else { continue };
+                let Some(pp) = paper::table2(r.id, c) else {
+                    continue;
+                };
                 let mut line = format!("| {} | {} |", r.label, c.to_uppercase());
                 for (k, pv) in [pp.j_min, pp.mean, pp.std].iter().enumerate() {
                     line.push_str(&format!(" {} |", fmt_sig(*pv)));
                     for v in self.variants {
-                        let t = v.reopt.table2.rows.iter().find(|t| t.row.id == r.id && t.controller == c);
+                        let t = v
+                            .reopt
+                            .table2
+                            .rows
+                            .iter()
+                            .find(|t| t.row.id == r.id && t.controller == c);
                         let val = t.map(|t| [t.j_min, t.mean, t.std][k]);
                         line.push_str(&format!(" {} |", val.map_or("–".into(), fmt_sig)));
                     }
@@ -242,22 +311,42 @@ impl Report<'_> {
 
         // Where the optima lie.
         md.push_str("\nBest parameters after re-optimisation (Kp, Ki, Kd[, λ, μ]), beside the paper's Table 3:\n\n");
-        md.push_str(&format!("| optimizer | controller | paper | {} |\n|---|---|---|{}\n", names.join(" | "), "---|".repeat(names.len())));
+        md.push_str(&format!(
+            "| optimizer | controller | paper | {} |\n|---|---|---|{}\n",
+            names.join(" | "),
+            "---|".repeat(names.len())
+        ));
         for r in heldout::paper_rows() {
             for c in crate::runs::CONTROLLERS {
                 let px = paper::table3(r.id, c).map_or("–".into(), x_text);
                 let vals: Vec<String> = self
                     .variants
                     .iter()
-                    .map(|v| tables::best_run(&v.reopt.runs, r.id, c).map_or("–".into(), |b| x_text(&b.best_x)))
+                    .map(|v| {
+                        tables::best_run(&v.reopt.runs, r.id, c)
+                            .map_or("–".into(), |b| x_text(&b.best_x))
+                    })
                     .collect();
-                md.push_str(&format!("| {} | {} | {px} | {} |\n", r.label, c.to_uppercase(), vals.join(" | ")));
+                md.push_str(&format!(
+                    "| {} | {} | {px} | {} |\n",
+                    r.label,
+                    c.to_uppercase(),
+                    vals.join(" | ")
+                ));
             }
         }
 
         // Table 4 at the paper's controllers.
         md.push_str("\nTable 4 at the paper's spline controllers (J increase / decrease; direction against the paper's):\n\n");
-        md.push_str(&format!("| parameter | ± | controller | paper | {} |\n|---|---|---|---|{}\n", names.iter().map(|n| format!("{n} (nominal; inc / dec; directions)")).collect::<Vec<_>>().join(" | "), "---|".repeat(names.len())));
+        md.push_str(&format!(
+            "| parameter | ± | controller | paper | {} |\n|---|---|---|---|{}\n",
+            names
+                .iter()
+                .map(|n| format!("{n} (nominal; inc / dec; directions)"))
+                .collect::<Vec<_>>()
+                .join(" | "),
+            "---|".repeat(names.len())
+        ));
         if let Some(first) = self.variants.first() {
             for (i, r0) in first.t4_paper.iter().enumerate() {
                 let vals: Vec<String> = self
@@ -266,7 +355,14 @@ impl Report<'_> {
                     .map(|v| {
                         let r = &v.t4_paper[i];
                         let (a, b) = r.directions();
-                        format!("{}; {} / {}; {} / {}", fmt_sig(r.nominal), fmt_sig(r.increase), fmt_sig(r.decrease), a.name(), b.name())
+                        format!(
+                            "{}; {} / {}; {} / {}",
+                            fmt_sig(r.nominal),
+                            fmt_sig(r.increase),
+                            fmt_sig(r.decrease),
+                            a.name(),
+                            b.name()
+                        )
                     })
                     .collect();
                 md.push_str(&format!(
@@ -305,7 +401,13 @@ impl Report<'_> {
                 c.name,
                 c.literal,
                 c.calibrated,
-                if c.better { "yes" } else if c.worse { "no (worse)" } else { "no (equal)" }
+                if c.better {
+                    "yes"
+                } else if c.worse {
+                    "no (worse)"
+                } else {
+                    "no (equal)"
+                }
             ));
         }
         let n = checks.iter().filter(|c| c.better).count();
@@ -334,16 +436,21 @@ impl Report<'_> {
             self.found.wall_total,
         );
         for v in self.variants {
+            // The runs' own times are stored with them, so a refresh that reuses every run
+            // still reports what computing them cost.
+            let runs_time: f64 = v.reopt.runs.iter().map(|r| r.wall_time).sum();
             t.push_str(&format!(
-                "| held-out re-optimisation, {} (runs computed / total) | {:.1} s ({} / {}) |\n",
+                "| held-out re-optimisation, {} (this invocation; runs computed / total) | {:.1} s ({} / {}) |\n| held-out re-optimisation, {}: the stored runs' own wall times, summed over threads | {:.1} s |\n",
                 v.name,
                 v.reopt.wall,
                 v.reopt.computed,
-                v.reopt.runs.len()
+                v.reopt.runs.len(),
+                v.name,
+                runs_time
             ));
         }
         t.push_str(&format!(
-            "| total wall time | {:.1} s |\n| threads (cores available) | {} ({}) |\n| CPU | {} |\n| load average at start | {} |\n| load average at end | {} |\n",
+            "| total wall time (this invocation) | {:.1} s |\n| threads (cores available) | {} ({}) |\n| CPU | {} |\n| load average at start | {} |\n| load average at end | {} |\n",
             self.wall,
             self.settings.workers,
             std::thread::available_parallelism().map_or(0, |n| n.get()),
@@ -380,7 +487,14 @@ impl Report<'_> {
         let files = [
             ("knobs.md", self.knobs_md()),
             ("fit.md", self.fit_md()),
-            ("heldout.md", if self.variants.is_empty() { String::new() } else { self.heldout_md() }),
+            (
+                "heldout.md",
+                if self.variants.is_empty() {
+                    String::new()
+                } else {
+                    self.heldout_md()
+                },
+            ),
             ("verdict.md", self.verdict_md()),
             ("timing.md", self.timing_md()),
             ("calibrated.toml", toml),
@@ -399,14 +513,19 @@ impl Report<'_> {
 fn toml_value(v: &Value) -> String {
     match v {
         Value::String(s) => format!("{s:?}"),
-        Value::Array(a) => format!("[{}]", a.iter().map(toml_value).collect::<Vec<_>>().join(", ")),
+        Value::Array(a) => format!(
+            "[{}]",
+            a.iter().map(toml_value).collect::<Vec<_>>().join(", ")
+        ),
         other => other.to_string(),
     }
 }
 
 /// A word for a shell command line: quoted when it holds anything but safe characters.
 fn shell_word(s: &str) -> String {
-    if s.chars().all(|c| c.is_ascii_alphanumeric() || "._-+:=,".contains(c)) {
+    if s.chars()
+        .all(|c| c.is_ascii_alphanumeric() || "._-+:=,".contains(c))
+    {
         s.to_string()
     } else {
         format!("'{}'", s.replace('\'', "'\\''"))

@@ -25,9 +25,7 @@ use krigopt::run::{
     TrialsCsv, CHECKPOINT_FILE, JOURNAL_FILE, TRIALS_FILE,
 };
 use krigopt::settings::search::SearchOverrides;
-use krigopt_evaluators::{
-    EvalError, Evaluator, EvaluatorFactory, Input, Problem, RunDefaults,
-};
+use krigopt_evaluators::{EvalError, Evaluator, EvaluatorFactory, Input, Problem, RunDefaults};
 use serde_json::{json, Map, Value};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -86,6 +84,7 @@ fn problem(spec: &SearchSpec) -> Problem {
         stochastic: false,
         run_defaults: RunDefaults::default(),
         config: Value::Object(spec.base.clone()),
+        traces: Vec::new(),
     }
 }
 
@@ -259,8 +258,8 @@ pub fn search(spec: &SearchSpec, dir: &Path) -> Result<SearchResult, ReproduceEr
         state
     } else {
         // Refused settings leave no folder behind.
-        let mut optimizer = Optimizer::new(space, config)
-            .map_err(|e| usage(format!("calibration search: {e}")))?;
+        let mut optimizer =
+            Optimizer::new(space, config).map_err(|e| usage(format!("calibration search: {e}")))?;
         std::fs::create_dir_all(dir).map_err(|e| run_err(format!("{}: {e}", dir.display())))?;
         // A start killed before its first checkpoint may have left a journal: start afresh.
         for stale in [JOURNAL_FILE, TRIALS_FILE] {
@@ -386,7 +385,12 @@ mod tests {
         result_records(&dir.join(JOURNAL_FILE))
             .unwrap()
             .iter()
-            .map(|r| (r.x.iter().map(|v| v.to_bits()).collect(), r.y.map(f64::to_bits)))
+            .map(|r| {
+                (
+                    r.x.iter().map(|v| v.to_bits()).collect(),
+                    r.y.map(f64::to_bits),
+                )
+            })
             .collect()
     }
 

@@ -142,7 +142,11 @@ pub fn run(args: &ReproduceArgs) -> Result<(), Failure> {
         _ => reproduce::reproduce(args.target, &settings).map_err(map)?,
     };
     if let Some(doc) = &args.update_doc {
-        let n = reproduce::update_document(doc, &args.out).map_err(map)?;
+        let n = match args.target {
+            Target::Calibrate => reproduce::update_document_subfolder(doc, &args.out),
+            _ => reproduce::update_document(doc, &args.out),
+        }
+        .map_err(map)?;
         eprintln!(
             "reproduce: refreshed {n} included blocks in {}",
             doc.display()
