@@ -52,6 +52,7 @@ upper = 5.0
 name = "filter_s"
 lower = 0.001
 upper = 1.0
+scale = "log"        # a time constant spanning decades: equal ratios, equal steps
 "#;
 
 /// Why `init` refused.

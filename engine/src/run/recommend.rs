@@ -67,10 +67,12 @@ pub fn best_predicted(
                 .collect::<Option<Vec<f64>>>()
         })
         .flatten();
-    // No output transform: the mean must be in the objective's units to be reported, and
-    // median capping would flatten exactly the values compared here only above the median.
+    // Median capping (the strategies' default): values above the median are capped, so a
+    // diverged simulation (the microgrid's penalty of 1e3 beside J ~ 1e-3) does not bend
+    // the model; below the median, where the recommendation lies, the mean is in the
+    // objective's own units.
     let settings = SurrogateSettings {
-        y_transform: YTransform::None,
+        y_transform: YTransform::MedianCap,
         // Fitted with theta, scanned first (the noise may be anywhere in the range); with
         // per-site variances it is their floor.
         nugget: Nugget::Fitted {
@@ -166,8 +168,8 @@ mod tests {
         }
         let p = best_predicted(&opt, &[], 1).unwrap();
         assert_eq!(p.x, vec![0.3]);
-        // Up to the small nugget the search keeps (values span 0.49).
-        assert!((p.y_predicted - p.y_observed).abs() < 1e-4, "{p:?}");
+        // Up to the small nugget the search keeps: within 0.1 % of the values' span (0.49).
+        assert!((p.y_predicted - p.y_observed).abs() < 1e-3 * 0.49, "{p:?}");
         assert!(best_predicted(&optimizer(), &[], 1).is_none());
     }
 }

@@ -17,7 +17,7 @@ pub struct Summary {
     pub best: Option<BestPoint>,
     /// The evaluated point with the lowest kriging mean, the noise smoothed
     /// ([`super::recommend`]): with a noisy objective a better recommendation than `best`,
-    /// the lowest draw.
+    /// the lowest draw. Only for a stochastic evaluator run with replicates (`--repeats` > 1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub best_predicted: Option<BestPredicted>,
     pub evaluations: usize,
@@ -137,7 +137,12 @@ pub fn summary(
             .map(|b| bound_warnings(&b.on_bound))
             .unwrap_or_default(),
         best,
-        best_predicted: super::recommend::best_predicted(opt, records, state.repeats),
+        // Only where the replicates measure the noise: a nugget guessed from single draws of
+        // a deterministic simulator (an exec worker's problem cannot say which it is)
+        // smooths the optimum away and recommends a neighbour of the best point.
+        best_predicted: (problem.stochastic && state.repeats > 1)
+            .then(|| super::recommend::best_predicted(opt, records, state.repeats))
+            .flatten(),
         evaluations: opt.evaluations(),
         failures: opt.failures(),
         budget: opt.config().budget,

@@ -663,7 +663,8 @@ impl Server {
         let cfg = self.optimizer.config();
         Summary {
             best: self.best_point(),
-            best_predicted: crate::run::recommend::best_predicted(&self.optimizer, &[], 1),
+            // A session tells single values with no measured noise (see run::summary).
+            best_predicted: None,
             evaluations: self.optimizer.evaluations(),
             failures: self.optimizer.failures(),
             budget: cfg.budget,
