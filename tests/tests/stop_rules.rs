@@ -167,9 +167,15 @@ fn call(
     v["result"].clone()
 }
 
-#[test]
-fn serve_answers_done_with_the_rule_that_stopped_it() {
-    let dir = scratch_dir("serve-target");
+/// A `krigopt serve --space` session on branin's box with `rule`, driven one ask and one tell
+/// at a time; each trial is told what `answer` gives for its x (None: a failure). Returns the
+/// reason `ask` gave with `done`, and the number of trials told.
+fn serve_until_done(
+    tag: &str,
+    rule: &[&str],
+    answer: &dyn Fn(&[f64]) -> Option<f64>,
+) -> (Value, usize) {
+    let dir = scratch_dir(tag);
     let space = dir.join("space.toml");
     std::fs::write(
         &space,
@@ -179,7 +185,7 @@ fn serve_answers_done_with_the_rule_that_stopped_it() {
     .unwrap();
     let mut child = Command::new(krigopt_bin())
         .args(["serve", "--space", path_str(&space), "--budget", "50"])
-        .args(["--target", "5"])
+        .args(rule)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::null())
@@ -202,20 +208,37 @@ fn serve_answers_done_with_the_rule_that_stopped_it() {
             .iter()
             .map(|v| v.as_f64().unwrap())
             .collect();
+        let result = match answer(&x) {
+            Some(y) => json!({"trial": t["trial"], "y": y}),
+            None => json!({"trial": t["trial"], "y": null, "status": "failed",
+                           "message": "solver diverged"}),
+        };
         id += 1;
-        call(
-            &mut stdin,
-            &mut out,
-            id,
-            "tell",
-            json!({"trial": t["trial"], "y": branin(&x)}),
-        );
+        call(&mut stdin, &mut out, id, "tell", result);
         told += 1;
-        assert!(told <= 50, "never stopped");
+        assert!(told <= 50, "{tag}: never stopped");
     };
-    assert_eq!(reason, "target");
-    assert!(told < 50);
     drop(stdin);
     let _ = child.wait();
     let _ = std::fs::remove_dir_all(&dir);
+    (reason, told)
+}
+
+#[test]
+fn serve_answers_done_with_the_rule_that_stopped_it() {
+    let (reason, told) = serve_until_done("serve-target", &["--target", "5"], &|x| Some(branin(x)));
+    assert_eq!(reason, "target");
+    assert!(told < 50);
+    // Every trial a failure: the third one ends the session.
+    let (reason, told) = serve_until_done("serve-failures", &["--max-failures", "3"], &|_| None);
+    assert_eq!((reason, told), (json!("max_failures"), 3));
+    // A flat objective: no adaptive evaluation improves on the design, so the session stalls
+    // once 4 adaptive ones are told after the first (the design has 6 points).
+    let (reason, told) = serve_until_done("serve-stall", &["--stall", "4,1e-3"], &|_| Some(1.0));
+    assert_eq!(reason, "stall");
+    assert_eq!(told, 6 + 5);
+    // A time limit already spent: the first ask is done.
+    let (reason, told) =
+        serve_until_done("serve-wall", &["--max-wall-time", "1e-9"], &|_| Some(1.0));
+    assert_eq!((reason, told), (json!("wall_time"), 0));
 }
