@@ -195,6 +195,19 @@ pub fn stderr_text(out: &Output) -> String {
     String::from_utf8_lossy(&out.stderr).into_owned()
 }
 
+/// A JSON array of numbers (a point `x`, a column) as floats; panics, naming the value, when
+/// it is anything else.
+pub fn floats(v: &serde_json::Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap_or_else(|| panic!("expected an array of numbers, found {v}"))
+        .iter()
+        .map(|x| {
+            x.as_f64()
+                .unwrap_or_else(|| panic!("expected a number, found {x}"))
+        })
+        .collect()
+}
+
 /// The `"kind":"result"` records of a run folder's journal.
 pub fn journal_results(dir: &Path) -> Vec<serde_json::Value> {
     let text = std::fs::read_to_string(dir.join("journal.jsonl")).expect("journal.jsonl");

@@ -1,7 +1,7 @@
 //! `krigopt fit` end to end: the real binary against the DACE reference values, and every kind
 //! of bad input named in the issue (exit status 2 with a message that locates the problem).
 
-use krigopt_tests::{describe, krigopt, scratch_dir, workspace_root};
+use krigopt_tests::{describe, floats, krigopt, scratch_dir, workspace_root};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
@@ -21,14 +21,6 @@ fn rows(v: &Value) -> Vec<Vec<f64>> {
                 .map(|x| x.as_f64().unwrap())
                 .collect()
         })
-        .collect()
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
         .collect()
 }
 

@@ -5,7 +5,9 @@
 //!   journaled point, against the problem file, not against the engine's own snapping);
 //! - the microgrid FOPID with λ = μ = 1 fixed is the PID, trial for trial, bit for bit.
 
-use krigopt_tests::{describe, journal_results, krigopt, path_str, plugin_cdylib, scratch_dir};
+use krigopt_tests::{
+    describe, floats, journal_results, krigopt, path_str, plugin_cdylib, scratch_dir,
+};
 use serde_json::{json, Value};
 use std::path::Path;
 
@@ -59,14 +61,7 @@ fn violation(x: &[f64]) -> Option<String> {
 fn xs(dir: &Path) -> Vec<Vec<f64>> {
     journal_results(dir)
         .iter()
-        .map(|r| {
-            r["x"]
-                .as_array()
-                .expect("x")
-                .iter()
-                .map(|v| v.as_f64().expect("a number"))
-                .collect()
-        })
+        .map(|r| floats(&r["x"]))
         .collect()
 }
 
@@ -127,12 +122,7 @@ fn every_design_and_strategy_asks_only_valid_points_also_across_resume() {
         let n = check_all(&out_dir, &format!("{case:?}"));
         assert_eq!(n.to_string(), budget, "{case:?}");
         let summary: Value = serde_json::from_slice(&out.stdout).expect("summary");
-        let best: Vec<f64> = summary["best"]["x"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
+        let best = floats(&summary["best"]["x"]);
         assert_eq!(violation(&best), None, "{case:?}: best {best:?}");
     }
 

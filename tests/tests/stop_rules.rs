@@ -4,7 +4,9 @@
 //! are proposed); a resume may set a new rule; `serve` answers `done` with the reason; and
 //! `--maximize` finds the largest value while every value stays as the evaluator returned it.
 
-use krigopt_tests::{describe, journal_results, krigopt, krigopt_bin, path_str, scratch_dir};
+use krigopt_tests::{
+    describe, floats, journal_results, krigopt, krigopt_bin, path_str, scratch_dir,
+};
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
@@ -129,12 +131,7 @@ fn maximize_finds_the_largest_value_and_reports_values_as_returned() {
     let s = branin_run(&dir, "25", &["--maximize"]);
     let records = journal_results(&dir);
     for r in &records {
-        let x: Vec<f64> = r["x"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
+        let x = floats(&r["x"]);
         let y = r["y"].as_f64().unwrap();
         assert!((y - branin(&x)).abs() <= 1e-9 * y.abs().max(1.0), "{r}");
     }
@@ -202,12 +199,7 @@ fn serve_until_done(
             break r["reason"].clone();
         }
         let t = &r["trials"][0];
-        let x: Vec<f64> = t["x"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|v| v.as_f64().unwrap())
-            .collect();
+        let x = floats(&t["x"]);
         let result = match answer(&x) {
             Some(y) => json!({"trial": t["trial"], "y": y}),
             None => json!({"trial": t["trial"], "y": null, "status": "failed",

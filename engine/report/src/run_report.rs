@@ -468,23 +468,33 @@ impl RunReport<'_> {
         if let Some(s) = &slices {
             put(SLICES_FILE, s)?;
         }
+        let trace = self
+            .trace
+            .as_ref()
+            .and_then(|t| t.svg(&self.title("The best trial's trace")));
         if let Some(t) = &self.trace {
             put(BEST_TRACE_CSV, &to_csv(t.trace))?;
-            if let Some(svg) = t.svg(&self.title("The best trial's trace")) {
-                put(BEST_TRACE_SVG, &svg)?;
-            }
         }
-        let html = self.html(&convergence, importance.as_deref(), slices.as_deref());
+        if let Some(svg) = &trace {
+            put(BEST_TRACE_SVG, svg)?;
+        }
+        let html = self.html(
+            &convergence,
+            importance.as_deref(),
+            slices.as_deref(),
+            trace.as_deref(),
+        );
         put(REPORT_FILE, &html)?;
         Ok(written)
     }
 
-    /// The page.
+    /// The page, holding the figures [`RunReport::write`] drew.
     pub fn html(
         &self,
         convergence: &str,
         importance: Option<&str>,
         slices: Option<&str>,
+        trace: Option<&str>,
     ) -> String {
         let s = self.summary;
         let mut o = String::new();
@@ -568,11 +578,7 @@ th{{background:#f3f3f3}}td.l,th.l{{text-align:left}}figure{{margin:1em 0}}svg{{m
                 r#"<h2>Surrogate slices</h2><figure id="fig-slices">{svg}</figure>"#
             );
         }
-        if let Some(svg) = self
-            .trace
-            .as_ref()
-            .and_then(|t| t.svg(&self.title("The best trial's trace")))
-        {
+        if let Some(svg) = trace {
             let _ = write!(
                 o,
                 r#"<h2>The best trial's trace</h2><p>The time series of the best trial's evaluation, also in <a href="{BEST_TRACE_CSV}">{BEST_TRACE_CSV}</a>.</p><figure id="fig-trace">{svg}</figure>"#

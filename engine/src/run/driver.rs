@@ -101,6 +101,11 @@ fn advice(timed_out: bool, line_worker: bool) -> Option<&'static str> {
     )
 }
 
+/// The workers' log folder, when the run has one and it exists (only exec workers write there).
+fn log_folder(opts: &RunOptions) -> Option<PathBuf> {
+    opts.log_dir.clone().filter(|d| d.is_dir())
+}
+
 fn hint(logs: &Option<PathBuf>) -> String {
     match logs {
         Some(dir) => format!("\n  the evaluator's stderr is in {}", dir.display()),
@@ -350,7 +355,7 @@ pub fn run(
                         "trial {}: {m}; the run stopped (the trials in flight are left \
                          pending){}",
                         res.trial,
-                        hint(&opts.log_dir.clone().filter(|d| d.is_dir()))
+                        hint(&log_folder(opts))
                     )))
                 }
                 Err(EvalError::Protocol(m)) => {
@@ -359,7 +364,7 @@ pub fn run(
                          run stopped at once (the trials in flight are left pending; fix the \
                          evaluator, then `--resume`){}",
                         res.trial,
-                        hint(&opts.log_dir.clone().filter(|d| d.is_dir()))
+                        hint(&log_folder(opts))
                     )))
                 }
                 _ => {}
@@ -402,7 +407,7 @@ pub fn run(
                 let limit = state.max_consecutive_failures;
                 if limit > 0 && streak.count >= limit {
                     factory.interrupt();
-                    let logs = opts.log_dir.clone().filter(|d| d.is_dir());
+                    let logs = log_folder(opts);
                     return Err(RunError::RepeatedFailure {
                         count: streak.count,
                         first_trial: streak.first_trial,
