@@ -663,6 +663,8 @@ impl Server {
         let cfg = self.optimizer.config();
         Summary {
             best: self.best_point(),
+            // A session tells single values with no measured noise (see run::summary).
+            best_predicted: None,
             evaluations: self.optimizer.evaluations(),
             failures: self.optimizer.failures(),
             budget: cfg.budget,
