@@ -71,7 +71,10 @@ impl Default for LocalSettings {
     /// 0.248, hartmann6 q75 still −3.203); skipping the next local step after a poor one
     /// (BBOB 0.248); the local step only when its prediction is below the polished
     /// candidate's (rosenbrock 3.97); 8·(d + 1) neighbours (with the phase at every w = 1
-    /// step; on 30 seeds rosenbrock 5.35, without the phase 2.79).
+    /// step; on 30 seeds rosenbrock 5.35, without the phase 2.79); a restart as soon as the
+    /// phase has converged (radius below `min_radius`) instead of after the step schedule's
+    /// halvings (BBOB 0.254; hartmann6 still 65 and 66 of 100 runs in the global basin, seeds
+    /// 1–100 and 101–200, the same as without it).
     fn default() -> Self {
         LocalSettings {
             neighbors_per_input: 4,
