@@ -15,8 +15,14 @@
 //! halvings without a success (the paper: 5) the strategy asks for a restart from a fresh
 //! design. Theta is searched only when the cycle's data has grown by `theta_refit_growth`
 //! since the last search; in between the model is refitted at that theta.
+//!
+//! The default preset adds a local phase ([`super::local`]): once the step scale is at most
+//! 1/4, the w = 1 step is the minimiser of a local kriging mean in a trust region around the
+//! incumbent, which reaches the precision the candidates (kept `min_distance` from every known
+//! point) cannot.
 
 use super::distance::min_distances;
+use super::local::{LocalSettings, TrustRegion};
 use super::surrogate::{Surrogate, SurrogateSettings, ThetaMemory};
 use super::{Evaluated, ProposalContext};
 use crate::kriging::{Correlation, PredictWorkspace};
@@ -75,6 +81,16 @@ pub struct CandidateSettings {
     /// scale, halved whenever it fails); 0 keeps the candidate as drawn.
     #[serde(default)]
     pub polish_steps: usize,
+    /// The local phase ([`super::local`]): at the pure-exploitation weight, the minimiser of a
+    /// local kriging model's mean in a trust region around the incumbent replaces the
+    /// candidate choice (which stays the fallback when the phase has nothing to propose).
+    /// The candidate steps alone cannot get closer than `min_distance` to a known point, so
+    /// on smooth basins they stall at about that resolution (COCO/BBOB f1 reached 0.61 of its
+    /// targets, egobox 0.95); the trust region's distance floor shrinks with its radius.
+    /// None (the paper preset): the candidate steps only. (Boxed: it would make
+    /// `StrategyConfig::Candidate` much larger than the other variants.)
+    #[serde(default)]
+    pub local: Option<Box<LocalSettings>>,
     /// Candidates closer than this (unit cube) to a known point are excluded.
     pub min_distance: f64,
     pub surrogate: SurrogateSettings,
@@ -123,6 +139,11 @@ impl Default for CandidateSettings {
     ///   median on seeds 1–10 was 25); gauss alone with 12 to 15 failures, ackley5 0.07–0.11.
     ///   The wide count is capped at a tenth of the adaptive budget, so short runs (30
     ///   evaluations) refine as soon as before.
+    /// - **The local phase** ([`LocalSettings`], issue 19): COCO/BBOB egobox subset 0.234 →
+    ///   0.259 (f1 sphere 0.61 → 0.96); `bench strategies --seeds 100` ackley5 0.0171 →
+    ///   0.0137, rastrigin5 5.97 → 5.97, rosenbrock5 2.83 → 2.97, hartmann6 in the global basin
+    ///   71 → 65 of 100 (the restart deferral keeps some local-basin runs refining). The
+    ///   variants tried are in `LocalSettings::default`'s comment.
     fn default() -> Self {
         CandidateSettings {
             perturbed_per_dim: 100,
@@ -139,6 +160,7 @@ impl Default for CandidateSettings {
             shrinks_to_restart: 4,
             restarts: true,
             polish_steps: 20,
+            local: Some(Box::default()),
             min_distance: 1e-3,
             surrogate: SurrogateSettings::default(),
         }
@@ -160,6 +182,7 @@ impl CandidateSettings {
             wide_step_failures: None,
             shrinks_to_restart: 5,
             polish_steps: 0,
+            local: None,
             surrogate: SurrogateSettings {
                 nugget: crate::kriging::Nugget::Dace,
                 // DACE's search, whatever the default preset's is (the reproduction relies on
@@ -201,6 +224,9 @@ pub struct Candidate {
     theta_memory: Option<ThetaMemory>,
     /// Evaluations after the initial design (None: unbounded), known from the first proposal.
     adaptive_budget: Option<usize>,
+    /// The local phase's trust region (see `CandidateSettings::local`).
+    #[serde(default)]
+    trust_region: TrustRegion,
 }
 
 /// What one proposal did, for the journal.
@@ -219,6 +245,9 @@ pub struct CandidateDiagnostics {
     pub cycle: usize,
     /// Whether theta was searched at this step (false: refitted at the last searched theta).
     pub theta_searched: bool,
+    /// The trust region's radius when the point is a local-phase step (None: a candidate).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub local_radius: Option<f64>,
 }
 
 impl Candidate {
@@ -239,6 +268,7 @@ impl Candidate {
             restarts_done: 0,
             theta_memory: None,
             adaptive_budget: None,
+            trust_region: TrustRegion::default(),
         }
     }
 
@@ -300,6 +330,7 @@ impl Candidate {
         self.cycle_best = None;
         self.restarts_done += 1;
         self.theta_memory = None;
+        self.trust_region.reset();
     }
 
     /// A told result. Results of the strategy's own proposals drive the step schedule.
@@ -317,6 +348,10 @@ impl Candidate {
         if !own {
             return;
         }
+        let local_improved = match &self.settings.local {
+            Some(s) => self.trust_region.observe(s, trial, y) && s.defer_restart,
+            None => false,
+        };
         let success = match (y, before) {
             (Some(v), Some(b)) => v < b - self.settings.success_tolerance * b.abs(),
             (Some(_), None) => true,
@@ -339,6 +374,10 @@ impl Candidate {
                 self.shrinks_without_success += 1;
             }
         }
+        if local_improved {
+            // The basin is still being refined: its cycle goes on.
+            self.shrinks_without_success = 0;
+        }
     }
 
     /// Proposes up to `n` points (unit cube). Returns the points and one diagnostics record
@@ -351,6 +390,8 @@ impl Candidate {
     ) -> Vec<(Vec<f64>, serde_json::Value)> {
         let d = self.dim;
         let (mut xs, mut ys, best) = cycle_data(ctx.evaluated, self.cycle_start);
+        let best_value = ys.iter().copied().reduce(f64::min);
+        let discrete = ctx.space.is_some_and(|s| s.is_discrete());
         // Every known point repels candidates: evaluated (any cycle, failed too) and pending.
         let mut avoid: Vec<Vec<f64>> = ctx.evaluated.iter().map(|e| e.x.clone()).collect();
         avoid.extend(ctx.pending.iter().cloned());
@@ -415,7 +456,7 @@ impl Candidate {
                     &avoid,
                     self.settings.min_distance,
                 );
-                if ctx.space.is_some_and(|s| s.is_discrete()) {
+                if discrete {
                     // Snapped again, the polished point is kept only if it still stays clear
                     // of every known point.
                     let px = ctx.snap(px);
@@ -429,6 +470,26 @@ impl Candidate {
                     (x, predicted) = (px, pv);
                 }
             }
+            let mut local_step = None;
+            let local_settings = (self.settings.local.as_ref())
+                .filter(|ls| w >= 1.0 && !discrete && self.scale <= ls.max_step_scale);
+            if let (Some(ls), Some(b)) = (local_settings, &best) {
+                let best_y = best_value.unwrap_or(f64::INFINITY);
+                local_step = self.trust_region.propose(
+                    ls,
+                    &self.settings.surrogate,
+                    b,
+                    best_y,
+                    ctx.evaluated,
+                    &avoid,
+                    seed ^ (i as u64 + 1),
+                );
+                if let Some(p) = &local_step {
+                    self.trust_region
+                        .record(ctx.next_trial + i as u64, best_y, p);
+                    (x, predicted) = (p.x.clone(), p.predicted);
+                }
+            }
             let diag = CandidateDiagnostics {
                 correlation: model.as_ref().map(|m| m.model.correlation),
                 theta: model.as_ref().map(|m| m.theta.clone()).unwrap_or_default(),
@@ -439,6 +500,7 @@ impl Candidate {
                 candidates: cands.len(),
                 predicted,
                 cycle: self.restarts_done,
+                local_radius: local_step.as_ref().and(self.trust_region.radius()),
                 theta_searched: i == 0 && model.as_ref().is_some_and(|m| m.searched),
             };
             self.weight_index += 1;
@@ -722,6 +784,65 @@ mod tests {
             (p[0] - 0.3).abs() < 0.1 && (p[1] - 0.6).abs() < 0.1,
             "{p:?}"
         );
+    }
+
+    /// Runs the strategy on a 2-d quadratic (minimum 5 at (0.3, 0.7), an offset like
+    /// COCO/BBOB's) for `budget` evaluations after a 6-point design; returns the best gap.
+    fn gap_on_quadratic(settings: CandidateSettings, budget: usize) -> f64 {
+        let f = |x: &[f64]| 5.0 + (x[0] - 0.3).powi(2) + 3.0 * (x[1] - 0.7).powi(2);
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let mut evaluated: Vec<Evaluated> = (0..6)
+            .map(|i| {
+                let x = vec![rng.random::<f64>(), rng.random::<f64>()];
+                Evaluated {
+                    trial: i,
+                    y: Some(f(&x)),
+                    x,
+                }
+            })
+            .collect();
+        let mut c = Candidate::new(settings, 2, 6);
+        for e in &evaluated {
+            c.observe(e.trial, e.y);
+        }
+        while evaluated.len() < budget {
+            let ctx = ProposalContext {
+                dim: 2,
+                evaluated: &evaluated,
+                pending: &[],
+                next_trial: evaluated.len() as u64,
+                remaining: Some(budget - evaluated.len()),
+                budget: Some(budget),
+                space: None,
+            };
+            let (x, _) = c.propose(&ctx, 1, &mut rng).remove(0);
+            let trial = evaluated.len() as u64;
+            let y = Some(f(&x));
+            c.observe(trial, y);
+            evaluated.push(Evaluated { trial, x, y });
+        }
+        evaluated
+            .iter()
+            .filter_map(|e| e.y)
+            .fold(f64::INFINITY, f64::min)
+            - 5.0
+    }
+
+    /// The candidate steps keep 1e-3 from known points, which bounds their precision on a
+    /// smooth basin (a gap of order 1e-6 at best); the local phase goes far below it.
+    #[test]
+    fn the_local_phase_reaches_precision_the_candidate_steps_cannot() {
+        let without = gap_on_quadratic(
+            CandidateSettings {
+                local: None,
+                ..CandidateSettings::default()
+            },
+            60,
+        );
+        let with = gap_on_quadratic(CandidateSettings::default(), 60);
+        assert!(with < 1e-8, "with the local phase: {with:e}");
+        assert!(with < 1e-2 * without, "{with:e} vs {without:e}");
+        assert_eq!(CandidateSettings::paper().local, None);
     }
 
     #[test]
