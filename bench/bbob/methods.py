@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import resource
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -133,6 +134,7 @@ def run_krigopt(key: Key, opts: Dict[str, str]) -> Run:
             for i in range(key.dim):
                 fh.write(f'[[problem.inputs]]\nname = "x{i}"\nlower = {LOWER}\nupper = {UPPER}\n')
         args = ["--space", space, "--budget", str(key.budget), "--seed", str(key.seed)]
+        args += shlex.split(opts.get("krigopt_args", ""))
 
         def body(f: Recorder) -> None:
             with Client.start(args, binary=binary, cwd=tmp) as k:

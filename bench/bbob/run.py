@@ -60,6 +60,9 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     ap.add_argument("--egobox-instances", type=int_list, default=list(problems.INSTANCES))
     ap.add_argument("--krigopt", default=methods.DEFAULT_KRIGOPT,
                     help="the krigopt binary (default: this worktree's target/release/krigopt)")
+    ap.add_argument("--krigopt-args", default="", metavar="ARGS",
+                    help="extra `krigopt serve` flags for krigopt's runs (e.g. \"--strategy ei\"); "
+                         "give them a --label of their own so the default's cache stays")
     ap.add_argument("--label", default="krigopt",
                     help="name of the krigopt results (cache file and column); another label "
                          "keeps the committed baseline and reports the new binary in its place")
@@ -87,7 +90,7 @@ def run_method(args: argparse.Namespace, method: str, label: str,
     """Runs `method` on its problems that are not cached (all of them when `rerun`), saving
     after every run so that an interrupted benchmark loses at most one run."""
     cached = results.load(args.results, label)
-    opts = {"krigopt": args.krigopt}
+    opts = {"krigopt": args.krigopt, "krigopt_args": args.krigopt_args}
     version = methods.version(method, opts)
     todo = [k for k in method_keys(args, method) if rerun or k not in cached]
     if not todo:
