@@ -1,15 +1,15 @@
 //! Figures 4–13 as SVG, every chart drawn by [`krigopt_report::line_chart_svg`]; multi-panel
 //! figures stack its charts in one outer SVG with the figure's title.
 //!
-//! Traces come from the microgrid library's traced simulation on the first common seed, so the
+//! Traces come from the microgrid plugin's `trace` entry on the first common seed, so the
 //! PID and FOPID curves (and every perturbation) see the same noise realization. The controllers
 //! are the best spline designs (as in Table 4), the paper's choice for its figures.
 
+use crate::microgrid::{Model, Trace};
 use crate::paper::TABLE4;
-use crate::runs::{microgrid_config, RunRecord, ROWS};
-use crate::tables::{perturbed_config, runs_of, spline_best};
+use crate::runs::{microgrid_model, RunRecord, ROWS};
+use crate::tables::{perturbed_model, runs_of, spline_best};
 use crate::{common_seeds, fmt_sig, median, ReproduceError, Settings};
-use krigopt_microgrid::{simulate_traced, Config, Trace};
 use krigopt_report::{line_chart_svg, Series, PALETTE};
 use serde_json::Value;
 
@@ -81,8 +81,15 @@ fn chart(
         .map_err(|e| ReproduceError::Run(format!("drawing '{title}': {e}")))
 }
 
-fn traced(cfg: &Config, x: &[f64], seed: u64, every: usize) -> Result<Trace, ReproduceError> {
-    simulate_traced(cfg, x, seed, every).map_err(|e| ReproduceError::Run(e.to_string()))
+fn traced(model: &Model, x: &[f64], seed: u64, every: usize) -> Result<Trace, ReproduceError> {
+    model.trace(x, seed, every).map_err(ReproduceError::Run)
+}
+
+/// The model of `base`'s configuration with `switching` set to `mode`.
+fn with_switching(settings: &Settings, base: &Model, mode: &str) -> Result<Model, ReproduceError> {
+    let mut doc = base.config().clone();
+    doc.insert("switching".into(), Value::String(mode.into()));
+    settings.microgrid.model(&doc).map_err(ReproduceError::Run)
 }
 
 /// (t, signal) pairs with t0 ≤ t ≤ t1.
@@ -157,12 +164,12 @@ pub fn all(
     let ctrls: Vec<&'static str> = settings.controllers.clone();
     let mut designs = Vec::new();
     for &c in &ctrls {
-        designs.push((c, microgrid_config(settings, c)?, spline_best(runs, c)?));
+        designs.push((c, microgrid_model(settings, c)?, spline_best(runs, c)?));
     }
     let name = |c: &str| c.to_uppercase();
     let mut figs = Vec::new();
-    let t_end = designs.first().map_or(220.0, |(_, cfg, _)| {
-        cfg.to_json_value()["t_end"].as_f64().unwrap_or(220.0)
+    let t_end = designs.first().map_or(220.0, |(_, model, _)| {
+        model.number("t_end").unwrap_or(220.0)
     });
 
     // Fig. 4: one realization of the disturbances (independent of the controller).
@@ -172,7 +179,7 @@ pub fn all(
     let panel = chart(
         &format!(
             "wind, PV and load powers (each noise draw held {} s)",
-            cfg0.noise_hold
+            cfg0.number("noise_hold").map_err(ReproduceError::Run)?
         ),
         "time (s)",
         "power (pu)",
@@ -325,8 +332,8 @@ pub fn all(
         for p in TABLE4.iter() {
             let mut series = Vec::new();
             for (c, _, x) in &designs {
-                let cfg = perturbed_config(settings, c, p.key, 1.0 + sign * p.fraction)?;
-                let tr = traced(&cfg, x, seed, 10)?;
+                let model = perturbed_model(settings, c, p.key, 1.0 + sign * p.fraction)?;
+                let tr = traced(&model, x, seed, 10)?;
                 series.push((name(c), window(&tr, &tr.df, 100.0, t_end)));
             }
             panels.push(chart(
@@ -355,12 +362,9 @@ pub fn all(
     for mode in ["min_on", "naive"] {
         let mut df = Vec::new();
         let mut power = Vec::new();
-        for (c, _, x) in &designs {
-            let mut doc = microgrid_config(settings, c)?.to_json_value();
-            doc["switching"] = Value::String(mode.into());
-            let cfg =
-                Config::from_json_value(doc).map_err(|e| ReproduceError::Run(e.to_string()))?;
-            let tr = traced(&cfg, x, seed, 1)?;
+        for (c, base, x) in &designs {
+            let model = with_switching(settings, base, mode)?;
+            let tr = traced(&model, x, seed, 1)?;
             let ons = switch_on_times(&tr);
             let intervals: Vec<f64> = ons.windows(2).map(|w| w[1] - w[0]).collect();
             switching.push(SwitchFact {
@@ -413,13 +417,10 @@ pub fn all(
         String::from("unit,switching,controller,rate_limited_fraction,saturated_fraction\n");
     let mut full = Vec::new();
     for mode in ["off", "min_on"] {
-        for (c, cfg, x) in &designs {
-            let mut doc = cfg.to_json_value();
-            doc["switching"] = Value::String(mode.into());
-            let cfg =
-                Config::from_json_value(doc).map_err(|e| ReproduceError::Run(e.to_string()))?;
-            let tr = traced(&cfg, x, seed, 1)?;
-            full.push((mode, *c, cfg, tr));
+        for (c, base, x) in &designs {
+            let model = with_switching(settings, base, mode)?;
+            let tr = traced(&model, x, seed, 1)?;
+            full.push((mode, *c, model, tr));
         }
     }
     type Pick = fn(&Trace) -> &Vec<f64>;
@@ -434,9 +435,8 @@ pub fn all(
     for (unit, pick, key, mode) in units {
         let mut series = Vec::new();
         let mut r_max = f64::NAN;
-        for (_, c, cfg, tr) in full.iter().filter(|f| f.0 == mode) {
-            let doc = cfg.to_json_value();
-            let num = |k: String| doc[&k].as_f64().unwrap_or(f64::NAN);
+        for (_, c, model, tr) in full.iter().filter(|f| f.0 == mode) {
+            let num = |k: String| model.number(&k).unwrap_or(f64::NAN);
             let (r, lo, hi) = (
                 num(format!("{key}_rate")),
                 num(format!("{key}_min")),

@@ -5,8 +5,10 @@
 //! - [`runs`]: the Table 2 optimizations (rows × controllers × runs), in parallel, stored one
 //!   JSON file per run so an interrupted reproduction resumes where it stopped.
 //! - [`tables`]: Tables 2–4, the limiter statistics and the checks of the paper's claims.
-//! - [`figures`]: Figures 4–13 from the microgrid library's traced simulation.
+//! - [`figures`]: Figures 4–13 from the microgrid plugin's traces.
 //! - [`paper`]: the paper's own numbers, typed in and labelled as such.
+//! - [`microgrid`]: the one place the microgrid is reached: `libkrigopt_microgrid.so` through
+//!   the plugin ABI (configs as its config JSON, replicates as one `evaluate_batch`, traces).
 //!
 //! Seeds: run r (0-based) of every optimizer uses seed r + 1, and trial/replicate seeds derive
 //! from it exactly as in `krigopt run`. Every re-evaluation (Table 3's fresh J, Table 4, the
@@ -16,11 +18,13 @@
 pub mod calibrate;
 pub mod claims;
 pub mod figures;
+pub mod microgrid;
 pub mod paper;
 pub mod runs;
 pub mod tables;
 
 use krigopt::optimizer::replicate_seed;
+pub use microgrid::Microgrid;
 use serde_json::{Map, Value};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -74,6 +78,8 @@ pub struct Settings {
     pub realizations: usize,
     /// Controllers to run ("pid", "fopid").
     pub controllers: Vec<&'static str>,
+    /// The microgrid plugin every simulation goes through ([`Microgrid::open`]).
+    pub microgrid: Microgrid,
 }
 
 /// A reproduction's failure: bad settings (exit 2) or a failure while working (exit 1).
@@ -141,7 +147,7 @@ pub fn reproduce(target: Target, settings: &Settings) -> Result<Value, Reproduce
     let load_start = load_average();
     // Validate the microgrid config before any work.
     for c in &settings.controllers {
-        runs::microgrid_config(settings, c)?;
+        runs::microgrid_model(settings, c)?;
     }
     let rows: Vec<runs::Row> = match target {
         Target::Table4 => runs::ROWS

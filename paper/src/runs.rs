@@ -5,12 +5,14 @@
 //! flags would do: the same [`OptimizerConfig`] (built by the CLI's own
 //! [`StrategySection::optimizer_config`]), the same ask pattern (the whole design at once, then
 //! one point at a time), the same replicate seeds ([`replicate_seed`]) and the same mean over
-//! replicates. The realizations are simulated in-process with the microgrid library's SIMD
-//! lanes ([`krigopt_microgrid::simulate_many_model`], bit-identical to one plugin call per
-//! seed), which is about 3× cheaper than ten separate plugin calls and needs no worker pool.
-//! Each run is single-threaded; parallelism is across runs, which keeps every core busy with no
-//! synchronisation inside an optimization.
+//! replicates. The realizations go to the microgrid plugin as one `evaluate_batch` per trial
+//! ([`crate::microgrid::Simulator::mean_of`]), which simulates them together in SIMD lanes,
+//! bit-identical to one plugin call per seed and about 3× cheaper than ten separate calls; no
+//! worker pool is needed. Each run is single-threaded with its own plugin instance;
+//! parallelism is across runs, which keeps every core busy with no synchronisation inside an
+//! optimization.
 
+use crate::microgrid::{Model, Simulator};
 use crate::{write_atomic, ReproduceError, Settings};
 use krigopt::design::Design;
 use krigopt::kriging::{Correlation, Regression};
@@ -19,9 +21,7 @@ use krigopt::optimizer::{
 };
 use krigopt::settings::names::{Preset, StrategyKind};
 use krigopt::settings::search::{default_alternatives, SearchSettings};
-use krigopt::space::Space;
 use krigopt::strategy::surrogate::{SurrogateSettings, YTransform};
-use krigopt_microgrid::{sim::Model, Config};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -144,11 +144,13 @@ impl RunRecord {
     }
 }
 
-/// The microgrid configuration of one controller: the user's `--set` keys plus `controller`.
-pub fn microgrid_config(settings: &Settings, controller: &str) -> Result<Config, ReproduceError> {
-    let mut map = settings.sets.clone();
-    map.insert("controller".into(), Value::String(controller.into()));
-    Config::from_json_value(Value::Object(map)).map_err(|e| ReproduceError::Usage(e.to_string()))
+/// The microgrid model of one controller: the user's `--set` keys plus `controller`,
+/// validated by the plugin (a refused key is a usage error).
+pub fn microgrid_model(settings: &Settings, controller: &str) -> Result<Model, ReproduceError> {
+    settings
+        .microgrid
+        .controller_model(&settings.sets, controller)
+        .map_err(ReproduceError::Usage)
 }
 
 /// The optimizer configuration of a row, through the same code path as `krigopt run`'s flags.
@@ -178,30 +180,11 @@ pub fn optimizer_config(
     .map_err(|f| ReproduceError::Usage(f.0))
 }
 
-/// The space of a controller, from the plugin's own description (names and bounds).
-pub fn space_of(cfg: &Config) -> Result<Space, ReproduceError> {
-    let doc = cfg.describe();
-    let bounds: Vec<(f64, f64)> = doc["inputs"]
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .map(|i| {
-                    (
-                        i["lower"].as_f64().unwrap_or(f64::NAN),
-                        i["upper"].as_f64().unwrap_or(f64::NAN),
-                    )
-                })
-                .collect()
-        })
-        .unwrap_or_default();
-    Space::from_bounds(&bounds).map_err(|e| ReproduceError::Usage(format!("microgrid bounds: {e}")))
-}
-
 /// The identity of a run's result.
-fn run_key(opt: &OptimizerConfig, cfg: &Config, repeats: usize) -> Value {
+fn run_key(opt: &OptimizerConfig, model: &Model, repeats: usize) -> Value {
     serde_json::json!({
         "optimizer": serde_json::to_value(opt).unwrap_or(Value::Null),
-        "microgrid": cfg.to_json_value(),
+        "microgrid": Value::Object(model.config().clone()),
         "repeats": repeats,
     })
 }
@@ -217,7 +200,7 @@ pub fn run_path(out: &Path, row: &Row, controller: &str, seed: u64) -> PathBuf {
 /// The mean J (and mean outputs) of `repeats` realizations with the replicate seeds of
 /// (run seed, trial), or the reason the point cannot be simulated.
 pub fn evaluate_trial(
-    cfg: &Config,
+    sim: &mut Simulator,
     x: &[f64],
     run_seed: u64,
     trial: u64,
@@ -226,22 +209,7 @@ pub fn evaluate_trial(
     let seeds: Vec<u64> = (0..repeats as u64)
         .map(|r| replicate_seed(run_seed, trial, r))
         .collect();
-    mean_of(cfg, x, &seeds)
-}
-
-/// Mean outputs over the given seeds. J is summed in seed order and divided once, as the run
-/// loop does, so the value equals what `krigopt run` tells.
-pub fn mean_of(cfg: &Config, x: &[f64], seeds: &[u64]) -> Result<[f64; 5], String> {
-    let model = Model::new(cfg, x).map_err(|e| e.to_string())?;
-    let outs = krigopt_microgrid::simulate_many_model(&model, seeds);
-    let n = outs.len().max(1) as f64;
-    let mut acc = [0.0; 5];
-    for o in &outs {
-        for (a, v) in acc.iter_mut().zip(o.to_array()) {
-            *a += v;
-        }
-    }
-    Ok(acc.map(|a| a / n))
+    sim.mean_of(x, &seeds)
 }
 
 /// Runs one optimization to its budget.
@@ -252,10 +220,11 @@ fn optimize(
     settings: &Settings,
 ) -> Result<RunRecord, ReproduceError> {
     let started = Instant::now();
-    let cfg = microgrid_config(settings, controller)?;
-    let space = space_of(&cfg)?;
+    let model = microgrid_model(settings, controller)?;
+    let mut sim = model.simulator().map_err(ReproduceError::Run)?;
+    let space = model.space()?;
     let oc = optimizer_config(row, settings, seed)?;
-    let key = run_key(&oc, &cfg, settings.repeats);
+    let key = run_key(&oc, &model, settings.repeats);
     let mut opt = Optimizer::new(space, oc).map_err(|e| ReproduceError::Usage(e.to_string()))?;
     let mut outputs: Vec<Option<[f64; 5]>> = Vec::new();
     let mut unstable_trials = 0;
@@ -270,10 +239,11 @@ fn optimize(
             break;
         }
         for a in asked {
-            let (outcome, out) = match evaluate_trial(&cfg, &a.x, seed, a.trial, settings.repeats) {
-                Ok(v) => (Outcome::Value(v[0]), Some(v)),
-                Err(m) => (Outcome::Failed(m), None),
-            };
+            let (outcome, out) =
+                match evaluate_trial(&mut sim, &a.x, seed, a.trial, settings.repeats) {
+                    Ok(v) => (Outcome::Value(v[0]), Some(v)),
+                    Err(m) => (Outcome::Failed(m), None),
+                };
             if out.is_some_and(|v| v[4] > 0.0) {
                 unstable_trials += 1;
             }
@@ -346,13 +316,13 @@ pub fn ensure_runs(
     let mut jobs = Vec::new();
     for row in rows {
         for &c in controllers {
-            let cfg = microgrid_config(settings, c)?;
+            let model = microgrid_model(settings, c)?;
             let controller = c;
             for r in 0..settings.runs {
                 let seed = run_seed(r);
                 let key = run_key(
                     &optimizer_config(row, settings, seed)?,
-                    &cfg,
+                    &model,
                     settings.repeats,
                 );
                 let path = run_path(&settings.out, row, controller, seed);

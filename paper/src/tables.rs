@@ -1,8 +1,9 @@
 //! Tables 2–4 (Markdown + CSV, each beside the paper's values) and the checks of the paper's
 //! claims, all computed from the stored runs and from re-evaluations on the common seeds.
 
+use crate::microgrid::Model;
 use crate::paper::{self, PaperStats};
-use crate::runs::{mean_of, microgrid_config, Row, RunRecord, ROWS};
+use crate::runs::{microgrid_model, Row, RunRecord, ROWS};
 use crate::{common_seeds, fmt_sig, stats, ReproduceError, Settings};
 use serde_json::Value;
 
@@ -146,15 +147,19 @@ pub fn table3(settings: &Settings, runs: &[RunRecord]) -> Result<Table, Reproduc
             let Some(best) = best_run(runs, row.id, c) else {
                 continue;
             };
-            let cfg = microgrid_config(settings, c)?;
-            let fresh_out = mean_of(&cfg, &best.best_x, &seeds).map_err(ReproduceError::Run)?;
+            let mut sim = microgrid_model(settings, c)?
+                .simulator()
+                .map_err(ReproduceError::Run)?;
+            let fresh_out = sim
+                .mean_of(&best.best_x, &seeds)
+                .map_err(ReproduceError::Run)?;
             let (fresh, unstable) = (fresh_out[0], fresh_out[4]);
             let cell = |v: Option<&f64>| v.map_or("–".to_string(), |v| format!("{v:.3}"));
             let p = paper::table3(row.id, c);
             let xs: Vec<String> = (0..5).map(|i| cell(best.best_x.get(i))).collect();
             let ps: Vec<String> = (0..5).map(|i| cell(p.and_then(|p| p.get(i)))).collect();
             let paper_here = match p {
-                Some(px) => Some(mean_of(&cfg, px, &seeds).map_err(ReproduceError::Run)?[0]),
+                Some(px) => Some(sim.mean_of(px, &seeds).map_err(ReproduceError::Run)?[0]),
                 None => None,
             };
             md.push_str(&format!(
@@ -246,20 +251,20 @@ pub struct Table4 {
     pub csv: String,
 }
 
-/// The microgrid config of a controller with one key scaled by `factor`.
-pub fn perturbed_config(
+/// The microgrid model of a controller with one key scaled by `factor`.
+pub fn perturbed_model(
     settings: &Settings,
     controller: &str,
     key: &str,
     factor: f64,
-) -> Result<krigopt_microgrid::Config, ReproduceError> {
-    let base = microgrid_config(settings, controller)?;
-    let mut doc = base.to_json_value();
-    let nominal = doc[key]
-        .as_f64()
-        .ok_or_else(|| ReproduceError::Run(format!("microgrid config has no number `{key}`")))?;
-    doc[key] = Value::from(nominal * factor);
-    krigopt_microgrid::Config::from_json_value(doc)
+) -> Result<Model, ReproduceError> {
+    let base = microgrid_model(settings, controller)?;
+    let nominal = base.number(key).map_err(ReproduceError::Run)?;
+    let mut doc = base.config().clone();
+    doc.insert(key.into(), Value::from(nominal * factor));
+    settings
+        .microgrid
+        .model(&doc)
         .map_err(|e| ReproduceError::Run(format!("{key} × {factor}: {e}")))
 }
 
@@ -280,8 +285,8 @@ pub fn table4(settings: &Settings, runs: &[RunRecord]) -> Result<Table4, Reprodu
         for &c in &settings.controllers {
             let x = spline_best(runs, c)?;
             let j = |factor: f64| -> Result<f64, ReproduceError> {
-                let cfg = perturbed_config(settings, c, p.key, factor)?;
-                Ok(mean_of(&cfg, &x, &seeds).map_err(ReproduceError::Run)?[0])
+                let model = perturbed_model(settings, c, p.key, factor)?;
+                Ok(model.mean_of(&x, &seeds).map_err(ReproduceError::Run)?[0])
             };
             let (paper_pair, paper_nominal) = if c == "pid" {
                 (p.paper_pid, paper::NOMINAL_PID)

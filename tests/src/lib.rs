@@ -112,6 +112,23 @@ pub fn krigopt(args: &[&str]) -> Output {
         .expect("run krigopt")
 }
 
+/// `krigopt ARGS` with no stdin and the microgrid plugin's folder as `KRIGOPT_PLUGIN_PATH`, so
+/// `--plugin microgrid` and `krigopt reproduce` find the cdylib under test.
+pub fn krigopt_microgrid(args: &[&str]) -> Output {
+    microgrid_command(args).output().expect("run krigopt")
+}
+
+/// The command of [`krigopt_microgrid`], not started (for a test that kills it mid-way).
+pub fn microgrid_command(args: &[&str]) -> Command {
+    let plugin = plugin_cdylib("krigopt-microgrid");
+    let dir = plugin.parent().expect("plugin folder").to_path_buf();
+    let mut cmd = Command::new(krigopt_bin());
+    cmd.args(args)
+        .env("KRIGOPT_PLUGIN_PATH", dir)
+        .stdin(Stdio::null());
+    cmd
+}
+
 /// Stdout and stderr of an output, for assertion messages.
 pub fn describe(out: &Output) -> String {
     format!(

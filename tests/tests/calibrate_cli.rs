@@ -7,10 +7,10 @@
 //! finishes with exactly the trials and report of an uninterrupted one, a finished calibration
 //! rerun computes nothing new, and a folder of other settings is refused.
 
-use krigopt_tests::{describe, krigopt, krigopt_bin, scratch_dir};
+use krigopt_tests::{describe, krigopt_microgrid, microgrid_command, scratch_dir};
 use serde_json::Value;
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 const BUDGET: usize = 36;
@@ -57,7 +57,7 @@ fn args(out: &Path, seed: &str) -> Vec<String> {
 
 fn run(out: &Path, seed: &str) -> std::process::Output {
     let a = args(out, seed);
-    krigopt(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    krigopt_microgrid(&a.iter().map(String::as_str).collect::<Vec<_>>())
 }
 
 /// (trial, x, y) of the search's result records, floats as bits, in trial order.
@@ -150,9 +150,8 @@ fn a_killed_calibration_resumes_to_the_same_result_and_the_report_is_complete() 
     // Kill -9 during the design and during the strategy phase, then start again.
     for cut in [6usize, 30] {
         let dir = base.join(format!("cut{cut}"));
-        let mut child = Command::new(krigopt_bin())
-            .args(args(&dir, "3"))
-            .stdin(Stdio::null())
+        let a = args(&dir, "3");
+        let mut child = microgrid_command(&a.iter().map(String::as_str).collect::<Vec<_>>())
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -199,7 +198,7 @@ fn a_killed_calibration_resumes_to_the_same_result_and_the_report_is_complete() 
         .position(|s| s == "--calib-realizations")
         .expect("flag");
     a[i + 1] = "3".into();
-    let refused = krigopt(&a.iter().map(String::as_str).collect::<Vec<_>>());
+    let refused = krigopt_microgrid(&a.iter().map(String::as_str).collect::<Vec<_>>());
     assert_eq!(refused.status.code(), Some(2), "{}", describe(&refused));
     assert!(String::from_utf8_lossy(&refused.stderr).contains("other settings"));
     let _ = std::fs::remove_dir_all(&base);

@@ -29,16 +29,10 @@ const CHECKED: &[&str] = &[
 /// The plugin SDK: every host may depend on it (it is the ABI's Rust mirror, not a plugin).
 const SDK: &str = "krigopt-plugin";
 
-/// (crate, plugin crate) pairs tolerated for now.
-///
-/// TODO(issue 13): the paper crate still links the microgrid for the reproduction (its lanes
-/// and traces), and the CLI links the paper crate; both go once the reproduction reaches the
-/// microgrid through the plugin ABI 1.1 (`Evaluator::evaluate_batch` and `Evaluator::trace` on
-/// `libkrigopt_microgrid.so`). Delete these entries then, and the test holds the line.
-const KNOWN_EXCEPTIONS: &[(&str, &str)] = &[
-    ("krigopt-paper", "krigopt-microgrid"),
-    ("krigopt-cli", "krigopt-microgrid"),
-];
+/// (crate, plugin crate) pairs tolerated: none. The reproduction reaches the microgrid through
+/// the plugin ABI (`libkrigopt_microgrid.so`, paper/src/microgrid.rs), so the rule holds for
+/// every checked crate, krigopt-paper and krigopt-cli included.
+const KNOWN_EXCEPTIONS: &[(&str, &str)] = &[];
 
 struct Package {
     name: String,

@@ -1,12 +1,16 @@
 //! `krigopt reproduce all` in quick mode (2 runs, 60 evaluations of 2 realizations, 20 SLHD
 //! points): every table has all its rows, every figure is a well-formed, titled SVG, a rerun
-//! reuses every stored run and writes the same tables, and a stored run equals what
-//! `krigopt run --plugin microgrid` does with the same flags and seed (the reproduction simulates
-//! in-process; this pins it to the plugin path bit for bit).
+//! reuses every stored run and writes the same tables, a stored run equals what
+//! `krigopt run --plugin microgrid` does with the same flags and seed (both go through the
+//! plugin; this pins the reproduction's own run loop to `run`'s bit for bit), and without the
+//! plugin the command exits 2 naming where it looked.
 
-use krigopt_tests::{describe, krigopt_bin, plugin_cdylib, scratch_dir};
+use krigopt_tests::{
+    describe, krigopt_bin, krigopt_microgrid as krigopt_with_plugins, microgrid_command,
+    plugin_cdylib, scratch_dir,
+};
 use std::path::Path;
-use std::process::{Command, Output, Stdio};
+use std::process::{Command, Stdio};
 use std::time::Instant;
 
 const QUICK: [&str; 12] = [
@@ -23,17 +27,6 @@ const QUICK: [&str; 12] = [
     "--workers",
     "2",
 ];
-
-fn krigopt_with_plugins(args: &[&str]) -> Output {
-    let plugin = plugin_cdylib("krigopt-microgrid");
-    let dir = plugin.parent().expect("plugin folder").to_path_buf();
-    Command::new(krigopt_bin())
-        .args(args)
-        .env("KRIGOPT_PLUGIN_PATH", dir)
-        .stdin(Stdio::null())
-        .output()
-        .expect("run krigopt")
-}
 
 fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
@@ -233,14 +226,7 @@ fn killed_reproduction_resumes_from_its_finished_runs() {
         "--out",
         &out_s,
     ];
-    let plugin_dir = plugin_cdylib("krigopt-microgrid")
-        .parent()
-        .expect("plugin folder")
-        .to_path_buf();
-    let mut child = Command::new(krigopt_bin())
-        .args(args)
-        .env("KRIGOPT_PLUGIN_PATH", &plugin_dir)
-        .stdin(Stdio::null())
+    let mut child = microgrid_command(&args)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -270,4 +256,43 @@ fn killed_reproduction_resumes_from_its_finished_runs() {
     assert_eq!(summary["runs_computed"], 4 - kept as u64, "kept {kept}");
     assert_eq!(md_rows(&read(&out.join("table4.md"))).len(), 8);
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// Without the plugin (a copy of the binary in a folder of its own, no KRIGOPT_PLUGIN_PATH), the
+/// reproduction stops before any work with exit 2, saying which file it looked for and where,
+/// as `run --plugin microgrid` does.
+#[test]
+fn a_missing_plugin_is_a_usage_error_naming_the_search() {
+    let dir = scratch_dir("reproduce-noplugin");
+    let bin = dir.join("krigopt");
+    std::fs::copy(krigopt_bin(), &bin).expect("copy the binary");
+    let out_dir = dir.join("out");
+    let out = Command::new(&bin)
+        .args(["reproduce", "table2", "--runs", "1", "--out"])
+        .arg(&out_dir)
+        .env_remove("KRIGOPT_PLUGIN_PATH")
+        .stdin(Stdio::null())
+        .output()
+        .expect("run krigopt");
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("libkrigopt_microgrid.so") && err.contains(dir.to_str().expect("utf-8")),
+        "{err}"
+    );
+    assert!(!out_dir.exists(), "the command wrote before failing");
+    let run = Command::new(&bin)
+        .args(["run", "--plugin", "microgrid", "--budget", "2", "--quiet"])
+        .env_remove("KRIGOPT_PLUGIN_PATH")
+        .current_dir(&dir)
+        .stdin(Stdio::null())
+        .output()
+        .expect("run krigopt");
+    assert_eq!(run.status.code(), Some(2), "{}", describe(&run));
+    assert!(
+        String::from_utf8_lossy(&run.stderr).contains(dir.to_str().expect("utf-8")),
+        "run searches the same folders: {}",
+        describe(&run)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

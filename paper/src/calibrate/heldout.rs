@@ -12,6 +12,7 @@
 //!   the paper's, and the FOPID/PID ratio of the best J.
 
 use super::objective::{log_ratio, mean_outputs, model_config};
+use crate::microgrid::Microgrid;
 use crate::paper::{self, TABLE4};
 use crate::runs::{self, Row, RunRecord};
 use crate::tables::{self, Direction, Table2, Table4Row};
@@ -36,6 +37,7 @@ fn paper_spline(controller: &str) -> Vec<f64> {
 /// Table 4 at the given controllers: J nominal and under each ± perturbation, mean over
 /// `seeds`.
 pub fn table4_at(
+    microgrid: &Microgrid,
     map: &Map<String, Value>,
     xs: &[(&'static str, Vec<f64>)],
     seeds: &[u64],
@@ -57,12 +59,10 @@ pub fn table4_at(
         let mut m = map.clone();
         if let Some(p) = p {
             let key = TABLE4[p].key;
-            let nominal = model_config(map, controller)?.to_json_value()[key]
-                .as_f64()
-                .ok_or_else(|| format!("microgrid config has no number `{key}`"))?;
+            let nominal = model_config(microgrid, map, controller)?.number(key)?;
             m.insert(key.into(), Value::from(nominal * factor));
         }
-        Ok::<f64, String>(mean_outputs(&m, controller, x, seeds)?[0])
+        Ok::<f64, String>(mean_outputs(microgrid, &m, controller, x, seeds)?[0])
     });
     let values: Vec<f64> = values
         .into_iter()
@@ -432,15 +432,20 @@ mod tests {
     /// the fit's J at the same point and seeds, and every perturbation is a different model.
     #[test]
     fn table4_at_the_papers_controllers() {
+        let mg = crate::microgrid::test_plugin();
         let seeds = common_seeds(2);
-        let map =
-            super::super::knobs::config_map(&Map::new(), &super::super::knobs::literal()).unwrap();
+        let map = super::super::knobs::config_map(
+            mg.defaults(),
+            &Map::new(),
+            &super::super::knobs::literal(),
+        )
+        .unwrap();
         let xs = paper_spline_controllers();
-        let rows = table4_at(&map, &xs, &seeds, 2).unwrap();
+        let rows = table4_at(&mg, &map, &xs, &seeds, 2).unwrap();
         assert_eq!(rows.len(), 16);
         let (_, _, total) = agreement(&rows);
         assert_eq!(total, 32);
-        let pid_nominal = mean_outputs(&map, "pid", &xs[0].1, &seeds).unwrap()[0];
+        let pid_nominal = mean_outputs(&mg, &map, "pid", &xs[0].1, &seeds).unwrap()[0];
         for r in rows.iter().filter(|r| r.controller == "pid") {
             assert_eq!(r.nominal, pid_nominal);
         }

@@ -347,8 +347,14 @@ pub fn controlled_keys() -> Vec<&'static str> {
 /// The microgrid config entries of a knob vector, over `base` (the user's `--set` keys). A
 /// value outside its knob's documented range is an error naming the knob, so no evaluation
 /// can leave the bounds (the optimizer's space has the same bounds; this guards every other
-/// caller, e.g. a preset read back).
-pub fn config_map(base: &Map<String, Value>, v: &[f64]) -> Result<Map<String, Value>, String> {
+/// caller, e.g. a preset read back). `defaults` is the microgrid's default config
+/// ([`crate::Microgrid::defaults`]), for the knob that changes part of a key (the base load,
+/// the first entry of `load_steps`).
+pub fn config_map(
+    defaults: &Map<String, Value>,
+    base: &Map<String, Value>,
+    v: &[f64],
+) -> Result<Map<String, Value>, String> {
     if v.len() != KNOBS.len() {
         return Err(format!(
             "a knob vector has {} values, expected {} ({})",
@@ -403,7 +409,12 @@ pub fn config_map(base: &Map<String, Value>, v: &[f64]) -> Result<Map<String, Va
             }
             KnobId::NoiseHold => set("noise_hold", Value::from(x)),
             KnobId::BaseLoad => {
-                let mut steps = krigopt_microgrid::Config::default().load_steps;
+                let mut steps: Vec<[f64; 2]> = defaults
+                    .get("load_steps")
+                    .and_then(|v| serde_json::from_value(v.clone()).ok())
+                    .ok_or(
+                        "the microgrid's default config has no `load_steps` list of [t, P] pairs",
+                    )?;
                 if let Some(first) = steps.first_mut() {
                     first[1] = x;
                 }
@@ -427,6 +438,14 @@ mod tests {
     use super::*;
     use krigopt_microgrid::Config;
 
+    /// The library's defaults (the plugin's are the same: `microgrid::tests`).
+    fn defaults() -> Map<String, Value> {
+        match Config::default().to_json_value() {
+            Value::Object(m) => m,
+            _ => Map::new(),
+        }
+    }
+
     fn config(m: &Map<String, Value>, controller: &str) -> Result<Config, String> {
         let mut m = m.clone();
         m.insert("controller".into(), controller.into());
@@ -437,7 +456,7 @@ mod tests {
     /// docs/microgrid.md, not from a variant of it.
     #[test]
     fn the_literal_knobs_are_the_default_config() {
-        let m = config_map(&Map::new(), &literal()).unwrap();
+        let m = config_map(&defaults(), &Map::new(), &literal()).unwrap();
         for c in ["pid", "fopid"] {
             let want = Config {
                 controller: config(&Map::new(), c).unwrap().controller,
@@ -464,7 +483,7 @@ mod tests {
             for e in ends {
                 let mut v = base.clone();
                 v[i] = e;
-                let m = config_map(&Map::new(), &v).unwrap();
+                let m = config_map(&defaults(), &Map::new(), &v).unwrap();
                 let cfg = config(&m, "fopid").unwrap_or_else(|e| panic!("{}: {e}", k.name));
                 changed += usize::from(cfg != default);
                 for key in k.keys {
@@ -485,7 +504,7 @@ mod tests {
             for o in outside {
                 let mut v = base.clone();
                 v[i] = o;
-                let err = config_map(&Map::new(), &v).unwrap_err();
+                let err = config_map(&defaults(), &Map::new(), &v).unwrap_err();
                 assert!(err.contains(k.name), "{err}");
             }
         }
@@ -514,7 +533,7 @@ mod tests {
         for i in 0..=20 {
             let u = vec![i as f64 / 20.0; s.dim()];
             let x = s.from_unit(&u);
-            assert!(config_map(&Map::new(), &x).is_ok(), "{x:?}");
+            assert!(config_map(&defaults(), &Map::new(), &x).is_ok(), "{x:?}");
         }
     }
 

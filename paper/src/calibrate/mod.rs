@@ -51,10 +51,10 @@ impl Default for CalibrationSettings {
     }
 }
 
-/// Keys of a preset that differ from the microgrid's defaults (so the preset lists only what
-/// the calibration changed).
-pub fn preset_keys(map: &Map<String, Value>) -> Map<String, Value> {
-    let default = krigopt_microgrid::Config::default().to_json_value();
+/// Keys of a preset that differ from the microgrid's defaults
+/// ([`crate::Microgrid::defaults`]), so the preset lists only what the calibration changed.
+pub fn preset_keys(defaults: &Map<String, Value>, map: &Map<String, Value>) -> Map<String, Value> {
+    let default = defaults;
     map.iter()
         .filter(|(k, v)| default.get(k.as_str()) != Some(v))
         .map(|(k, v)| (k.clone(), v.clone()))
@@ -81,7 +81,9 @@ pub fn calibrate(
         )));
     }
     // The base must be a valid model before any work.
-    objective::model_config(&settings.sets, "fopid").map_err(ReproduceError::Usage)?;
+    let microgrid = &settings.microgrid;
+    let defaults = microgrid.defaults();
+    objective::model_config(microgrid, &settings.sets, "fopid").map_err(ReproduceError::Usage)?;
     let targets = objective::paper_targets();
     let spec = search::SearchSpec {
         budget: calib.budget,
@@ -91,6 +93,7 @@ pub fn calibrate(
         threads: settings.workers,
         base: settings.sets.clone(),
         targets: targets.clone(),
+        microgrid: microgrid.clone(),
     };
     let found = search::search(&spec, &search::search_dir(out))?;
 
@@ -98,8 +101,8 @@ pub fn calibrate(
     // of the same size: how much the mismatch owes to the seeds.
     let literal_x = knobs::literal();
     let maps = [
-        knobs::config_map(&settings.sets, &literal_x).map_err(ReproduceError::Run)?,
-        knobs::config_map(&settings.sets, &found.best_x).map_err(ReproduceError::Run)?,
+        knobs::config_map(defaults, &settings.sets, &literal_x).map_err(ReproduceError::Run)?,
+        knobs::config_map(defaults, &settings.sets, &found.best_x).map_err(ReproduceError::Run)?,
     ];
     let all_seeds = objective::calibration_seeds(4 * calib.realizations);
     let mut fits = Vec::new();
@@ -108,7 +111,7 @@ pub fn calibrate(
         let mut per_set = Vec::new();
         for k in 0..4 {
             let seeds = &all_seeds[k * calib.realizations..(k + 1) * calib.realizations];
-            let f = objective::fit(map, &targets, seeds, settings.workers)
+            let f = objective::fit(microgrid, map, &targets, seeds, settings.workers)
                 .map_err(ReproduceError::Run)?;
             per_set.push(f.mismatch);
             if k == 0 {
@@ -129,7 +132,7 @@ pub fn calibrate(
             break;
         }
         eprintln!("calibrate: held-out checks of the {name} model");
-        let t4 = heldout::table4_at(map, &paper_xs, &heldout_seeds, settings.workers)?;
+        let t4 = heldout::table4_at(microgrid, map, &paper_xs, &heldout_seeds, settings.workers)?;
         let re = heldout::reoptimize(settings, map, &out.join("heldout").join(name))?;
         let m = heldout::metrics(&t4, &re);
         variants.push(report::Variant {
@@ -141,7 +144,7 @@ pub fn calibrate(
     }
     let wall = started.elapsed().as_secs_f64();
 
-    let preset = preset_keys(&maps[1]);
+    let preset = preset_keys(defaults, &maps[1]);
     let r = report::Report {
         settings,
         calib,

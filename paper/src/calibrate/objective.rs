@@ -12,7 +12,7 @@
 //!   J = `unstable_penalty` = 1e3) from giving an infinite objective: a point a thousand times
 //!   off is as wrong as one that never settles.
 
-use crate::runs::mean_of;
+use crate::microgrid::{Microgrid, Model};
 use serde_json::{Map, Value};
 
 /// The cap of |ln(J_model / J_paper)|: a factor 1e3.
@@ -100,36 +100,36 @@ impl Fit {
 
 /// The microgrid model of a config map for one controller.
 pub fn model_config(
+    microgrid: &Microgrid,
     map: &Map<String, Value>,
     controller: &str,
-) -> Result<krigopt_microgrid::Config, String> {
-    let mut m = map.clone();
-    m.insert("controller".into(), Value::String(controller.into()));
-    krigopt_microgrid::Config::from_json_value(Value::Object(m)).map_err(|e| e.to_string())
+) -> Result<Model, String> {
+    microgrid.controller_model(map, controller)
 }
 
 /// Mean outputs (J, ise, isu, max_abs_df, unstable share) of one controller x under a config
 /// map over `seeds`. The one place the calibration simulates.
 pub fn mean_outputs(
+    microgrid: &Microgrid,
     map: &Map<String, Value>,
     controller: &str,
     x: &[f64],
     seeds: &[u64],
 ) -> Result<[f64; 5], String> {
-    let cfg = model_config(map, controller)?;
-    mean_of(&cfg, x, seeds)
+    model_config(microgrid, map, controller)?.mean_of(x, seeds)
 }
 
 /// The fit of the model `map` at `targets`, each J the mean over `seeds`; the targets are
 /// shared out over `threads` threads (the result does not depend on how many).
 pub fn fit(
+    microgrid: &Microgrid,
     map: &Map<String, Value>,
     targets: &[Target],
     seeds: &[u64],
     threads: usize,
 ) -> Result<Fit, String> {
     let outs = parallel_map(targets.len(), threads, |i| {
-        mean_outputs(map, targets[i].controller, &targets[i].x, seeds)
+        mean_outputs(microgrid, map, targets[i].controller, &targets[i].x, seeds)
     });
     let mut j = Vec::with_capacity(targets.len());
     let mut unstable = Vec::with_capacity(targets.len());
@@ -181,6 +181,7 @@ pub fn parallel_map<T: Send>(n: usize, threads: usize, f: impl Fn(usize) -> T + 
 mod tests {
     use super::*;
     use crate::calibrate::knobs;
+    use crate::microgrid::test_plugin;
 
     #[test]
     fn the_targets_are_the_papers_twelve_points() {
@@ -229,24 +230,25 @@ mod tests {
     /// positive mismatch at another; the threads do not change the value.
     #[test]
     fn a_table_generated_by_the_model_is_fitted_exactly_by_it() {
+        let mg = test_plugin();
         let seeds = calibration_seeds(4);
         let mut v = knobs::literal();
         v[8] = 0.5; // storage_rate: the FOPID points are stable there
-        let map = knobs::config_map(&Map::new(), &v).unwrap();
+        let map = knobs::config_map(mg.defaults(), &Map::new(), &v).unwrap();
         // Two points per controller keep the test quick.
         let mut targets: Vec<Target> = paper_targets()
             .into_iter()
             .filter(|t| t.row == "spline" || t.row == "gauss")
             .collect();
         for t in targets.iter_mut() {
-            t.j = mean_outputs(&map, t.controller, &t.x, &seeds).unwrap()[0];
+            t.j = mean_outputs(&mg, &map, t.controller, &t.x, &seeds).unwrap()[0];
         }
-        let one = fit(&map, &targets, &seeds, 1).unwrap();
+        let one = fit(&mg, &map, &targets, &seeds, 1).unwrap();
         assert_eq!(one.mismatch, 0.0);
-        let two = fit(&map, &targets, &seeds, 2).unwrap();
+        let two = fit(&mg, &map, &targets, &seeds, 2).unwrap();
         assert_eq!(one, two);
-        let literal = knobs::config_map(&Map::new(), &knobs::literal()).unwrap();
-        let other = fit(&literal, &targets, &seeds, 2).unwrap();
+        let literal = knobs::config_map(mg.defaults(), &Map::new(), &knobs::literal()).unwrap();
+        let other = fit(&mg, &literal, &targets, &seeds, 2).unwrap();
         assert!(other.mismatch > 0.01, "{}", other.mismatch);
     }
 
@@ -254,13 +256,14 @@ mod tests {
     /// `krigopt_microgrid::simulate` call per seed with the formula written out here.
     #[test]
     fn the_literal_mismatch_equals_a_direct_simulation() {
+        let mg = test_plugin();
         let seeds = calibration_seeds(3);
-        let map = knobs::config_map(&Map::new(), &knobs::literal()).unwrap();
+        let map = knobs::config_map(mg.defaults(), &Map::new(), &knobs::literal()).unwrap();
         let targets: Vec<Target> = paper_targets()
             .into_iter()
             .filter(|t| t.row == "spline" || t.row == "exp")
             .collect();
-        let f = fit(&map, &targets, &seeds, 2).unwrap();
+        let f = fit(&mg, &map, &targets, &seeds, 2).unwrap();
         let mut sq = 0.0;
         for t in &targets {
             let cfg = krigopt_microgrid::Config {

@@ -16,7 +16,7 @@
 
 use super::knobs::{self, KNOBS};
 use super::objective::{calibration_seeds, fit, Target};
-use crate::{write_atomic, ReproduceError};
+use crate::{write_atomic, Microgrid, ReproduceError};
 use krigopt::checkpoint;
 use krigopt::optimizer::{Optimizer, Outcome, Status};
 use krigopt::progress::{Progress, Snapshot};
@@ -48,6 +48,8 @@ pub struct SearchSpec {
     /// The user's `--set` keys, under the knobs.
     pub base: Map<String, Value>,
     pub targets: Vec<Target>,
+    /// The plugin every J is simulated with.
+    pub microgrid: Microgrid,
 }
 
 /// The output names: the mismatch, then each target's log-ratio, then the number of targets
@@ -96,6 +98,7 @@ pub struct MismatchEvaluator {
     targets: Vec<Target>,
     seeds: Vec<u64>,
     threads: usize,
+    microgrid: Microgrid,
 }
 
 impl MismatchEvaluator {
@@ -106,13 +109,20 @@ impl MismatchEvaluator {
             targets: spec.targets.clone(),
             seeds: calibration_seeds(spec.realizations),
             threads: spec.threads,
+            microgrid: spec.microgrid.clone(),
         }
     }
 
     /// The outputs of a knob vector (see [`output_names`]).
     pub fn outputs(&self, x: &[f64]) -> Result<Vec<f64>, String> {
-        let map = knobs::config_map(&self.base, x)?;
-        let f = fit(&map, &self.targets, &self.seeds, self.threads)?;
+        let map = knobs::config_map(self.microgrid.defaults(), &self.base, x)?;
+        let f = fit(
+            &self.microgrid,
+            &map,
+            &self.targets,
+            &self.seeds,
+            self.threads,
+        )?;
         let mut y = vec![f.mismatch];
         y.extend(&f.log_ratios);
         y.push(f.unstable.iter().filter(|u| **u > 0.0).count() as f64);
@@ -378,6 +388,7 @@ mod tests {
                 .into_iter()
                 .filter(|t| t.row == "spline")
                 .collect(),
+            microgrid: crate::microgrid::test_plugin(),
         }
     }
 

@@ -1,13 +1,13 @@
 //! `krigopt reproduce table2|table3|table4|figures|all|calibrate`: the paper's experiments on
 //! the microgrid model (see [`krigopt_paper`]) and the fidelity calibration
-//! ([`krigopt_paper::calibrate`]). Thin: parse, call the library, print the summary document on
-//! stdout.
+//! ([`krigopt_paper::calibrate`]). Thin: parse, open the microgrid plugin (found as `run
+//! --plugin microgrid` finds it), call the library, print the summary document on stdout.
 
 use super::Failure;
 use clap::Args;
 use krigopt::settings::evaluator::apply_sets;
 use krigopt_paper::calibrate::CalibrationSettings;
-use krigopt_paper::{self as reproduce, ReproduceError, Settings, Target};
+use krigopt_paper::{self as reproduce, Microgrid, ReproduceError, Settings, Target};
 use std::path::PathBuf;
 
 #[derive(Args, Debug, Clone)]
@@ -101,6 +101,8 @@ pub fn run(args: &ReproduceArgs) -> Result<(), Failure> {
             .map(|n| n.get())
             .unwrap_or(1)
     });
+    // Every simulation goes through the plugin, found by name like `run --plugin microgrid`.
+    let microgrid = Microgrid::open().map_err(|e| usage(e.to_string()))?;
     let settings = Settings {
         runs: args.runs,
         out: args.out.clone(),
@@ -111,6 +113,7 @@ pub fn run(args: &ReproduceArgs) -> Result<(), Failure> {
         repeats: args.repeats,
         realizations: args.realizations,
         controllers,
+        microgrid,
     };
     let map = |e: ReproduceError| match e {
         ReproduceError::Usage(m) => Failure::Usage(m),
