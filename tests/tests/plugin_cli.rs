@@ -680,3 +680,106 @@ fn sigint_with_an_in_process_plugin_stops_after_the_evaluation_in_progress() {
         "no trial journaled twice"
     );
 }
+
+/// `KRIGOPT_PLUGIN_ABI_MINOR=0` loads a plugin as ABI 1.0 (docs/plugin-abi.md, "Host
+/// switch"): `plugin info` shows 1.0 and no 1.1 entries; a microgrid run with 4 repeats then
+/// goes one `evaluate` per replicate instead of one `evaluate_batch` per trial, and its
+/// journal holds the same trials with the same values bit for bit; a value the host does not
+/// speak is a usage error naming the variable.
+#[test]
+fn the_abi_minor_switch_loads_a_plugin_as_1_0_with_the_same_results() {
+    let so = plugin_cdylib("krigopt-microgrid");
+    let info = |minor: &str| {
+        let out = run_timed(
+            &["plugin", "info", path_str(&so)],
+            &[("KRIGOPT_PLUGIN_ABI_MINOR", minor)],
+            LIMIT,
+        );
+        assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
+        stdout_json(&out)
+    };
+    let (v10, v11) = (info("0"), info("1"));
+    assert_eq!(
+        (v10["abi"].as_str(), v11["abi"].as_str()),
+        (Some("1.0"), Some("1.1"))
+    );
+    assert_eq!(v10["entries"], serde_json::json!([]), "{v10}");
+    assert_eq!(
+        v11["entries"],
+        serde_json::json!(["evaluate_batch", "trace"]),
+        "{v11}"
+    );
+    assert!(
+        v10["problem"].get("traces").is_none(),
+        "a 1.0 host gets no traces"
+    );
+
+    let dir = scratch_dir("abi-minor-switch");
+    let run = |minor: &str| {
+        let out_dir = dir.join(format!("minor{minor}"));
+        let out = run_timed(
+            &[
+                "run",
+                "--plugin",
+                path_str(&so),
+                "--set",
+                "t_end=30",
+                "--set",
+                "t_cost=10",
+                "--repeats",
+                "4",
+                "--initial",
+                "10",
+                "--budget",
+                "12",
+                "--seed",
+                "3",
+                "--workers",
+                "2",
+                "--quiet",
+                "--out",
+                path_str(&out_dir),
+            ],
+            &[("KRIGOPT_PLUGIN_ABI_MINOR", minor)],
+            LIMIT,
+        );
+        assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
+        journal_results(&out_dir)
+            .iter()
+            .map(|r| {
+                let bits = |v: &Value| {
+                    v.as_array()
+                        .expect("array")
+                        .iter()
+                        .map(|x| x.as_f64().expect("number").to_bits())
+                        .collect::<Vec<_>>()
+                };
+                (
+                    r["trial"].as_u64(),
+                    bits(&r["x"]),
+                    r["y"].as_f64().map(f64::to_bits),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let (batched, single) = (run("1"), run("0"));
+    assert_eq!(batched.len(), 12);
+    assert_eq!(batched, single, "the 1.0 path told other values");
+    assert!(
+        !dir.join("minor0/best_trace.csv").exists() && dir.join("minor1/best_trace.csv").exists(),
+        "only the 1.1 run has the trace entry"
+    );
+
+    let bad = run_timed(
+        &["plugin", "info", path_str(&so)],
+        &[("KRIGOPT_PLUGIN_ABI_MINOR", "7")],
+        LIMIT,
+    );
+    assert_eq!(bad.status.code(), Some(2), "{}", describe(&bad));
+    assert!(
+        stderr_text(&bad).contains("KRIGOPT_PLUGIN_ABI_MINOR"),
+        "{}",
+        describe(&bad)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -42,6 +42,9 @@ pub enum PluginError {
     InvalidDescription { path: PathBuf, what: String },
     #[error("plugin {} rejected the config: {message}", path.display())]
     Config { path: PathBuf, message: String },
+    /// A host setting (an environment variable) has a value the host cannot use.
+    #[error("{what}")]
+    HostSetting { what: String },
     #[error("plugin {}: create failed ({}): {message}", path.display(), status_name(*code))]
     Create {
         path: PathBuf,

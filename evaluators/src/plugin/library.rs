@@ -66,9 +66,37 @@ fn registry() -> &'static Registry {
     REGISTRY.get_or_init(Default::default)
 }
 
-/// Resolves `spec` (NAME or PATH) and loads it: [`resolve`] then [`load`].
+/// The environment variable that sets the ABI minor a host offers to the plugins it opens by
+/// `--plugin NAME|PATH` ([`open`]): `0` loads every plugin as ABI 1.0 (no `evaluate_batch`, no
+/// traces), to compare the two paths end to end or to check a plugin against a 1.0 host; `1` (or
+/// unset) is this host's own minor.
+pub const ABI_MINOR_ENV: &str = "KRIGOPT_PLUGIN_ABI_MINOR";
+
+impl LoadOptions {
+    /// The options [`open`] uses: [`ABI_MINOR_ENV`] if set, else the default. A value other
+    /// than a minor this host speaks is an error naming the variable.
+    pub fn from_env() -> Result<LoadOptions, PluginError> {
+        let Some(v) = std::env::var_os(ABI_MINOR_ENV) else {
+            return Ok(LoadOptions::default());
+        };
+        let text = v.to_string_lossy();
+        match text.trim().parse::<u32>() {
+            Ok(m) if m <= KRIGOPT_ABI_MINOR => Ok(LoadOptions { abi_minor: m }),
+            _ => Err(PluginError::HostSetting {
+                what: format!(
+                    "{ABI_MINOR_ENV}={text:?}: expected a plugin ABI minor this host speaks \
+                     (0 to {KRIGOPT_ABI_MINOR})"
+                ),
+            }),
+        }
+    }
+}
+
+/// Resolves `spec` (NAME or PATH) and loads it with the host's options ([`LoadOptions::from_env`]):
+/// [`resolve`] then [`load_with`].
 pub fn open(spec: &str) -> Result<&'static PluginLibrary, PluginError> {
-    load(&resolve(spec)?)
+    let opts = LoadOptions::from_env()?;
+    load_with(&resolve(spec)?, opts)
 }
 /// Loads and negotiates the plugin file at `path`; loading the same file again returns the
 /// same library. The path is made absolute first.

@@ -45,6 +45,6 @@ pub use discovery::{
 pub use error::{status_name, PluginError};
 pub use factory::{factory, PluginEvaluator, PluginFactory};
 pub use info::PluginInfo;
-pub use library::{load, load_with, open, LoadOptions, PluginLibrary};
+pub use library::{load, load_with, open, LoadOptions, PluginLibrary, ABI_MINOR_ENV};
 pub use listing::{list_plugins, PluginListing};
 pub use trace::MAX_TRACE_VALUES;
