@@ -5,6 +5,7 @@
 
 pub mod evaluator;
 pub mod file;
+pub mod fit;
 pub mod names;
 pub mod problem;
 pub mod search;

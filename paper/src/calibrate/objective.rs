@@ -128,8 +128,20 @@ pub fn fit(
     seeds: &[u64],
     threads: usize,
 ) -> Result<Fit, String> {
+    // One model per controller, shared by the threads (each evaluation takes an instance of
+    // its own): the plugin validates and describes a configuration once, not once per target.
+    let mut models: Vec<(&str, Model)> = Vec::new();
+    for t in targets {
+        if !models.iter().any(|(c, _)| *c == t.controller) {
+            models.push((t.controller, model_config(microgrid, map, t.controller)?));
+        }
+    }
     let outs = parallel_map(targets.len(), threads, |i| {
-        mean_outputs(microgrid, map, targets[i].controller, &targets[i].x, seeds)
+        let t = &targets[i];
+        match models.iter().find(|(c, _)| *c == t.controller) {
+            Some((_, model)) => model.mean_of(&t.x, seeds),
+            None => Err(format!("no model of the {} controller", t.controller)),
+        }
     });
     let mut j = Vec::with_capacity(targets.len());
     let mut unstable = Vec::with_capacity(targets.len());

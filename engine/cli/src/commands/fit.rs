@@ -1,12 +1,13 @@
-//! `krigopt fit`: a DACE-style surrogate on CSV files (docs/cli.md).
+//! `krigopt fit`: a DACE-style surrogate on CSV files (docs/cli.md). Thin: the flags become
+//! [`FitSettings`], the library checks them and the files ([`krigopt::settings::fit`]) and
+//! fits; this file reads, times, writes the CSV and prints the report.
 
 use super::values::{float_list, FloatList};
 use super::Failure;
 use clap::Args;
-use krigopt::kriging::EXPG_MAX_POWER;
-use krigopt::kriging::{
-    fit_with, Correlation, FitOptions, GradientSearch, KrigingError, KrigingSpec, Nugget,
-    Optimizer, Regression, ThetaChoice, ThetaSearch, TrainingSet,
+use krigopt::kriging::{fit_with, Correlation, FitOptions, Optimizer, Regression, TrainingSet};
+use krigopt::settings::fit::{
+    check_predict_columns, locate, split_variance_column, training_data, FitSettings, NuggetChoice,
 };
 use krigopt::table::{write_csv, write_csv_rows, Table};
 use std::io::Write;
@@ -99,62 +100,6 @@ fn parse_optimizer(s: &str) -> Result<Optimizer, String> {
     s.parse()
 }
 
-/// The training table without its noise-variance column, and that column's values, when
-/// `--nugget replicates` asks for them (`--y-var-column NAME`, default `y_var`).
-fn split_variance_column(
-    mut train: Table,
-    replicates: bool,
-    column: Option<&str>,
-    path: &Path,
-) -> Result<(Table, Option<Vec<f64>>), Failure> {
-    if !replicates {
-        if let Some(name) = column {
-            return Err(Failure::Usage(format!(
-                "--y-var-column {name} is used by --nugget replicates only; add it, or drop the \
-                 flag"
-            )));
-        }
-        return Ok((train, None));
-    }
-    let name = column.unwrap_or("y_var");
-    let Some(j) = train.header.iter().position(|h| h == name) else {
-        return Err(Failure::Usage(format!(
-            "{}: --nugget replicates needs a column of noise variances, '{name}', which the \
-             header ({}) does not have{}",
-            path.display(),
-            train.header.join(","),
-            if column.is_none() {
-                " (name it with --y-var-column)"
-            } else {
-                ""
-            }
-        )));
-    };
-    let variance = train.column(j);
-    if let Some(i) = variance.iter().position(|v| *v < 0.0) {
-        return Err(Failure::Usage(format!(
-            "{}:{}: column {} ('{name}') is {}; a variance must be >= 0",
-            path.display(),
-            train.lines[i],
-            j + 1,
-            variance[i]
-        )));
-    }
-    let cols = train.cols();
-    train.values = (0..train.rows)
-        .flat_map(|i| {
-            let row = &train.values[i * cols..(i + 1) * cols];
-            row.iter()
-                .enumerate()
-                .filter(|&(k, _)| k != j)
-                .map(|(_, v)| *v)
-                .collect::<Vec<_>>()
-        })
-        .collect();
-    train.header.remove(j);
-    Ok((train, Some(variance)))
-}
-
 pub fn run(args: &FitArgs) -> Result<(), Failure> {
     let threads = args.threads.map_or_else(default_threads, |t| t as usize);
     // Created before the fit, so that a path that cannot be written fails at once instead of
@@ -209,102 +154,27 @@ fn run_with(
     out_file: Option<&mut std::fs::File>,
     predict_table: impl FnOnce() -> Result<Table, Failure>,
 ) -> Result<(), Failure> {
-    let replicates = args.nugget.as_deref() == Some("replicates");
+    let settings = fit_settings(args)?;
     let (train, variance) = split_variance_column(
         read_table(&args.train)?,
-        replicates,
+        settings.nugget == NuggetChoice::Replicates,
         args.y_var_column.as_deref(),
         &args.train,
     )?;
-    if train.cols() < 2 {
-        return Err(Failure::Usage(format!(
-            "{}: {} column(s); expected at least one input column and y last",
-            args.train.display(),
-            train.cols()
-        )));
-    }
-    let dim = train.cols() - 1;
-    let mut x = Vec::with_capacity(train.rows * dim);
-    let mut y = Vec::with_capacity(train.rows);
-    for i in 0..train.rows {
-        let row = train.row(i);
-        x.extend_from_slice(&row[..dim]);
-        y.push(row[dim]);
-    }
-
-    let spec = KrigingSpec {
-        regression: args.regression,
-        correlation: args.correlation,
-        nugget: parse_nugget(args.nugget.as_deref())?,
-    };
-    if args.theta.is_some() && matches!(spec.nugget, Nugget::Fitted { .. }) {
-        return Err(Failure::Usage(
-            "--nugget fit searches the nugget together with theta, so it cannot be combined \
-             with --theta; give the nugget as a number, or search theta too"
-                .into(),
-        ));
-    }
-    let needed = spec.regression.n_terms(dim).max(2);
-    if train.rows < needed {
-        return Err(Failure::Usage(format!(
-            "{}: {} data row(s), but {} regression in {dim} inputs needs at least {needed}{}",
-            args.train.display(),
-            train.rows,
-            spec.regression,
-            if needed > 2 {
-                " (use a lower --regression degree or more data)"
-            } else {
-                ""
-            }
-        )));
-    }
-    let n_params = spec.correlation.n_params(dim);
-    let choice = match &args.theta {
-        Some(t) => ThetaChoice::Fixed(t.0.clone()),
-        None if args.optimizer == Optimizer::Bfgs => {
-            let d = GradientSearch::default_for(n_params);
-            let mut search = GradientSearch {
-                lower: args.lower.as_ref().map_or(d.lower.clone(), |v| v.0.clone()),
-                upper: args.upper.as_ref().map_or(d.upper.clone(), |v| v.0.clone()),
-                local_searches: args.starts.unwrap_or(d.local_searches),
-                seed: args.seed,
-                ..d
-            };
-            if spec.correlation == Correlation::ExpG && args.upper.is_none() {
-                search.upper[n_params - 1] = EXPG_MAX_POWER;
-            }
-            if let Some(t0) = &args.theta0 {
-                search
-                    .warm_starts
-                    .push(spec.correlation.expand_theta(&t0.0, dim));
-            }
-            ThetaChoice::Gradient(search)
-        }
-        None => {
-            let mut d = ThetaSearch::dace_default(n_params);
-            if spec.correlation == Correlation::ExpG {
-                d.upper[n_params - 1] = EXPG_MAX_POWER;
-            }
-            ThetaChoice::Search(ThetaSearch {
-                theta0: args.theta0.as_ref().map_or(d.theta0, |v| v.0.clone()),
-                lower: args.lower.as_ref().map_or(d.lower, |v| v.0.clone()),
-                upper: args.upper.as_ref().map_or(d.upper, |v| v.0.clone()),
-                extra_starts: args.starts.unwrap_or(0),
-                seed: args.seed,
-            })
-        }
-    };
-    check_lengths(&choice, n_params, spec.correlation, dim)?;
+    let (x, y, dim) = training_data(&train, &args.train)?;
+    let spec = settings.spec();
+    settings.check()?;
+    settings.check_rows(train.rows, dim, &args.train)?;
+    let choice = settings.theta_choice(dim)?;
 
     let read_at = started.elapsed();
-    let mut data = TrainingSet::new(&x, &y, dim).map_err(|e| locate(e, &train, &args.train))?;
+    let located = |e| Failure::from(locate(e, &train, &args.train));
+    let mut data = TrainingSet::new(&x, &y, dim).map_err(located)?;
     if let Some(v) = &variance {
-        data = data
-            .with_noise_variance(v)
-            .map_err(|e| locate(e, &train, &args.train))?;
+        data = data.with_noise_variance(v).map_err(located)?;
     }
-    let (model, report) = fit_with(&data, &spec, &choice, FitOptions { threads })
-        .map_err(|e| locate(e, &train, &args.train))?;
+    let (model, report) =
+        fit_with(&data, &spec, &choice, FitOptions { threads }).map_err(located)?;
     let fitted_at = started.elapsed();
     let predict = predict_table()?;
     let truth = check_predict_columns(&train, &predict, &args.predict)?;
@@ -411,210 +281,24 @@ fn run_with(
     Ok(())
 }
 
-/// The predict file must have the training inputs' columns, in order; an extra last column
-/// named like the training y holds true values. Returns that column's index.
-fn check_predict_columns(
-    train: &Table,
-    predict: &Table,
-    path: &Path,
-) -> Result<Option<usize>, Failure> {
-    let dim = train.cols() - 1;
-    let inputs = &train.header[..dim];
-    let truth = if predict.cols() == dim {
-        None
-    } else if predict.cols() == dim + 1 && predict.header[dim] == train.header[dim] {
-        Some(dim)
-    } else {
-        return Err(Failure::Usage(format!(
-            "{}: {} columns ({}); expected the {dim} input columns of the training file ({})",
-            path.display(),
-            predict.cols(),
-            predict.header.join(","),
-            inputs.join(",")
-        )));
-    };
-    if let Some(j) = (0..dim).find(|&j| predict.header[j] != inputs[j]) {
-        return Err(Failure::Usage(format!(
-            "{}: column {} is '{}', the training file has '{}' there",
-            path.display(),
-            j + 1,
-            predict.header[j],
-            inputs[j]
-        )));
-    }
-    Ok(truth)
-}
-
-fn check_lengths(
-    choice: &ThetaChoice,
-    n_params: usize,
-    corr: Correlation,
-    dim: usize,
-) -> Result<(), Failure> {
-    let ok = |v: &[f64]| {
-        v.len() == 1 || v.len() == n_params || (corr == Correlation::ExpG && v.len() == 2)
-    };
-    let expected = if n_params == dim {
-        format!("1 or {dim} values (one per input)")
-    } else {
-        format!("2 or {n_params} values (one per input, then the exponent)")
-    };
-    let check = |flag: &str, v: &[f64]| {
-        if ok(v) {
-            Ok(())
-        } else {
-            Err(Failure::Usage(format!(
-                "--{flag} has {} values, expected {expected}",
-                v.len()
-            )))
-        }
-    };
-    // The expg exponent (its last parameter) lives in (0, 2]; a bound beyond it was meant for
-    // theta (one value for all parameters) more often than for the exponent.
-    let exponent_in_range = |flag: &str, v: &[f64]| {
-        let p = corr.expand_theta(v, dim)[n_params - 1];
-        if corr != Correlation::ExpG || p <= EXPG_MAX_POWER {
-            return Ok(());
-        }
-        Err(Failure::Usage(format!(
-            "--{flag} gives the expg exponent (its last value) {p}, but the exponent must be in \
-             (0, 2]; give --{flag} as 2 values (theta, exponent) or {n_params} (one per input, \
-             then the exponent)"
-        )))
-    };
-    let check_bounds = |lower: &[f64], upper: &[f64], theta0: Option<&Vec<f64>>| {
-        check("lower", lower)?;
-        check("upper", upper)?;
-        exponent_in_range("lower", lower)?;
-        exponent_in_range("upper", upper)?;
-        if let Some(t0) = theta0 {
-            check("theta0", t0)?;
-            exponent_in_range("theta0", t0)?;
-        }
-        let full = |v: &[f64]| corr.expand_theta(v, dim);
-        let (lo, up) = (full(lower), full(upper));
-        let t0 = theta0.map(|t| full(t));
-        for k in 0..n_params {
-            if lo[k] <= 0.0 {
-                return Err(Failure::Usage(format!(
-                    "--lower value {} is {}; the bounds must satisfy 0 < lower ≤ upper",
-                    k + 1,
-                    lo[k]
-                )));
-            }
-            if lo[k] > up[k] {
-                return Err(Failure::Usage(format!(
-                    "--lower value {} ({}) is greater than --upper value {} ({})",
-                    k + 1,
-                    lo[k],
-                    k + 1,
-                    up[k]
-                )));
-            }
-            if let Some(t0) = &t0 {
-                if t0[k] <= 0.0 {
-                    return Err(Failure::Usage(format!(
-                        "--theta0 value {} is {}; theta0 must be > 0",
-                        k + 1,
-                        t0[k]
-                    )));
-                }
-            }
-        }
-        Ok(())
-    };
-    match choice {
-        ThetaChoice::Fixed(t) => {
-            check("theta", t)?;
-            exponent_in_range("theta", t)?;
-            if let Some(k) = t.iter().position(|v| *v <= 0.0) {
-                return Err(Failure::Usage(format!(
-                    "--theta value {} is {}; theta must be > 0",
-                    k + 1,
-                    t[k]
-                )));
-            }
-        }
-        ThetaChoice::Search(s) => check_bounds(&s.lower, &s.upper, Some(&s.theta0))?,
-        ThetaChoice::Gradient(s) => check_bounds(&s.lower, &s.upper, s.warm_starts.first())?,
-    }
-    Ok(())
-}
-
-fn parse_nugget(text: Option<&str>) -> Result<Nugget, Failure> {
-    match text {
-        None | Some("dace") => Ok(Nugget::Dace),
-        // The per-site variances are attached to the data; the nugget is their fitted floor.
-        Some("fit") | Some("replicates") => Ok(Nugget::Fitted {
-            initial: 1e-6,
-            lower: 1e-10,
-            upper: 1.0,
-            scan: true,
-        }),
-        Some(v) => match v.parse::<f64>() {
-            Ok(x) if x.is_finite() && x >= 0.0 => Ok(Nugget::Fixed { value: x }),
-            _ => Err(Failure::Usage(format!(
-                "--nugget '{v}': expected dace, a number ≥ 0, fit or replicates"
-            ))),
+/// The settings of the flags (the nugget parsed, the theta lists unwrapped).
+fn fit_settings(args: &FitArgs) -> Result<FitSettings, Failure> {
+    let list = |v: &Option<FloatList>| v.as_ref().map(|l| l.0.clone());
+    Ok(FitSettings {
+        regression: args.regression,
+        correlation: args.correlation,
+        optimizer: args.optimizer,
+        theta: list(&args.theta),
+        theta0: list(&args.theta0),
+        lower: list(&args.lower),
+        upper: list(&args.upper),
+        starts: args.starts,
+        seed: args.seed,
+        nugget: match args.nugget.as_deref() {
+            None => NuggetChoice::Dace,
+            Some(text) => text.parse()?,
         },
-    }
-}
-
-/// Turns a kriging error on the training data into a message with the file's line numbers.
-fn locate(e: KrigingError, table: &Table, path: &Path) -> Failure {
-    let file = path.display();
-    let msg = match &e {
-        KrigingError::NonFinite { row, column } => {
-            let col = column.unwrap_or(table.cols() - 1);
-            format!(
-                "{file}:{}: column {} ('{}') is not a finite number",
-                table.lines[*row],
-                col + 1,
-                table.header[col]
-            )
-        }
-        KrigingError::DuplicateSites { first, second } => format!(
-            "{file}: lines {} and {} have the same inputs; duplicate sites are not allowed",
-            table.lines[*first], table.lines[*second]
-        ),
-        KrigingError::TooFewSites { n, needed } => format!(
-            "{file}: {n} data rows, but the regression needs at least {needed} (use a lower \
-             --regression degree or more data)"
-        ),
-        KrigingError::Overflow { column } => {
-            let col = column.unwrap_or(table.cols() - 1);
-            format!(
-                "{file}: column {} ('{}'): the values are too large to normalise (their mean or \
-                 spread overflows a double); rescale the column",
-                col + 1,
-                table.header[col]
-            )
-        }
-        KrigingError::IllConditionedRegression => {
-            let dim = table.cols() - 1;
-            let constant: Vec<String> = (0..dim)
-                .filter(|&j| {
-                    let first = table.values[j];
-                    (0..table.rows).all(|i| table.row(i)[j] == first)
-                })
-                .map(|j| format!("'{}'", table.header[j]))
-                .collect();
-            if constant.is_empty() {
-                format!("{file}: {e}")
-            } else {
-                format!(
-                    "{file}: {e}; input column(s) {} are constant, which a linear or quadratic \
-                     trend cannot use (drop them or use --regression constant)",
-                    constant.join(", ")
-                )
-            }
-        }
-        KrigingError::NotPositiveDefinite { .. }
-        | KrigingError::IllConditionedFt { .. }
-        | KrigingError::BadParameterRegion { .. } => format!("{file}: {e}"),
-        _ => e.to_string(),
-    };
-    Failure::Usage(msg)
+    })
 }
 
 /// The values, each in the shortest form that reads back bit-identical (`1e-300`, not 300
