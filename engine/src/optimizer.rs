@@ -19,6 +19,7 @@ use crate::strategy::ei::{EiSettings, ExpectedImprovement};
 use crate::strategy::ga::{Ga, GaSettings};
 use crate::strategy::random::RandomSearch;
 use crate::strategy::{Evaluated, ProposalContext};
+use krigopt_evaluators::roles::OutputRoles;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -58,6 +59,10 @@ pub struct OptimizerConfig {
     /// Whether the objective is minimised (the engine's own sense) or maximised.
     #[serde(default)]
     pub direction: Direction,
+    /// Which outputs are the objective and which are constraints (default: the first output,
+    /// no constraints).
+    #[serde(default)]
+    pub roles: OutputRoles,
 }
 
 /// Which way the objective is better.
@@ -192,6 +197,9 @@ pub struct Trial {
     /// What the strategy reported when it proposed the point (JSON text), e.g. theta, psi,
     /// weight and step scale of the candidate strategy.
     pub diagnostics: String,
+    /// Every output of the result in the problem's declared order (`roles.outputs`), the
+    /// objective among them; empty while pending, for a failure, or when only `y` was told.
+    pub outputs: Vec<f64>,
 }
 
 /// What `ask` hands out.
@@ -205,7 +213,12 @@ pub struct Asked {
 /// A result to tell.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Outcome {
+    /// The objective alone (no other output known).
     Value(f64),
+    /// Every output in the problem's declared order (`OutputRoles::outputs`); the objective is
+    /// the one at `roles.objective()`. A missing or non-finite objective or constraint output
+    /// fails the trial with a message naming it.
+    Outputs(Vec<f64>),
     Failed(String),
 }
 
@@ -547,6 +560,7 @@ impl Optimizer {
             origin,
             status: Status::Pending,
             diagnostics,
+            outputs: Vec::new(),
         });
         Asked { trial: id, x, seed }
     }
@@ -768,10 +782,26 @@ impl Optimizer {
         if t.status != Status::Pending {
             return Err(TellError::AlreadyTold(trial));
         }
+        let roles = &self.config.roles;
         t.status = match outcome {
+            Outcome::Value(_) if !roles.constraints.is_empty() => Status::Failed {
+                message: format!(
+                    "the result has no value for the constraint output '{}' (only the \
+                     objective was told)",
+                    roles.constraints[0].output
+                ),
+            },
             Outcome::Value(y) if y.is_finite() => Status::Ok { y },
             Outcome::Value(_) => Status::Failed {
                 message: "non-finite objective".into(),
+            },
+            Outcome::Outputs(values) => match roles.missing(&values) {
+                Some(message) => Status::Failed { message },
+                None => {
+                    let y = values[roles.objective()];
+                    t.outputs = values;
+                    Status::Ok { y }
+                }
             },
             Outcome::Failed(m) => Status::Failed { message: m },
         };
@@ -812,3 +842,7 @@ impl Optimizer {
             .collect()
     }
 }
+
+#[cfg(test)]
+#[path = "optimizer_outputs_tests.rs"]
+mod outputs_tests;

@@ -120,6 +120,8 @@ impl<'b> Worker<'b> {
                 ),
                 stochastic: None,
                 traces: (!problem.traces.is_empty()).then(|| problem.traces.clone()),
+                objectives: (!problem.objectives.is_empty()).then(|| problem.objectives.clone()),
+                constraints: (!problem.constraints.is_empty()).then(|| problem.constraints.clone()),
             }),
             capabilities: Some(Capabilities {
                 max_concurrency: Some(1),

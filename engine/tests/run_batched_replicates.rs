@@ -83,6 +83,8 @@ fn problem() -> Problem {
         run_defaults: RunDefaults::default(),
         config: serde_json::Value::Null,
         traces: Vec::new(),
+        objectives: Vec::new(),
+        constraints: Vec::new(),
     }
 }
 
@@ -104,6 +106,7 @@ fn run_once(native: bool, tag: &str) -> (Vec<Record>, Vec<usize>) {
         strategy: StrategyConfig::Candidate(CandidateSettings::default()),
         seed: 7,
         direction: Default::default(),
+        roles: Default::default(),
     };
     let mut state = RunState {
         optimizer: Optimizer::new(space, config).unwrap(),

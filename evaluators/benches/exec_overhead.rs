@@ -129,6 +129,8 @@ fn main() {
         run_defaults: RunDefaults::default(),
         config: json!({}),
         traces: Vec::new(),
+        objectives: Vec::new(),
+        constraints: Vec::new(),
     };
 
     println!("exec overhead, {DIM}-D sphere objective (best of rounds)\n");

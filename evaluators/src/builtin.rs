@@ -65,6 +65,8 @@ impl BuiltinFactory {
             run_defaults: RunDefaults::default(),
             config: serde_json::json!({"function": spec.function.name(), "dim": spec.dim}),
             traces: Vec::new(),
+            objectives: Vec::new(),
+            constraints: Vec::new(),
         };
         BuiltinFactory {
             spec,

@@ -20,6 +20,7 @@ pub mod plugin;
 pub mod oneshot;
 pub mod process;
 pub mod protocol;
+pub mod roles;
 /// "Did you mean" suggestions, the plugin SDK's rule (one rule for every message).
 pub mod suggest {
     pub use krigopt_plugin::config::nearest;
@@ -69,11 +70,25 @@ pub struct Problem {
     /// time. Empty when the evaluator records none (and absent from older JSON).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub traces: Vec<TraceSpec>,
+    /// The objectives the evaluator proposes, by output name (empty: the first output). A
+    /// configuration's `objectives` replaces them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub objectives: Vec<String>,
+    /// The constraints the evaluator proposes on its outputs (docs/design.md, "Problem
+    /// model"). A configuration's `[[problem.constraints]]` replaces them.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub constraints: Vec<roles::ConstraintSpec>,
 }
 
 impl Problem {
     pub fn dim(&self) -> usize {
         self.inputs.len()
+    }
+
+    /// The declared objectives and constraints checked against the outputs; `who` names the
+    /// evaluator in messages.
+    pub fn roles(&self, who: &str) -> Result<roles::OutputRoles, String> {
+        roles::OutputRoles::resolve(&self.outputs, &self.objectives, &self.constraints, who)
     }
 }
 

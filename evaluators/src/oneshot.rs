@@ -106,6 +106,8 @@ impl OneshotFactory {
             // One process per evaluation answers with outputs only: no traces, and batches are
             // the trait's loop of single runs.
             traces: Vec::new(),
+            objectives: Vec::new(),
+            constraints: Vec::new(),
             ..problem
         };
         Ok(OneshotFactory {

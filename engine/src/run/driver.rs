@@ -226,7 +226,8 @@ pub fn run(
     let mut journal = Journal::open(&journal_path)?;
     let problem = factory.problem();
     let input_names: Vec<String> = problem.inputs.iter().map(|i| i.name.clone()).collect();
-    let csv = TrialsCsv::new(&opts.out_dir, &input_names, &state.outputs);
+    let csv = TrialsCsv::new(&opts.out_dir, &input_names, &state.outputs)
+        .objective(state.optimizer.config().roles.objective());
     let workers = opts.workers.max(1).min(factory.max_parallel().max(1));
     // A trial's replicates as one batch call when the evaluator does better than a loop.
     let batch_replicates = factory.native_batch() && state.repeats > 1;
@@ -639,10 +640,11 @@ fn tell_trial(
     ctx: &Ctx<'_>,
 ) -> Result<(), RunError> {
     let replicates: Vec<ReplicateOutcome> = done.results.into_iter().flatten().collect();
-    let combined = Combined::of(&replicates, &state.outputs);
+    let objective = state.optimizer.config().roles.objective();
+    let combined = Combined::of(&replicates, &state.outputs, objective);
     let mut records = Vec::with_capacity(replicates.len() + 1);
     for r in &replicates {
-        let (status, y, outputs, message) = match r.value(&state.outputs) {
+        let (status, y, outputs, message) = match r.value(&state.outputs, objective) {
             Ok((y, o)) => ("ok", Some(y), o.0.into_iter().collect(), None),
             Err(m) => ("failed", None, BTreeMap::new(), Some(m)),
         };
@@ -659,9 +661,14 @@ fn tell_trial(
         }));
     }
     let trial = done.asked.trial;
-    let outcome = match (&combined.failure, combined.y) {
+    // Every output goes to the optimizer (the constraints' values among them); the
+    // objective's value is the same mean as `combined.y`.
+    let outcome = match (
+        &combined.failure,
+        combined.values(&state.outputs, objective),
+    ) {
         (Some(m), _) => Outcome::Failed(m.clone()),
-        (None, Some(y)) => Outcome::Value(y.mean),
+        (None, Some(values)) => Outcome::Outputs(values),
         (None, None) => Outcome::Failed("no replicate was evaluated".into()),
     };
     state

@@ -122,6 +122,7 @@ mod tests {
             strategy: StrategyConfig::Random,
             seed: 1,
             direction: Default::default(),
+            roles: Default::default(),
         };
         Optimizer::new(space, config).unwrap()
     }

@@ -72,6 +72,27 @@ fn append_results(
     Ok(())
 }
 
+/// A journaled success as it was told: every declared output in order (the objective is `y`,
+/// the others are the record's `outputs` by name), or `y` alone when the outputs are not named.
+pub fn told_outputs(opt: &Optimizer, y: f64, outputs: &BTreeMap<String, f64>) -> Outcome {
+    let roles = &opt.config().roles;
+    if roles.outputs.is_empty() {
+        return Outcome::Value(y);
+    }
+    let objective = roles.objective();
+    Outcome::Outputs(
+        roles
+            .outputs
+            .iter()
+            .enumerate()
+            .map(|(k, name)| match k == objective {
+                true => y,
+                false => outputs.get(name).copied().unwrap_or(f64::NAN),
+            })
+            .collect(),
+    )
+}
+
 /// What [`recover_from_journal`] did.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct Recovery {
@@ -102,7 +123,7 @@ pub fn recover_from_journal(
                 continue;
             }
             let outcome = match (res.status.as_str(), res.y) {
-                ("ok", Some(y)) => Outcome::Value(y),
+                ("ok", Some(y)) => told_outputs(opt, y, &res.outputs),
                 _ => Outcome::Failed(res.message.unwrap_or_else(|| "failed".into())),
             };
             opt.tell(res.trial, outcome).map_err(|e| {

@@ -16,9 +16,11 @@ use crate::settings::evaluator::{
     build_factory, space_of, EvaluatorChoice, EvaluatorOverrides, Hosting,
 };
 use crate::settings::file::FileConfig;
+use crate::settings::outputs::roles_of;
 use crate::settings::search::SearchOverrides;
 use crate::settings::stop::StopOverrides;
 use crate::settings::SettingsError;
+use krigopt_evaluators::roles::OutputRoles;
 use krigopt_evaluators::EvaluatorFactory;
 use std::path::{Path, PathBuf};
 
@@ -169,6 +171,7 @@ fn prepare_in(
     )?;
     let problem = factory.problem().clone();
     let space = space_of(&problem, file.problem.as_ref())?;
+    let roles = roles_of(&problem, file.problem.as_ref(), "[problem]")?;
     // A resumed run may be given a larger budget (it is extended); every other setting comes
     // from its folder.
     let extend_to = match resuming {
@@ -252,7 +255,7 @@ fn prepare_in(
             )));
         }
         check_same_run(
-            &settings.search.optimizer_config()?,
+            &optimizer_config(&settings, &roles)?,
             state.optimizer.config(),
             &ckpt_path,
         )?;
@@ -320,7 +323,7 @@ fn prepare_in(
         }
         state
     } else {
-        let config = settings.search.optimizer_config()?;
+        let config = optimizer_config(&settings, &roles)?;
         let mut optimizer = Optimizer::new(space, config).map_err(|e| usage(e.to_string()))?;
         optimizer.set_stop_rules(settings.stop.clone());
         // The warm start first: a bad file leaves no run folder behind.
@@ -351,6 +354,7 @@ fn prepare_in(
     let records = result_records(&out.join(JOURNAL_FILE)).map_err(|e| usage(e.to_string()))?;
     let names: Vec<String> = problem.inputs.iter().map(|i| i.name.clone()).collect();
     TrialsCsv::new(&out, &names, &problem.outputs)
+        .objective(state.optimizer.config().roles.objective())
         .rewrite(&records)
         .map_err(|e| io_err(&out.join(TRIALS_FILE), e))?;
     Ok(PreparedRun {
@@ -374,6 +378,16 @@ fn io_err(path: &Path, e: std::io::Error) -> SetupError {
 /// `config.toml` and the checkpoint must describe the same run: a checkpoint copied from
 /// another run, or a `config.toml` edited since, would otherwise be resumed silently (the
 /// checkpoint wins) and its results written over this run's summary.
+/// The optimizer of these settings with the problem's output roles.
+fn optimizer_config(
+    settings: &RunSettings,
+    roles: &OutputRoles,
+) -> Result<OptimizerConfig, SettingsError> {
+    let mut config = settings.search.optimizer_config()?;
+    config.roles = roles.clone();
+    Ok(config)
+}
+
 pub fn check_same_run(
     saved: &OptimizerConfig,
     found: &OptimizerConfig,
@@ -402,6 +416,17 @@ pub fn check_same_run(
         "strategy",
         saved.strategy.name().into(),
         found.strategy.name().into(),
+    );
+    let roles = |r: &OutputRoles| {
+        let c: Vec<String> = r.constraints.iter().map(|c| c.describe()).collect();
+        format!("[{}]", c.join(", "))
+    };
+    field("constraints", roles(&saved.roles), roles(&found.roles));
+    let objectives = |r: &OutputRoles| format!("{:?}", r.objectives);
+    field(
+        "objectives",
+        objectives(&saved.roles),
+        objectives(&found.roles),
     );
     if differ.is_empty() {
         differ.push("strategy or design settings differ".into());

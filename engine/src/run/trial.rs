@@ -15,27 +15,34 @@ pub struct ReplicateOutcome {
 }
 
 impl ReplicateOutcome {
-    /// The objective and the named observations, or why the replicate has none.
-    pub fn value(&self, outputs: &[String]) -> Result<(f64, Params), String> {
+    /// The objective (output `objective`, 0 unless `objectives` names another) and the named
+    /// observations (every other output), or why the replicate has none.
+    pub fn value(&self, outputs: &[String], objective: usize) -> Result<(f64, Params), String> {
         match &self.outcome {
-            Ok(v) => match v.first() {
-                Some(y) if y.is_finite() => Ok((*y, observations(outputs, v))),
-                Some(y) => Err(format!("non-finite objective ({y})")),
-                None => Err("the evaluator returned no values".to_string()),
+            Ok(v) if v.is_empty() => Err("the evaluator returned no values".to_string()),
+            Ok(v) => match v.get(objective) {
+                Some(y) if y.is_finite() => Ok((*y, observations(outputs, v, objective))),
+                Some(y) if objective == 0 => Err(format!("non-finite objective ({y})")),
+                y => Err(format!(
+                    "non-finite objective '{}' ({})",
+                    outputs.get(objective).map_or("?", String::as_str),
+                    y.copied().unwrap_or(f64::NAN)
+                )),
             },
             Err(e) => Err(e.to_string()),
         }
     }
 }
 
-/// The observations (outputs after the objective) by name.
-fn observations(outputs: &[String], v: &[f64]) -> Params {
+/// The observations (the outputs other than the objective) by name.
+fn observations(outputs: &[String], v: &[f64], objective: usize) -> Params {
     Params(
         outputs
             .iter()
-            .skip(1)
-            .zip(v.iter().skip(1))
-            .map(|(n, x)| (n.clone(), *x))
+            .zip(v)
+            .enumerate()
+            .filter(|(k, _)| *k != objective)
+            .map(|(_, (n, x))| (n.clone(), *x))
             .collect(),
     )
 }
@@ -79,13 +86,14 @@ pub struct Combined {
 }
 
 impl Combined {
-    pub fn of(replicates: &[ReplicateOutcome], outputs: &[String]) -> Combined {
+    /// `objective` indexes `outputs` (0: the first output, the default).
+    pub fn of(replicates: &[ReplicateOutcome], outputs: &[String], objective: usize) -> Combined {
         let several = replicates.len() > 1;
         let mut ys = Vec::with_capacity(replicates.len());
         let mut obs: Vec<Params> = Vec::new();
         let mut failure = None;
         for r in replicates {
-            match r.value(outputs) {
+            match r.value(outputs, objective) {
                 Ok((y, o)) => {
                     ys.push(y);
                     obs.push(o);
@@ -107,7 +115,12 @@ impl Combined {
                 wall_time,
             };
         }
-        let names: Vec<String> = outputs.iter().skip(1).cloned().collect();
+        let names: Vec<String> = outputs
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| *k != objective)
+            .map(|(_, n)| n.clone())
+            .collect();
         let per_output = names
             .iter()
             .map(|name| {
@@ -130,6 +143,29 @@ impl Combined {
             self.outputs
                 .iter()
                 .map(|(n, s)| (n.clone(), s.mean))
+                .collect(),
+        )
+    }
+
+    /// Every output's mean in the declared order of `outputs`, the objective's at `objective`
+    /// (NaN for an output some replicate did not report); what the optimizer is told.
+    pub fn values(&self, outputs: &[String], objective: usize) -> Option<Vec<f64>> {
+        let y = self.y?;
+        if outputs.is_empty() {
+            return Some(vec![y.mean]);
+        }
+        Some(
+            outputs
+                .iter()
+                .enumerate()
+                .map(|(k, name)| match k == objective {
+                    true => y.mean,
+                    false => self
+                        .outputs
+                        .iter()
+                        .find(|(n, _)| n == name)
+                        .map_or(f64::NAN, |(_, s)| s.mean),
+                })
                 .collect(),
         )
     }
@@ -168,6 +204,7 @@ mod tests {
                 rep(2, Ok(vec![3.0, 30.0])),
             ],
             &names,
+            0,
         );
         assert_eq!(c.failure, None);
         assert_eq!(
@@ -189,7 +226,7 @@ mod tests {
         );
         assert_eq!(c.wall_time, 1.5);
         // One replicate: no spread.
-        let one = Combined::of(&[rep(0, Ok(vec![4.0, 1.0]))], &names);
+        let one = Combined::of(&[rep(0, Ok(vec![4.0, 1.0]))], &names, 0);
         assert_eq!(
             one.y,
             Some(Spread {
@@ -209,18 +246,45 @@ mod tests {
                 rep(2, Err(EvalError::Failed("diverged".into()))),
             ],
             &names,
+            0,
         );
         assert_eq!(
             c.failure.as_deref(),
             Some("replicate 1: non-finite objective (NaN)")
         );
         assert!(c.y.is_none());
-        let single = Combined::of(&[rep(0, Err(EvalError::Failed("diverged".into())))], &names);
+        let single = Combined::of(
+            &[rep(0, Err(EvalError::Failed("diverged".into())))],
+            &names,
+            0,
+        );
         assert_eq!(single.failure.as_deref(), Some("diverged"));
-        let empty = Combined::of(&[rep(0, Ok(vec![]))], &names);
+        let empty = Combined::of(&[rep(0, Ok(vec![]))], &names, 0);
         assert_eq!(
             empty.failure.as_deref(),
             Some("the evaluator returned no values")
+        );
+    }
+
+    #[test]
+    fn a_named_objective_and_every_output_in_declared_order() {
+        let names: Vec<String> = ["J", "ise", "g"].map(String::from).to_vec();
+        let c = Combined::of(
+            &[
+                rep(0, Ok(vec![1.0, 10.0, -1.0])),
+                rep(1, Ok(vec![3.0, 20.0, -3.0])),
+            ],
+            &names,
+            1,
+        );
+        assert_eq!(c.y.map(|s| s.mean), Some(15.0));
+        assert_eq!(c.values(&names, 1), Some(vec![2.0, 15.0, -2.0]));
+        assert_eq!(c.output_means().get("J"), Some(2.0));
+        assert_eq!(c.output_means().get("ise"), None);
+        let bad = Combined::of(&[rep(0, Ok(vec![1.0, f64::NAN, 0.0]))], &names, 1);
+        assert_eq!(
+            bad.failure.as_deref(),
+            Some("non-finite objective 'ise' (NaN)")
         );
     }
 }

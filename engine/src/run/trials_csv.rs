@@ -30,7 +30,9 @@ const FIXED: [&str; 8] = [
 pub struct TrialsCsv {
     path: PathBuf,
     inputs: Vec<String>,
-    /// The observations (outputs after the objective).
+    /// The problem's outputs, in declared order.
+    outputs: Vec<String>,
+    /// The observations (the outputs other than the objective).
     observations: Vec<String>,
 }
 
@@ -54,13 +56,27 @@ fn number(v: Option<f64>) -> String {
 }
 
 impl TrialsCsv {
-    /// `outputs[0]` is the objective (written as `y`).
+    /// `outputs[0]` is the objective (written as `y`); [`TrialsCsv::objective`] names another.
     pub fn new(dir: &Path, inputs: &[String], outputs: &[String]) -> Self {
         TrialsCsv {
             path: dir.join(TRIALS_FILE),
             inputs: inputs.to_vec(),
+            outputs: outputs.to_vec(),
             observations: outputs.iter().skip(1).cloned().collect(),
         }
+    }
+
+    /// The objective is output `k` (`objectives = [...]`): it is written as `y`, the others
+    /// by name.
+    pub fn objective(mut self, k: usize) -> Self {
+        self.observations = self
+            .outputs
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| *i != k)
+            .map(|(_, n)| n.clone())
+            .collect();
+        self
     }
 
     pub fn path(&self) -> &Path {

@@ -131,6 +131,23 @@ pub fn warm_start(opt: &mut Optimizer, path: &Path) -> Result<Vec<String>, Setti
     };
     let status_col = col("status");
     let message_col = col("message");
+    // The other outputs' columns (trials.csv names them, with `output.` before a name that
+    // clashes with a fixed column): a constraint's column is required.
+    let roles = opt.config().roles.clone();
+    let objective = roles.objective();
+    let mut output_cols = Vec::with_capacity(roles.outputs.len());
+    for (k, name) in roles.outputs.iter().enumerate() {
+        let j = col(name).or_else(|| col(&format!("output.{name}")));
+        let constrained = roles.constraints.iter().any(|c| c.index == k);
+        if k != objective && constrained && j.is_none() {
+            return Err(usage(format!(
+                "no column for the constraint output '{name}' (the header is {}): a \
+                 constrained problem needs every constraint's value",
+                header.join(",")
+            )));
+        }
+        output_cols.push(j);
+    }
 
     let told: Vec<usize> = body
         .iter()
@@ -187,7 +204,28 @@ pub fn warm_start(opt: &mut Optimizer, path: &Path) -> Result<Vec<String>, Setti
                 notes.push(format!("{at}: a failed trial; told as failed"));
                 Outcome::Failed(m.unwrap_or("failed (warm start)").to_string())
             }
-            _ if y.is_finite() => Outcome::Value(y),
+            _ if y.is_finite() && roles.outputs.is_empty() => Outcome::Value(y),
+            _ if y.is_finite() => {
+                let mut values = Vec::with_capacity(output_cols.len());
+                for (k, c) in output_cols.iter().enumerate() {
+                    let v = match (k == objective, c) {
+                        (true, _) => y,
+                        (false, None) => f64::NAN,
+                        (false, Some(j)) => match cell(*j) {
+                            "" => f64::NAN,
+                            t => t.parse::<f64>().map_err(|_| {
+                                SettingsError(format!(
+                                    "--warm-start {at}: column '{}' is '{t}', expected a \
+                                     number (or empty)",
+                                    header[*j]
+                                ))
+                            })?,
+                        },
+                    };
+                    values.push(v);
+                }
+                Outcome::Outputs(values)
+            }
             _ => {
                 notes.push(format!(
                     "{at}: the objective is {}; the point is told as a failed trial",

@@ -284,14 +284,39 @@ impl Server {
             .map(|d| json!({"name": d.name, "lower": d.lower, "upper": d.upper}))
             .collect();
         let mut problem = json!({ "inputs": inputs });
-        if let Some(f) = &self.factory {
-            let outputs: Vec<Value> = f
-                .problem()
-                .outputs
-                .iter()
-                .map(|n| json!({ "name": n }))
-                .collect();
+        let roles = &cfg.roles;
+        let names = match &self.factory {
+            Some(f) => f.problem().outputs.clone(),
+            None => roles.outputs.clone(),
+        };
+        if !names.is_empty() {
+            let outputs: Vec<Value> = names.iter().map(|n| json!({ "name": n })).collect();
             problem["outputs"] = Value::Array(outputs);
+        }
+        // Named only when it is not the default (the first output).
+        if roles.objectives != [0] {
+            problem["objectives"] = json!(roles
+                .objectives
+                .iter()
+                .map(|&k| roles.name(k))
+                .collect::<Vec<_>>());
+        }
+        if roles.constrained() {
+            let constraints: Vec<Value> = roles
+                .constraints
+                .iter()
+                .map(|c| {
+                    let mut v = json!({ "output": c.output });
+                    if let Some(l) = c.lower {
+                        v["lower"] = json!(l);
+                    }
+                    if let Some(u) = c.upper {
+                        v["upper"] = json!(u);
+                    }
+                    v
+                })
+                .collect();
+            problem["constraints"] = Value::Array(constraints);
         }
         Ok(json!({
             "protocol": {"version": version},
@@ -380,12 +405,32 @@ impl Server {
                     )))
                 }
             };
-        let outputs = item
+        let outputs: BTreeMap<String, f64> = item
             .outputs
             .unwrap_or_default()
             .into_iter()
             .map(|(k, v)| (k, v.0))
             .collect();
+        // With declared outputs, every one of them reaches the optimizer (constraints among
+        // them): `y` is the objective's value, the others come by name.
+        let roles = &self.optimizer.config().roles;
+        let outcome = match outcome {
+            Outcome::Value(y) if !roles.outputs.is_empty() => {
+                let objective = roles.objective();
+                Outcome::Outputs(
+                    roles
+                        .outputs
+                        .iter()
+                        .enumerate()
+                        .map(|(k, name)| match k == objective {
+                            true => y,
+                            false => outputs.get(name).copied().unwrap_or(f64::NAN),
+                        })
+                        .collect(),
+                )
+            }
+            other => other,
+        };
         let x: Option<Vec<f64>> = item.x.map(|v| v.into_iter().map(|n| n.0).collect());
         let target = match (item.trial, x) {
             (Some(trial), x) => {

@@ -10,6 +10,7 @@ use crate::optimizer::Optimizer;
 use crate::run::RunState;
 use crate::settings::evaluator::{apply_sets, build_factory, space_of, EvaluatorChoice, Hosting};
 use crate::settings::file::{FileConfig, ProblemTable};
+use crate::settings::outputs::{roles_of, roles_of_table};
 use crate::settings::search::SearchOverrides;
 use crate::settings::stop::StopOverrides;
 use crate::settings::SettingsError;
@@ -122,6 +123,9 @@ pub fn prepare(args: &SessionRequest) -> Result<PreparedSession, SettingsError> 
     let plugin = args.plugin.clone().or_else(|| file.run.plugin.clone());
     let mut factory: Option<Box<dyn EvaluatorFactory>> = None;
     let mut defaults = RunDefaults::default();
+    // The output roles: the plugin's outputs refined by the [problem] table, or the table's
+    // own outputs, objectives and constraints.
+    let mut roles = None;
     let space = if let Some(spec) = &plugin {
         let mut options = file.evaluator.clone();
         apply_sets(&mut options, &args.sets)?;
@@ -137,6 +141,7 @@ pub fn prepare(args: &SessionRequest) -> Result<PreparedSession, SettingsError> 
         )?;
         defaults = f.problem().run_defaults.clone();
         let space = space_of(f.problem(), file.problem.as_ref())?;
+        roles = Some(roles_of(f.problem(), file.problem.as_ref(), "[problem]")?);
         factory = Some(f);
         Some(space)
     } else {
@@ -145,9 +150,15 @@ pub fn prepare(args: &SessionRequest) -> Result<PreparedSession, SettingsError> 
                 "--set configures a plugin; give --plugin NAME|PATH too".into(),
             ));
         }
+        let at = |p: &Path| format!("{}: [problem]", p.display());
         match (&args.space, &args.config) {
-            (Some(p), _) => Some(space_from_table(p, FileConfig::read(p)?.problem.as_ref())?),
+            (Some(p), _) => {
+                let table = FileConfig::read(p)?.problem;
+                roles = Some(roles_of_table(table.as_ref(), &at(p))?);
+                Some(space_from_table(p, table.as_ref())?)
+            }
             (None, Some(c)) if file.problem.is_some() => {
+                roles = Some(roles_of_table(file.problem.as_ref(), &at(c))?);
                 Some(space_from_table(c, file.problem.as_ref())?)
             }
             _ => None,
@@ -200,6 +211,15 @@ pub fn prepare(args: &SessionRequest) -> Result<PreparedSession, SettingsError> 
                     ));
                 }
             }
+            if let Some(roles) = &roles {
+                if &opt.config().roles != roles {
+                    return Err(SettingsError(format!(
+                        "--resume {}: the checkpoint's outputs, objective or constraints differ \
+                         from the problem's",
+                        ckpt.display()
+                    )));
+                }
+            }
             if let Some(space) = space {
                 if opt.space() != &space {
                     return Err(SettingsError(format!(
@@ -214,12 +234,13 @@ pub fn prepare(args: &SessionRequest) -> Result<PreparedSession, SettingsError> 
             opt
         }
         (None, Some(space)) => {
-            let config = args
+            let mut config = args
                 .search
                 .clone()
                 .or(SearchOverrides::from_file(&file))
                 .resolve(space.dim(), &defaults)?
                 .optimizer_config()?;
+            config.roles = roles.unwrap_or_default();
             Optimizer::new(space, config).map_err(|e| SettingsError(e.to_string()))?
         }
         (None, None) => {

@@ -18,6 +18,7 @@ use std::path::Path;
 
 pub use super::problem::InputEntry;
 use super::problem::INPUT_KEYS;
+use krigopt_evaluators::roles::{ConstraintSpec, CONSTRAINT_KEYS};
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct ProblemTable {
@@ -28,6 +29,13 @@ pub struct ProblemTable {
     /// `"minimize"` (the default) or `"maximize"`: which way the objective is better.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub direction: Option<Direction>,
+    /// `objectives = ["ise"]`: the objective by output name (absent: the evaluator's, else its
+    /// first output); settings::outputs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub objectives: Option<Vec<String>>,
+    /// `[[problem.constraints]]` entries (`output`, `lower` and/or `upper`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub constraints: Vec<ConstraintSpec>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]
@@ -106,7 +114,13 @@ pub struct FileConfig {
 }
 
 const TABLES: &[&str] = &["problem", "strategy", "kriging", "run", "evaluator"];
-const PROBLEM_KEYS: &[&str] = &["inputs", "outputs", "direction"];
+const PROBLEM_KEYS: &[&str] = &[
+    "inputs",
+    "outputs",
+    "direction",
+    "objectives",
+    "constraints",
+];
 const STRATEGY_KEYS: &[&str] = &["name", "preset", "initial", "budget", "design", "seed"];
 const KRIGING_KEYS: &[&str] = &[
     "correlation",
@@ -297,6 +311,17 @@ impl FileConfig {
                     }
                 }
             }
+            if let Some(Value::Array(entries)) = p.get("constraints") {
+                for (i, entry) in entries.iter().enumerate() {
+                    let at = format!("[[problem.constraints]] #{}", i + 1);
+                    if let Value::Object(m) = entry {
+                        check_keys(path, &at, m, CONSTRAINT_KEYS, None)?;
+                    }
+                    if let Err(e) = serde_json::from_value::<ConstraintSpec>(entry.clone()) {
+                        return Err(SettingsError(format!("{}: {at}: {e}", path.display())));
+                    }
+                }
+            }
         }
         let strategy = table(path, root, "strategy")?;
         if let Some(t) = strategy {
@@ -387,5 +412,42 @@ mod tests {
         assert_eq!(c.strategy.budget, Some(40));
         assert_eq!(c.problem.unwrap().inputs[0].name, "a");
         assert_eq!(c.evaluator["anything"]["goes"][1], 2);
+    }
+
+    #[test]
+    fn constraints_and_objectives_parse_and_a_typo_is_named() {
+        let dir = std::env::temp_dir().join(format!("krigopt-cstr-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("c.toml");
+        std::fs::write(
+            &path,
+            "[problem]\noutputs = [\"f\", \"g1\", \"g2\"]\nobjectives = [\"f\"]\n\
+             [[problem.constraints]]\noutput = \"g1\"\nupper = 0\n\
+             [[problem.constraints]]\noutput = \"g2\"\nlower = -1\nupper = 1\n",
+        )
+        .unwrap();
+        let p = FileConfig::read(&path).unwrap().problem.unwrap();
+        assert_eq!(p.objectives, Some(vec!["f".to_string()]));
+        assert_eq!(
+            p.constraints[1],
+            ConstraintSpec {
+                output: "g2".into(),
+                lower: Some(-1.0),
+                upper: Some(1.0)
+            }
+        );
+        std::fs::write(
+            &path,
+            "[[problem.constraints]]\noutput = \"g1\"\nuper = 0\n",
+        )
+        .unwrap();
+        let m = FileConfig::read(&path).unwrap_err().to_string();
+        assert!(
+            m.contains("[[problem.constraints]] #1")
+                && m.contains("'uper'")
+                && m.contains("'upper'"),
+            "{m}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

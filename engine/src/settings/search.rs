@@ -239,6 +239,7 @@ impl SearchSettings {
             strategy,
             seed: self.seed,
             direction: self.direction,
+            roles: Default::default(),
         })
     }
 }

@@ -137,12 +137,14 @@ pub fn parse_description(text: &str) -> Result<Described, String> {
             "run_defaults",
             "config",
             "traces",
+            "objectives",
+            "constraints",
         ]
         .contains(&key.as_str())
         {
             return Err(format!(
                 "unknown key `{key}`; known keys: inputs, outputs, stochastic, run_defaults, \
-                 config, traces"
+                 config, traces, objectives, constraints"
             ));
         }
     }
@@ -239,6 +241,7 @@ pub fn parse_description(text: &str) -> Result<Described, String> {
         None | Some(Value::Null) => Vec::new(),
         Some(v) => parse_traces(v)?,
     };
+    let (objectives, constraints) = crate::roles::parse_declared(doc)?;
     let problem = Problem {
         inputs,
         outputs,
@@ -246,7 +249,10 @@ pub fn parse_description(text: &str) -> Result<Described, String> {
         run_defaults,
         config,
         traces,
+        objectives,
+        constraints,
     };
+    problem.roles("the description")?;
     Ok(Described { json, problem })
 }
 
@@ -308,6 +314,37 @@ fn kind(v: &Value) -> &'static str {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn declared_output_roles_are_parsed_and_checked() {
+        let doc = |roles: &str| {
+            format!(
+                r#"{{"inputs":[{{"name":"a","lower":0,"upper":1}}],"outputs":[{{"name":"J"}},{{"name":"unstable"}}]{roles}}}"#
+            )
+        };
+        let d =
+            parse_description(&doc(r#","constraints":[{"output":"unstable","upper":0}]"#)).unwrap();
+        assert_eq!(d.problem.constraints[0].output, "unstable");
+        assert_eq!(d.problem.constraints[0].upper, Some(0.0));
+        let r = d.problem.roles("p").unwrap();
+        assert_eq!(r.constraints[0].index, 1);
+        for (roles, expected) in [
+            (r#","constraints":[{"output":"ise","upper":0}]"#, "'ise'"),
+            (
+                r#","constraints":[{"output":"unstable","lower":1,"upper":0}]"#,
+                "upper = 0 is below lower = 1",
+            ),
+            (r#","constraints":[{"output":"unstable","uper":0}]"#, "uper"),
+            (r#","objectives":["J","J"]"#, "named twice"),
+            (
+                r#","objectives":["unstable"],"constraints":[{"output":"unstable","upper":0}]"#,
+                "cannot also be a constraint",
+            ),
+        ] {
+            let m = parse_description(&doc(roles)).unwrap_err();
+            assert!(m.contains(expected), "{roles}: {m}");
+        }
+    }
 
     #[test]
     fn description_parsing_checks_everything() {

@@ -106,14 +106,22 @@ pub fn resolve_problem(
         (None, Some(u)) => u.to_vec(),
         (None, None) => vec!["y".to_owned()],
     };
-    Ok(Problem {
+    let problem = Problem {
         inputs,
         outputs,
         stochastic: declared.and_then(|d| d.stochastic).unwrap_or(true),
         run_defaults: RunDefaults::default(),
         config: options.clone(),
         traces: declared.and_then(|d| d.traces.clone()).unwrap_or_default(),
-    })
+        objectives: declared
+            .and_then(|d| d.objectives.clone())
+            .unwrap_or_default(),
+        constraints: declared
+            .and_then(|d| d.constraints.clone())
+            .unwrap_or_default(),
+    };
+    problem.roles("the worker's problem")?;
+    Ok(problem)
 }
 
 /// Orders an `ok` result by the problem's outputs: `y` first, then each named observation
@@ -147,4 +155,40 @@ pub(crate) fn check_x(problem: &Problem, x: &[f64]) -> Result<(), EvalError> {
         )));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_workers_output_roles_are_checked_against_its_outputs() {
+        let decl: ProblemDecl = serde_json::from_str(
+            r#"{"inputs":[{"name":"a","lower":0,"upper":1}],
+                "outputs":[{"name":"f"},{"name":"g1"}],
+                "constraints":[{"output":"g1","upper":0}]}"#,
+        )
+        .unwrap();
+        let p = resolve_problem(None, None, Some(&decl), &Value::Null).unwrap();
+        assert_eq!(p.roles("w").unwrap().constraints[0].index, 1);
+        let bad: ProblemDecl = serde_json::from_str(
+            r#"{"inputs":[{"name":"a","lower":0,"upper":1}],
+                "outputs":[{"name":"f"}],
+                "constraints":[{"output":"g1","upper":0}]}"#,
+        )
+        .unwrap();
+        let m = resolve_problem(None, None, Some(&bad), &Value::Null).unwrap_err();
+        assert!(
+            m.contains("the worker's problem")
+                && m.contains("'g1'")
+                && m.contains("its outputs: f"),
+            "{m}"
+        );
+        let typo = serde_json::from_str::<ProblemDecl>(
+            r#"{"constraints":[{"output":"g1","upper":0,"bound":1}]}"#,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(typo.contains("bound"), "{typo}");
+    }
 }

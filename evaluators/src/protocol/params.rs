@@ -122,6 +122,12 @@ pub struct ProblemDecl {
     /// Declared together with `capabilities.traces`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub traces: Option<Vec<TraceSpec>>,
+    /// The objectives by output name (absent: the first output); docs/protocol.md.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub objectives: Option<Vec<String>>,
+    /// Constraints on outputs: `[{"output":"g1","upper":0}]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub constraints: Option<Vec<crate::roles::ConstraintSpec>>,
 }
 
 /// `{"max_concurrency":N, "batch":true, "traces":true}`: how many requests a worker accepts

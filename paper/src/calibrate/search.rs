@@ -85,6 +85,8 @@ fn problem(spec: &SearchSpec) -> Problem {
         run_defaults: RunDefaults::default(),
         config: Value::Object(spec.base.clone()),
         traces: Vec::new(),
+        objectives: Vec::new(),
+        constraints: Vec::new(),
     }
 }
 

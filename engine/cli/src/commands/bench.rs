@@ -294,6 +294,7 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
         strategy: StrategyConfig::Candidate(settings.clone()),
         seed: 1,
         direction: Default::default(),
+        roles: Default::default(),
     };
     let mut opt = Optimizer::new(space.clone(), config).map_err(|e| Failure::Run(e.to_string()))?;
     // Skip the design: tell n points directly (warm start), so the step sees n observations.

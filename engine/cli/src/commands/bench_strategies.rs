@@ -64,6 +64,7 @@ pub fn one_run(
         strategy: strategy.clone(),
         seed,
         direction: Default::default(),
+        roles: Default::default(),
     };
     let mut opt = Optimizer::new(space, config).map_err(|e| e.to_string())?;
     let mut ask_time = 0.0;

@@ -237,6 +237,8 @@ mod tests {
             run_defaults: RunDefaults::default(),
             config: Value::Null,
             traces: Vec::new(),
+            objectives: Vec::new(),
+            constraints: Vec::new(),
         }
     }
 
