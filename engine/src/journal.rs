@@ -55,7 +55,12 @@ pub struct ResultRecord {
     pub wall_time: f64,
     /// Results told so far, this one included.
     pub evaluations: usize,
+    /// The best feasible objective so far (with constraints only feasible trials count).
     pub best_y: Option<f64>,
+    /// With constraints: whether this result satisfies every one (absent when unconstrained
+    /// or failed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub feasible: Option<bool>,
     /// Seconds since the run started.
     pub elapsed: f64,
     /// The strategy's record at proposal time (theta, psi, weight, step scale, ...).
@@ -200,6 +205,7 @@ mod tests {
             trial,
             x: vec![0.1, 0.2],
             params: Params::zip(&["a", "b"], &[0.1, 0.2]),
+            feasible: None,
             seed: 9,
             origin: "design".into(),
             status: "ok".into(),

@@ -412,13 +412,54 @@ impl Optimizer {
             .count()
     }
 
-    /// The best successful trial (lowest y; the earliest on ties).
-    /// The best successful trial (lowest y, highest when maximising; the earliest on ties).
+    /// A trial's constraint values, in the order of the roles' constraints (empty when
+    /// unconstrained or when the trial has no outputs).
+    fn constraint_values(&self, t: &Trial) -> Vec<f64> {
+        let cs = &self.config.roles.constraints;
+        if cs.is_empty() || t.outputs.is_empty() {
+            return Vec::new();
+        }
+        cs.iter()
+            .map(|c| t.outputs.get(c.index).copied().unwrap_or(f64::NAN))
+            .collect()
+    }
+
+    /// The summed constraint violation of trial `id` (0: feasible, or unconstrained; +inf for
+    /// a trial that is not a success).
+    pub fn violation(&self, id: u64) -> f64 {
+        let Some(t) = self.trial(id) else {
+            return f64::INFINITY;
+        };
+        if !matches!(t.status, Status::Ok { .. }) {
+            return f64::INFINITY;
+        }
+        let cs = &self.config.roles.constraints;
+        if cs.is_empty() {
+            return 0.0;
+        }
+        crate::strategy::feasibility::violation(cs, &self.constraint_values(t))
+    }
+
+    /// Whether trial `id` succeeded and satisfies every constraint.
+    pub fn is_feasible(&self, id: u64) -> bool {
+        self.violation(id) == 0.0
+    }
+
+    /// Whether the problem has constraints.
+    pub fn constrained(&self) -> bool {
+        self.config.roles.constrained()
+    }
+
+    /// The best feasible trial (lowest y, highest when maximising; the earliest on ties).
+    /// With constraints only feasible trials count: None while no trial is feasible.
     pub fn best(&self) -> Option<&Trial> {
         let sign = self.config.direction.sign();
         let mut best: Option<(&Trial, f64)> = None;
         for t in &self.trials {
             if let Status::Ok { y } = t.status {
+                if !self.is_feasible(t.id) {
+                    continue;
+                }
                 let v = sign * y;
                 if best.is_none_or(|(_, b)| v < b) {
                     best = Some((t, v));
@@ -479,7 +520,8 @@ impl Optimizer {
         let mut history = Vec::new();
         for t in &self.trials {
             match &t.status {
-                Status::Ok { y } => best = best.min(sign * y),
+                Status::Ok { y } if self.is_feasible(t.id) => best = best.min(sign * y),
+                Status::Ok { .. } => {}
                 Status::Failed { .. } => {}
                 Status::Pending => continue,
             }
@@ -730,11 +772,13 @@ impl Optimizer {
                     trial: t.id,
                     x: t.u.clone(),
                     y: Some(sign * *y),
+                    g: self.constraint_values(t),
                 }),
                 Status::Failed { .. } => Some(Evaluated {
                     trial: t.id,
                     x: t.u.clone(),
                     y: None,
+                    g: Vec::new(),
                 }),
             })
             .collect();
@@ -753,6 +797,7 @@ impl Optimizer {
             remaining: self.remaining(),
             budget: self.config.budget,
             space: Some(&self.space),
+            constraints: &self.config.roles.constraints,
         };
         let rng = &mut self.rng;
         match &mut self.strategy {
@@ -809,9 +854,11 @@ impl Optimizer {
             Status::Ok { y } => Some(self.config.direction.sign() * *y),
             _ => None,
         };
+        let violation = self.violation(trial);
         match &mut self.strategy {
-            StrategyState::Candidate(c) => c.observe(trial, y),
-            StrategyState::Ga(g) => g.observe(trial, y),
+            // The step schedule counts an infeasible result as no success.
+            StrategyState::Candidate(c) => c.observe(trial, y.filter(|_| violation == 0.0)),
+            StrategyState::Ga(g) => g.observe_constrained(trial, y, violation),
             StrategyState::Ei(_) | StrategyState::Random(_) => {}
         }
         Ok(())

@@ -39,6 +39,7 @@ fn ga_from_an_slhd_on_branin_uses_exactly_150_evaluations() {
             remaining: Some(150 - evaluations),
             budget: Some(150),
             space: None,
+            constraints: &[],
         };
         let batch = ga.propose(&ctx, 4, &mut rng);
         assert!(!batch.is_empty(), "the GA stalled with everything told");

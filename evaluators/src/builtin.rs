@@ -4,8 +4,9 @@
 //! They are cheap, deterministic and have known minima, which makes them the yardstick for the
 //! engine itself (strategy comparisons, regression tests, `docs/design.md` figures).
 
+use crate::roles::ConstraintSpec;
 use crate::{EvalError, Evaluator, EvaluatorFactory, Input, Problem, RunDefaults};
-use functions::{Spec, TestFunction};
+use functions::{ConstrainedFunction, Spec, TestFunction};
 
 /// The test functions: the `krigopt-functions` crate, which the `testfns` plugin exports too.
 /// Not the `krigopt-testfns` crate itself: a plugin crate's rlib carries its exported
@@ -23,18 +24,39 @@ pub enum BuiltinError {
     BadDim { name: String, message: String },
 }
 
-/// The names accepted by [`builtin`], in documentation order.
+/// The names accepted by [`builtin`], in documentation order (the constrained problems last).
 pub fn builtin_names() -> Vec<&'static str> {
-    TestFunction::ALL.iter().map(|f| f.name()).collect()
+    TestFunction::ALL
+        .iter()
+        .map(|f| f.name())
+        .chain(ConstrainedFunction::ALL.iter().map(|f| f.name()))
+        .collect()
+}
+
+/// What a built-in computes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Function {
+    Plain(Spec),
+    /// Outputs `y, g1, g2, ...`, declared as constraints `g_j ≤ 0`.
+    Constrained(ConstrainedFunction),
 }
 
 /// The built-in `name` in `dim` dimensions. `dim = None` means the function's own dimension
 /// (branin 2, hartmann6 6) or 5 for the dimension-free ones; branin and hartmann6 accept only
 /// their own dimension.
 pub fn builtin(name: &str, dim: Option<usize>) -> Result<BuiltinFactory, BuiltinError> {
+    if let Some(c) = ConstrainedFunction::from_name(name) {
+        return match dim {
+            Some(d) if d != c.dim() => Err(BuiltinError::BadDim {
+                name: name.to_owned(),
+                message: format!("{name} is {}-dimensional; dim = {d} was given", c.dim()),
+            }),
+            _ => Ok(BuiltinFactory::constrained(c)),
+        };
+    }
     let function = TestFunction::from_name(name).ok_or_else(|| BuiltinError::UnknownName {
         name: name.to_owned(),
-        known: TestFunction::known_names(),
+        known: builtin_names().join(", "),
     })?;
     let spec = Spec::new(function.name(), dim).map_err(|message| BuiltinError::BadDim {
         name: name.to_owned(),
@@ -46,7 +68,7 @@ pub fn builtin(name: &str, dim: Option<usize>) -> Result<BuiltinFactory, Builtin
 /// Builds [`BuiltinEvaluator`]s; any number may run in parallel.
 #[derive(Clone, Debug)]
 pub struct BuiltinFactory {
-    spec: Spec,
+    function: Function,
     problem: Arc<Problem>,
 }
 
@@ -69,24 +91,70 @@ impl BuiltinFactory {
             constraints: Vec::new(),
         };
         BuiltinFactory {
-            spec,
+            function: Function::Plain(spec),
             problem: Arc::new(problem),
         }
     }
 
-    pub fn spec(&self) -> Spec {
-        self.spec
+    /// A constrained problem: outputs `y, g1, ...`, each `g_j ≤ 0` declared as a constraint.
+    pub fn constrained(f: ConstrainedFunction) -> Self {
+        let names = ["x0", "x1", "x2", "x3"];
+        let inputs = f
+            .bounds()
+            .into_iter()
+            .enumerate()
+            .map(|(k, (lower, upper))| Input {
+                name: names.get(k).map_or(format!("x{k}"), |s| s.to_string()),
+                lower,
+                upper,
+            })
+            .collect();
+        let g: Vec<String> = (1..=f.constraints()).map(|j| format!("g{j}")).collect();
+        let problem = Problem {
+            inputs,
+            outputs: std::iter::once("y".to_owned())
+                .chain(g.iter().cloned())
+                .collect(),
+            stochastic: false,
+            run_defaults: RunDefaults::default(),
+            config: serde_json::json!({"function": f.name(), "dim": f.dim()}),
+            traces: Vec::new(),
+            objectives: Vec::new(),
+            constraints: g
+                .into_iter()
+                .map(|output| ConstraintSpec {
+                    output,
+                    lower: None,
+                    upper: Some(0.0),
+                })
+                .collect(),
+        };
+        BuiltinFactory {
+            function: Function::Constrained(f),
+            problem: Arc::new(problem),
+        }
     }
 
-    /// The known global minimum, for tests and reports.
+    /// The plain function's name and dimension (None for a constrained problem).
+    pub fn spec(&self) -> Option<Spec> {
+        match self.function {
+            Function::Plain(s) => Some(s),
+            Function::Constrained(_) => None,
+        }
+    }
+
+    /// The known global (feasible) minimum, for tests and reports.
     pub fn known_minimum(&self) -> f64 {
-        self.spec.function.minimum()
+        match self.function {
+            Function::Plain(s) => s.function.minimum(),
+            Function::Constrained(c) => c.minimum(),
+        }
     }
 
     /// A concrete (not boxed) evaluator, e.g. for benchmarks.
     pub fn evaluator(&self) -> BuiltinEvaluator {
         BuiltinEvaluator {
-            spec: self.spec,
+            function: self.function,
             problem: Arc::clone(&self.problem),
         }
     }
@@ -105,7 +173,7 @@ impl EvaluatorFactory for BuiltinFactory {
 /// One built-in evaluator instance (stateless; cloning is free).
 #[derive(Clone, Debug)]
 pub struct BuiltinEvaluator {
-    spec: Spec,
+    function: Function,
     problem: Arc<Problem>,
 }
 
@@ -115,15 +183,23 @@ impl Evaluator for BuiltinEvaluator {
     }
 
     fn evaluate(&mut self, x: &[f64], _seed: u64) -> Result<Vec<f64>, EvalError> {
-        if x.len() != self.spec.dim {
+        let (name, dim) = match self.function {
+            Function::Plain(s) => (s.function.name(), s.dim),
+            Function::Constrained(c) => (c.name(), c.dim()),
+        };
+        if x.len() != dim {
             return Err(EvalError::Failed(format!(
-                "built-in {} expects {} inputs, got {}",
-                self.spec.function.name(),
-                self.spec.dim,
+                "built-in {name} expects {dim} inputs, got {}",
                 x.len()
             )));
         }
-        Ok(vec![self.spec.eval(x)])
+        Ok(match self.function {
+            Function::Plain(s) => vec![s.eval(x)],
+            Function::Constrained(c) => {
+                let (y, g) = c.eval(x);
+                std::iter::once(y).chain(g).collect()
+            }
+        })
     }
 }
 
@@ -137,11 +213,31 @@ mod tests {
         assert_eq!(
             e.to_string(),
             "unknown built-in function `brannin`; known: branin, hartmann6, ackley, rastrigin, \
-             rosenbrock, sphere"
+             rosenbrock, sphere, g24, g06, gomez3"
         );
         let e = builtin("branin", Some(5)).unwrap_err();
         assert!(e.to_string().contains("2-dimensional"), "{e}");
-        assert_eq!(builtin_names().len(), 6);
+        assert_eq!(builtin_names().len(), 9);
+        let e = builtin("g24", Some(3)).unwrap_err();
+        assert!(e.to_string().contains("2-dimensional"), "{e}");
+    }
+
+    #[test]
+    fn constrained_builtins_declare_their_constraints() {
+        let f = builtin("g24", None).unwrap();
+        let p = EvaluatorFactory::problem(&f);
+        assert_eq!(p.outputs, ["y", "g1", "g2"]);
+        let roles = p.roles("g24").unwrap();
+        assert_eq!(roles.constraints.len(), 2);
+        assert_eq!(roles.constraints[1].upper, Some(0.0));
+        // At the published optimum both constraints are active and the objective is −5.508.
+        let v = f
+            .evaluator()
+            .evaluate(&[2.329_520_197_477_623, 3.178_493_074_175_742], 0)
+            .unwrap();
+        assert!((v[0] + 5.508_013_271_595_479).abs() < 1e-12);
+        assert!(v[1].abs() < 1e-9 && v[2].abs() < 1e-9, "{v:?}");
+        assert_eq!(roles.violation(&v), 0.0);
     }
 
     #[test]

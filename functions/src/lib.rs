@@ -16,6 +16,9 @@
 
 use std::f64::consts::{E, PI};
 
+pub mod constrained;
+pub use constrained::ConstrainedFunction;
+
 /// The default dimension of the dimension-free functions (the paper's 5-D setting).
 pub const DEFAULT_DIM: usize = 5;
 

@@ -193,7 +193,19 @@ impl RunReport<'_> {
                 caption,
             });
         }
-        let inside: Vec<(f64, f64)> = ok.iter().copied().filter(|p| p.1 <= top).collect();
+        // Infeasible trials (a constrained problem) get their own marker and never set the
+        // best so far.
+        let infeasible_at = |x: f64| !opt.is_feasible(x as u64 - 1);
+        let infeasible: Vec<(f64, f64)> = ok
+            .iter()
+            .copied()
+            .filter(|p| p.1 <= top && infeasible_at(p.0))
+            .collect();
+        let inside: Vec<(f64, f64)> = ok
+            .iter()
+            .copied()
+            .filter(|p| p.1 <= top && !infeasible_at(p.0))
+            .collect();
         let clipped: Vec<(f64, f64)> = ok.iter().copied().filter(|p| p.1 > top).collect();
         c.marks.push(Mark::Points {
             points: inside,
@@ -202,6 +214,15 @@ impl RunReport<'_> {
             shape: Shape::Circle,
             label: Some("evaluation".into()),
         });
+        if !infeasible.is_empty() {
+            c.marks.push(Mark::Points {
+                points: infeasible,
+                color: PALETTE[5].into(),
+                radius: 3.0,
+                shape: Shape::Triangle,
+                label: Some("infeasible".into()),
+            });
+        }
         if !clipped.is_empty() {
             c.note = Some(format!(
                 "{} value(s) above {} drawn at the top edge (largest {})",
@@ -236,7 +257,7 @@ impl RunReport<'_> {
         let mut best = f64::INFINITY;
         let mut stairs = Vec::new();
         for t in opt.trials() {
-            if let Status::Ok { y } = t.status {
+            if let (Status::Ok { y }, true) = (&t.status, opt.is_feasible(t.id)) {
                 best = best.min(sign * y);
             }
             if best.is_finite() {
@@ -615,12 +636,31 @@ th{{background:#f3f3f3}}td.l,th.l{{text-align:left}}figure{{margin:1em 0}}svg{{m
             .trials()
             .iter()
             .filter_map(|t| match t.status {
-                Status::Ok { y } => Some((t.id, y, t.x.as_slice())),
+                // With constraints, only feasible trials can be the best.
+                Status::Ok { y } if self.optimizer.is_feasible(t.id) => {
+                    Some((t.id, y, t.x.as_slice()))
+                }
                 _ => None,
             })
             .collect();
         ok.sort_by(|a, b| a.1.total_cmp(&b.1));
-        o.push_str(r#"<h2>Best trials</h2><table id="trials"><tr><th>trial</th>"#);
+        o.push_str(r#"<h2>Best trials</h2>"#);
+        if self.optimizer.constrained() {
+            let infeasible = self
+                .optimizer
+                .trials()
+                .iter()
+                .filter(|t| {
+                    matches!(t.status, Status::Ok { .. }) && !self.optimizer.is_feasible(t.id)
+                })
+                .count();
+            let _ = write!(
+                o,
+                "<p>Feasible trials only; {infeasible} successful trial(s) violate a constraint \
+                 (triangles in the convergence plot).</p>"
+            );
+        }
+        o.push_str(r#"<table id="trials"><tr><th>trial</th>"#);
         let _ = write!(o, "<th>{}</th>", esc(self.objective));
         for n in &names {
             let _ = write!(o, "<th>{}</th>", esc(n));

@@ -34,7 +34,7 @@
 
 use super::files::{CHECKPOINT_FILE, JOURNAL_FILE};
 use super::state::{Dispatch, RunState};
-use super::summary::{best_y, summary, Summary};
+use super::summary::{best_y, feasibility, summary, Summary};
 use super::trial::{Combined, ReplicateOutcome};
 use super::trials_csv::TrialsCsv;
 use crate::checkpoint::{self, CheckpointError};
@@ -227,7 +227,8 @@ pub fn run(
     let problem = factory.problem();
     let input_names: Vec<String> = problem.inputs.iter().map(|i| i.name.clone()).collect();
     let csv = TrialsCsv::new(&opts.out_dir, &input_names, &state.outputs)
-        .objective(state.optimizer.config().roles.objective());
+        .objective(state.optimizer.config().roles.objective())
+        .constrained(state.optimizer.constrained());
     let workers = opts.workers.max(1).min(factory.max_parallel().max(1));
     // A trial's replicates as one batch call when the evaluator does better than a loop.
     let batch_replicates = factory.native_batch() && state.repeats > 1;
@@ -708,6 +709,7 @@ fn tell_trial(
         wall_time: combined.wall_time,
         evaluations: state.optimizer.evaluations(),
         best_y: best_y(&state.optimizer),
+        feasible: feasibility(&state.optimizer, trial),
         elapsed: state.elapsed_before + ctx.started.elapsed().as_secs_f64(),
         diagnostics,
     };

@@ -40,7 +40,7 @@ fn append_results(
             Status::Failed { message } => ("failed", None, Some(message.clone())),
             _ => ("pending", None, None),
         };
-        if let Some(v) = y {
+        if let Some(v) = y.filter(|_| opt.is_feasible(t.id)) {
             best = Some(best.map_or(v, |b: f64| b.min(v)));
         }
         if !ids.contains(&t.id) {
@@ -61,6 +61,7 @@ fn append_results(
             wall_time: 0.0,
             evaluations: k + 1,
             best_y: best,
+            feasible: super::summary::feasibility(opt, t.id),
             elapsed: 0.0,
             diagnostics: serde_json::json!({ "written_from": source }),
         }));

@@ -355,6 +355,7 @@ fn prepare_in(
     let names: Vec<String> = problem.inputs.iter().map(|i| i.name.clone()).collect();
     TrialsCsv::new(&out, &names, &problem.outputs)
         .objective(state.optimizer.config().roles.objective())
+        .constrained(state.optimizer.constrained())
         .rewrite(&records)
         .map_err(|e| io_err(&out.join(TRIALS_FILE), e))?;
     Ok(PreparedRun {

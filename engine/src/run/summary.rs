@@ -38,6 +38,44 @@ pub struct Summary {
     /// Things the user should look at (an input of the best point on its bound, ...).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// With constraints: how many successful trials satisfy every constraint (`best` is the
+    /// best of them; null when none does). Absent for an unconstrained problem.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub feasible_trials: Option<usize>,
+}
+
+/// The number of feasible trials of a constrained problem (None when unconstrained).
+pub fn feasible_trials(opt: &Optimizer) -> Option<usize> {
+    opt.constrained().then(|| {
+        opt.trials()
+            .iter()
+            .filter(|t| opt.is_feasible(t.id))
+            .count()
+    })
+}
+
+/// The warnings of a summary: inputs of the best point on a bound, and a constrained run
+/// without a feasible trial.
+pub fn summary_warnings(opt: &Optimizer, best: Option<&BestPoint>) -> Vec<String> {
+    let mut w = best
+        .map(|b| bound_warnings(&b.on_bound))
+        .unwrap_or_default();
+    if opt.constrained() && best.is_none() && opt.evaluations() > 0 {
+        let cs: Vec<String> = opt
+            .config()
+            .roles
+            .constraints
+            .iter()
+            .map(|c| c.describe())
+            .collect();
+        w.push(format!(
+            "no feasible trial: none of the {} evaluations satisfies every constraint ({}); \
+             there is no best point",
+            opt.evaluations(),
+            cs.join(", ")
+        ));
+    }
+    w
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -60,14 +98,16 @@ pub struct BestPoint {
     pub on_bound: Vec<String>,
 }
 
-/// Best-so-far after each told trial, in trial order (failed trials repeat the previous best).
+/// Best-so-far after each told trial, in trial order (failed and infeasible trials repeat
+/// the previous best).
 pub fn best_so_far(opt: &Optimizer) -> Vec<Option<f64>> {
     let mut best: Option<f64> = None;
     opt.trials()
         .iter()
         .filter(|t| t.status != Status::Pending)
         .map(|t| {
-            if let Status::Ok { y } = t.status {
+            if let (Status::Ok { y }, true) = (&t.status, opt.is_feasible(t.id)) {
+                let y = *y;
                 if best.is_none_or(|b| y < b) {
                     best = Some(y);
                 }
@@ -121,7 +161,6 @@ pub fn summary(
                         state
                             .outputs
                             .iter()
-                            .skip(1)
                             .filter_map(|n| r.outputs.get(n).map(|v| (n.clone(), *v)))
                             .collect(),
                     )
@@ -132,10 +171,8 @@ pub fn summary(
         _ => None,
     });
     Summary {
-        warnings: best
-            .as_ref()
-            .map(|b| bound_warnings(&b.on_bound))
-            .unwrap_or_default(),
+        warnings: summary_warnings(opt, best.as_ref()),
+        feasible_trials: feasible_trials(opt),
         best,
         // Only where the replicates measure the noise: a nugget guessed from single draws of
         // a deterministic simulator (an exec worker's problem cannot say which it is)
@@ -154,6 +191,15 @@ pub fn summary(
         wall_time: state.elapsed_before + started.elapsed().as_secs_f64(),
         out_dir: out_dir.display().to_string(),
     }
+}
+
+/// A told trial's feasibility for the journal: `Some` only for a success of a constrained
+/// problem.
+pub fn feasibility(opt: &Optimizer, trial: u64) -> Option<bool> {
+    let ok = opt
+        .trial(trial)
+        .is_some_and(|t| matches!(t.status, Status::Ok { .. }));
+    (opt.constrained() && ok).then(|| opt.is_feasible(trial))
 }
 
 /// The best objective so far.

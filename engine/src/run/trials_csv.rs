@@ -3,7 +3,8 @@
 //!
 //! Columns: `trial, origin, status`, every input by name, `y` (the objective, mean over the
 //! replicates), `y_std` (their sample standard deviation), every other output by name (means),
-//! `replicates, wall_time, message`. A row is appended as each trial is told; the journal is the
+//! `replicates, wall_time, message`; a constrained problem adds `feasible` (`true` / `false`,
+//! empty for a failure) after `y_std`. A row is appended as each trial is told; the journal is the
 //! source of truth, so the file is rebuilt from it whenever a run starts or resumes (after a
 //! crash the two always agree).
 
@@ -14,12 +15,13 @@ use std::path::{Path, PathBuf};
 pub const TRIALS_FILE: &str = "trials.csv";
 
 /// The fixed columns; an input or output with one of these names gets a prefix.
-const FIXED: [&str; 8] = [
+const FIXED: [&str; 9] = [
     "trial",
     "origin",
     "status",
     "y",
     "y_std",
+    "feasible",
     "replicates",
     "wall_time",
     "message",
@@ -34,6 +36,8 @@ pub struct TrialsCsv {
     outputs: Vec<String>,
     /// The observations (the outputs other than the objective).
     observations: Vec<String>,
+    /// Whether the problem has constraints (a `feasible` column).
+    constrained: bool,
 }
 
 /// A CSV field: quoted when it holds a comma, quote or line break (RFC 4180).
@@ -63,7 +67,14 @@ impl TrialsCsv {
             inputs: inputs.to_vec(),
             outputs: outputs.to_vec(),
             observations: outputs.iter().skip(1).cloned().collect(),
+            constrained: false,
         }
+    }
+
+    /// The problem has constraints: each row says whether the trial is feasible.
+    pub fn constrained(mut self, constrained: bool) -> Self {
+        self.constrained = constrained;
+        self
     }
 
     /// The objective is output `k` (`objectives = [...]`): it is written as `y`, the others
@@ -93,6 +104,9 @@ impl TrialsCsv {
         h.extend(self.inputs.iter().map(|n| name("input", n)));
         h.push("y".into());
         h.push("y_std".into());
+        if self.constrained {
+            h.push("feasible".into());
+        }
         h.extend(self.observations.iter().map(|n| name("output", n)));
         h.extend(["replicates", "wall_time", "message"].map(String::from));
         h
@@ -106,6 +120,9 @@ impl TrialsCsv {
         }
         cells.push(number(r.y));
         cells.push(number(r.y_std));
+        if self.constrained {
+            cells.push(r.feasible.map_or(String::new(), |f| f.to_string()));
+        }
         for name in &self.observations {
             cells.push(number(r.outputs.get(name).copied()));
         }
@@ -180,6 +197,7 @@ mod tests {
             elapsed: 0.0,
             diagnostics: serde_json::Value::Null,
             params: Default::default(),
+            feasible: None,
         };
         csv.rewrite([&rec(0, Some(1.25), None)]).unwrap();
         csv.append(&rec(1, None, Some("solver \"x\", diverged")))

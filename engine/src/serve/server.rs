@@ -27,7 +27,7 @@ use crate::checkpoint;
 use crate::journal::{Journal, Record, ResultRecord};
 use crate::optimizer::{Asked, Optimizer, Origin, Outcome, Status, StrategyConfig, TellError};
 use crate::params::Params;
-use crate::run::summary::bound_warnings;
+use crate::run::summary::{feasibility, feasible_trials, summary_warnings};
 use crate::run::{write_summary, BestPoint, Summary, JOURNAL_FILE, SUMMARY_FILE};
 use krigopt_evaluators::protocol::{
     lenient_f64_option, method, negotiate_version, parse_params, run_server, EvaluateParams,
@@ -570,6 +570,7 @@ impl Server {
             wall_time: 0.0,
             evaluations: self.optimizer.evaluations(),
             best_y: self.best_point().map(|b| b.y),
+            feasible: feasibility(&self.optimizer, trial),
             elapsed: self.started.elapsed().as_secs_f64(),
             diagnostics: t
                 .and_then(|t| serde_json::from_str(&t.diagnostics).ok())
@@ -639,14 +640,20 @@ impl Server {
 
     fn status(&self) -> Value {
         let budget = self.optimizer.config().budget;
-        json!({
+        let mut status = json!({
             "evaluations": self.optimizer.evaluations(),
             "failed": self.optimizer.failures(),
             "pending": self.optimizer.pending(),
             "budget": budget,
             "phase": self.optimizer.phase().name(),
             "model": self.model(),
-        })
+        });
+        if self.optimizer.constrained() {
+            // How many results satisfy every constraint, and the best of them (null: none).
+            status["feasible"] = json!(feasible_trials(&self.optimizer));
+            status["best"] = self.best_value();
+        }
+        status
     }
 
     fn checkpoint(&mut self, req: &Request) -> Result<Value, RpcError> {
@@ -726,10 +733,8 @@ impl Server {
                 .as_ref()
                 .map(|d| d.display().to_string())
                 .unwrap_or_default(),
-            warnings: self
-                .best_point()
-                .map(|b| bound_warnings(&b.on_bound))
-                .unwrap_or_default(),
+            warnings: summary_warnings(&self.optimizer, self.best_point().as_ref()),
+            feasible_trials: feasible_trials(&self.optimizer),
         }
     }
 

@@ -18,9 +18,10 @@
 
 use super::distance::min_distances;
 use super::surrogate::{Surrogate, SurrogateSettings, ThetaMemory};
-use super::{Evaluated, ProposalContext};
+use super::{feasibility, Evaluated, ProposalContext};
 use crate::kriging::{Correlation, PredictWorkspace};
 use crate::sampling::standard_normal as normal;
+use krigopt_evaluators::roles::Constraint;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -201,6 +202,9 @@ pub struct Candidate {
     theta_memory: Option<ThetaMemory>,
     /// Evaluations after the initial design (None: unbounded), known from the first proposal.
     adaptive_budget: Option<usize>,
+    /// Each constraint model's theta memory (empty when unconstrained).
+    #[serde(default)]
+    constraint_memory: feasibility::Memories,
 }
 
 /// What one proposal did, for the journal.
@@ -239,6 +243,7 @@ impl Candidate {
             restarts_done: 0,
             theta_memory: None,
             adaptive_budget: None,
+            constraint_memory: Vec::new(),
         }
     }
 
@@ -300,6 +305,7 @@ impl Candidate {
         self.cycle_best = None;
         self.restarts_done += 1;
         self.theta_memory = None;
+        self.constraint_memory.clear();
     }
 
     /// A told result. Results of the strategy's own proposals drive the step schedule.
@@ -350,7 +356,7 @@ impl Candidate {
         rng: &mut ChaCha8Rng,
     ) -> Vec<(Vec<f64>, serde_json::Value)> {
         let d = self.dim;
-        let (mut xs, mut ys, best) = cycle_data(ctx.evaluated, self.cycle_start);
+        let (mut xs, mut ys, best) = cycle_data(ctx.evaluated, self.cycle_start, ctx.constraints);
         // Every known point repels candidates: evaluated (any cycle, failed too) and pending.
         let mut avoid: Vec<Vec<f64>> = ctx.evaluated.iter().map(|e| e.x.clone()).collect();
         avoid.extend(ctx.pending.iter().cloned());
@@ -364,6 +370,21 @@ impl Candidate {
             .fit_with_memory(&xs, &ys, seed, &mut self.theta_memory)
             .ok()
             .flatten();
+        // One model per constraint, on the cycle's successful trials (no believer values:
+        // pending points only repel through the distance criterion).
+        let cycle: Vec<Evaluated> = ctx
+            .evaluated
+            .iter()
+            .filter(|e| e.trial >= self.cycle_start)
+            .cloned()
+            .collect();
+        let mut constraint_models = feasibility::ConstraintModels::fit(
+            &self.settings.surrogate,
+            ctx.constraints,
+            &cycle,
+            seed,
+            &mut self.constraint_memory,
+        );
         let mut model = match fitted {
             Some(base) => {
                 // Believer values for pending points.
@@ -396,16 +417,26 @@ impl Candidate {
             // On a discrete space the candidates are valid points, so the model and the
             // distance criterion judge what would be evaluated.
             let cands = ctx.snap_all(self.candidates(&center, p, rng));
+            let predicted_feasibility = constraint_models.as_mut().map(|c| c.predict(&cands));
             let (choice, predicted) = match &model {
-                Some(m) => {
-                    score_and_pick(&cands, m, &avoid, w, self.settings.min_distance, &mut ws)
-                }
+                Some(m) => score_and_pick(
+                    &cands,
+                    m,
+                    &avoid,
+                    w,
+                    self.settings.min_distance,
+                    predicted_feasibility.as_deref(),
+                    &mut ws,
+                ),
                 None => (pick_farthest(&cands, &avoid, rng), f64::NAN),
             };
             let mut x = cands[choice].clone();
             let mut predicted = predicted;
             if let (Some(m), true) = (&model, w >= 1.0 && self.settings.polish_steps > 0) {
                 let first = self.scale * self.settings.sigmas.iter().copied().fold(0.0, f64::max);
+                // With constraints the descent stays where every model predicts feasibility
+                // (a step that leaves it fails and halves), so it stops at the predicted
+                // boundary, where constrained optima lie.
                 let (px, pv) = polish(
                     m,
                     x.clone(),
@@ -414,8 +445,16 @@ impl Candidate {
                     self.settings.polish_steps,
                     &avoid,
                     self.settings.min_distance,
+                    constraint_models.as_ref(),
                 );
-                if ctx.space.is_some_and(|s| s.is_discrete()) {
+                let feasible_at = |p: &[f64]| {
+                    constraint_models
+                        .as_ref()
+                        .is_none_or(|c| c.violation_at(p) == 0.0)
+                };
+                if !feasible_at(&px) {
+                    // The start was not predicted feasible (no candidate was): kept as drawn.
+                } else if ctx.space.is_some_and(|s| s.is_discrete()) {
                     // Snapped again, the polished point is kept only if it still stays clear
                     // of every known point.
                     let px = ctx.snap(px);
@@ -496,15 +535,21 @@ impl Candidate {
     }
 }
 
-/// Successful trials of the cycle starting at `cycle_start`, and the cycle's best point.
+/// Successful trials of the cycle starting at `cycle_start`, and the cycle's best point (by
+/// Deb's rules when constrained: the best feasible, else the least violating).
 fn cycle_data(
     evaluated: &[Evaluated],
     cycle_start: u64,
+    constraints: &[Constraint],
 ) -> (Vec<Vec<f64>>, Vec<f64>, Option<Vec<f64>>) {
     let mut xs = Vec::new();
     let mut ys = Vec::new();
     let mut best: Option<(f64, Vec<f64>)> = None;
-    for e in evaluated.iter().filter(|e| e.trial >= cycle_start) {
+    let cycle: Vec<&Evaluated> = evaluated
+        .iter()
+        .filter(|e| e.trial >= cycle_start)
+        .collect();
+    for e in &cycle {
         if let Some(y) = e.y {
             xs.push(e.x.clone());
             ys.push(y);
@@ -513,17 +558,25 @@ fn cycle_data(
             }
         }
     }
+    if !constraints.is_empty() {
+        let rows: Vec<Evaluated> = cycle.into_iter().cloned().collect();
+        let center = feasibility::deb_best(constraints, &rows).map(|e| e.x.clone());
+        return (xs, ys, center);
+    }
     (xs, ys, best.map(|b| b.1))
 }
 
 /// The candidate minimising `w·V + (1−w)·D` among those not too close to a known point.
-/// Returns its index and its prediction.
+/// With constraint predictions, only candidates predicted feasible are scored; when none is,
+/// the one with the least predicted violation is taken (docs/design.md, "Constrained
+/// search"). Returns its index and its prediction.
 fn score_and_pick(
     cands: &[Vec<f64>],
     model: &Surrogate,
     avoid: &[Vec<f64>],
     w: f64,
     min_dist: f64,
+    feasible: Option<&[feasibility::Feasibility]>,
     ws: &mut PredictWorkspace,
 ) -> (usize, f64) {
     let flat: Vec<f64> = cands.iter().flatten().copied().collect();
@@ -535,6 +588,10 @@ fn score_and_pick(
         (0..cands.len()).collect()
     } else {
         ok
+    };
+    let pool = match feasible {
+        Some(f) => feasibility::feasible_pool(&pool, f),
+        None => pool,
     };
     let (vmin, vmax) = min_max(pool.iter().map(|&i| v[i]));
     let (dmin, dmax) = min_max(pool.iter().map(|&i| dist[i]));
@@ -564,7 +621,9 @@ fn score_and_pick(
     (best, v[best])
 }
 
-/// Projected gradient descent on the prediction from `x` (step halves when it fails).
+/// Projected gradient descent on the prediction from `x` (step halves when it fails); with
+/// constraint models, a point predicted infeasible counts as no improvement.
+#[allow(clippy::too_many_arguments)]
 fn polish(
     m: &Surrogate,
     x: Vec<f64>,
@@ -573,6 +632,7 @@ fn polish(
     steps: usize,
     avoid: &[Vec<f64>],
     min_dist: f64,
+    constraints: Option<&feasibility::ConstraintModels<'_>>,
 ) -> (Vec<f64>, f64) {
     super::polish::projected_descent(
         x,
@@ -582,7 +642,10 @@ fn polish(
         avoid,
         min_dist,
         |x| m.model.predict_with_gradients(x).dy,
-        |x| m.model.predict(x),
+        |x| match constraints {
+            Some(c) if c.violation_at(x) > 0.0 => f64::INFINITY,
+            _ => m.model.predict(x),
+        },
     )
 }
 
@@ -714,7 +777,7 @@ mod tests {
         let m = settings.fit(&x, &y, 1).unwrap().unwrap();
         let start = vec![0.8, 0.1];
         let v0 = m.model.predict(&start);
-        let (p, v) = polish(&m, start, v0, 0.2, 20, &x, 1e-3);
+        let (p, v) = polish(&m, start, v0, 0.2, 20, &x, 1e-3, None);
         assert!(v < v0 && (v - m.model.predict(&p)).abs() < 1e-12);
         assert!(p.iter().all(|c| (0.0..=1.0).contains(c)));
         assert!(crate::strategy::distance::min_distance(&p, &x) >= 1e-3);

@@ -8,7 +8,7 @@
 
 use super::distance::min_distance;
 use super::surrogate::{Surrogate, SurrogateSettings};
-use super::ProposalContext;
+use super::{feasibility, ProposalContext};
 use crate::kriging::PredictWorkspace;
 use crate::sampling::standard_normal as normal;
 use rand::Rng;
@@ -58,6 +58,11 @@ pub struct ExpectedImprovement {
 /// ranking candidates.
 fn phi(z: f64) -> f64 {
     (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt()
+}
+
+/// The standard normal distribution function (for the probability of feasibility).
+pub fn normal_cdf(z: f64) -> f64 {
+    big_phi(z)
 }
 
 fn big_phi(z: f64) -> f64 {
@@ -129,15 +134,37 @@ impl ExpectedImprovement {
             .min_by(|a, b| a.1.total_cmp(b.1))
             .map(|(x, _)| x.clone())
             .unwrap_or_else(|| vec![0.5; d]);
-        let fmin = self
-            .settings
-            .surrogate
-            .y_transform
-            .apply(&ys)
-            .into_iter()
-            .fold(f64::INFINITY, f64::min);
+        let transformed = self.settings.surrogate.y_transform.apply(&ys);
+        let mut fmin = transformed.iter().copied().fold(f64::INFINITY, f64::min);
         let seed = rng.random::<u64>();
         let mut model = self.settings.surrogate.fit(&xs, &ys, seed).ok().flatten();
+        // Constraints: one model each; the incumbent is the best feasible value (Schonlau et
+        // al. 1998), the center of the local candidates the best point by Deb's rules.
+        let mut best_x = best_x;
+        let mut constraint_models = feasibility::ConstraintModels::fit(
+            &self.settings.surrogate,
+            ctx.constraints,
+            ctx.evaluated,
+            seed,
+            &mut Vec::new(),
+        );
+        if !ctx.constraints.is_empty() {
+            let ok: Vec<bool> = ctx
+                .evaluated
+                .iter()
+                .filter(|e| e.y.is_some())
+                .map(|e| feasibility::feasible(ctx.constraints, e))
+                .collect();
+            fmin = transformed
+                .iter()
+                .zip(&ok)
+                .filter(|(_, ok)| **ok)
+                .map(|(v, _)| *v)
+                .fold(f64::INFINITY, f64::min);
+            if let Some(e) = feasibility::deb_best(ctx.constraints, ctx.evaluated) {
+                best_x = e.x.clone();
+            }
+        }
         if let Some(base) = &model {
             if !ctx.pending.is_empty() {
                 for p in ctx.pending {
@@ -156,12 +183,17 @@ impl ExpectedImprovement {
         let mut out = Vec::with_capacity(n);
         for _ in 0..n {
             let cands = ctx.snap_all(self.candidates(&best_x, rng));
-            let (x, loss, predicted) = match &model {
-                Some(m) => {
+            let (x, loss, predicted) = match (&model, constraint_models.as_mut()) {
+                (Some(m), Some(c)) => {
+                    let (x, loss, predicted) =
+                        self.pick_constrained(&cands, m, c, &avoid, fmin, rng, &mut ws);
+                    (ctx.snap(x), loss, predicted)
+                }
+                (Some(m), None) => {
                     let (x, loss, predicted) = self.pick(&cands, m, &avoid, fmin, &mut ws);
                     (ctx.snap(x), loss, predicted)
                 }
-                None => {
+                (None, _) => {
                     let x: Vec<f64> = (0..d).map(|_| rng.random::<f64>()).collect();
                     (x, f64::NAN, f64::NAN)
                 }
@@ -202,6 +234,84 @@ impl ExpectedImprovement {
                 }
             })
             .collect()
+    }
+
+    /// The candidate maximising EI × PoF (LCB: the optimistic improvement `fmin − lcb`,
+    /// floored at 0, × PoF), where PoF is the probability of feasibility. Before any feasible
+    /// trial (`fmin` infinite), or when no candidate promises an improvement, the candidate
+    /// most likely feasible. Instead of the gradient polish (which would need the
+    /// constraints' gradients too) the choice is refined by two rounds of local candidates
+    /// (Gaussian steps of 0.02 and 0.004 of the range around the best so far).
+    #[allow(clippy::too_many_arguments)]
+    fn pick_constrained(
+        &self,
+        cands: &[Vec<f64>],
+        m: &Surrogate,
+        c: &mut feasibility::ConstraintModels<'_>,
+        avoid: &[Vec<f64>],
+        fmin: f64,
+        rng: &mut ChaCha8Rng,
+        ws: &mut PredictWorkspace,
+    ) -> (Vec<f64>, f64, f64) {
+        let (mut x, mut loss, mut y) = self.score_constrained(cands, m, c, avoid, fmin, ws);
+        for sigma in [0.02, 0.004] {
+            let local: Vec<Vec<f64>> = (0..100 * self.dim)
+                .map(|_| {
+                    x.iter()
+                        .map(|v| (v + sigma * normal(rng)).clamp(0.0, 1.0))
+                        .collect()
+                })
+                .collect();
+            let (lx, ll, ly) = self.score_constrained(&local, m, c, avoid, fmin, ws);
+            if ll < loss {
+                (x, loss, y) = (lx, ll, ly);
+            }
+        }
+        (x, loss, y)
+    }
+
+    /// The best of `cands` by EI × PoF (see [`Self::pick_constrained`]).
+    fn score_constrained(
+        &self,
+        cands: &[Vec<f64>],
+        m: &Surrogate,
+        c: &mut feasibility::ConstraintModels<'_>,
+        avoid: &[Vec<f64>],
+        fmin: f64,
+        ws: &mut PredictWorkspace,
+    ) -> (Vec<f64>, f64, f64) {
+        let feas = c.predict(cands);
+        let flat: Vec<f64> = cands.iter().flatten().copied().collect();
+        let mut y = vec![0.0; cands.len()];
+        let mut mse = vec![0.0; cands.len()];
+        m.model.predict_batch(&flat, &mut y, Some(&mut mse), ws);
+        let acq = &self.settings.acquisition;
+        let mut best: Option<(usize, f64)> = None;
+        let mut likeliest: Option<(usize, f64)> = None;
+        for i in 0..cands.len() {
+            if min_distance(&cands[i], avoid) < self.settings.min_distance {
+                continue;
+            }
+            let pof = feas[i].probability;
+            if likeliest.is_none_or(|(_, p)| pof > p) {
+                likeliest = Some((i, pof));
+            }
+            if !fmin.is_finite() {
+                continue;
+            }
+            let gain = match acq {
+                Acquisition::Ei => -acq.loss(y[i], mse[i], fmin),
+                Acquisition::Lcb { .. } => (fmin - acq.loss(y[i], mse[i], fmin)).max(0.0),
+            };
+            let l = -gain * pof;
+            if l < 0.0 && best.is_none_or(|(_, bl)| l < bl) {
+                best = Some((i, l));
+            }
+        }
+        let (i, loss) = best
+            .or(likeliest.map(|(i, p)| (i, -p)))
+            .unwrap_or((0, f64::INFINITY));
+        (cands[i].clone(), loss, y[i])
     }
 
     fn pick(

@@ -192,6 +192,9 @@ struct Member {
     /// The trial number it was handed out as (None: not yet proposed).
     trial: Option<u64>,
     score: Score,
+    /// The summed constraint violation of its result (0: feasible or unconstrained).
+    #[serde(default)]
+    violation: f64,
 }
 
 /// The GA as an ask/tell strategy. The whole state is plain data, so it goes into a
@@ -336,6 +339,13 @@ impl Ga {
     /// else (warm-start points, another strategy's trials, a repeated result) is ignored.
     /// `None` or a non-finite value is a failure and ranks last.
     pub fn observe(&mut self, trial: u64, y: Option<f64>) {
+        self.observe_constrained(trial, y, 0.0);
+    }
+
+    /// [`Ga::observe`] for a constrained problem: `violation` is the result's summed
+    /// constraint violation. Members are ranked by Deb's feasibility rules
+    /// (`feasibility::merit`), and the best is the best feasible result.
+    pub fn observe_constrained(&mut self, trial: u64, y: Option<f64>, violation: f64) {
         let Some(m) = self
             .members
             .iter_mut()
@@ -347,6 +357,14 @@ impl Ga {
             Some(v) if v.is_finite() => Score::Value(v),
             _ => Score::Failed,
         };
+        m.violation = if violation.is_finite() {
+            violation
+        } else {
+            0.0
+        };
+        if m.violation > 0.0 {
+            return;
+        }
         if let Score::Value(v) = m.score {
             if self.best.as_ref().is_none_or(|(_, b)| v < *b) {
                 self.best = Some((m.x.clone(), v));
@@ -429,7 +447,24 @@ impl Ga {
 
     /// Breeds the next generation from the fully scored current one.
     fn breed(&mut self, rng: &mut ChaCha8Rng) {
-        let scores: Vec<f64> = self.members.iter().map(|m| m.score.key()).collect();
+        let scores: Vec<f64> = match self.members.iter().any(|m| m.violation > 0.0) {
+            false => self.members.iter().map(|m| m.score.key()).collect(),
+            // Deb's rules: feasible by value, then infeasible by violation.
+            true => {
+                let told: Vec<(Option<f64>, f64)> = self
+                    .members
+                    .iter()
+                    .map(|m| match m.score {
+                        Score::Value(v) => (Some(v), m.violation),
+                        _ => (None, 0.0),
+                    })
+                    .collect();
+                super::feasibility::merit(&told)
+                    .into_iter()
+                    .map(|v| v.unwrap_or(f64::INFINITY))
+                    .collect()
+            }
+        };
         let order = rank_order(&scores);
         let (elites, xover, _mutate) = self.settings.child_counts();
         let n_parents = self.settings.parents_needed();
@@ -470,6 +505,7 @@ fn new_member(x: Vec<f64>) -> Member {
         x,
         trial: None,
         score: Score::Pending,
+        violation: 0.0,
     }
 }
 
@@ -556,6 +592,7 @@ mod tests {
             remaining: None,
             budget: None,
             space: None,
+            constraints: &[],
         }
     }
 

@@ -7,6 +7,7 @@
 pub mod candidate;
 pub mod distance;
 pub mod ei;
+pub mod feasibility;
 pub mod ga;
 pub mod polish;
 pub mod random;
@@ -21,6 +22,10 @@ pub struct Evaluated {
     pub x: Vec<f64>,
     /// The objective, or `None` for a failed trial (which still repels new points).
     pub y: Option<f64>,
+    /// The constraint values of a successful trial, in the order of
+    /// [`ProposalContext::constraints`] (empty when unconstrained or failed).
+    #[serde(default)]
+    pub g: Vec<f64>,
 }
 
 /// What a strategy may look at when it proposes points.
@@ -40,6 +45,8 @@ pub struct ProposalContext<'a> {
     /// The search space, when it has integer or ordinal inputs: candidates are snapped to
     /// valid points before they are scored (None: the continuous unit cube).
     pub space: Option<&'a crate::space::Space>,
+    /// The problem's constraints (empty: unconstrained); [`feasibility`].
+    pub constraints: &'a [krigopt_evaluators::roles::Constraint],
 }
 
 impl ProposalContext<'_> {

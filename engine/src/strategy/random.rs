@@ -43,6 +43,7 @@ mod tests {
             remaining: None,
             budget: None,
             space: None,
+            constraints: &[],
         }
     }
 

@@ -172,6 +172,18 @@ pub fn run_command(args: &RunArgs) -> Result<(), Failure> {
             }
             Ok(())
         }
+        // A constrained run whose successes all violate a constraint has no answer either.
+        None if summary.feasible_trials == Some(0) && summary.evaluations > summary.failures => {
+            Err(Failure::Run(format!(
+                "{}; files in {}",
+                summary
+                    .warnings
+                    .iter()
+                    .find(|w| w.starts_with("no feasible trial"))
+                    .map_or("no feasible trial", String::as_str),
+                out.display()
+            )))
+        }
         // Scripts must be able to tell: a run without one successful evaluation failed.
         None => Err(Failure::Run(format!(
             "no successful evaluation ({} failed); the reasons are in {}",
