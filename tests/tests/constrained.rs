@@ -284,7 +284,7 @@ fn g24_through_serve_reports_only_feasible_bests() {
             assert_eq!(status["failed"], 1, "{status}");
         }
         distances.push(dist(&best));
-        drop(call);
+        // The closure's borrow of stdin ends here; closing stdin ends the session.
         drop(stdin);
         let _ = child.wait();
     }
