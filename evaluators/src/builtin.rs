@@ -235,9 +235,11 @@ mod tests {
             .evaluator()
             .evaluate(&[2.329_520_197_477_623, 3.178_493_074_175_742], 0)
             .unwrap();
-        assert!((v[0] + 5.508_013_271_595_479).abs() < 1e-12);
+        // (The published point and value are rounded: they agree to 6e-11.)
+        assert!((v[0] + 5.508_013_271_595_479).abs() < 1e-9, "{v:?}");
         assert!(v[1].abs() < 1e-9 && v[2].abs() < 1e-9, "{v:?}");
-        assert_eq!(roles.violation(&v), 0.0);
+        assert!(roles.violation(&v) < 1e-9);
+        assert!(roles.violation(&[v[0], 0.5, -1.0]) == 0.5);
     }
 
     #[test]
