@@ -40,7 +40,7 @@ fn append_results(
             Status::Failed { message } => ("failed", None, Some(message.clone())),
             _ => ("pending", None, None),
         };
-        if let Some(v) = y {
+        if let Some(v) = y.filter(|_| opt.is_feasible(t.id)) {
             best = Some(best.map_or(v, |b: f64| b.min(v)));
         }
         if !ids.contains(&t.id) {
@@ -61,6 +61,7 @@ fn append_results(
             wall_time: 0.0,
             evaluations: k + 1,
             best_y: best,
+            feasible: super::summary::feasibility(opt, t.id),
             elapsed: 0.0,
             diagnostics: serde_json::json!({ "written_from": source }),
         }));
@@ -70,6 +71,27 @@ fn append_results(
     }
     Journal::open(journal_path)?.append(&records)?;
     Ok(())
+}
+
+/// A journaled success as it was told: every declared output in order (the objective is `y`,
+/// the others are the record's `outputs` by name), or `y` alone when the outputs are not named.
+pub fn told_outputs(opt: &Optimizer, y: f64, outputs: &BTreeMap<String, f64>) -> Outcome {
+    let roles = &opt.config().roles;
+    if roles.outputs.is_empty() {
+        return Outcome::Value(y);
+    }
+    let objective = roles.objective();
+    Outcome::Outputs(
+        roles
+            .outputs
+            .iter()
+            .enumerate()
+            .map(|(k, name)| match k == objective {
+                true => y,
+                false => outputs.get(name).copied().unwrap_or(f64::NAN),
+            })
+            .collect(),
+    )
 }
 
 /// What [`recover_from_journal`] did.
@@ -102,7 +124,7 @@ pub fn recover_from_journal(
                 continue;
             }
             let outcome = match (res.status.as_str(), res.y) {
-                ("ok", Some(y)) => Outcome::Value(y),
+                ("ok", Some(y)) => told_outputs(opt, y, &res.outputs),
                 _ => Outcome::Failed(res.message.unwrap_or_else(|| "failed".into())),
             };
             opt.tell(res.trial, outcome).map_err(|e| {

@@ -27,7 +27,7 @@ use crate::checkpoint;
 use crate::journal::{Journal, Record, ResultRecord};
 use crate::optimizer::{Asked, Optimizer, Origin, Outcome, Status, StrategyConfig, TellError};
 use crate::params::Params;
-use crate::run::summary::bound_warnings;
+use crate::run::summary::{feasibility, feasible_trials, summary_warnings};
 use crate::run::{write_summary, BestPoint, Summary, JOURNAL_FILE, SUMMARY_FILE};
 use krigopt_evaluators::protocol::{
     lenient_f64_option, method, negotiate_version, parse_params, run_server, EvaluateParams,
@@ -284,14 +284,39 @@ impl Server {
             .map(|d| json!({"name": d.name, "lower": d.lower, "upper": d.upper}))
             .collect();
         let mut problem = json!({ "inputs": inputs });
-        if let Some(f) = &self.factory {
-            let outputs: Vec<Value> = f
-                .problem()
-                .outputs
-                .iter()
-                .map(|n| json!({ "name": n }))
-                .collect();
+        let roles = &cfg.roles;
+        let names = match &self.factory {
+            Some(f) => f.problem().outputs.clone(),
+            None => roles.outputs.clone(),
+        };
+        if !names.is_empty() {
+            let outputs: Vec<Value> = names.iter().map(|n| json!({ "name": n })).collect();
             problem["outputs"] = Value::Array(outputs);
+        }
+        // Named only when it is not the default (the first output).
+        if roles.objectives != [0] {
+            problem["objectives"] = json!(roles
+                .objectives
+                .iter()
+                .map(|&k| roles.name(k))
+                .collect::<Vec<_>>());
+        }
+        if roles.constrained() {
+            let constraints: Vec<Value> = roles
+                .constraints
+                .iter()
+                .map(|c| {
+                    let mut v = json!({ "output": c.output });
+                    if let Some(l) = c.lower {
+                        v["lower"] = json!(l);
+                    }
+                    if let Some(u) = c.upper {
+                        v["upper"] = json!(u);
+                    }
+                    v
+                })
+                .collect();
+            problem["constraints"] = Value::Array(constraints);
         }
         Ok(json!({
             "protocol": {"version": version},
@@ -380,12 +405,32 @@ impl Server {
                     )))
                 }
             };
-        let outputs = item
+        let outputs: BTreeMap<String, f64> = item
             .outputs
             .unwrap_or_default()
             .into_iter()
             .map(|(k, v)| (k, v.0))
             .collect();
+        // With declared outputs, every one of them reaches the optimizer (constraints among
+        // them): `y` is the objective's value, the others come by name.
+        let roles = &self.optimizer.config().roles;
+        let outcome = match outcome {
+            Outcome::Value(y) if !roles.outputs.is_empty() => {
+                let objective = roles.objective();
+                Outcome::Outputs(
+                    roles
+                        .outputs
+                        .iter()
+                        .enumerate()
+                        .map(|(k, name)| match k == objective {
+                            true => y,
+                            false => outputs.get(name).copied().unwrap_or(f64::NAN),
+                        })
+                        .collect(),
+                )
+            }
+            other => other,
+        };
         let x: Option<Vec<f64>> = item.x.map(|v| v.into_iter().map(|n| n.0).collect());
         let target = match (item.trial, x) {
             (Some(trial), x) => {
@@ -525,6 +570,7 @@ impl Server {
             wall_time: 0.0,
             evaluations: self.optimizer.evaluations(),
             best_y: self.best_point().map(|b| b.y),
+            feasible: feasibility(&self.optimizer, trial),
             elapsed: self.started.elapsed().as_secs_f64(),
             diagnostics: t
                 .and_then(|t| serde_json::from_str(&t.diagnostics).ok())
@@ -594,14 +640,20 @@ impl Server {
 
     fn status(&self) -> Value {
         let budget = self.optimizer.config().budget;
-        json!({
+        let mut status = json!({
             "evaluations": self.optimizer.evaluations(),
             "failed": self.optimizer.failures(),
             "pending": self.optimizer.pending(),
             "budget": budget,
             "phase": self.optimizer.phase().name(),
             "model": self.model(),
-        })
+        });
+        if self.optimizer.constrained() {
+            // How many results satisfy every constraint, and the best of them (null: none).
+            status["feasible"] = json!(feasible_trials(&self.optimizer));
+            status["best"] = self.best_value();
+        }
+        status
     }
 
     fn checkpoint(&mut self, req: &Request) -> Result<Value, RpcError> {
@@ -681,10 +733,8 @@ impl Server {
                 .as_ref()
                 .map(|d| d.display().to_string())
                 .unwrap_or_default(),
-            warnings: self
-                .best_point()
-                .map(|b| bound_warnings(&b.on_bound))
-                .unwrap_or_default(),
+            warnings: summary_warnings(&self.optimizer, self.best_point().as_ref()),
+            feasible_trials: feasible_trials(&self.optimizer),
         }
     }
 
