@@ -15,6 +15,7 @@ pub mod params;
 pub mod progress;
 pub mod run;
 pub mod sampling;
+pub mod seeds;
 pub mod serve;
 pub mod settings;
 pub mod space;

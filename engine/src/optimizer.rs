@@ -13,6 +13,7 @@
 //! arrived when a point is asked can make asynchronous runs differ.
 
 use crate::design::{initial_design, Design};
+pub use crate::seeds::{replicate_seed, trial_seed};
 use crate::space::{Kind, Space, SpaceError};
 use crate::strategy::candidate::{Candidate, CandidateSettings};
 use crate::strategy::ei::{EiSettings, ExpectedImprovement};
@@ -243,6 +244,8 @@ pub enum ConfigError {
     Design(String),
     #[error("budget {budget} is smaller than the initial design ({initial} points)")]
     BudgetBelowDesign { budget: usize, initial: usize },
+    #[error("seed: {0}")]
+    Seed(String),
 }
 
 /// The ask/tell optimizer.
@@ -264,31 +267,10 @@ pub struct Optimizer {
     exhausted: bool,
 }
 
-/// SplitMix64's finaliser: a bijective 64-bit mix (Steele, Lea & Flood 2014).
-fn mix64(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-/// The seed of trial `trial` in a run with seed `run_seed`.
-pub fn trial_seed(run_seed: u64, trial: u64) -> u64 {
-    mix64(mix64(run_seed) ^ trial.wrapping_mul(0xD6E8_FEB8_6659_FD93))
-}
-
-/// The seed of replicate `r` of a trial (`repeats`): derived from (run seed, trial,
-/// replicate), so results do not depend on which worker evaluates what.
-pub fn replicate_seed(run_seed: u64, trial: u64, replicate: u64) -> u64 {
-    if replicate == 0 {
-        return trial_seed(run_seed, trial);
-    }
-    mix64(trial_seed(run_seed, trial) ^ replicate.wrapping_mul(0xA076_1D64_78BD_642F))
-}
-
 impl Optimizer {
     pub fn new(space: Space, config: OptimizerConfig) -> Result<Self, ConfigError> {
         let dim = space.dim();
+        crate::seeds::check_run_seed(config.seed).map_err(ConfigError::Seed)?;
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
         let is_ga = matches!(config.strategy, StrategyConfig::Ga(_));
         let initial = if is_ga { 0 } else { config.initial };

@@ -277,3 +277,38 @@ pub fn cquad(dir: &Path) -> Option<PathBuf> {
         .expect("examples/c_plugin/cquad.c");
     compile_c_plugin(dir, "libkrigopt_cquad.so", &src)
 }
+
+/// Every `"seed":` number in a raw JSON line, read as a client that holds numbers as doubles
+/// would (JavaScript, Go's default decoding): the literal must be a plain integer below 2^53
+/// whose text parsed as an f64 and converted back is the same integer. Panics naming the line
+/// otherwise; returns the seeds in order.
+pub fn double_exact_seeds(line: &str) -> Vec<u64> {
+    const KEY: &str = "\"seed\":";
+    let mut seeds = Vec::new();
+    let mut rest = line;
+    while let Some(at) = rest.find(KEY) {
+        let after = rest[at + KEY.len()..].trim_start();
+        let end = after
+            .find(|c: char| !(c.is_ascii_digit() || "+-.eE".contains(c)))
+            .unwrap_or(after.len());
+        let token = &after[..end];
+        assert!(
+            !token.is_empty() && token.bytes().all(|b| b.is_ascii_digit()),
+            "seed {token:?} is not a plain non-negative integer in: {line}"
+        );
+        let exact: u64 = token
+            .parse()
+            .unwrap_or_else(|e| panic!("seed {token}: {e} in: {line}"));
+        let as_double: f64 = token
+            .parse()
+            .unwrap_or_else(|e| panic!("seed {token}: {e} in: {line}"));
+        assert!(exact < 1 << 53, "seed {exact} is not below 2^53 in: {line}");
+        assert_eq!(
+            as_double as u64, exact,
+            "seed {token} does not survive a double in: {line}"
+        );
+        seeds.push(exact);
+        rest = &after[end..];
+    }
+    seeds
+}

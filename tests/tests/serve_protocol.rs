@@ -2,7 +2,9 @@
 //! describes. Every read has a time limit, so a server that hangs fails its test instead of
 //! blocking the suite.
 
-use krigopt_tests::{describe, krigopt, krigopt_bin, plugin_cdylib, scratch_dir};
+use krigopt_tests::{
+    describe, double_exact_seeds, krigopt, krigopt_bin, plugin_cdylib, scratch_dir,
+};
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
@@ -90,6 +92,20 @@ impl Serve {
                 self.stderr()
             ),
         }
+    }
+
+    /// Sends a request and returns the response line as the server wrote it.
+    fn call_raw(&mut self, method: &str, params: Value) -> String {
+        let id = self.next_id;
+        self.next_id += 1;
+        let req = json!({"jsonrpc": "2.0", "id": id, "method": method, "params": params});
+        self.send_raw(&req.to_string());
+        self.lines.recv_timeout(LINE_TIMEOUT).unwrap_or_else(|e| {
+            panic!(
+                "no response within {LINE_TIMEOUT:?} ({e}); stderr:\n{}",
+                self.stderr()
+            )
+        })
     }
 
     /// Sends a request and returns the whole response (checking its id).
@@ -702,6 +718,51 @@ fn plugin_evaluates_out_of_process_and_finds_branins_minimum() {
     assert!(best["y"].as_f64().unwrap() < 0.5, "{best}");
     let (status, _) = s.finish();
     assert_eq!(status.code(), Some(0));
+}
+
+/// The seeds in `ask` results, read from the raw lines as a JavaScript or Go client reads
+/// numbers (as doubles), are exact integers below 2^53 and distinct, for the smallest and the
+/// largest run seed allowed; a run seed of 2^53 is refused before serving.
+#[test]
+fn ask_seeds_survive_clients_that_read_numbers_as_doubles() {
+    for run_seed in ["1", "9007199254740991"] {
+        let (mut s, _dir) = serve_branin("serve-seeds", &["--budget", "30", "--seed", run_seed]);
+        let hello = s.call_raw("initialize", json!({"protocol": {"versions": [1]}}));
+        assert_eq!(
+            double_exact_seeds(&hello),
+            [run_seed.parse::<u64>().unwrap()]
+        );
+        let mut seeds = Vec::new();
+        while seeds.len() < 30 {
+            let line = s.call_raw("ask", json!({"n": 4}));
+            let resp: Value = serde_json::from_str(&line).expect("JSON");
+            let trials = resp["result"]["trials"].as_array().expect("trials").clone();
+            let found = double_exact_seeds(&line);
+            assert_eq!(found.len(), trials.len(), "{line}");
+            seeds.extend(found);
+            for t in &trials {
+                s.ok(
+                    "tell",
+                    json!({"trial": t["trial"], "y": branin(&xs(&t["x"]))}),
+                );
+            }
+        }
+        let distinct: std::collections::HashSet<u64> = seeds.iter().copied().collect();
+        assert_eq!(distinct.len(), seeds.len(), "repeated seeds: {seeds:?}");
+        s.ok("shutdown", json!({}));
+    }
+    let dir = scratch_dir("serve-seed-limit");
+    let space = branin_space(&dir);
+    let o = krigopt(&[
+        "serve",
+        "--space",
+        space.to_str().unwrap(),
+        "--seed",
+        "9007199254740992",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--seed") && err.contains("2^53"), "{err}");
 }
 
 #[test]

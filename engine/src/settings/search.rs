@@ -225,6 +225,8 @@ impl SearchSettings {
         if self.budget == 0 {
             return Err(usage("--budget must be at least 1".into()));
         }
+        crate::seeds::check_run_seed(self.seed)
+            .map_err(|m| usage(format!("--seed / [strategy] seed: {m}")))?;
         if !matches!(strategy, StrategyConfig::Ga(_)) && self.initial > self.budget {
             return Err(usage(format!(
                 "--initial {} is larger than --budget {}",

@@ -127,7 +127,8 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
     let factory = build_factory(&choice, &options, file.problem.as_ref(), hosting)?;
     let problem = factory.problem().clone();
     let x = parse_point(&args.x, &problem)?;
-    let seed = args.seed.or(file.strategy.seed).unwrap_or(1);
+    let seed = krigopt::seeds::check_run_seed(args.seed.or(file.strategy.seed).unwrap_or(1))
+        .map_err(|m| Failure::Usage(format!("--seed / [strategy] seed: {m}")))?;
     let repeats = args
         .repeats
         .or(file.run.repeats)
