@@ -76,6 +76,7 @@ fn problem() -> Problem {
                 name: format!("x{i}"),
                 lower: -5.0,
                 upper: 5.0,
+                ..Default::default()
             })
             .collect(),
         outputs: vec!["y".into(), "seed".into()],

@@ -38,6 +38,7 @@ fn worker_main() {
                     name: format!("x{i}"),
                     lower: -5.0,
                     upper: 5.0,
+                    ..Default::default()
                 })
                 .collect();
             let r = ExecInitializeResult {
@@ -122,6 +123,7 @@ fn main() {
                 name: format!("x{i}"),
                 lower: -5.0,
                 upper: 5.0,
+                ..Default::default()
             })
             .collect(),
         outputs: vec!["y".into()],

@@ -56,7 +56,12 @@ impl BuiltinFactory {
             .input_names()
             .into_iter()
             .zip(spec.bounds())
-            .map(|(name, (lower, upper))| Input { name, lower, upper })
+            .map(|(name, (lower, upper))| Input {
+                name,
+                lower,
+                upper,
+                ..Default::default()
+            })
             .collect();
         let problem = Problem {
             inputs,

@@ -15,6 +15,8 @@
 use serde::{Deserialize, Serialize};
 
 pub mod builtin;
+pub mod input;
+pub use input::{Input, InputType, ScaleName};
 pub mod plugin;
 
 pub mod oneshot;
@@ -23,14 +25,6 @@ pub mod protocol;
 /// "Did you mean" suggestions, the plugin SDK's rule (one rule for every message).
 pub mod suggest {
     pub use krigopt_plugin::config::nearest;
-}
-
-/// One bounded, named input of a problem (user units).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Input {
-    pub name: String,
-    pub lower: f64,
-    pub upper: f64,
 }
 
 /// Settings a problem's author recommends when the user gives none (docs/plugin-abi.md).

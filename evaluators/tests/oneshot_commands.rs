@@ -12,6 +12,7 @@ fn inputs(n: usize) -> Vec<Input> {
             name: format!("x{i}"),
             lower: -2.0,
             upper: 3.0,
+            ..Default::default()
         })
         .collect()
 }
@@ -209,6 +210,7 @@ fn configuration_errors_are_caught_up_front() {
         name: "a".into(),
         lower: 1.0,
         upper: 0.0,
+        ..Default::default()
     }];
     let e = OneshotFactory::new(OneshotConfig::new("true", bad))
         .err()

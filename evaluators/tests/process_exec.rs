@@ -106,7 +106,8 @@ fn python_worker_declares_branin_and_matches_the_analytic_values() {
         Input {
             name: "x0".into(),
             lower: -5.0,
-            upper: 10.0
+            upper: 10.0,
+            ..Default::default()
         }
     );
     assert_eq!(
@@ -114,7 +115,8 @@ fn python_worker_declares_branin_and_matches_the_analytic_values() {
         Input {
             name: "x1".into(),
             lower: 0.0,
-            upper: 15.0
+            upper: 15.0,
+            ..Default::default()
         }
     );
     assert_eq!(p.outputs, vec!["f".to_string()]);
@@ -167,11 +169,13 @@ fn user_problem_must_agree_with_the_worker() {
                 name: "x0".into(),
                 lower: -5.0,
                 upper: 10.0,
+                ..Default::default()
             },
             Input {
                 name: "x1".into(),
                 lower: 0.0,
                 upper: hi,
+                ..Default::default()
             },
         ]
     };
@@ -235,6 +239,7 @@ fn a_worker_that_declares_nothing_uses_the_users_problem_and_gets_the_context() 
         name: "a".into(),
         lower: 0.0,
         upper: 1.0,
+        ..Default::default()
     }]);
     cfg.outputs = Some(vec![
         "y".into(),
@@ -524,6 +529,7 @@ fn shutdown_stops_workers_that_ignore_it() {
         name: "a".into(),
         lower: 0.0,
         upper: 1.0,
+        ..Default::default()
     }]);
     cfg.shutdown_grace = Duration::from_millis(200);
     let f = ExecFactory::start(cfg).unwrap();
@@ -547,6 +553,7 @@ fn a_long_request_to_a_worker_that_stops_reading_still_times_out() {
                 name: format!("x{i}"),
                 lower: 0.0,
                 upper: 1.0,
+                ..Default::default()
             })
             .collect(),
     );

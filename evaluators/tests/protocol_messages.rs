@@ -462,7 +462,8 @@ fn initialize_messages_round_trip() {
         InputDecl {
             name: "Kp".into(),
             lower: 0.0,
-            upper: 5.0
+            upper: 5.0,
+            ..Default::default()
         }
     );
     assert_eq!(

@@ -131,7 +131,10 @@ static int64_t describe_json(const char *config, char *buf, int64_t cap, int tra
     if (config == NULL) return -put_text(buf, cap, "config is NULL");
     if (!parse_config(config, &dim, &noise, msg, sizeof msg)) return -put_text(buf, cap, msg);
 
-    /* Build the JSON in a local buffer first; 64 inputs need well under 4 KiB. */
+    /* Build the JSON in a local buffer first; 64 inputs need well under 4 KiB. Every input here
+       is continuous; an input may also declare "type":"integer" (whole bounds), "type":"ordinal"
+       with "levels":[...], "scale":"log" (bounds > 0) or "fixed":v, e.g.
+       {"name":"order","lower":1,"upper":8,"type":"integer"} (docs/plugin-abi.md). */
     char json[4096];
     size_t n = 0;
     n += (size_t)snprintf(json + n, sizeof json - n, "{\"inputs\":[");

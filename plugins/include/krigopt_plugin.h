@@ -80,7 +80,10 @@ typedef struct krigopt_plugin_v1 {
     /* Writes the problem description (JSON, see docs/plugin-abi.md) for `config` into buf,
        NUL-terminated, if cap is large enough; always returns the number of bytes needed
        including the NUL, or a negative value if config is invalid (the message is then written
-       to buf if it fits). */
+       to buf if it fits). An input may carry optional typing beside its bounds, read by hosts
+       that know it and ignored by older ones: "type" ("continuous", "integer", "ordinal"),
+       "levels" (ordinal), "scale" ("linear", "log"), "fixed", e.g.
+       {"name":"order","lower":1,"upper":8,"type":"integer"}. */
     int64_t (*describe)(const char *config, char *buf, int64_t cap);
 
     /* Creates an instance from `config` (JSON object text; "" or "{}" means defaults). */

@@ -158,6 +158,7 @@ fn user_inputs(problem: Option<&ProblemTable>) -> Option<Vec<Input>> {
                 name: i.name.clone(),
                 lower,
                 upper,
+                ..Default::default()
             })
         })
         .collect();

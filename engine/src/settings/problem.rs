@@ -13,24 +13,9 @@ use crate::space::{Dimension, Kind, Scale, Space};
 use krigopt_evaluators::Input;
 use serde::{Deserialize, Serialize};
 
-/// What values an input takes, as a user writes it (`type = "..."`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum InputType {
-    Continuous,
-    Integer,
-    Ordinal,
-    /// Unordered levels: refused with a clear message (the kriging correlation needs an order).
-    Categorical,
-}
-
-/// `scale = "..."`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ScaleName {
-    Linear,
-    Log,
-}
+/// `type = "..."` and `scale = "..."`: the evaluators crate's names, so a user's entry and an
+/// evaluator's declaration are read into the same values.
+pub use krigopt_evaluators::{InputType, ScaleName};
 
 /// One `[[problem.inputs]]` entry.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -193,9 +178,32 @@ fn kind_name(k: &Kind) -> &'static str {
     }
 }
 
-/// An evaluator's declared input as a dimension.
-pub fn declared(input: &Input) -> Dimension {
-    Dimension::continuous(&input.name, input.lower, input.upper)
+/// An evaluator's declared input as a dimension: its box, and the typing it declares
+/// (`type`, `scale`, `levels`, `fixed`) read as a user's entry is, so a declaration gets the
+/// same checks and messages as a configuration file. An ordinal input's levels must lie in its
+/// declared box (a host that ignores the typing searches that box).
+pub fn declared(input: &Input, at: &str) -> Result<Dimension, SettingsError> {
+    let entry = InputEntry {
+        name: input.name.clone(),
+        lower: Some(input.lower),
+        upper: Some(input.upper),
+        kind: input.kind,
+        scale: input.scale,
+        levels: input.levels.clone(),
+        fixed: input.fixed,
+    };
+    if let Some(v) = input
+        .levels
+        .iter()
+        .flatten()
+        .find(|v| !(input.lower..=input.upper).contains(*v))
+    {
+        return Err(SettingsError(format!(
+            "{at}: input '{}': level {v} is outside its bounds [{}, {}]",
+            input.name, input.lower, input.upper
+        )));
+    }
+    entry.dimension(at)
 }
 
 /// The space of a problem: the evaluator's declared inputs (if any) refined by the user's
@@ -217,7 +225,15 @@ pub fn space(
             .map(|(i, e)| e.dimension(&format!("{at} #{}", i + 1)))
             .collect::<Result<_, _>>()?
     } else {
-        let mut dims: Vec<Dimension> = declared_inputs.iter().map(declared).collect();
+        let from = "the evaluator's declared inputs";
+        let mut dims: Vec<Dimension> = declared_inputs
+            .iter()
+            .map(|i| declared(i, from))
+            .collect::<Result<_, _>>()?;
+        // Checked on their own first, so a bad declaration is blamed on the evaluator.
+        if declared_inputs.iter().any(Input::is_typed) {
+            Space::new(dims.clone()).map_err(|e| SettingsError(format!("{from}: {e}")))?;
+        }
         for (i, e) in user.iter().enumerate() {
             let here = format!("{at} #{}", i + 1);
             let Some(k) = dims.iter().position(|d| d.name == e.name) else {
@@ -240,11 +256,7 @@ mod tests {
     use super::*;
 
     fn input(name: &str, lower: f64, upper: f64) -> Input {
-        Input {
-            name: name.into(),
-            lower,
-            upper,
-        }
+        Input::bounded(name, lower, upper)
     }
 
     fn declared3() -> Vec<Input> {
@@ -320,6 +332,86 @@ mod tests {
             ..InputEntry::default()
         });
         assert!(m.contains("level 2.5") && m.contains("[0, 2]"), "{m}");
+    }
+
+    #[test]
+    fn declared_typing_gets_the_checks_and_messages_of_a_config_entry() {
+        let typed = |f: &dyn Fn(&mut Input)| {
+            let mut i = input("n", 1.0, 10.0);
+            f(&mut i);
+            space(&[i, input("a", 0.0, 1.0)], &[], "p.toml")
+        };
+        let s = typed(&|i| {
+            i.kind = Some(InputType::Integer);
+            i.scale = Some(ScaleName::Log);
+        })
+        .unwrap();
+        assert_eq!(
+            (&s.dims()[0].kind, s.dims()[0].scale),
+            (&Kind::Integer, Scale::Log)
+        );
+        let s = typed(&|i| i.levels = Some(vec![1.0, 2.0, 5.0])).unwrap();
+        assert_eq!(
+            s.dims()[0].kind,
+            Kind::Ordinal {
+                levels: vec![1.0, 2.0, 5.0]
+            }
+        );
+        assert_eq!(typed(&|i| i.fixed = Some(3.0)).unwrap().dim(), 1);
+        // The configuration's own messages (the same checks), blamed on the evaluator.
+        let err = |f: &dyn Fn(&mut Input)| typed(f).unwrap_err().to_string();
+        for (m, needle) in [
+            (
+                err(&|i| {
+                    i.kind = Some(InputType::Integer);
+                    i.lower = 0.5;
+                }),
+                "whole-number bounds",
+            ),
+            (
+                err(&|i| {
+                    i.scale = Some(ScaleName::Log);
+                    i.lower = 0.0;
+                }),
+                "needs a range above 0",
+            ),
+            (err(&|i| i.fixed = Some(11.0)), "fixed = 11"),
+            (
+                err(&|i| i.levels = Some(vec![2.0, 1.0])),
+                "increasing order",
+            ),
+            (
+                err(&|i| i.levels = Some(vec![1.0, 12.0])),
+                "level 12 is outside its bounds [1, 10]",
+            ),
+            (
+                err(&|i| i.kind = Some(InputType::Categorical)),
+                "categorical",
+            ),
+        ] {
+            assert!(
+                m.contains("the evaluator's declared inputs") && m.contains("'n'"),
+                "{m}"
+            );
+            assert!(m.contains(needle), "{needle}: {m}");
+        }
+        // A user's entry cannot loosen a declared integer.
+        let declared = Input {
+            kind: Some(InputType::Integer),
+            ..input("n", 1.0, 10.0)
+        };
+        let m = space(
+            &[declared],
+            &[InputEntry {
+                name: "n".into(),
+                kind: Some(InputType::Continuous),
+                ..InputEntry::default()
+            }],
+            "p.toml",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(m.contains("declares it integer"), "{m}");
     }
 
     #[test]

@@ -174,11 +174,14 @@ pub fn parse_description(text: &str) -> Result<Described, String> {
         if inputs.iter().any(|p: &Input| p.name == name) {
             return Err(format!("inputs[{i}]: duplicate input name `{name}`"));
         }
-        inputs.push(Input {
-            name: name.to_owned(),
-            lower,
-            upper,
-        });
+        let typing = crate::input::read_typing(
+            &format!("inputs[{i}] ({name})"),
+            v.get("type"),
+            v.get("scale"),
+            v.get("levels"),
+            v.get("fixed"),
+        )?;
+        inputs.push(typing.apply(Input::bounded(name, lower, upper)));
     }
     let outputs_v = doc
         .get("outputs")
@@ -334,6 +337,16 @@ mod tests {
         );
         assert!(d.problem.stochastic);
         assert_eq!(d.problem.run_defaults.repeats, Some(10));
+        // Typed inputs (issue 14): read as declared; a bounds-only input stays untyped.
+        let typed = r#"{"inputs":[{"name":"n","lower":1,"upper":8,"type":"integer","scale":"log"},
+                    {"name":"k","lower":1,"upper":4,"type":"ordinal","levels":[1,2,4]},
+                    {"name":"l","lower":0,"upper":2,"fixed":1}],"outputs":[{"name":"J"}]}"#;
+        let t = parse_description(typed).unwrap().problem.inputs;
+        assert_eq!(t[0].kind, Some(crate::InputType::Integer));
+        assert_eq!(t[0].scale, Some(crate::ScaleName::Log));
+        assert_eq!(t[1].levels, Some(vec![1.0, 2.0, 4.0]));
+        assert_eq!((t[2].kind, t[2].fixed), (None, Some(1.0)));
+        assert!(!d.problem.inputs[0].is_typed());
         for (text, needle) in [
             ("nope", "not JSON"),
             ("[]", "expected a JSON object"),
@@ -352,6 +365,14 @@ mod tests {
             (
                 r#"{"inputs":[{"name":"a","lower":0,"upper":1}],"outputs":[]}"#,
                 "`outputs` is empty",
+            ),
+            (
+                r#"{"inputs":[{"name":"a","lower":0,"upper":1,"type":"integr"}],"outputs":[{"name":"y"}]}"#,
+                "inputs[0] (a): `type`: expected one of continuous, integer, ordinal",
+            ),
+            (
+                r#"{"inputs":[{"name":"a","lower":0,"upper":1,"levels":"1,2"}],"outputs":[{"name":"y"}]}"#,
+                "inputs[0] (a): `levels`: expected an array",
             ),
             (
                 r#"{"inputs":[{"name":"a","lower":0,"upper":1}],"outputs":[{"name":"y"}],"extra":1}"#,

@@ -49,7 +49,13 @@ pub fn resolve_problem(
 ) -> Result<Problem, String> {
     let worker_inputs: Option<Vec<Input>> = declared
         .and_then(|d| d.inputs.as_ref())
-        .map(|v| v.iter().cloned().map(Input::from).collect());
+        .map(|v| {
+            v.iter()
+                .enumerate()
+                .map(|(k, i)| i.to_input(&format!("the worker's inputs[{k}] ({})", i.name)))
+                .collect::<Result<_, _>>()
+        })
+        .transpose()?;
     if let Some(w) = &worker_inputs {
         check_inputs(w, "the worker")?;
     }
@@ -89,7 +95,9 @@ pub fn resolve_problem(
                     ));
                 }
             }
-            u.to_vec()
+            // The same names and boxes: the worker's declaration, which may carry typing the
+            // user's complete entries repeat or refine (the engine applies those by name).
+            w
         }
     };
     let worker_outputs: Option<Vec<String>> = declared

@@ -73,33 +73,58 @@ pub struct InitializeParams {
 }
 
 /// One input as declared on the wire (bounds read leniently so a typo'd `"inf"` bound reaches
-/// the bounds check with a clear message instead of failing to parse).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// the bounds check with a clear message instead of failing to parse). The typing keys
+/// (`type`, `scale`, `levels`, `fixed`; docs/protocol.md) are optional and kept as JSON here, so
+/// a wrong one gets a message naming the input and the key ([`InputDecl::to_input`]) instead of
+/// failing the whole `initialize` result.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct InputDecl {
     pub name: String,
     #[serde(with = "lenient_f64")]
     pub lower: f64,
     #[serde(with = "lenient_f64")]
     pub upper: f64,
+    #[serde(default, rename = "type", skip_serializing_if = "Option::is_none")]
+    pub kind: Option<Value>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scale: Option<Value>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub levels: Option<Value>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fixed: Option<Value>,
 }
 
 impl From<&crate::Input> for InputDecl {
     fn from(i: &crate::Input) -> Self {
+        let json = |v: serde_json::Result<Value>| v.ok();
         InputDecl {
             name: i.name.clone(),
             lower: i.lower,
             upper: i.upper,
+            kind: i.kind.and_then(|k| json(serde_json::to_value(k))),
+            scale: i.scale.and_then(|s| json(serde_json::to_value(s))),
+            levels: i.levels.as_ref().map(|l| Value::from(l.clone())),
+            fixed: i.fixed.map(Value::from),
         }
     }
 }
 
-impl From<InputDecl> for crate::Input {
-    fn from(i: InputDecl) -> Self {
-        crate::Input {
-            name: i.name,
-            lower: i.lower,
-            upper: i.upper,
-        }
+impl InputDecl {
+    /// The declared input, its typing keys read (`at` names it in messages, e.g.
+    /// `inputs[2] (n)`).
+    pub fn to_input(&self, at: &str) -> Result<crate::Input, String> {
+        let typing = crate::input::read_typing(
+            at,
+            self.kind.as_ref(),
+            self.scale.as_ref(),
+            self.levels.as_ref(),
+            self.fixed.as_ref(),
+        )?;
+        Ok(typing.apply(crate::Input::bounded(
+            self.name.clone(),
+            self.lower,
+            self.upper,
+        )))
     }
 }
 

@@ -77,6 +77,7 @@ fn problem(spec: &SearchSpec) -> Problem {
                     name: k.name.into(),
                     lower,
                     upper,
+                    ..Default::default()
                 }
             })
             .collect(),

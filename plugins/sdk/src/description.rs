@@ -1,21 +1,89 @@
 //! The problem description of docs/plugin-abi.md as Rust types: inputs, outputs, run defaults,
 //! the effective config and (ABI 1.1) the declared traces, and its JSON for a given host minor.
 
-/// One bounded, named input (user units).
+/// What values an input takes (the description's optional `"type"`; docs/plugin-abi.md).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub enum InputKind {
+    /// Any value in the box (no `"type"` key is written).
+    #[default]
+    Continuous,
+    /// The whole numbers of the box (whole bounds).
+    Integer,
+    /// One of these ordered values, each inside the box.
+    Ordinal(Vec<f64>),
+}
+
+/// One bounded, named input (user units), with optional typing: a host that reads the typing
+/// (krigopt since issue 14) searches only valid points; an older host ignores it and searches
+/// the box, so a plugin should still accept any x inside its box.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Input {
     pub name: String,
     pub lower: f64,
     pub upper: f64,
+    pub kind: InputKind,
+    /// `"scale": "log"`: equal ratios take equal steps (continuous or integer, bounds > 0).
+    pub log: bool,
+    /// `"fixed"`: the input is held at this value and leaves the search.
+    pub fixed: Option<f64>,
 }
 
 impl Input {
+    /// A continuous, linear, free input.
     pub fn new(name: impl Into<String>, lower: f64, upper: f64) -> Self {
         Input {
             name: name.into(),
             lower,
             upper,
+            kind: InputKind::Continuous,
+            log: false,
+            fixed: None,
         }
+    }
+
+    /// Only the whole numbers of the box (`"type": "integer"`).
+    pub fn integer(mut self) -> Self {
+        self.kind = InputKind::Integer;
+        self
+    }
+
+    /// One of `levels`, ordered (`"type": "ordinal"`, `"levels": [...]`).
+    pub fn ordinal(mut self, levels: Vec<f64>) -> Self {
+        self.kind = InputKind::Ordinal(levels);
+        self
+    }
+
+    /// On a log scale (`"scale": "log"`).
+    pub fn log(mut self) -> Self {
+        self.log = true;
+        self
+    }
+
+    /// Held at `value` (`"fixed": value`).
+    pub fn fixed(mut self, value: f64) -> Self {
+        self.fixed = Some(value);
+        self
+    }
+
+    /// The input's JSON object: the box, and the typing keys only when they say something.
+    fn to_value(&self) -> serde_json::Value {
+        let mut v =
+            serde_json::json!({"name": self.name, "lower": self.lower, "upper": self.upper});
+        match &self.kind {
+            InputKind::Continuous => {}
+            InputKind::Integer => v["type"] = "integer".into(),
+            InputKind::Ordinal(levels) => {
+                v["type"] = "ordinal".into();
+                v["levels"] = levels.clone().into();
+            }
+        }
+        if self.log {
+            v["scale"] = "log".into();
+        }
+        if let Some(f) = self.fixed {
+            v["fixed"] = f.into();
+        }
+        v
     }
 }
 
@@ -108,11 +176,7 @@ impl Description {
     /// since it rejects keys it does not know.
     pub fn value_for_minor(&self, abi_minor: u32) -> serde_json::Value {
         use serde_json::{json, Map, Value};
-        let inputs: Vec<Value> = self
-            .inputs
-            .iter()
-            .map(|i| json!({"name": i.name, "lower": i.lower, "upper": i.upper}))
-            .collect();
+        let inputs: Vec<Value> = self.inputs.iter().map(Input::to_value).collect();
         let outputs: Vec<Value> = self.outputs.iter().map(|o| json!({"name": o})).collect();
         let mut doc = Map::new();
         doc.insert("inputs".into(), Value::Array(inputs));
@@ -192,5 +256,30 @@ mod tests {
         );
         assert!(d.value_for_minor(0).get("traces").is_none());
         assert_eq!(d.value_for_minor(0)["inputs"], v["inputs"]);
+    }
+
+    #[test]
+    fn typed_inputs_write_the_keys_a_config_entry_has() {
+        let d = Description::new(
+            vec![
+                Input::new("n", 1.0, 12.0).integer(),
+                Input::new("gain", 1e-3, 10.0).log(),
+                Input::new("order", 1.0, 4.0).ordinal(vec![1.0, 2.0, 4.0]),
+                Input::new("lambda", 0.0, 2.0).fixed(1.0),
+                Input::new("m", 1.0, 64.0).integer().log(),
+            ],
+            vec!["J".into()],
+        );
+        assert_eq!(
+            d.to_value()["inputs"],
+            serde_json::json!([
+                {"name": "n", "lower": 1.0, "upper": 12.0, "type": "integer"},
+                {"name": "gain", "lower": 0.001, "upper": 10.0, "scale": "log"},
+                {"name": "order", "lower": 1.0, "upper": 4.0, "type": "ordinal",
+                 "levels": [1.0, 2.0, 4.0]},
+                {"name": "lambda", "lower": 0.0, "upper": 2.0, "fixed": 1.0},
+                {"name": "m", "lower": 1.0, "upper": 64.0, "type": "integer", "scale": "log"},
+            ])
+        );
     }
 }

@@ -212,7 +212,7 @@ mod shims;
 mod sink;
 mod text;
 
-pub use description::{Description, Input, RunDefaults, TraceSpec};
+pub use description::{Description, Input, InputKind, RunDefaults, TraceSpec};
 pub use ffi::{
     KRIGOPT_ABI_MAJOR, KRIGOPT_ABI_MINOR, KRIGOPT_BAD_ARGUMENT, KRIGOPT_EVAL_FAILED, KRIGOPT_FATAL,
     KRIGOPT_FLAG_INSTANCES_PARALLEL, KRIGOPT_FLAG_INSTANCE_SEND, KRIGOPT_FLAG_STOCHASTIC,

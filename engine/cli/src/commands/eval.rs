@@ -226,11 +226,13 @@ mod tests {
                     name: "a".into(),
                     lower: -1.0,
                     upper: 1.0,
+                    ..Default::default()
                 },
                 Input {
                     name: "b".into(),
                     lower: 0.0,
                     upper: 2.0,
+                    ..Default::default()
                 },
             ],
             outputs: vec!["f".into()],
