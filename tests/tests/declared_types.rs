@@ -122,3 +122,72 @@ fn a_problem_file_refines_a_declared_integer_and_cannot_loosen_it() {
         "{err}"
     );
 }
+
+/// The example C plugin with its description edited to type two inputs (x1 integer in -5..5,
+/// x2 in [0.01, 5] on a log scale, x3 plain in [0.01, 5]): `plugin info` shows the keys as the
+/// plugin wrote them, and a run asks only whole x1 and spreads x2 over its decades.
+#[test]
+fn a_plugin_describing_an_integer_and_a_log_input_is_asked_only_valid_points() {
+    let dir = scratch_dir("declared-plugin");
+    let src =
+        std::fs::read_to_string(krigopt_tests::workspace_root().join("examples/c_plugin/cquad.c"))
+            .expect("cquad.c");
+    let plain = r#""%s{\"name\":\"x%d\",\"lower\":-5,\"upper\":5}",
+                              i ? "," : "", i + 1);"#;
+    let typed = r#""%s{\"name\":\"x%d\",\"lower\":%s,\"upper\":5%s}",
+                              i ? "," : "", i + 1, i == 0 ? "-5" : "0.01",
+                              i == 0 ? ",\"type\":\"integer\"" : i == 1 ? ",\"scale\":\"log\"" : "");"#;
+    assert!(
+        src.contains(plain),
+        "cquad.c's input format changed; update this test"
+    );
+    let Some(so) =
+        krigopt_tests::compile_c_plugin(&dir, "libtyped_cquad.so", &src.replace(plain, typed))
+    else {
+        return;
+    };
+    let info = krigopt_timed(&["plugin", "info", path_str(&so)], &[], LIMIT);
+    assert_eq!(info.status.code(), Some(0), "{}", describe(&info));
+    let doc = krigopt_tests::stdout_json(&info);
+    assert_eq!(doc["problem"]["inputs"][0]["type"], "integer", "{doc}");
+    assert_eq!(doc["problem"]["inputs"][1]["scale"], "log", "{doc}");
+
+    let out = dir.join("run");
+    let o = krigopt_timed(
+        &[
+            "run",
+            "--plugin",
+            path_str(&so),
+            "--budget",
+            "16",
+            "--initial",
+            "6",
+            "--quiet",
+            "--progress",
+            "never",
+            "--out",
+            path_str(&out),
+        ],
+        &[],
+        LIMIT,
+    );
+    assert_eq!(o.status.code(), Some(0), "{}", describe(&o));
+    let pts = points(&out);
+    assert_eq!(pts.len(), 16);
+    let mut low = 0;
+    for (x, status) in &pts {
+        assert!(
+            x[0].fract() == 0.0 && (-5.0..=5.0).contains(&x[0]),
+            "x1 {}",
+            x[0]
+        );
+        assert!(
+            (0.01..=5.0).contains(&x[1]) && (0.01..=5.0).contains(&x[2]),
+            "{x:?}"
+        );
+        assert_eq!(status, "ok");
+        low += usize::from(x[1] < 0.1);
+    }
+    // Below 0.1 lies 37 % of x2's log axis and 1.8 % of its linear one.
+    assert!(low >= 2, "{low} of 16 x2 values below 0.1");
+}
