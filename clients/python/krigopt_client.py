@@ -471,11 +471,19 @@ class Client:
         *,
         failure: Optional[str] = None,
         outputs: Optional[Mapping[str, float]] = None,
+        y_var: Optional[float] = None,
+        replicates: Optional[Sequence[float]] = None,
     ) -> Dict[str, Any]:
         """Tells one result: ``tell(7, 0.5)``, or a failure ``tell(7, failure="diverged")``.
         A non-finite ``y`` (NaN, inf) is recorded as a failure ("non-finite objective");
-        ``y=None`` without ``failure`` raises ValueError."""
-        return self.call("tell", self._result(trial, y, failure, outputs))
+        ``y=None`` without ``failure`` or ``replicates`` raises ValueError.
+
+        A noisy value may carry its measured noise: ``y_var`` (the variance of ``y``, e.g.
+        s²/k for a mean of k draws), or the draws themselves, ``tell(7, replicates=[...])``
+        (``y`` is then their mean unless given; the server computes ``y_var``). The session's
+        ``--nugget replicates`` uses it in the surrogate, and ``best()["best_predicted"]``
+        recommends by the model's smoothed values (docs/protocol.md)."""
+        return self.call("tell", self._result(trial, y, failure, outputs, y_var, replicates))
 
     def tell_many(self, results: Iterable[Mapping[str, Any]]) -> Dict[str, Any]:
         """Tells several results at once (all or nothing): each a dict like
@@ -492,12 +500,20 @@ class Client:
 
     @staticmethod
     def _result(trial: Union[int, Trial, None], y: Optional[float], failure: Optional[str],
-                outputs: Optional[Mapping[str, float]]) -> Dict[str, Any]:
+                outputs: Optional[Mapping[str, float]], y_var: Optional[float] = None,
+                replicates: Optional[Sequence[float]] = None) -> Dict[str, Any]:
         p: Dict[str, Any] = {}
         if trial is not None:
             p["trial"] = trial.trial if isinstance(trial, Trial) else int(trial)
+        if y_var is not None and replicates is not None:
+            raise ValueError("tell takes y_var or replicates, not both (the replicates give "
+                             "the variance)")
         if failure is not None:
             p.update({"y": None, "status": "failed", "message": failure})
+        elif replicates is not None:
+            p["replicates"] = [_finite_or_none(float(v)) for v in replicates]
+            if y is not None:
+                p["y"] = float(y)
         elif y is None:
             # Almost always a bug in the caller (a forgotten return value); say so here rather
             # than have the server record a "non-finite objective" failure.
@@ -506,14 +522,20 @@ class Client:
             p["y"] = float(y)
         if outputs:
             p["outputs"] = {k: float(v) for k, v in outputs.items()}
+        if y_var is not None and failure is None:
+            p["y_var"] = float(y_var)
         return p
 
     def best(self) -> Optional[Dict[str, Any]]:
-        """``{"trial","x","y","evaluations"}`` of the best result, or None."""
+        """``{"trial","x","y","evaluations","best_predicted"}`` of the best result, or None.
+        ``best_predicted`` (``{"trial","x","params","y_observed","y_predicted"}`` or None) is
+        the told point with the lowest kriging mean, given once a result carried ``y_var`` or
+        ``replicates``."""
         return self.call("best", {})
 
     def status(self) -> Dict[str, Any]:
-        """Evaluations, failures, pending trials, budget, phase and the current model."""
+        """Evaluations, failures, pending trials, budget, phase, the current model and
+        ``best_predicted`` (as in :meth:`best`)."""
         return self.call("status", {})
 
     def checkpoint(self, path: str) -> Dict[str, Any]:

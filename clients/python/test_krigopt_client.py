@@ -95,6 +95,25 @@ class ClientTest(unittest.TestCase):
         self.assertEqual(c.close(), 0)
         self.assertIn("best y = 12.5", c.stderr_tail())
 
+    def test_noisy_tells_carry_their_variance_and_best_predicted(self) -> None:
+        c = self.start("--budget", "12", "--nugget", "replicates")
+        with self.assertRaises(ValueError):
+            c.tell(0, 1.0, y_var=0.1, replicates=[1.0, 2.0])
+        self.assertIsNone(c.status()["best_predicted"])
+        for k in range(12):
+            t = c.ask(1).trials[0]
+            f = branin(t.x)
+            if k % 2 == 0:
+                c.tell(t, replicates=[f - 1.0, f, f + 1.0])
+            else:
+                c.tell(t, f, y_var=1.0 / 3.0)
+        b = c.best()
+        p = b["best_predicted"]
+        self.assertIsNotNone(p)
+        self.assertEqual(set(p), {"trial", "x", "params", "y_observed", "y_predicted"})
+        self.assertEqual(c.status()["best_predicted"], p)
+        self.assertEqual(c.close(), 0)
+
     def test_minimize_finds_branins_minimum_by_name(self) -> None:
         calls = []
 

@@ -27,7 +27,9 @@ pub const MAGIC: [u8; 8] = *b"KRIGOPTC";
 /// 4: the surrogate's theta search (`optimizer`, `gradient_local_searches`).
 /// 5: restart design points have their own origin and the optimizer counts restarts; the run
 /// state records the dispatch mode and the consecutive-failure limit.
-pub const FORMAT_VERSION: u32 = 5;
+/// 6: a trial keeps its measured noise variance (`y_var`) and the surrogate its nugget mode
+/// `replicates` (`replicate_noise`); the run state its re-evaluation count.
+pub const FORMAT_VERSION: u32 = 6;
 const HEADER: usize = 8 + 4 + 8 + 8;
 /// Refuse absurd payload sizes before allocating (a corrupt length field).
 const MAX_PAYLOAD: u64 = 1 << 32;

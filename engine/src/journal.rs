@@ -46,6 +46,10 @@ pub struct ResultRecord {
     /// The sample standard deviation of the replicates' objectives (0 for one replicate).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub y_std: Option<f64>,
+    /// The noise variance told with `y` (for a mean of k replicates, s²/k; serve's `y_var`),
+    /// when measured: a resume tells it again.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y_var: Option<f64>,
     /// Mean of each observation over the successful replicates.
     #[serde(default)]
     pub outputs: BTreeMap<String, f64>,
@@ -205,6 +209,7 @@ mod tests {
             status: "ok".into(),
             y: Some(1.5),
             y_std: Some(0.0),
+            y_var: None,
             outputs: BTreeMap::new(),
             message: None,
             replicates: 1,

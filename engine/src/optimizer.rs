@@ -192,6 +192,11 @@ pub struct Trial {
     /// What the strategy reported when it proposed the point (JSON text), e.g. theta, psi,
     /// weight and step scale of the candidate strategy.
     pub diagnostics: String,
+    /// The noise variance of the told value, in the objective's units squared, when it was
+    /// measured: for a mean of k replicates with sample variance s², s²/k (`run --repeats`,
+    /// serve's `y_var` or `replicates`). The nugget mode `replicates` puts it on the
+    /// surrogate's diagonal; `best_predicted` uses it. None: not measured.
+    pub y_var: Option<f64>,
 }
 
 /// What `ask` hands out.
@@ -218,6 +223,8 @@ pub enum TellError {
     AlreadyTold(u64),
     #[error(transparent)]
     BadPoint(#[from] SpaceError),
+    #[error("the noise variance of trial {trial} is {value}; it must be a finite number >= 0")]
+    BadVariance { trial: u64, value: f64 },
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -547,6 +554,7 @@ impl Optimizer {
             origin,
             status: Status::Pending,
             diagnostics,
+            y_var: None,
         });
         Asked { trial: id, x, seed }
     }
@@ -716,11 +724,13 @@ impl Optimizer {
                     trial: t.id,
                     x: t.u.clone(),
                     y: Some(sign * *y),
+                    y_var: t.y_var,
                 }),
                 Status::Failed { .. } => Some(Evaluated {
                     trial: t.id,
                     x: t.u.clone(),
                     y: None,
+                    y_var: None,
                 }),
             })
             .collect();
@@ -760,7 +770,23 @@ impl Optimizer {
     /// Records the result of an asked trial. A non-finite value is a failure
     /// ("non-finite objective").
     pub fn tell(&mut self, trial: u64, outcome: Outcome) -> Result<(), TellError> {
+        self.tell_with_variance(trial, outcome, None)
+    }
+
+    /// [`tell`](Self::tell) with the noise variance of the value (`y_var`: for a mean of k
+    /// replicates, their sample variance over k), kept with the trial for the nugget mode
+    /// `replicates` and `best_predicted`. Ignored for a failure; refused when not a finite
+    /// number ≥ 0 (nothing is recorded then).
+    pub fn tell_with_variance(
+        &mut self,
+        trial: u64,
+        outcome: Outcome,
+        y_var: Option<f64>,
+    ) -> Result<(), TellError> {
         let asked = self.trials.len() as u64;
+        if let Some(v) = y_var.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(TellError::BadVariance { trial, value: v });
+        }
         let t = self
             .trials
             .get_mut(trial as usize)
@@ -779,6 +805,7 @@ impl Optimizer {
             Status::Ok { y } => Some(self.config.direction.sign() * *y),
             _ => None,
         };
+        t.y_var = y.and(y_var);
         match &mut self.strategy {
             StrategyState::Candidate(c) => c.observe(trial, y),
             StrategyState::Ga(g) => g.observe(trial, y),
@@ -790,12 +817,29 @@ impl Optimizer {
     /// Records a point that was never asked (warm start); it gets the next trial number and
     /// counts against the budget.
     pub fn tell_new(&mut self, x: &[f64], outcome: Outcome) -> Result<u64, TellError> {
+        self.tell_new_with_variance(x, outcome, None)
+    }
+
+    /// [`tell_new`](Self::tell_new) with the value's noise variance (see
+    /// [`tell_with_variance`](Self::tell_with_variance)).
+    pub fn tell_new_with_variance(
+        &mut self,
+        x: &[f64],
+        outcome: Outcome,
+        y_var: Option<f64>,
+    ) -> Result<u64, TellError> {
+        if let Some(v) = y_var.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(TellError::BadVariance {
+                trial: self.trials.len() as u64,
+                value: v,
+            });
+        }
         self.space.check(x)?;
         let u = self.space.to_unit(x);
         let asked = self.push_trial(u, Origin::WarmStart, String::new());
         // Keep the user's exact coordinates (the unit-cube round trip may move the last bit).
         self.trials[asked.trial as usize].x = x.to_vec();
-        self.tell(asked.trial, outcome)?;
+        self.tell_with_variance(asked.trial, outcome, y_var)?;
         Ok(asked.trial)
     }
 
@@ -810,5 +854,55 @@ impl Optimizer {
                 seed: t.seed,
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random_optimizer() -> Optimizer {
+        let space = Space::from_bounds(&[(0.0, 1.0), (0.0, 1.0)]).unwrap();
+        let config = OptimizerConfig {
+            initial: 0,
+            budget: None,
+            design: Design::Slhd,
+            design_best_of: 1,
+            strategy: StrategyConfig::Random,
+            seed: 1,
+            direction: Direction::Minimize,
+        };
+        Optimizer::new(space, config).unwrap()
+    }
+
+    /// A told variance stays with its trial (and through a checkpoint's encoding); a failure
+    /// drops it; a negative or non-finite one is refused and records nothing.
+    #[test]
+    fn a_told_variance_is_kept_with_its_trial() {
+        let mut opt = random_optimizer();
+        let asked = opt.ask(3);
+        opt.tell_with_variance(asked[0].trial, Outcome::Value(1.0), Some(0.25))
+            .unwrap();
+        opt.tell_with_variance(asked[1].trial, Outcome::Failed("x".into()), Some(0.5))
+            .unwrap();
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let e = opt
+                .tell_with_variance(asked[2].trial, Outcome::Value(2.0), Some(bad))
+                .unwrap_err();
+            assert!(matches!(e, TellError::BadVariance { trial, .. } if trial == asked[2].trial));
+            assert!(e.to_string().contains("finite number >= 0"), "{e}");
+        }
+        assert_eq!(opt.trial(asked[2].trial).unwrap().status, Status::Pending);
+        let warm = opt
+            .tell_new_with_variance(&[0.5, 0.5], Outcome::Value(3.0), Some(0.0))
+            .unwrap();
+        let vars: Vec<Option<f64>> = opt.trials().iter().map(|t| t.y_var).collect();
+        assert_eq!(vars, vec![Some(0.25), None, None, Some(0.0)]);
+        assert_eq!(warm, 3);
+        let bytes = crate::checkpoint::encode(&opt).unwrap();
+        let back: Optimizer =
+            crate::checkpoint::decode(&bytes, std::path::Path::new("c.bin")).unwrap();
+        let again: Vec<Option<f64>> = back.trials().iter().map(|t| t.y_var).collect();
+        assert_eq!(again, vars);
     }
 }

@@ -2,7 +2,11 @@
 //! `krigopt-functions` crate) behind the [`Evaluator`] traits, with no plugin in between.
 //!
 //! They are cheap, deterministic and have known minima, which makes them the yardstick for the
-//! engine itself (strategy comparisons, regression tests, `docs/design.md` figures).
+//! engine itself (strategy comparisons, regression tests, `docs/design.md` figures). With the
+//! option `noise_sd = σ` (`--set noise_sd=σ`) a built-in is stochastic: it returns
+//! `y = f(x) + σ·z`, z a standard normal drawn from the evaluation's seed, and the noise-free
+//! value as the second output `y_true` (the yardstick of the noise benchmarks,
+//! docs/benchmarks.md).
 
 use crate::{EvalError, Evaluator, EvaluatorFactory, Input, Problem, RunDefaults};
 use functions::{Spec, TestFunction};
@@ -48,9 +52,29 @@ pub fn builtin(name: &str, dim: Option<usize>) -> Result<BuiltinFactory, Builtin
 pub struct BuiltinFactory {
     spec: Spec,
     problem: Arc<Problem>,
+    /// The standard deviation of the additive Gaussian noise (0: deterministic).
+    noise_sd: f64,
 }
 
 impl BuiltinFactory {
+    /// The function with additive Gaussian noise of standard deviation `sd` (> 0; 0 leaves it
+    /// deterministic), seeded by each evaluation's seed: a stochastic problem with the outputs
+    /// `y` (noisy) and `y_true` (the function's value).
+    pub fn with_noise(self, sd: f64) -> Self {
+        if !(sd > 0.0 && sd.is_finite()) {
+            return self;
+        }
+        let mut problem = (*self.problem).clone();
+        problem.stochastic = true;
+        problem.outputs = vec!["y".to_owned(), "y_true".to_owned()];
+        problem.config["noise_sd"] = serde_json::json!(sd);
+        BuiltinFactory {
+            problem: Arc::new(problem),
+            noise_sd: sd,
+            ..self
+        }
+    }
+
     pub fn new(spec: Spec) -> Self {
         let inputs = spec
             .input_names()
@@ -69,6 +93,7 @@ impl BuiltinFactory {
         BuiltinFactory {
             spec,
             problem: Arc::new(problem),
+            noise_sd: 0.0,
         }
     }
 
@@ -86,6 +111,7 @@ impl BuiltinFactory {
         BuiltinEvaluator {
             spec: self.spec,
             problem: Arc::clone(&self.problem),
+            noise_sd: self.noise_sd,
         }
     }
 }
@@ -105,6 +131,25 @@ impl EvaluatorFactory for BuiltinFactory {
 pub struct BuiltinEvaluator {
     spec: Spec,
     problem: Arc<Problem>,
+    noise_sd: f64,
+}
+
+/// SplitMix64's output function (Steele, Lea & Flood 2014): a bijective 64-bit mix.
+fn splitmix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// A standard normal deviate determined by `seed`: Box & Muller (1958) on two uniforms from
+/// the seed's SplitMix64 stream (u1 in (0, 1], so the logarithm is finite).
+pub fn gaussian_from_seed(seed: u64) -> f64 {
+    let a = splitmix(seed);
+    let b = splitmix(a);
+    let u1 = ((a >> 11) + 1) as f64 / (1u64 << 53) as f64;
+    let u2 = (b >> 11) as f64 / (1u64 << 53) as f64;
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 impl Evaluator for BuiltinEvaluator {
@@ -112,7 +157,7 @@ impl Evaluator for BuiltinEvaluator {
         &self.problem
     }
 
-    fn evaluate(&mut self, x: &[f64], _seed: u64) -> Result<Vec<f64>, EvalError> {
+    fn evaluate(&mut self, x: &[f64], seed: u64) -> Result<Vec<f64>, EvalError> {
         if x.len() != self.spec.dim {
             return Err(EvalError::Failed(format!(
                 "built-in {} expects {} inputs, got {}",
@@ -121,7 +166,11 @@ impl Evaluator for BuiltinEvaluator {
                 x.len()
             )));
         }
-        Ok(vec![self.spec.eval(x)])
+        let y = self.spec.eval(x);
+        if self.noise_sd > 0.0 {
+            return Ok(vec![y + self.noise_sd * gaussian_from_seed(seed), y]);
+        }
+        Ok(vec![y])
     }
 }
 
@@ -169,6 +218,41 @@ mod tests {
             builtin("hartmann6", None).unwrap().known_minimum(),
             -3.32237
         );
+    }
+
+    /// With noise: y − y_true is σ times a standard normal of the seed (mean 0 and variance
+    /// 1 over many seeds, the same value for the same seed), and the problem says stochastic.
+    #[test]
+    fn noise_is_gaussian_and_seeded() {
+        let f = builtin("branin", None).unwrap().with_noise(2.0);
+        let p = EvaluatorFactory::problem(&f);
+        assert!(p.stochastic);
+        assert_eq!(p.outputs, vec!["y", "y_true"]);
+        let mut e = f.evaluator();
+        let x = [1.0, 2.0];
+        let truth = functions::branin(&x);
+        let n = 20_000;
+        let z: Vec<f64> = (0..n)
+            .map(|s| {
+                let v = e.evaluate(&x, s).unwrap();
+                assert_eq!(v[1], truth);
+                (v[0] - truth) / 2.0
+            })
+            .collect();
+        let mean = z.iter().sum::<f64>() / n as f64;
+        let var = z.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
+        // Standard errors: 1/sqrt(n) = 0.007 for the mean, sqrt(2/n) = 0.01 for the variance.
+        assert!(mean.abs() < 0.03, "mean {mean}");
+        assert!((var - 1.0).abs() < 0.05, "variance {var}");
+        // The fraction beyond 1.96 is the normal's 5 %.
+        let tail = z.iter().filter(|v| v.abs() > 1.96).count() as f64 / n as f64;
+        assert!((tail - 0.05).abs() < 0.006, "tail {tail}");
+        assert_eq!(e.evaluate(&x, 7), e.evaluate(&x, 7));
+        assert_ne!(e.evaluate(&x, 7), e.evaluate(&x, 8));
+        // Without noise nothing changes.
+        let plain = builtin("branin", None).unwrap().with_noise(0.0);
+        assert!(!EvaluatorFactory::problem(&plain).stochastic);
+        assert_eq!(plain.evaluator().evaluate(&x, 3), Ok(vec![truth]));
     }
 
     /// Built-ins take the trait's defaults: a batch is the loop of single calls (no native

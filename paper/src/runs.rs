@@ -168,6 +168,8 @@ pub fn optimizer_config(
         alternative_correlations: default_alternatives(row.preset),
         // The preset's theta search (the paper's: boxmin).
         optimizer: None,
+        // The preset's noise model (the paper's: DACE's nugget).
+        nugget: None,
         initial: settings.initial,
         budget: settings.budget,
         design: Design::Slhd,

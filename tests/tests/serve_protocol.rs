@@ -893,3 +893,117 @@ fn serve_isolate_survives_an_aborting_plugin() {
     let (status, _) = s.finish();
     assert_eq!(status.code(), Some(0));
 }
+
+/// A tell may carry its measured noise (docs/protocol.md): `y_var`, or the `replicates`
+/// themselves (y their mean, y_var their sample variance over their count). The journal
+/// records them; a bad variance, or both fields, is refused naming the field; `best` and
+/// `status` give `best_predicted`, null until a noise was measured, then the told point with
+/// the lowest smoothed value: a draw far below its neighbours at a point whose truth is
+/// poor is the best observation, not the recommendation.
+#[test]
+fn a_tell_carries_its_noise_and_best_predicted_sees_through_a_lucky_draw() {
+    let dir = scratch_dir("serve-noise");
+    let space = branin_space(&dir);
+    let out = dir.join("out");
+    let mut s = Serve::start(&[
+        "--space",
+        space.to_str().unwrap(),
+        "--budget",
+        "60",
+        "--nugget",
+        "replicates",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let asked = s.ok("ask", json!({"n": 1}));
+    let t0 = asked["trials"][0]["trial"].as_u64().unwrap();
+    s.ok("tell", json!({"trial": t0, "y": 50.0}));
+    assert_eq!(s.ok("best", json!({}))["best_predicted"], Value::Null);
+    assert_eq!(s.ok("status", json!({}))["best_predicted"], Value::Null);
+    // Errors name the field; nothing is recorded.
+    let asked = s.ok("ask", json!({"n": 1}));
+    let t1 = asked["trials"][0]["trial"].clone();
+    let e = s.err(
+        "tell",
+        json!({"trial": t1, "y": 1.0, "y_var": -1.0}),
+        -32602,
+    );
+    assert!(e["message"].as_str().unwrap().contains("y_var"), "{e}");
+    let e = s.err(
+        "tell",
+        json!({"trial": t1, "replicates": [1.0, 2.0], "y_var": 0.1}),
+        -32602,
+    );
+    assert!(e["message"].as_str().unwrap().contains("not both"), "{e}");
+    let e = s.err("tell", json!({"trial": t1, "replicates": []}), -32602);
+    assert!(e["message"].as_str().unwrap().contains("replicates"), "{e}");
+    // Replicates: y is their mean.
+    s.ok(
+        "tell",
+        json!({"trial": t1, "replicates": [10.0, 12.0, 14.0]}),
+    );
+    // The rest of the budget: branin plus a deterministic ±1 "noise" as three replicates,
+    // told with y_var; one warm-start point far from every minimum gets a lucky draw.
+    let mut k = 0u64;
+    loop {
+        let r = s.ok("ask", json!({"n": 1}));
+        let Some(t) = r["trials"].as_array().and_then(|a| a.first()).cloned() else {
+            break;
+        };
+        let x = xs(&t["x"]);
+        let f = branin(&x);
+        k += 1;
+        let shift = if k % 2 == 0 { 0.5 } else { -0.5 };
+        let reps = [f + shift - 1.0, f + shift, f + shift + 1.0];
+        if k == 30 {
+            // The lucky draw: at a point where branin is 81, replicates with mean -30 and
+            // sample sd 46 (y_var 700): 4 standard errors below the truth.
+            let lucky = [2.0, 12.0];
+            let truth = branin(&lucky);
+            assert!(truth > 80.0, "{truth}");
+            s.ok(
+                "tell",
+                json!({"x": lucky, "replicates": [-80.0, -20.0, 10.0]}),
+            );
+        }
+        s.ok("tell", json!({"trial": t["trial"], "replicates": reps}));
+        if r["done"] == true {
+            break;
+        }
+    }
+    let best = s.ok("best", json!({}));
+    assert_eq!(best["y"], -30.0, "{best}");
+    let p = &best["best_predicted"];
+    let px = xs(&p["x"]);
+    assert!(
+        branin(&px) < 5.0,
+        "best_predicted {p} has branin {} (the lucky draw's point has {})",
+        branin(&px),
+        branin(&[2.0, 12.0])
+    );
+    assert!(p["y_predicted"].as_f64().unwrap() > -30.0, "{p}");
+    assert_eq!(s.ok("status", json!({}))["best_predicted"], *p);
+    s.ok("shutdown", json!({}));
+    let (status, stderr) = s.finish();
+    assert_eq!(status.code(), Some(0), "{stderr}");
+    let journal = std::fs::read_to_string(out.join("journal.jsonl")).unwrap();
+    let recs: Vec<Value> = journal
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .filter(|r: &Value| r["kind"] == "result")
+        .collect();
+    // Trial t1's record: mean 12, sample sd 2, y_var = 4/3, three replicates.
+    let r1 = recs.iter().find(|r| r["trial"] == t1).unwrap();
+    assert_eq!(r1["y"], 12.0, "{r1}");
+    assert_eq!(r1["y_std"], 2.0, "{r1}");
+    assert!(
+        (r1["y_var"].as_f64().unwrap() - 4.0 / 3.0).abs() < 1e-12,
+        "{r1}"
+    );
+    assert_eq!(r1["replicates"], 3, "{r1}");
+    let r0 = recs.iter().find(|r| r["trial"] == t0).unwrap();
+    assert!(r0.get("y_var").is_none(), "{r0}");
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["best_predicted"]["trial"], p["trial"], "{summary}");
+}

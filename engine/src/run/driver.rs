@@ -664,9 +664,15 @@ fn tell_trial(
         (None, Some(y)) => Outcome::Value(y.mean),
         (None, None) => Outcome::Failed("no replicate was evaluated".into()),
     };
+    // The mean of k replicates has the variance s²/k: measured noise, for the nugget mode
+    // `replicates` and best_predicted. One replicate measures nothing.
+    let y_var = combined
+        .y
+        .filter(|_| replicates.len() > 1)
+        .map(|s| s.std * s.std / replicates.len() as f64);
     state
         .optimizer
-        .tell(trial, outcome)
+        .tell_with_variance(trial, outcome, y_var)
         .map_err(|e| RunError::Inconsistent(format!("telling trial {trial}: {e}")))?;
     let t = state.optimizer.trial(trial).cloned();
     let (status, y, message) = match t.as_ref().map(|t| &t.status) {
@@ -695,6 +701,7 @@ fn tell_trial(
         status: status.into(),
         y,
         y_std: y.and(combined.y.map(|s| s.std)),
+        y_var: t.as_ref().and_then(|t| t.y_var),
         outputs,
         message,
         replicates: state.repeats as u64,

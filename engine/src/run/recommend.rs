@@ -9,9 +9,8 @@
 //! fitted nugget as the floor); otherwise a fitted nugget. A deterministic objective gets a
 //! nugget near zero, and `best_predicted` is then the best observed point.
 
-use crate::journal::ResultRecord;
 use crate::kriging::Nugget;
-use crate::optimizer::{Optimizer, Status};
+use crate::optimizer::{Optimizer, Status, Trial};
 use crate::params::Params;
 use crate::strategy::surrogate::{SurrogateSettings, YTransform};
 use serde::{Deserialize, Serialize};
@@ -33,40 +32,27 @@ const MIN_TRIALS: usize = 4;
 
 /// The evaluated point with the lowest kriging mean (in the run's direction); `None` with
 /// fewer than [`MIN_TRIALS`] successful trials or when no model can be fitted.
-pub fn best_predicted(
-    opt: &Optimizer,
-    records: &[ResultRecord],
-    repeats: usize,
-) -> Option<BestPredicted> {
+pub fn best_predicted(opt: &Optimizer) -> Option<BestPredicted> {
     let sign = opt.config().direction.sign();
-    let ok: Vec<(u64, &[f64], &[f64], f64)> = opt
+    let ok: Vec<(&Trial, f64)> = opt
         .trials()
         .iter()
         .filter_map(|t| match t.status {
-            Status::Ok { y } => Some((t.id, t.u.as_slice(), t.x.as_slice(), y)),
+            Status::Ok { y } => Some((t, y)),
             _ => None,
         })
         .collect();
     if ok.len() < MIN_TRIALS {
         return None;
     }
-    let xs: Vec<Vec<f64>> = ok.iter().map(|t| t.1.to_vec()).collect();
-    let ys: Vec<f64> = ok.iter().map(|t| sign * t.3).collect();
-    // Replicate spread per trial, when every trial has one: var of the mean = s² / R.
-    let y_var: Option<Vec<f64>> = (repeats > 1)
-        .then(|| {
-            ok.iter()
-                .map(|t| {
-                    records
-                        .iter()
-                        .rev()
-                        .find(|r| r.trial == t.0)
-                        .and_then(|r| r.y_std)
-                        .map(|s| s * s / repeats as f64)
-                })
-                .collect::<Option<Vec<f64>>>()
-        })
-        .flatten();
+    let xs: Vec<Vec<f64>> = ok.iter().map(|(t, _)| t.u.clone()).collect();
+    let ys: Vec<f64> = ok.iter().map(|(_, y)| sign * y).collect();
+    // Each trial's measured noise (replicates: s²/k); a trial without one is taken as exact,
+    // with the fitted nugget as the floor.
+    let y_var: Option<Vec<f64>> = ok
+        .iter()
+        .any(|(t, _)| t.y_var.is_some())
+        .then(|| ok.iter().map(|(t, _)| t.y_var.unwrap_or(0.0)).collect());
     // Median capping (the strategies' default): values above the median are capped, so a
     // diverged simulation (the microgrid's penalty of 1e3 beside J ~ 1e-3) does not bend
     // the model; below the median, where the recommendation lies, the mean is in the
@@ -81,6 +67,7 @@ pub fn best_predicted(
             upper: 1.0,
             scan: true,
         },
+        replicate_noise: true,
         ..SurrogateSettings::default()
     };
     let fitted = settings
@@ -93,12 +80,12 @@ pub fn best_predicted(
         .enumerate()
         .filter(|(_, m)| m.is_finite())
         .min_by(|a, b| a.1.total_cmp(b.1))?;
-    let (trial, _, x, y) = ok[k];
+    let (t, y) = ok[k];
     let names: Vec<&str> = opt.space().dims().iter().map(|d| d.name.as_str()).collect();
     Some(BestPredicted {
-        trial,
-        x: x.to_vec(),
-        params: Params::zip(&names, x),
+        trial: t.id,
+        x: t.x.clone(),
+        params: Params::zip(&names, &t.x),
         y_observed: y,
         y_predicted: sign * m,
     })
@@ -148,7 +135,7 @@ mod tests {
             vec![0.1],
             "the lucky draw is the best observation"
         );
-        let p = best_predicted(&opt, &[], 1).expect("a recommendation");
+        let p = best_predicted(&opt).expect("a recommendation");
         assert!((p.x[0] - 0.5).abs() <= 0.15, "recommended x = {}", p.x[0]);
         // Its predicted value is near the truth there, not at the draw.
         assert!(
@@ -166,10 +153,10 @@ mod tests {
             opt.tell_new(&[x], Outcome::Value((x - 0.3).powi(2)))
                 .unwrap();
         }
-        let p = best_predicted(&opt, &[], 1).unwrap();
+        let p = best_predicted(&opt).unwrap();
         assert_eq!(p.x, vec![0.3]);
         // Up to the small nugget the search keeps: within 0.1 % of the values' span (0.49).
         assert!((p.y_predicted - p.y_observed).abs() < 1e-3 * 0.49, "{p:?}");
-        assert!(best_predicted(&optimizer(), &[], 1).is_none());
+        assert!(best_predicted(&optimizer()).is_none());
     }
 }

@@ -55,6 +55,7 @@ fn append_results(
             status: status.into(),
             y,
             y_std: None,
+            y_var: t.y_var,
             outputs: BTreeMap::new(),
             message,
             replicates: 0,
@@ -105,13 +106,20 @@ pub fn recover_from_journal(
                 ("ok", Some(y)) => Outcome::Value(y),
                 _ => Outcome::Failed(res.message.unwrap_or_else(|| "failed".into())),
             };
-            opt.tell(res.trial, outcome).map_err(|e| {
-                RunError::Inconsistent(format!(
-                    "{}: trial {}: {e}",
-                    journal_path.display(),
-                    res.trial
-                ))
-            })?;
+            // As the run told it: the replicates' variance over their count.
+            let y_var = res.y_var.or_else(|| {
+                res.y_std
+                    .filter(|_| res.replicates > 1)
+                    .map(|s| s * s / res.replicates as f64)
+            });
+            opt.tell_with_variance(res.trial, outcome, y_var)
+                .map_err(|e| {
+                    RunError::Inconsistent(format!(
+                        "{}: trial {}: {e}",
+                        journal_path.display(),
+                        res.trial
+                    ))
+                })?;
             recovered += 1;
         }
     }

@@ -141,7 +141,7 @@ pub fn summary(
         // a deterministic simulator (an exec worker's problem cannot say which it is)
         // smooths the optimum away and recommends a neighbour of the best point.
         best_predicted: (problem.stochastic && state.repeats > 1)
-            .then(|| super::recommend::best_predicted(opt, records, state.repeats))
+            .then(|| super::recommend::best_predicted(opt))
             .flatten(),
         evaluations: opt.evaluations(),
         failures: opt.failures(),

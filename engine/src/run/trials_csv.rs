@@ -153,6 +153,7 @@ mod tests {
             status: if y.is_some() { "ok" } else { "failed" }.into(),
             y,
             y_std: y.map(|_| 0.25),
+            y_var: None,
             outputs: y
                 .map(|_| BTreeMap::from([("ise".to_string(), 3.0)]))
                 .unwrap_or_default(),

@@ -27,6 +27,7 @@ use crate::checkpoint;
 use crate::journal::{Journal, Record, ResultRecord};
 use crate::optimizer::{Asked, Optimizer, Origin, Outcome, Status, StrategyConfig, TellError};
 use crate::params::Params;
+use crate::run::recommend::BestPredicted;
 use crate::run::summary::bound_warnings;
 use crate::run::{write_summary, BestPoint, Summary, JOURNAL_FILE, SUMMARY_FILE};
 use krigopt_evaluators::protocol::{
@@ -36,6 +37,7 @@ use krigopt_evaluators::protocol::{
 use krigopt_evaluators::{Evaluator, EvaluatorFactory};
 use serde::Deserialize;
 use serde_json::{json, Map, Value};
+use std::cell::RefCell;
 use std::collections::{BTreeMap, HashSet, VecDeque};
 use std::io::{self, BufRead, Write};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -84,6 +86,9 @@ pub struct Server {
     shutdown_requested: bool,
     /// The observations told with each trial (for `best` and the summary).
     told_outputs: BTreeMap<u64, Params>,
+    /// `best_predicted` for the results told so far (keyed by their count): a fit, so not
+    /// repeated for every `best` or `status` between two tells.
+    predicted: RefCell<Option<(usize, Option<BestPredicted>)>>,
 }
 
 /// One entry of `tell`: `{"trial":7,"y":0.1}`, a failure, or a warm-start point `{"x":..}`.
@@ -104,6 +109,13 @@ struct TellItem {
     message: Option<String>,
     #[serde(default)]
     outputs: Option<BTreeMap<String, Num>>,
+    /// The noise variance of `y` (for a mean of k draws: their variance over k).
+    #[serde(default, with = "lenient_f64_option")]
+    y_var: Option<f64>,
+    /// The replicate values `y` summarises: their mean is `y` when `y` is not given, and their
+    /// variance over their count is `y_var`.
+    #[serde(default)]
+    replicates: Option<Vec<Num>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -128,6 +140,10 @@ struct Checked {
     target: Target,
     outcome: Outcome,
     outputs: BTreeMap<String, f64>,
+    /// The measured noise variance of the value, and the replicates behind it (count and
+    /// sample standard deviation, for the journal).
+    y_var: Option<f64>,
+    replicates: Option<(usize, f64)>,
 }
 
 enum Target {
@@ -163,8 +179,65 @@ fn tell_error(prefix: &str, e: TellError) -> RpcError {
     match e {
         TellError::UnknownTrial { .. } => RpcError::unknown_trial(msg),
         TellError::AlreadyTold(_) => RpcError::already_told(msg),
-        TellError::BadPoint(_) => RpcError::invalid_params(msg),
+        TellError::BadPoint(_) | TellError::BadVariance { .. } => RpcError::invalid_params(msg),
     }
+}
+
+/// What a `tell` entry says about its value's noise.
+struct Told {
+    y: Option<f64>,
+    y_var: Option<f64>,
+    /// The replicates' count and sample standard deviation, when they were told.
+    replicates: Option<(usize, f64)>,
+}
+
+/// The value, its noise variance and its replicates that a `tell` entry gives: `y` and
+/// `y_var` as told, or from `replicates` (their mean unless `y` is given; their variance over
+/// their count, when there are at least two).
+fn noise_of(item: &TellItem) -> Result<Told, String> {
+    if let Some(v) = item.y_var {
+        if !(v.is_finite() && v >= 0.0) {
+            return Err(format!("y_var: expected a finite number >= 0, found {v}"));
+        }
+    }
+    let Some(list) = &item.replicates else {
+        return Ok(Told {
+            y: item.y,
+            y_var: item.y_var,
+            replicates: None,
+        });
+    };
+    if item.y_var.is_some() {
+        return Err(
+            "y_var: give y_var or replicates, not both (the replicates give the \
+                    variance)"
+                .into(),
+        );
+    }
+    let values: Vec<f64> = list.iter().map(|n| n.0).collect();
+    if values.is_empty() {
+        return Err("replicates: expected at least one value, found an empty array".into());
+    }
+    if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+        return Err(format!(
+            "replicates[{i}]: expected a finite number, found {} (tell a failed replicate as \
+             \"status\":\"failed\")",
+            values[i]
+        ));
+    }
+    let k = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / k;
+    let (var, std) = if values.len() > 1 {
+        let s2 = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (k - 1.0);
+        (Some(s2 / k), s2.sqrt())
+    } else {
+        (None, 0.0)
+    };
+    Ok(Told {
+        y: item.y.or(Some(mean)),
+        y_var: var,
+        replicates: Some((values.len(), std)),
+    })
 }
 
 fn close_enough(a: f64, b: f64) -> bool {
@@ -206,6 +279,7 @@ impl Server {
             started: Instant::now(),
             shutdown_requested: false,
             told_outputs: BTreeMap::new(),
+            predicted: RefCell::new(None),
         })
     }
 
@@ -358,9 +432,14 @@ impl Server {
             )));
         }
         let item: TellItem = krigopt_evaluators::protocol::decode_at_path(value).map_err(at)?;
+        let Told {
+            y,
+            y_var,
+            replicates,
+        } = noise_of(&item).map_err(at)?;
         let outcome =
             match item.status.as_deref() {
-                None | Some("ok") => match item.y {
+                None | Some("ok") => match y {
                     Some(y) if y.is_finite() => Outcome::Value(y),
                     Some(_) => Outcome::Failed("non-finite objective".into()),
                     None => return Err(at(
@@ -424,10 +503,13 @@ impl Server {
                 ))
             }
         };
+        let ok = matches!(outcome, Outcome::Value(_));
         Ok(Checked {
             target,
             outcome,
             outputs,
+            y_var: y_var.filter(|_| ok),
+            replicates: replicates.filter(|_| ok),
         })
     }
 
@@ -471,8 +553,13 @@ impl Server {
         let mut records = Vec::with_capacity(accepted);
         for c in items {
             let trial = match c.target {
-                Target::Trial(t) => self.optimizer.tell(t, c.outcome).map(|_| t),
-                Target::New(x) => self.optimizer.tell_new(&x, c.outcome),
+                Target::Trial(t) => self
+                    .optimizer
+                    .tell_with_variance(t, c.outcome, c.y_var)
+                    .map(|_| t),
+                Target::New(x) => self
+                    .optimizer
+                    .tell_new_with_variance(&x, c.outcome, c.y_var),
             }
             // Checked above; a failure here would be a bug, reported rather than hidden.
             .map_err(|e| RpcError::internal(format!("recording a checked result: {e}")))?;
@@ -483,7 +570,7 @@ impl Server {
                 );
             }
             if self.journal.is_some() {
-                records.push(self.result_record(trial, c.outputs));
+                records.push(self.result_record(trial, c.outputs, c.replicates));
             }
         }
         if let Some(j) = &mut self.journal {
@@ -502,7 +589,12 @@ impl Server {
         }))
     }
 
-    fn result_record(&self, trial: u64, outputs: BTreeMap<String, f64>) -> Record {
+    fn result_record(
+        &self,
+        trial: u64,
+        outputs: BTreeMap<String, f64>,
+        replicates: Option<(usize, f64)>,
+    ) -> Record {
         let t = self.optimizer.trial(trial);
         let (status, y, message) = match t.map(|t| &t.status) {
             Some(Status::Ok { y }) => ("ok", Some(*y), None),
@@ -517,10 +609,11 @@ impl Server {
             origin: t.map_or(Origin::Strategy, |t| t.origin).name().into(),
             status: status.into(),
             y,
-            y_std: None,
+            y_std: replicates.map(|r| r.1),
+            y_var: t.and_then(|t| t.y_var),
             outputs,
             message,
-            replicates: 1,
+            replicates: replicates.map_or(1, |r| r.0 as u64),
             // The driver evaluated; the server does not know how long it took.
             wall_time: 0.0,
             evaluations: self.optimizer.evaluations(),
@@ -552,9 +645,29 @@ impl Server {
             Some(b) => json!({
                 "trial": b.trial, "x": b.x, "y": b.y,
                 "evaluations": self.optimizer.evaluations(),
+                "best_predicted": self.best_predicted(),
             }),
             None => Value::Null,
         }
+    }
+
+    /// The told point with the lowest kriging mean ([`crate::run::recommend`]), fitted to the
+    /// told values with their `y_var`; None until some result was told with a measured noise
+    /// (`y_var` or `replicates`): without one, a guessed nugget would smooth a deterministic
+    /// objective's optimum away (see `run::summary`).
+    pub fn best_predicted(&self) -> Option<BestPredicted> {
+        let n = self.optimizer.evaluations();
+        if let Some((m, p)) = self.predicted.borrow().as_ref() {
+            if *m == n {
+                return p.clone();
+            }
+        }
+        let measured = self.optimizer.trials().iter().any(|t| t.y_var.is_some());
+        let p = measured
+            .then(|| crate::run::recommend::best_predicted(&self.optimizer))
+            .flatten();
+        *self.predicted.borrow_mut() = Some((n, p.clone()));
+        p
     }
 
     /// The surrogate behind the latest proposal: the strategy's settings and the theta it
@@ -601,6 +714,7 @@ impl Server {
             "budget": budget,
             "phase": self.optimizer.phase().name(),
             "model": self.model(),
+            "best_predicted": self.best_predicted(),
         })
     }
 
@@ -663,8 +777,7 @@ impl Server {
         let cfg = self.optimizer.config();
         Summary {
             best: self.best_point(),
-            // A session tells single values with no measured noise (see run::summary).
-            best_predicted: None,
+            best_predicted: self.best_predicted(),
             evaluations: self.optimizer.evaluations(),
             failures: self.optimizer.failures(),
             budget: cfg.budget,

@@ -222,8 +222,19 @@ pub fn build_factory(
     match choice {
         EvaluatorChoice::Builtin(name) => {
             let mut dim = None;
+            let mut noise_sd = 0.0;
             for (k, v) in options {
                 match k.as_str() {
+                    "noise_sd" => {
+                        noise_sd = v
+                            .as_f64()
+                            .filter(|s| s.is_finite() && *s >= 0.0)
+                            .ok_or_else(|| {
+                                usage(format!(
+                                    "builtin option noise_sd = {v}: expected a number ≥ 0"
+                                ))
+                            })?
+                    }
                     "dim" => {
                         dim = Some(v.as_u64().filter(|d| *d >= 1).ok_or_else(|| {
                             usage(format!(
@@ -232,16 +243,18 @@ pub fn build_factory(
                         })? as usize)
                     }
                     other => {
-                        let hint = krigopt_evaluators::suggest::nearest(other, &["dim"])
-                            .map_or(String::new(), |k| format!("did you mean '{k}'? "));
+                        let hint =
+                            krigopt_evaluators::suggest::nearest(other, &["dim", "noise_sd"])
+                                .map_or(String::new(), |k| format!("did you mean '{k}'? "));
                         return Err(usage(format!(
-                            "builtin {name}: unknown option '{other}' ({hint}known options: dim)"
+                            "builtin {name}: unknown option '{other}' ({hint}known options: \
+                             dim, noise_sd)"
                         )));
                     }
                 }
             }
             let f = builtin(name, dim).map_err(|e| usage(format!("--builtin {name}: {e}")))?;
-            Ok(Box::new(f))
+            Ok(Box::new(f.with_noise(noise_sd)))
         }
         EvaluatorChoice::Plugin(spec) => {
             if timeout.is_some() {

@@ -57,6 +57,10 @@ pub struct KrigingTable {
     /// The strategies' theta search (`boxmin`, `bfgs`); unset: the preset's.
     #[serde(default, deserialize_with = "opt_named")]
     pub optimizer: Option<Optimizer>,
+    /// The strategies' noise model (`dace`, a number, `fit`, `replicates`); unset: the
+    /// preset's.
+    #[serde(default, deserialize_with = "super::nugget::opt_nugget")]
+    pub nugget: Option<super::nugget::NuggetMode>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -115,6 +119,7 @@ const KRIGING_KEYS: &[&str] = &[
     "theta_refit_growth",
     "alternative_correlations",
     "optimizer",
+    "nugget",
 ];
 const RUN_KEYS: &[&str] = &[
     "plugin",

@@ -6,6 +6,7 @@
 pub mod evaluator;
 pub mod file;
 pub mod names;
+pub mod nugget;
 pub mod problem;
 pub mod search;
 pub mod stop;

@@ -5,6 +5,7 @@
 
 use super::file::FileConfig;
 use super::names::{Named, Preset, StrategyKind};
+use super::nugget::NuggetMode;
 use super::SettingsError;
 use crate::design::Design;
 use crate::kriging::{Correlation, Optimizer, Regression};
@@ -29,6 +30,8 @@ pub struct SearchOverrides {
     pub alternative_correlations: Option<Vec<Correlation>>,
     /// The strategies' theta search (unset: the preset's).
     pub optimizer: Option<Optimizer>,
+    /// The strategies' noise model (unset: the preset's).
+    pub nugget: Option<NuggetMode>,
     pub initial: Option<usize>,
     pub budget: Option<usize>,
     pub design: Option<Design>,
@@ -51,6 +54,7 @@ impl SearchOverrides {
             theta_refit_growth: k.theta_refit_growth,
             alternative_correlations: k.alternative_correlations.clone(),
             optimizer: k.optimizer,
+            nugget: k.nugget,
             initial: s.initial,
             budget: s.budget,
             design: s.design,
@@ -72,6 +76,7 @@ impl SearchOverrides {
                 .alternative_correlations
                 .or(other.alternative_correlations),
             optimizer: self.optimizer.or(other.optimizer),
+            nugget: self.nugget.or(other.nugget),
             initial: self.initial.or(other.initial),
             budget: self.budget.or(other.budget),
             design: self.design.or(other.design),
@@ -105,6 +110,7 @@ impl SearchOverrides {
                 None => default_alternatives(preset),
             },
             optimizer: self.optimizer,
+            nugget: self.nugget,
             // An evaluator's default design shrinks when the budget cannot afford it.
             initial: self
                 .initial
@@ -143,6 +149,8 @@ pub struct SearchSettings {
     /// The theta search; `None`: the preset's (and not written to `config.toml`, so a folder's
     /// settings stay what the user chose).
     pub optimizer: Option<Optimizer>,
+    /// The noise model; `None`: the preset's (not written to `config.toml`).
+    pub nugget: Option<NuggetMode>,
     pub initial: usize,
     pub budget: usize,
     pub design: Design,
@@ -165,6 +173,11 @@ impl SearchSettings {
         });
         if let Some(o) = self.optimizer {
             kriging["optimizer"] = json!(o.canonical());
+        }
+        match self.nugget {
+            Some(NuggetMode::Value(v)) => kriging["nugget"] = json!(v),
+            Some(m) => kriging["nugget"] = json!(m.canonical()),
+            None => {}
         }
         (
             json!({
@@ -204,6 +217,10 @@ impl SearchSettings {
             alternative_correlations: self.alternative_correlations.clone(),
             optimizer: self.optimizer.unwrap_or(candidate.surrogate.optimizer),
             ..candidate.surrogate.clone()
+        };
+        let surrogate = match self.nugget {
+            Some(mode) => mode.apply(surrogate),
+            None => surrogate,
         };
         let strategy = match self.strategy {
             StrategyKind::Candidate => StrategyConfig::Candidate(CandidateSettings {
@@ -359,6 +376,63 @@ mod tests {
         let mut old = strategy;
         old["preset"] = json!("paper");
         assert_eq!(read(old), s);
+    }
+
+    /// `[kriging] nugget` (a name or a number) and the flag set the strategies' noise model,
+    /// the flag over the key; unset, the preset's stays (the default's fitted jitter without
+    /// replicate noise, the paper's DACE nugget); `config.toml` records it and reads it back.
+    #[test]
+    fn the_nugget_key_sets_the_noise_model() {
+        use crate::kriging::Nugget;
+        let surrogate = |flag: Option<NuggetMode>, key: Option<Value>, preset: Option<Preset>| {
+            let mut doc = json!({"kriging": {}});
+            if let Some(k) = key {
+                doc["kriging"]["nugget"] = k;
+            }
+            let file = FileConfig::from_value(std::path::Path::new("c.toml"), &doc)
+                .map_err(|e| e.to_string())?;
+            let settings = SearchOverrides {
+                nugget: flag,
+                preset,
+                ..SearchOverrides::default()
+            }
+            .or(SearchOverrides::from_file(&file))
+            .resolve(3, &RunDefaults::default())
+            .map_err(|e| e.to_string())?;
+            match settings.optimizer_config().map(|c| c.strategy) {
+                Ok(StrategyConfig::Candidate(c)) => Ok((c.surrogate, settings)),
+                _ => Err("not a candidate strategy".to_string()),
+            }
+        };
+        let (s, _) = surrogate(None, None, None).unwrap();
+        assert_eq!(s.nugget, SurrogateSettings::default().nugget);
+        assert!(!s.replicate_noise);
+        let (s, _) = surrogate(None, None, Some(Preset::RegisShoemaker)).unwrap();
+        assert_eq!(s.nugget, Nugget::Dace);
+        let (s, settings) = surrogate(None, Some(json!("replicates")), None).unwrap();
+        assert!(s.replicate_noise && matches!(s.nugget, Nugget::Fitted { scan: true, .. }));
+        let (_, kriging) = settings.tables();
+        assert_eq!(kriging["nugget"], "replicates");
+        let (s, settings) = surrogate(None, Some(json!(1e-4)), None).unwrap();
+        assert_eq!(s.nugget, Nugget::Fixed { value: 1e-4 });
+        let (_, kriging) = settings.tables();
+        assert_eq!(kriging["nugget"], 1e-4);
+        // The recorded table reads back to the same settings.
+        let doc = json!({"kriging": kriging});
+        let file = FileConfig::from_value(std::path::Path::new("config.toml"), &doc).unwrap();
+        assert_eq!(
+            SearchOverrides::from_file(&file).nugget,
+            Some(NuggetMode::Value(1e-4))
+        );
+        let (s, _) = surrogate(Some(NuggetMode::Dace), Some(json!("fit")), None).unwrap();
+        assert_eq!(s.nugget, Nugget::Dace, "the flag wins");
+        let e = surrogate(None, Some(json!("replicate")), None).unwrap_err();
+        assert!(
+            e.contains("[kriging] nugget") && e.contains("replicate"),
+            "{e}"
+        );
+        let e = surrogate(None, Some(json!(-1.0)), None).unwrap_err();
+        assert!(e.contains("[kriging] nugget"), "{e}");
     }
 
     /// `[kriging] optimizer` sets the strategies' theta search; unset, the preset decides

@@ -350,7 +350,12 @@ impl Candidate {
         rng: &mut ChaCha8Rng,
     ) -> Vec<(Vec<f64>, serde_json::Value)> {
         let d = self.dim;
-        let (mut xs, mut ys, best) = cycle_data(ctx.evaluated, self.cycle_start);
+        let CycleData {
+            mut xs,
+            mut ys,
+            vars,
+            best,
+        } = cycle_data(ctx.evaluated, self.cycle_start);
         // Every known point repels candidates: evaluated (any cycle, failed too) and pending.
         let mut avoid: Vec<Vec<f64>> = ctx.evaluated.iter().map(|e| e.x.clone()).collect();
         avoid.extend(ctx.pending.iter().cloned());
@@ -361,7 +366,7 @@ impl Candidate {
         let fitted = self
             .settings
             .surrogate
-            .fit_with_memory(&xs, &ys, seed, &mut self.theta_memory)
+            .fit_with_memory_and_noise(&xs, &ys, Some(&vars), seed, &mut self.theta_memory)
             .ok()
             .flatten();
         let mut model = match fitted {
@@ -497,23 +502,37 @@ impl Candidate {
 }
 
 /// Successful trials of the cycle starting at `cycle_start`, and the cycle's best point.
-fn cycle_data(
-    evaluated: &[Evaluated],
-    cycle_start: u64,
-) -> (Vec<Vec<f64>>, Vec<f64>, Option<Vec<f64>>) {
+/// The current cycle's successful trials: points, values, measured noise variances (0 where
+/// none was measured) and the best point.
+struct CycleData {
+    xs: Vec<Vec<f64>>,
+    ys: Vec<f64>,
+    vars: Vec<f64>,
+    best: Option<Vec<f64>>,
+}
+
+fn cycle_data(evaluated: &[Evaluated], cycle_start: u64) -> CycleData {
     let mut xs = Vec::new();
     let mut ys = Vec::new();
+    let mut vars = Vec::new();
     let mut best: Option<(f64, Vec<f64>)> = None;
     for e in evaluated.iter().filter(|e| e.trial >= cycle_start) {
         if let Some(y) = e.y {
             xs.push(e.x.clone());
             ys.push(y);
+            // A value without a measured variance is taken as exact (the nugget its floor).
+            vars.push(e.y_var.unwrap_or(0.0));
             if best.as_ref().is_none_or(|(b, _)| y < *b) {
                 best = Some((y, e.x.clone()));
             }
         }
     }
-    (xs, ys, best.map(|b| b.1))
+    CycleData {
+        xs,
+        ys,
+        vars,
+        best: best.map(|b| b.1),
+    }
 }
 
 /// The candidate minimising `w·V + (1−w)·D` among those not too close to a known point.

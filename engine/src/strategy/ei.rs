@@ -115,10 +115,12 @@ impl ExpectedImprovement {
         let d = self.dim;
         let mut xs = Vec::new();
         let mut ys = Vec::new();
+        let mut vars = Vec::new();
         for e in ctx.evaluated {
             if let Some(y) = e.y {
                 xs.push(e.x.clone());
                 ys.push(y);
+                vars.push(e.y_var.unwrap_or(0.0));
             }
         }
         let mut avoid: Vec<Vec<f64>> = ctx.evaluated.iter().map(|e| e.x.clone()).collect();
@@ -137,7 +139,12 @@ impl ExpectedImprovement {
             .into_iter()
             .fold(f64::INFINITY, f64::min);
         let seed = rng.random::<u64>();
-        let mut model = self.settings.surrogate.fit(&xs, &ys, seed).ok().flatten();
+        let mut model = self
+            .settings
+            .surrogate
+            .fit_with_noise(&xs, &ys, Some(&vars), seed)
+            .ok()
+            .flatten();
         if let Some(base) = &model {
             if !ctx.pending.is_empty() {
                 for p in ctx.pending {

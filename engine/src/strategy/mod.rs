@@ -21,6 +21,10 @@ pub struct Evaluated {
     pub x: Vec<f64>,
     /// The objective, or `None` for a failed trial (which still repels new points).
     pub y: Option<f64>,
+    /// The value's measured noise variance (replicates), when known: the surrogate puts it on
+    /// its diagonal under the nugget mode `replicates`.
+    #[serde(default)]
+    pub y_var: Option<f64>,
 }
 
 /// What a strategy may look at when it proposes points.

@@ -113,6 +113,12 @@ pub struct SurrogateSettings {
     /// The gradient search's local searches from screened starts (besides the warm start).
     #[serde(default = "default_gradient_local_searches")]
     pub gradient_local_searches: usize,
+    /// Nugget mode `replicates` (Bouhlel et al. 2019's heteroscedastic kriging, SMT's
+    /// `use_het_noise`): each value's measured noise variance (its replicates' variance over
+    /// their count, [`crate::strategy::Evaluated::y_var`]) goes onto R's diagonal, normalised
+    /// like y, with `nugget` (then a fitted one) as its floor. Off: the variances are ignored.
+    #[serde(default)]
+    pub replicate_noise: bool,
 }
 
 fn boxmin() -> Optimizer {
@@ -165,6 +171,7 @@ impl Default for SurrogateSettings {
             alternative_correlations: vec![Correlation::Matern52],
             optimizer: DEFAULT_OPTIMIZER,
             gradient_local_searches: 1,
+            replicate_noise: false,
         }
     }
 }
@@ -189,6 +196,10 @@ pub struct Surrogate {
     pub n_obs: usize,
     /// Whether theta was searched for this model (false: refitted at a remembered theta).
     pub searched: bool,
+    /// The noise variances the model was fitted with, one per row given to the fit (before
+    /// duplicate sites were merged), when it was fitted with them: a believer refit
+    /// ([`SurrogateSettings::refit_with`]) keeps them for those rows, its own points exact.
+    pub y_var: Option<Vec<f64>>,
 }
 
 impl Surrogate {
@@ -213,9 +224,9 @@ impl SurrogateSettings {
     /// singular, and the fit would fail for the rest of the run). None when fewer distinct
     /// sites remain than the regression needs.
     ///
-    /// `y_var`, when given, is each value's noise variance (for a mean of k replicates: their
-    /// variance over k) in y's units; it goes onto the diagonal of R ([`TrainingSet::
-    /// with_noise_variance`]) with the nugget as its floor. A merged site gets the variance of
+    /// `y_var`, when given and `replicate_noise` is on, is each value's noise variance (for a
+    /// mean of k replicates: their variance over k) in y's units; it goes onto the diagonal of
+    /// R ([`TrainingSet::with_noise_variance`]) with the nugget as its floor. A merged site gets the variance of
     /// the mean of its values, Σ var / k². Under the log transform the variances are not
     /// transformed (the transform's slope is not known to them), so they are left out there.
     fn training_set(
@@ -232,7 +243,7 @@ impl SurrogateSettings {
         }
         let data = TrainingSet::new(&flat, &ym, dim)?;
         match y_var {
-            Some(v) if self.y_transform != YTransform::Log => {
+            Some(v) if self.replicate_noise && self.y_transform != YTransform::Log => {
                 let (_, merged, _) = merge_duplicate_sites(x, v);
                 // merge_duplicate_sites averages: Σv/k, and the mean's variance is Σv/k².
                 let var: Vec<f64> = merged
@@ -264,14 +275,27 @@ impl SurrogateSettings {
         y: &[f64],
         seed: u64,
     ) -> Result<Option<Surrogate>, KrigingError> {
+        self.fit_with_noise(x, y, None, seed)
+    }
+
+    /// [`fit`](Self::fit) with each value's noise variance (used under `replicate_noise`).
+    pub fn fit_with_noise(
+        &self,
+        x: &[Vec<f64>],
+        y: &[f64],
+        y_var: Option<&[f64]>,
+        seed: u64,
+    ) -> Result<Option<Surrogate>, KrigingError> {
         let dim = match x.first() {
             Some(r) => r.len(),
             None => return Ok(None),
         };
-        let Some(data) = self.training_set(x, y, None, dim)? else {
+        let Some(data) = self.training_set(x, y, y_var, dim)? else {
             return Ok(None);
         };
-        self.fit_families(&data, seed, None)
+        Ok(self
+            .fit_families(&data, seed, None)?
+            .map(|s| self.with_noise_of(s, y_var)))
     }
 
     /// The theta search of `correlation` and each of `alternative_correlations` on `data`, the
@@ -354,6 +378,7 @@ impl SurrogateSettings {
             n_obs: data.n,
             searched: true,
             model,
+            y_var: None,
         })
     }
 
@@ -410,7 +435,9 @@ impl SurrogateSettings {
             None => return Ok(None),
         };
         let fitted = match self.training_set(x, y, y_var, dim)? {
-            Some(data) => self.fit_families(&data, seed, memory.as_ref())?,
+            Some(data) => self
+                .fit_families(&data, seed, memory.as_ref())?
+                .map(|s| self.with_noise_of(s, y_var)),
             None => None,
         };
         if let Some(s) = &fitted {
@@ -442,16 +469,30 @@ impl SurrogateSettings {
         let mut spec = self.spec_with(memory.correlation);
         spec.nugget = fixed_nugget(memory.nugget);
         let (model, report) = fit(&data, &spec, &ThetaChoice::Fixed(memory.theta.clone()))?;
-        Ok(Some(Surrogate {
-            theta: report.theta,
-            psi: report.psi,
-            n_obs: x.len(),
-            searched: false,
-            model,
-        }))
+        Ok(Some(self.with_noise_of(
+            Surrogate {
+                theta: report.theta,
+                psi: report.psi,
+                n_obs: x.len(),
+                searched: false,
+                model,
+                y_var: None,
+            },
+            y_var,
+        )))
     }
 
-    /// The same model refitted at fixed theta with extra (believer) observations.
+    /// `s` remembering the variances it was fitted with (when they were used).
+    fn with_noise_of(&self, mut s: Surrogate, y_var: Option<&[f64]>) -> Surrogate {
+        s.y_var = y_var
+            .filter(|_| self.replicate_noise && self.y_transform != YTransform::Log)
+            .map(<[f64]>::to_vec);
+        s
+    }
+
+    /// The same model refitted at fixed theta with extra (believer) observations: `x` and `y`
+    /// are the base model's rows followed by the new points. The base's noise variances stay
+    /// with its rows; the new points are exact (the nugget their floor).
     pub fn refit_with(
         &self,
         base: &Surrogate,
@@ -459,12 +500,17 @@ impl SurrogateSettings {
         y: &[f64],
     ) -> Result<Surrogate, KrigingError> {
         let dim = base.model.dim;
-        let data = self
-            .training_set(x, y, None, dim)?
-            .ok_or(KrigingError::TooFewSites {
-                n: x.len(),
-                needed: self.regression.n_terms(dim).max(2),
-            })?;
+        let y_var: Option<Vec<f64>> = base.y_var.as_ref().map(|v| {
+            let mut v = v.clone();
+            v.resize(x.len(), 0.0);
+            v
+        });
+        let data =
+            self.training_set(x, y, y_var.as_deref(), dim)?
+                .ok_or(KrigingError::TooFewSites {
+                    n: x.len(),
+                    needed: self.regression.n_terms(dim).max(2),
+                })?;
         let mut spec = self.spec_with(base.model.correlation);
         spec.nugget = fixed_nugget(base.model.nugget);
         let (model, report) = fit(&data, &spec, &ThetaChoice::Fixed(base.theta.clone()))?;
@@ -474,6 +520,7 @@ impl SurrogateSettings {
             n_obs: x.len(),
             searched: base.searched,
             model,
+            y_var,
         })
     }
 }
@@ -659,6 +706,70 @@ mod tests {
         assert_eq!(YTransform::None.apply(&y), y.to_vec());
     }
 
+    /// A believer refit (pending points added at the model's own prediction, same theta) keeps
+    /// the base model's noise variances on its rows: the mean at the noisy sites stays the
+    /// smoothed one instead of snapping back to the noisy values; without `replicate_noise`
+    /// the variances are ignored and the model interpolates.
+    #[test]
+    fn a_believer_refit_keeps_the_noise_of_the_observed_rows() {
+        let x: Vec<Vec<f64>> = (0..30)
+            .map(|i| {
+                let t = i as f64;
+                vec![(t * 0.618_034) % 1.0, (t * 0.414_214 + 0.05) % 1.0]
+            })
+            .collect();
+        let y: Vec<f64> = x
+            .iter()
+            .enumerate()
+            .map(|(i, r)| (3.0 * r[0]).sin() + r[1] + if i % 2 == 0 { 0.2 } else { -0.2 })
+            .collect();
+        let var = vec![0.04; 30];
+        let settings = SurrogateSettings {
+            y_transform: YTransform::None,
+            alternative_correlations: Vec::new(),
+            replicate_noise: true,
+            ..SurrogateSettings::default()
+        };
+        let base = settings
+            .fit_with_noise(&x, &y, Some(&var), 1)
+            .unwrap()
+            .unwrap();
+        let at_sites = base.mean_at(&x);
+        let gap = |a: &[f64]| a.iter().zip(&y).map(|(p, q)| (p - q).abs()).sum::<f64>() / 30.0;
+        assert!(
+            gap(&at_sites) > 0.1,
+            "the base model smooths: {}",
+            gap(&at_sites)
+        );
+        let pending = vec![0.33, 0.77];
+        let mut bx = x.clone();
+        bx.push(pending.clone());
+        let mut by = y.clone();
+        by.push(base.model.predict(&pending));
+        let refit = settings.refit_with(&base, &bx, &by).unwrap();
+        let after = refit.mean_at(&x);
+        let moved = after
+            .iter()
+            .zip(&at_sites)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            moved < 0.02,
+            "the believer moved the smoothed means by {moved}"
+        );
+        let off = SurrogateSettings {
+            replicate_noise: false,
+            ..settings
+        };
+        let plain = off.fit_with_noise(&x, &y, Some(&var), 1).unwrap().unwrap();
+        assert!(plain.y_var.is_none());
+        assert!(
+            gap(&plain.mean_at(&x)) < 1e-3,
+            "{}",
+            gap(&plain.mean_at(&x))
+        );
+    }
+
     /// Values with their noise variances (means of replicates): the model smooths them, and
     /// `mean_at` at the evaluated points is nearer the truth than the values; without the
     /// variances it returns the values (interpolation, to the default jitter).
@@ -679,6 +790,7 @@ mod tests {
         let settings = SurrogateSettings {
             y_transform: YTransform::None,
             alternative_correlations: Vec::new(),
+            replicate_noise: true,
             ..SurrogateSettings::default()
         };
         let rmse = |a: &[f64], b: &[f64]| {

@@ -7,6 +7,7 @@ use krigopt::kriging::{Correlation, Regression};
 use krigopt::optimizer::{Direction, Stall};
 use krigopt::settings::evaluator::EvaluatorOverrides;
 use krigopt::settings::names::{Preset, StrategyKind};
+use krigopt::settings::nugget::NuggetMode;
 use krigopt::settings::search::SearchOverrides;
 use krigopt::settings::stop::StopOverrides;
 use krigopt::strategy::surrogate::YTransform;
@@ -37,6 +38,12 @@ pub struct StrategyArgs {
     /// between, kriging is refitted at the last theta. 0 searches at every step [default: 0.1].
     #[arg(long)]
     pub theta_refit_growth: Option<f64>,
+    /// The surrogate's noise model (`[kriging] nugget`): dace (interpolation), a number (a
+    /// fixed nugget), fit (one noise level fitted with theta) or replicates (each trial's
+    /// replicate variance over its count on the diagonal, the fitted nugget its floor)
+    /// [default: the preset's: a small fitted jitter; regis-shoemaker: dace].
+    #[arg(long)]
+    pub nugget: Option<NuggetMode>,
     /// Points of the initial design [default: the evaluator's run_defaults, else 2(d+1)].
     #[arg(long)]
     pub initial: Option<usize>,
@@ -65,6 +72,7 @@ impl StrategyArgs {
             theta_refit_growth: self.theta_refit_growth,
             alternative_correlations: None,
             optimizer: None,
+            nugget: self.nugget,
             initial: self.initial,
             budget: self.budget,
             design: self.design,

@@ -53,7 +53,7 @@ pub struct RunArgs {
         conflicts_with_all = [
             "plugin", "exec", "exec_oneshot", "builtin", "config", "out", "sets", "eval_timeout",
             "isolate", "strategy", "correlation", "preset", "regression", "y_transform",
-            "theta_refit_growth", "initial", "design", "seed", "repeats", "batch",
+            "theta_refit_growth", "nugget", "initial", "design", "seed", "repeats", "batch",
             "warm_start", "async_dispatch", "max_consecutive_failures", "maximize",
         ]
     )]
