@@ -67,11 +67,40 @@ pub struct ResultRecord {
     pub diagnostics: serde_json::Value,
 }
 
+/// One evaluation of the recommended trial with a fresh seed (`[run] reevaluate_best`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReevaluationRecord {
+    pub trial: u64,
+    /// Which of the K re-evaluations (0-based): a resume skips the indices it finds.
+    pub index: usize,
+    pub seed: u64,
+    /// "ok" or "failed".
+    pub status: String,
+    pub y: Option<f64>,
+    #[serde(default)]
+    pub outputs: BTreeMap<String, f64>,
+    pub message: Option<String>,
+    pub wall_time: f64,
+}
+
+/// The recommendation when a run (or session) ends: the best observed trial and, where the
+/// noise was measured, `best_predicted` (as in `summary.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RecommendationRecord {
+    /// Results told so far.
+    pub evaluations: usize,
+    pub best_observed: Option<u64>,
+    pub best_observed_y: Option<f64>,
+    pub best_predicted: Option<crate::run::recommend::BestPredicted>,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase")]
 pub enum Record {
     Replicate(ReplicateRecord),
     Result(ResultRecord),
+    Reevaluation(ReevaluationRecord),
+    Recommendation(RecommendationRecord),
 }
 
 #[derive(Debug, thiserror::Error)]

@@ -129,6 +129,7 @@ fn run_once(native: bool, tag: &str) -> (Vec<Record>, Vec<usize>) {
         workers: 2,
         out_dir: out.clone(),
         log_dir: None,
+        reevaluate_best: 0,
     };
     run::run(&mut state, &factory, &opts, &Quiet).unwrap();
     let (records, _) = journal::read_noting_skipped(&out.join(run::JOURNAL_FILE)).unwrap();
@@ -166,6 +167,7 @@ fn essence(records: &[Record]) -> Vec<String> {
                 r.y_std.map(f64::to_bits),
                 r.message
             ),
+            other => format!("{other:?}"),
         })
         .collect();
     v.sort();

@@ -1006,4 +1006,7 @@ fn a_tell_carries_its_noise_and_best_predicted_sees_through_a_lucky_draw() {
     let summary: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["best_predicted"]["trial"], p["trial"], "{summary}");
+    let last: Value = serde_json::from_str(journal.lines().last().unwrap()).unwrap();
+    assert_eq!(last["kind"], "recommendation", "{last}");
+    assert_eq!(last["best_predicted"], *p, "{last}");
 }

@@ -38,7 +38,10 @@ use super::summary::{best_y, summary, Summary};
 use super::trial::{Combined, ReplicateOutcome};
 use super::trials_csv::TrialsCsv;
 use crate::checkpoint::{self, CheckpointError};
-use crate::journal::{Journal, JournalError, Record, ReplicateRecord, ResultRecord};
+use crate::journal::{
+    Journal, JournalError, RecommendationRecord, Record, ReevaluationRecord, ReplicateRecord,
+    ResultRecord,
+};
 use crate::optimizer::{replicate_seed, Asked, Optimizer, Origin, Outcome, Phase, Status};
 use crate::params::Params;
 use crate::progress::{Progress, Snapshot, Waiting};
@@ -57,6 +60,9 @@ pub struct RunOptions {
     pub out_dir: PathBuf,
     /// Where exec workers' stderr goes, named in failure messages.
     pub log_dir: Option<PathBuf>,
+    /// At the end, evaluate the recommended trial again with this many fresh seeds
+    /// ([`super::reevaluate`]; 0: not).
+    pub reevaluate_best: usize,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -252,7 +258,7 @@ pub fn run(
         started,
     };
 
-    std::thread::scope(|scope| -> Result<Summary, RunError> {
+    let finished = std::thread::scope(|scope| -> Result<Summary, RunError> {
         // Owned by this closure, so every way out of it closes the job channel and lets the
         // workers finish (the scope joins them).
         let job_tx = job_tx;
@@ -423,7 +429,57 @@ pub fn run(
         progress.finish(&snapshot(&state.optimizer, &inflight));
         let records = result_records(&journal_path)?;
         Ok(summary(state, started, &opts.out_dir, problem, &records))
-    })
+    })?;
+    finish(state, factory, opts, &mut journal, finished, workers)
+}
+
+/// What follows the last trial: the recommendation goes into the journal (when the model
+/// gives one), and `[run] reevaluate_best` evaluates it again once the run has stopped.
+fn finish(
+    state: &RunState,
+    factory: &dyn EvaluatorFactory,
+    opts: &RunOptions,
+    journal: &mut Journal,
+    mut summary: Summary,
+    workers: usize,
+) -> Result<Summary, RunError> {
+    let opt = &state.optimizer;
+    if summary.best_predicted.is_some() {
+        journal.append(&[Record::Recommendation(RecommendationRecord {
+            evaluations: opt.evaluations(),
+            best_observed: summary.best.as_ref().map(|b| b.trial),
+            best_observed_y: summary.best.as_ref().map(|b| b.y),
+            best_predicted: summary.best_predicted.clone(),
+        })])?;
+    }
+    let stopped = summary.stop_reason.is_some() && opt.pending().is_empty();
+    if opts.reevaluate_best == 0 || !stopped {
+        return Ok(summary);
+    }
+    let target = match (&summary.best_predicted, &summary.best) {
+        (Some(p), _) => (p.trial, p.x.clone(), "best_predicted"),
+        (None, Some(b)) => (b.trial, b.x.clone(), "best_observed"),
+        (None, None) => return Ok(summary),
+    };
+    let done: Vec<ReevaluationRecord> =
+        crate::journal::read_noting_skipped(&opts.out_dir.join(JOURNAL_FILE))?
+            .0
+            .into_iter()
+            .filter_map(|r| match r {
+                Record::Reevaluation(r) => Some(r),
+                _ => None,
+            })
+            .collect();
+    summary.reevaluation = Some(super::reevaluate::reevaluate(
+        state,
+        factory,
+        journal,
+        &done,
+        (target.0, &target.1, target.2),
+        opts.reevaluate_best,
+        workers,
+    )?);
+    Ok(summary)
 }
 
 /// The journal's result records, in the order they were written.
@@ -433,7 +489,7 @@ pub fn result_records(path: &std::path::Path) -> Result<Vec<ResultRecord>, RunEr
         .into_iter()
         .filter_map(|r| match r {
             Record::Result(r) => Some(r),
-            Record::Replicate(_) => None,
+            _ => None,
         })
         .collect())
 }

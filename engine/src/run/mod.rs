@@ -8,6 +8,7 @@ pub mod driver;
 pub mod files;
 pub mod recommend;
 pub mod recovery;
+pub mod reevaluate;
 pub mod settings;
 pub mod setup;
 pub mod state;

@@ -39,6 +39,8 @@ pub struct RunSettings {
     pub cwd: Option<PathBuf>,
     /// When the run stops before its budget.
     pub stop: StopRules,
+    /// At the end, evaluate the recommended trial with this many fresh seeds (0: not).
+    pub reevaluate_best: usize,
 }
 
 /// The default of `max_consecutive_failures`: enough that a few bad points in a row (a region
@@ -77,6 +79,9 @@ impl RunSettings {
         run["max_consecutive_failures"] = json!(self.max_consecutive_failures);
         if let Some(c) = &self.cwd {
             run["cwd"] = json!(c.display().to_string());
+        }
+        if self.reevaluate_best > 0 {
+            run["reevaluate_best"] = json!(self.reevaluate_best);
         }
         for (k, v) in run_keys(&self.stop) {
             run[k] = v;

@@ -35,6 +35,9 @@ pub struct RunRequest {
     /// `--async`: dispatch as results arrive.
     pub async_dispatch: bool,
     pub max_consecutive_failures: Option<usize>,
+    /// `--reevaluate-best K`: at the end, evaluate the recommended trial with K fresh seeds.
+    /// Allowed with `resume` (it changes no proposal).
+    pub reevaluate_best: Option<usize>,
     /// Stopping rules; on resume they replace the folder's (they never change the proposals).
     pub stop: StopOverrides,
     /// Continue the run in this folder: only `workers`, and `search.budget` to extend the run,
@@ -231,6 +234,10 @@ fn prepare_in(
             .or(file.run.max_consecutive_failures)
             .unwrap_or(DEFAULT_MAX_CONSECUTIVE_FAILURES),
         cwd,
+        reevaluate_best: request
+            .reevaluate_best
+            .or(file.run.reevaluate_best)
+            .unwrap_or(0),
         stop: request
             .stop
             .clone()
@@ -262,7 +269,7 @@ fn prepare_in(
         if rules_changed {
             state.optimizer.set_stop_rules(settings.stop.clone());
         }
-        let mut rewrite = rules_changed;
+        let mut rewrite = rules_changed || request.reevaluate_best.is_some();
         if let Some(budget) = extend_to {
             let from = settings.search.budget;
             if budget < state.optimizer.used() {
@@ -353,6 +360,7 @@ fn prepare_in(
     TrialsCsv::new(&out, &names, &problem.outputs)
         .rewrite(&records)
         .map_err(|e| io_err(&out.join(TRIALS_FILE), e))?;
+    let reevaluate_best = settings.reevaluate_best;
     Ok(PreparedRun {
         state,
         factory,
@@ -361,6 +369,7 @@ fn prepare_in(
             workers: in_flight,
             out_dir: out.clone(),
             log_dir: Some(log_dir),
+            reevaluate_best,
         },
         out,
         notes,

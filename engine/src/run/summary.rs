@@ -20,6 +20,10 @@ pub struct Summary {
     /// the lowest draw. Only for a stochastic evaluator run with replicates (`--repeats` > 1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub best_predicted: Option<BestPredicted>,
+    /// `[run] reevaluate_best = K`: the recommended trial evaluated again with K fresh seeds
+    /// at the end ([`super::reevaluate`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reevaluation: Option<super::reevaluate::Reevaluation>,
     pub evaluations: usize,
     pub failures: usize,
     pub budget: Option<usize>,
@@ -143,6 +147,7 @@ pub fn summary(
         best_predicted: (problem.stochastic && state.repeats > 1)
             .then(|| super::recommend::best_predicted(opt))
             .flatten(),
+        reevaluation: None,
         evaluations: opt.evaluations(),
         failures: opt.failures(),
         budget: opt.config().budget,

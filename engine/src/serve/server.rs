@@ -778,6 +778,7 @@ impl Server {
         Summary {
             best: self.best_point(),
             best_predicted: self.best_predicted(),
+            reevaluation: None,
             evaluations: self.optimizer.evaluations(),
             failures: self.optimizer.failures(),
             budget: cfg.budget,
@@ -819,8 +820,24 @@ impl Server {
         line
     }
 
-    /// Writes `summary.json` to the output folder (if any); returns its path.
-    pub fn finish(&self) -> io::Result<Option<PathBuf>> {
+    /// Writes `summary.json` to the output folder (if any), and the recommendation to the
+    /// journal when there is a `best_predicted`; returns the summary's path.
+    pub fn finish(&mut self) -> io::Result<Option<PathBuf>> {
+        if let (Some(p), Some(j)) = (self.best_predicted(), &mut self.journal) {
+            let best = self.optimizer.best().and_then(|t| match t.status {
+                Status::Ok { y } => Some((t.id, y)),
+                _ => None,
+            });
+            j.append(&[Record::Recommendation(
+                crate::journal::RecommendationRecord {
+                    evaluations: self.optimizer.evaluations(),
+                    best_observed: best.map(|b| b.0),
+                    best_observed_y: best.map(|b| b.1),
+                    best_predicted: Some(p),
+                },
+            )])
+            .map_err(io::Error::other)?;
+        }
         match &self.out_dir {
             None => Ok(None),
             Some(d) => {

@@ -80,6 +80,8 @@ pub struct RunTable {
     #[serde(rename = "async")]
     pub async_dispatch: Option<bool>,
     pub max_consecutive_failures: Option<usize>,
+    /// At the end, evaluate the recommended trial with this many fresh seeds.
+    pub reevaluate_best: Option<usize>,
     /// The folder the run was started from: external commands run there, so a resume works
     /// from anywhere.
     pub cwd: Option<String>,
@@ -135,6 +137,7 @@ const RUN_KEYS: &[&str] = &[
     "warm_start",
     "async",
     "max_consecutive_failures",
+    "reevaluate_best",
     "cwd",
     "target",
     "max_wall_time",

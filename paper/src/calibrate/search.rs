@@ -304,6 +304,7 @@ pub fn search(spec: &SearchSpec, dir: &Path) -> Result<SearchResult, ReproduceEr
         workers: 1,
         out_dir: dir.to_path_buf(),
         log_dir: None,
+        reevaluate_best: 0,
     };
     let progress = Lines {
         last: Mutex::new(before),

@@ -40,6 +40,11 @@ pub struct RunArgs {
     /// stops [default: 5].
     #[arg(long, value_name = "N")]
     pub max_consecutive_failures: Option<usize>,
+    /// At the end, evaluate the recommended trial (best_predicted where there is one, else
+    /// the best observed) with K fresh seeds; summary.json records their mean, std and seeds
+    /// (`[run] reevaluate_best`). May be given with --resume.
+    #[arg(long, value_name = "K")]
+    pub reevaluate_best: Option<usize>,
     /// Output folder [default: runs/<timestamp>].
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -86,6 +91,7 @@ impl RunArgs {
             warm_start: self.warm_start.clone(),
             async_dispatch: self.async_dispatch,
             max_consecutive_failures: self.max_consecutive_failures,
+            reevaluate_best: self.reevaluate_best,
             stop: self.stop.overrides(),
             resume: self.resume.clone(),
         }
