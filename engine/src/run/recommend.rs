@@ -75,10 +75,16 @@ pub fn best_predicted(opt: &Optimizer) -> Option<BestPredicted> {
         .ok()
         .flatten()?;
     let means = fitted.mean_at(&xs);
+    // Only trials whose value the capping kept: a capped value is the median, not the trial's
+    // own, so the mean there says nothing about the trial (measured on the microgrid: a trial
+    // whose replicates were half unstable, observed J 0.80, capped, with a huge replicate
+    // variance the model discounted, was predicted at 0.0008 from its neighbours and
+    // recommended; its 100 fresh evaluations averaged 0.65).
+    let capped = YTransform::MedianCap.apply(&ys);
     let (k, m) = means
         .iter()
         .enumerate()
-        .filter(|(_, m)| m.is_finite())
+        .filter(|&(i, m)| m.is_finite() && capped[i] == ys[i])
         .min_by(|a, b| a.1.total_cmp(b.1))?;
     let (t, y) = ok[k];
     let names: Vec<&str> = opt.space().dims().iter().map(|d| d.name.as_str()).collect();
@@ -142,6 +148,29 @@ mod tests {
             (p.y_predicted - (p.x[0] - 0.5).powi(2)).abs() < 0.05,
             "{p:?}"
         );
+    }
+
+    /// A trial above the median (capped) is never recommended, however low the model's mean
+    /// there: its observation is the cap, not its own. Here one trial near the optimum is
+    /// told a terrible value with a huge variance (half its replicates diverged): the model
+    /// discounts it and predicts it from its neighbours, lower than any other point, but the
+    /// recommendation is a trial whose own value the model saw.
+    #[test]
+    fn a_capped_trial_is_not_recommended() {
+        let mut opt = optimizer();
+        for i in 0..=20 {
+            let x = i as f64 / 20.0;
+            let (y, var) = if i == 10 {
+                (1e3, 1e6)
+            } else {
+                ((x - 0.52).powi(2), 1e-4)
+            };
+            opt.tell_new_with_variance(&[x], Outcome::Value(y), Some(var))
+                .unwrap();
+        }
+        let p = best_predicted(&opt).unwrap();
+        assert_ne!(p.x, vec![0.5], "{p:?}");
+        assert!(p.y_observed < 1.0, "{p:?}");
     }
 
     /// Without noise the model interpolates, and the recommendation is the best observation.
