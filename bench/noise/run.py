@@ -106,7 +106,7 @@ def branin(a):
 
 def fmt(v):
     q = statistics.quantiles(v, n=4) if len(v) > 1 else [v[0]] * 3
-    return f"{statistics.median(v):.4f} [{q[0]:.4f}, {q[2]:.4f}]"
+    return f"{statistics.median(v):.4g} [{q[0]:.4g}, {q[2]:.4g}]"
 
 
 def microgrid(a):
@@ -114,6 +114,8 @@ def microgrid(a):
         "repeats 3, budget 500, --nugget replicates":
             ["--repeats", "3", "--budget", "500", "--nugget", "replicates"],
         "repeats 10, budget 150 (default noise model)": ["--repeats", "10", "--budget", "150"],
+        "repeats 10, budget 150, --nugget replicates":
+            ["--repeats", "10", "--budget", "150", "--nugget", "replicates"],
     }
     until = None
     if a.until:
@@ -126,7 +128,8 @@ def microgrid(a):
             print(f"stopped at --until {a.until} before seed {seed}", file=sys.stderr)
             break
         for k, extra in sides.items():
-            tag = "r3b500" if "500" in k else "r10b150"
+            tag = ("r3b500" if "500" in k else "r10b150") + ("-rep" if "10," in k and
+                                                             "replicates" in k else "")
             out = os.path.join(RUNS, f"microgrid-{tag}-seed{seed}")
             s, wall = run(["--plugin", "microgrid", "--workers", "2", "--seed", str(seed),
                            "--reevaluate-best", "100", *extra], out)
@@ -140,17 +143,22 @@ def microgrid(a):
     print(f"\nmicrogrid (FOPID, the plugin's defaults), 1500 simulations per run, --workers 2, "
           f"seeds {a.first_seed}-{a.first_seed + n - 1} ({n} runs per side)\n")
     print("| protocol | re-evaluated J of the recommendation (mean of 100 fresh seeds), median "
-          "[q1, q3] | best observed J, median | wall time per run, median |")
-    print("|---|---|---|---|")
+          "[q1, q3] | its mean over the runs | worst run | best observed J, median "
+          "| wall time per run, median |")
+    print("|---|---|---|---|---|---|")
     for k, v in res.items():
         v = v[:n]
-        print(f"| {k} | {fmt([r[1] for r in v])} | "
-              f"{statistics.median([r[3] for r in v]):.6g} | "
-              f"{statistics.median([r[4] for r in v]):.0f} s |")
+        j = [r[1] for r in v]
+        print(f"| {k} | {fmt(j)} | {statistics.mean(j):.4g} | {max(j):.4g} | "
+              f"{statistics.median([r[3] for r in v]):.4g} | "
+              f"{statistics.median([r[4] for r in v]):.1f} s |")
     if n:
-        a_, b_ = [[r[1] for r in v[:n]] for v in res.values()]
-        wins = sum(x < y for x, y in zip(a_, b_))
-        print(f"\nrepeats 3 / budget 500 better on {wins} of {n} seeds (paired by seed)")
+        cols = [[r[1] for r in v[:n]] for v in res.values()]
+        names = list(res)
+        for j in (1, 2):
+            wins = sum(x < y for x, y in zip(cols[0], cols[j]))
+            print(f"\n{names[0]}: lower re-evaluated J than {names[j]} on {wins} of {n} "
+                  f"seeds (paired by seed)")
 
 
 def main():

@@ -185,11 +185,18 @@ fn batched_replicates_give_the_same_run_as_single_calls() {
     // One batch call of 4 replicates per trial.
     assert_eq!(batched_calls, vec![4; 16]);
     let (a, b) = (essence(&single), essence(&batched));
+    let per_trial = single
+        .iter()
+        .filter(|r| matches!(r, Record::Replicate(_) | Record::Result(_)))
+        .count();
     assert_eq!(
-        a.len(),
+        per_trial,
         16 * 5,
         "4 replicate records and a result per trial"
     );
+    // And, at the end, the recommendation (a stochastic evaluator with replicates has one).
+    assert!(matches!(single.last(), Some(Record::Recommendation(_))));
+    assert_eq!(a.len(), 16 * 5 + 1);
     assert_eq!(a, b);
     // The seeds reached the evaluator: each replicate's `seed` output is its record's seed.
     for r in &batched {
