@@ -28,7 +28,7 @@ pub const MAGIC: [u8; 8] = *b"KRIGOPTC";
 /// 5: restart design points have their own origin and the optimizer counts restarts; the run
 /// state records the dispatch mode and the consecutive-failure limit.
 /// 6: a trial keeps its measured noise variance (`y_var`) and the surrogate its nugget mode
-/// `replicates` (`replicate_noise`); the run state its re-evaluation count.
+/// `replicates` (`replicate_noise`).
 pub const FORMAT_VERSION: u32 = 6;
 const HEADER: usize = 8 + 4 + 8 + 8;
 /// Refuse absurd payload sizes before allocating (a corrupt length field).
