@@ -46,6 +46,10 @@ pub struct ResultRecord {
     /// The sample standard deviation of the replicates' objectives (0 for one replicate).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub y_std: Option<f64>,
+    /// The noise variance told with `y` (for a mean of k replicates, s²/k; serve's `y_var`),
+    /// when measured: a resume tells it again.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub y_var: Option<f64>,
     /// Mean of each observation over the successful replicates.
     #[serde(default)]
     pub outputs: BTreeMap<String, f64>,
@@ -68,11 +72,40 @@ pub struct ResultRecord {
     pub diagnostics: serde_json::Value,
 }
 
+/// One evaluation of the recommended trial with a fresh seed (`[run] reevaluate_best`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReevaluationRecord {
+    pub trial: u64,
+    /// Which of the K re-evaluations (0-based): a resume skips the indices it finds.
+    pub index: usize,
+    pub seed: u64,
+    /// "ok" or "failed".
+    pub status: String,
+    pub y: Option<f64>,
+    #[serde(default)]
+    pub outputs: BTreeMap<String, f64>,
+    pub message: Option<String>,
+    pub wall_time: f64,
+}
+
+/// The recommendation when a run (or session) ends: the best observed trial and, where the
+/// noise was measured, `best_predicted` (as in `summary.json`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RecommendationRecord {
+    /// Results told so far.
+    pub evaluations: usize,
+    pub best_observed: Option<u64>,
+    pub best_observed_y: Option<f64>,
+    pub best_predicted: Option<crate::run::recommend::BestPredicted>,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "lowercase")]
 pub enum Record {
     Replicate(ReplicateRecord),
     Result(ResultRecord),
+    Reevaluation(ReevaluationRecord),
+    Recommendation(RecommendationRecord),
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -211,6 +244,7 @@ mod tests {
             status: "ok".into(),
             y: Some(1.5),
             y_std: Some(0.0),
+            y_var: None,
             outputs: BTreeMap::new(),
             message: None,
             replicates: 1,

@@ -201,6 +201,11 @@ pub struct Trial {
     /// Every output of the result in the problem's declared order (`roles.outputs`), the
     /// objective among them; empty while pending, for a failure, or when only `y` was told.
     pub outputs: Vec<f64>,
+    /// The noise variance of the told value, in the objective's units squared, when it was
+    /// measured: for a mean of k replicates with sample variance s², s²/k (`run --repeats`,
+    /// serve's `y_var` or `replicates`). The nugget mode `replicates` puts it on the
+    /// surrogate's diagonal; `best_predicted` uses it. None: not measured.
+    pub y_var: Option<f64>,
 }
 
 /// What `ask` hands out.
@@ -232,6 +237,8 @@ pub enum TellError {
     AlreadyTold(u64),
     #[error(transparent)]
     BadPoint(#[from] SpaceError),
+    #[error("the noise variance of trial {trial} is {value}; it must be a finite number >= 0")]
+    BadVariance { trial: u64, value: f64 },
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -585,6 +592,7 @@ impl Optimizer {
             status: Status::Pending,
             diagnostics,
             outputs: Vec::new(),
+            y_var: None,
         });
         Asked { trial: id, x, seed }
     }
@@ -755,12 +763,14 @@ impl Optimizer {
                     x: t.u.clone(),
                     y: Some(sign * *y),
                     g: self.constraint_values(t),
+                    y_var: t.y_var,
                 }),
                 Status::Failed { .. } => Some(Evaluated {
                     trial: t.id,
                     x: t.u.clone(),
                     y: None,
                     g: Vec::new(),
+                    y_var: None,
                 }),
             })
             .collect();
@@ -801,7 +811,23 @@ impl Optimizer {
     /// Records the result of an asked trial. A non-finite value is a failure
     /// ("non-finite objective").
     pub fn tell(&mut self, trial: u64, outcome: Outcome) -> Result<(), TellError> {
+        self.tell_with_variance(trial, outcome, None)
+    }
+
+    /// [`tell`](Self::tell) with the noise variance of the value (`y_var`: for a mean of k
+    /// replicates, their sample variance over k), kept with the trial for the nugget mode
+    /// `replicates` and `best_predicted`. Ignored for a failure; refused when not a finite
+    /// number ≥ 0 (nothing is recorded then).
+    pub fn tell_with_variance(
+        &mut self,
+        trial: u64,
+        outcome: Outcome,
+        y_var: Option<f64>,
+    ) -> Result<(), TellError> {
         let asked = self.trials.len() as u64;
+        if let Some(v) = y_var.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(TellError::BadVariance { trial, value: v });
+        }
         let t = self
             .trials
             .get_mut(trial as usize)
@@ -836,6 +862,7 @@ impl Optimizer {
             Status::Ok { y } => Some(self.config.direction.sign() * *y),
             _ => None,
         };
+        t.y_var = y.and(y_var);
         let violation = self.violation(trial);
         match &mut self.strategy {
             // The step schedule counts an infeasible result as no success.
@@ -849,12 +876,29 @@ impl Optimizer {
     /// Records a point that was never asked (warm start); it gets the next trial number and
     /// counts against the budget.
     pub fn tell_new(&mut self, x: &[f64], outcome: Outcome) -> Result<u64, TellError> {
+        self.tell_new_with_variance(x, outcome, None)
+    }
+
+    /// [`tell_new`](Self::tell_new) with the value's noise variance (see
+    /// [`tell_with_variance`](Self::tell_with_variance)).
+    pub fn tell_new_with_variance(
+        &mut self,
+        x: &[f64],
+        outcome: Outcome,
+        y_var: Option<f64>,
+    ) -> Result<u64, TellError> {
+        if let Some(v) = y_var.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(TellError::BadVariance {
+                trial: self.trials.len() as u64,
+                value: v,
+            });
+        }
         self.space.check(x)?;
         let u = self.space.to_unit(x);
         let asked = self.push_trial(u, Origin::WarmStart, String::new());
         // Keep the user's exact coordinates (the unit-cube round trip may move the last bit).
         self.trials[asked.trial as usize].x = x.to_vec();
-        self.tell(asked.trial, outcome)?;
+        self.tell_with_variance(asked.trial, outcome, y_var)?;
         Ok(asked.trial)
     }
 
@@ -875,3 +919,54 @@ impl Optimizer {
 #[cfg(test)]
 #[path = "optimizer_outputs_tests.rs"]
 mod outputs_tests;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random_optimizer() -> Optimizer {
+        let space = Space::from_bounds(&[(0.0, 1.0), (0.0, 1.0)]).unwrap();
+        let config = OptimizerConfig {
+            initial: 0,
+            budget: None,
+            design: Design::Slhd,
+            design_best_of: 1,
+            strategy: StrategyConfig::Random,
+            seed: 1,
+            direction: Direction::Minimize,
+            roles: OutputRoles::default(),
+        };
+        Optimizer::new(space, config).unwrap()
+    }
+
+    /// A told variance stays with its trial (and through a checkpoint's encoding); a failure
+    /// drops it; a negative or non-finite one is refused and records nothing.
+    #[test]
+    fn a_told_variance_is_kept_with_its_trial() {
+        let mut opt = random_optimizer();
+        let asked = opt.ask(3);
+        opt.tell_with_variance(asked[0].trial, Outcome::Value(1.0), Some(0.25))
+            .unwrap();
+        opt.tell_with_variance(asked[1].trial, Outcome::Failed("x".into()), Some(0.5))
+            .unwrap();
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let e = opt
+                .tell_with_variance(asked[2].trial, Outcome::Value(2.0), Some(bad))
+                .unwrap_err();
+            assert!(matches!(e, TellError::BadVariance { trial, .. } if trial == asked[2].trial));
+            assert!(e.to_string().contains("finite number >= 0"), "{e}");
+        }
+        assert_eq!(opt.trial(asked[2].trial).unwrap().status, Status::Pending);
+        let warm = opt
+            .tell_new_with_variance(&[0.5, 0.5], Outcome::Value(3.0), Some(0.0))
+            .unwrap();
+        let vars: Vec<Option<f64>> = opt.trials().iter().map(|t| t.y_var).collect();
+        assert_eq!(vars, vec![Some(0.25), None, None, Some(0.0)]);
+        assert_eq!(warm, 3);
+        let bytes = crate::checkpoint::encode(&opt).unwrap();
+        let back: Optimizer =
+            crate::checkpoint::decode(&bytes, std::path::Path::new("c.bin")).unwrap();
+        let again: Vec<Option<f64>> = back.trials().iter().map(|t| t.y_var).collect();
+        assert_eq!(again, vars);
+    }
+}

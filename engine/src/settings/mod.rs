@@ -7,6 +7,7 @@ pub mod evaluator;
 pub mod file;
 pub mod fit;
 pub mod names;
+pub mod nugget;
 pub mod outputs;
 pub mod problem;
 pub mod search;

@@ -69,11 +69,7 @@ mod tests {
 
     fn problem(declared: Vec<ConstraintSpec>) -> Problem {
         Problem {
-            inputs: vec![Input {
-                name: "a".into(),
-                lower: 0.0,
-                upper: 1.0,
-            }],
+            inputs: vec![Input::bounded("a", 0.0, 1.0)],
             outputs: ["J", "ise", "unstable"].map(String::from).to_vec(),
             stochastic: false,
             run_defaults: RunDefaults::default(),

@@ -395,7 +395,12 @@ impl Candidate {
         rng: &mut ChaCha8Rng,
     ) -> Vec<(Vec<f64>, serde_json::Value)> {
         let d = self.dim;
-        let (mut xs, mut ys, best) = cycle_data(ctx.evaluated, self.cycle_start, ctx.constraints);
+        let CycleData {
+            mut xs,
+            mut ys,
+            vars,
+            best,
+        } = cycle_data(ctx.evaluated, self.cycle_start, ctx.constraints);
         let best_value = ys.iter().copied().reduce(f64::min);
         let discrete = ctx.space.is_some_and(|s| s.is_discrete());
         // Every known point repels candidates: evaluated (any cycle, failed too) and pending.
@@ -408,7 +413,7 @@ impl Candidate {
         let fitted = self
             .settings
             .surrogate
-            .fit_with_memory(&xs, &ys, seed, &mut self.theta_memory)
+            .fit_with_memory_and_noise(&xs, &ys, Some(&vars), seed, &mut self.theta_memory)
             .ok()
             .flatten();
         // One model per constraint, on the cycle's successful trials (no believer values:
@@ -604,15 +609,20 @@ impl Candidate {
     }
 }
 
-/// Successful trials of the cycle starting at `cycle_start`, and the cycle's best point (by
-/// Deb's rules when constrained: the best feasible, else the least violating).
-fn cycle_data(
-    evaluated: &[Evaluated],
-    cycle_start: u64,
-    constraints: &[Constraint],
-) -> (Vec<Vec<f64>>, Vec<f64>, Option<Vec<f64>>) {
+/// The current cycle's successful trials: points, values, measured noise variances (0 where
+/// none was measured) and the best point (by Deb's rules when constrained: the best feasible,
+/// else the least violating).
+struct CycleData {
+    xs: Vec<Vec<f64>>,
+    ys: Vec<f64>,
+    vars: Vec<f64>,
+    best: Option<Vec<f64>>,
+}
+
+fn cycle_data(evaluated: &[Evaluated], cycle_start: u64, constraints: &[Constraint]) -> CycleData {
     let mut xs = Vec::new();
     let mut ys = Vec::new();
+    let mut vars = Vec::new();
     let mut best: Option<(f64, Vec<f64>)> = None;
     let cycle: Vec<&Evaluated> = evaluated
         .iter()
@@ -622,17 +632,20 @@ fn cycle_data(
         if let Some(y) = e.y {
             xs.push(e.x.clone());
             ys.push(y);
+            // A value without a measured variance is taken as exact (the nugget its floor).
+            vars.push(e.y_var.unwrap_or(0.0));
             if best.as_ref().is_none_or(|(b, _)| y < *b) {
                 best = Some((y, e.x.clone()));
             }
         }
     }
-    if !constraints.is_empty() {
+    let best = if constraints.is_empty() {
+        best.map(|b| b.1)
+    } else {
         let rows: Vec<Evaluated> = cycle.into_iter().cloned().collect();
-        let center = feasibility::deb_best(constraints, &rows).map(|e| e.x.clone());
-        return (xs, ys, center);
-    }
-    (xs, ys, best.map(|b| b.1))
+        feasibility::deb_best(constraints, &rows).map(|e| e.x.clone())
+    };
+    CycleData { xs, ys, vars, best }
 }
 
 /// The candidate minimising `w·V + (1−w)·D` among those not too close to a known point.
@@ -868,6 +881,8 @@ mod tests {
                     trial: i,
                     y: Some(f(&x)),
                     x,
+                    g: Vec::new(),
+                    y_var: None,
                 }
             })
             .collect();
@@ -884,12 +899,19 @@ mod tests {
                 remaining: Some(budget - evaluated.len()),
                 budget: Some(budget),
                 space: None,
+                constraints: &[],
             };
             let (x, _) = c.propose(&ctx, 1, &mut rng).remove(0);
             let trial = evaluated.len() as u64;
             let y = Some(f(&x));
             c.observe(trial, y);
-            evaluated.push(Evaluated { trial, x, y });
+            evaluated.push(Evaluated {
+                trial,
+                x,
+                y,
+                g: Vec::new(),
+                y_var: None,
+            });
         }
         evaluated
             .iter()

@@ -310,6 +310,8 @@ mod tests {
                     trial: i as u64,
                     x,
                     y: Some(y),
+                    g: Vec::new(),
+                    y_var: None,
                 }
             })
             .collect()

@@ -27,6 +27,10 @@ pub struct Evaluated {
     /// [`ProposalContext::constraints`] (empty when unconstrained or failed).
     #[serde(default)]
     pub g: Vec<f64>,
+    /// The value's measured noise variance (replicates), when known: the surrogate puts it on
+    /// its diagonal under the nugget mode `replicates`.
+    #[serde(default)]
+    pub y_var: Option<f64>,
 }
 
 /// What a strategy may look at when it proposes points.
