@@ -495,18 +495,7 @@ impl Server {
         let roles = &self.optimizer.config().roles;
         let outcome = match outcome {
             Outcome::Value(y) if !roles.outputs.is_empty() => {
-                let objective = roles.objective();
-                Outcome::Outputs(
-                    roles
-                        .outputs
-                        .iter()
-                        .enumerate()
-                        .map(|(k, name)| match k == objective {
-                            true => y,
-                            false => outputs.get(name).copied().unwrap_or(f64::NAN),
-                        })
-                        .collect(),
-                )
+                crate::run::recovery::told_outputs(&self.optimizer, y, &outputs)
             }
             other => other,
         };
