@@ -12,6 +12,7 @@ use super::correlation::Correlation;
 use super::data::TrainingSet;
 use super::linalg::{det_root, householder_qr, rcond_upper};
 use super::spec::{dace_nugget, KrigingSpec, Nugget};
+use super::sums::slice_sums;
 use super::KrigingError;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::llt::factor::{cholesky_in_place, cholesky_in_place_scratch};
@@ -472,13 +473,13 @@ fn pair_gradient(
     match correlation {
         Correlation::Gauss | Correlation::Exp => {
             let wr: Vec<f64> = wr().collect();
+            if correlation == Correlation::Gauss {
+                slice_sums(diffs, n_pairs, &mut out[..dim], |_, q, d| wr[q] * d * d);
+            } else {
+                slice_sums(diffs, n_pairs, &mut out[..dim], |_, q, d| wr[q] * d.abs());
+            }
             for j in 0..dim {
-                let s: f64 = if correlation == Correlation::Gauss {
-                    wr.iter().zip(column(j)).map(|(a, d)| a * d * d).sum()
-                } else {
-                    wr.iter().zip(column(j)).map(|(a, d)| a * d.abs()).sum()
-                };
-                out[j] = -th(j) * s;
+                out[j] *= -th(j);
             }
         }
         Correlation::ExpG => {
@@ -509,22 +510,17 @@ fn pair_gradient(
             } else {
                 3f64.sqrt()
             };
-            for j in 0..dim {
-                let t = c * th(j);
-                out[j] = wr
-                    .iter()
-                    .zip(column(j))
-                    .map(|(w, d)| {
-                        let a = t * d.abs();
-                        let h = if five_halves {
-                            -a * a * (1.0 + a) / (3.0 + a * (3.0 + a))
-                        } else {
-                            -a * a / (1.0 + a)
-                        };
-                        w * h
-                    })
-                    .sum();
-            }
+            let t: Vec<f64> = (0..dim).map(|j| c * th(j)).collect();
+            slice_sums(diffs, n_pairs, &mut out[..dim], |j, q, d| {
+                let w = wr[q];
+                let a = t[j] * d.abs();
+                let h = if five_halves {
+                    -a * a * (1.0 + a) / (3.0 + a * (3.0 + a))
+                } else {
+                    -a * a / (1.0 + a)
+                };
+                w * h
+            });
         }
         _ => {
             // Compact families: a factor may be exactly 0, so no division by it; the product

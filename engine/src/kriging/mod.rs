@@ -6,6 +6,7 @@
 //! - [`data`]: the training data and its normalisation;
 //! - [`spec`]: which model (trend, correlation, nugget);
 //! - [`linalg`]: the QR, condition and determinant helpers of the GLS step;
+//! - [`sums`]: several sequential sums in one pass, each bit-identical to a plain sum;
 //! - [`likelihood`]: generalised least squares and the likelihood objective ψ(θ);
 //! - [`model`]: the fitted predictor, its MSE and their gradients;
 //! - [`boxmin`]: DACE's pattern search for θ;
@@ -14,7 +15,7 @@
 //! - [`gradient_search`]: the default θ search, multi-start projected BFGS on ln ψ;
 //! - [`fit`]: the theta search over ψ and the fitted model at its end.
 //!
-//! Dependencies point one way: data, spec and linalg at the bottom, the likelihood on them,
+//! Dependencies point one way: data, spec, linalg and sums at the bottom, the likelihood on them,
 //! the model on the likelihood's GLS solution, the search drivers (boxmin, concurrent,
 //! quasi_newton, gradient_search) on the likelihood, and `fit` on top of all.
 
@@ -31,6 +32,7 @@ pub mod model;
 pub mod quasi_newton;
 pub mod regression;
 pub mod spec;
+mod sums;
 
 pub use correlation::Correlation;
 pub use data::TrainingSet;

@@ -13,6 +13,7 @@ use super::data::TrainingSet;
 use super::likelihood::GlsFit;
 use super::regression::Regression;
 use super::spec::KrigingSpec;
+use super::sums::slice_sums;
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{MatMut, MatRef, Par};
 use serde::{Deserialize, Serialize};
@@ -56,6 +57,10 @@ pub struct PredictWorkspace {
     xn: Vec<f64>,
     r: Vec<f64>,
     f: Vec<f64>,
+    /// Per site of a block: the trend, then the sums over the training sites (γᵀr, r̃ᵀr̃,
+    /// F̃ᵀr̃), computed several sites at a time ([`slice_sums`]).
+    trend: Vec<f64>,
+    sums: Vec<f64>,
 }
 
 impl KrigingModel {
@@ -139,8 +144,11 @@ impl KrigingModel {
         ws.xn.resize(BLOCK * d, 0.0);
         ws.r.resize(n * BLOCK, 0.0);
         ws.f.resize(p * BLOCK, 0.0);
+        ws.trend.resize(BLOCK, 0.0);
+        ws.sums.resize(BLOCK * (p + 1), 0.0);
         let c = MatRef::from_column_major_slice(&self.gls.c, n, self.n);
         let sigma2 = self.sigma2();
+        let (gamma, ft) = (&self.gls.gamma, &self.gls.ft);
 
         let mut start = 0;
         while start < rows {
@@ -157,9 +165,13 @@ impl KrigingModel {
                 self.correlation
                     .fill_columns(&self.theta, d, rcol, |k| (xn[k], &st[k * n..(k + 1) * n]));
                 self.regression.eval(xn, &mut ws.f[j * p..(j + 1) * p]);
-                let trend: f64 = (0..p).map(|q| ws.f[j * p + q] * self.gls.beta[q]).sum();
-                let corr: f64 = rcol.iter().zip(&self.gls.gamma).map(|(a, g)| a * g).sum();
-                y[start + j] = self.mean_y + self.std_y * (trend + corr);
+                ws.trend[j] = (0..p).map(|q| ws.f[j * p + q] * self.gls.beta[q]).sum();
+            }
+            // γᵀr per site (the sums of several sites side by side, each in its own order).
+            let corr = &mut ws.sums[..b];
+            slice_sums(&ws.r[..n * b], n, corr, |_, i, a| a * gamma[i]);
+            for j in 0..b {
+                y[start + j] = self.mean_y + self.std_y * (ws.trend[j] + corr[j]);
             }
             if let Some(m) = mse.as_deref_mut() {
                 // r̃ = C⁻¹r for the whole block, then u = G⁻ᵀ(F̃ᵀr̃ − f) per site.
@@ -168,13 +180,21 @@ impl KrigingModel {
                     MatMut::from_column_major_slice_mut(&mut ws.r[..n * b], n, b),
                     Par::Seq,
                 );
+                let rt = &ws.r[..n * b];
+                let (rr, ftr) = ws.sums[..b * (p + 1)].split_at_mut(b);
+                slice_sums(rt, n, rr, |_, _, v| v * v);
+                for q in 0..p {
+                    let ftq = &ft[q * n..(q + 1) * n];
+                    slice_sums(rt, n, &mut ftr[q * b..(q + 1) * b], |_, i, v| ftq[i] * v);
+                }
                 for j in 0..b {
-                    let rt = &ws.r[j * n..(j + 1) * n];
                     let f = &mut ws.f[j * p..(j + 1) * p];
-                    self.solve_u(rt, f);
+                    for q in 0..p {
+                        f[q] = ftr[q * b + j] - f[q];
+                    }
+                    self.solve_gt(f);
                     let uu: f64 = f.iter().map(|v| v * v).sum();
-                    let rr: f64 = rt.iter().map(|v| v * v).sum();
-                    m[start + j] = sigma2 * (1.0 + uu - rr);
+                    m[start + j] = sigma2 * (1.0 + uu - rr[j]);
                 }
             }
             start += b;
@@ -230,11 +250,11 @@ impl KrigingModel {
         });
     }
 
-    /// Overwrites `f` with `u = G⁻ᵀ(F̃ᵀr̃ − f)`.
+    /// Overwrites `f` with `u = G⁻ᵀ(F̃ᵀr̃ − f)` (one site; [`KrigingModel::predict_batch`] does
+    /// the same for a block of sites, its sums side by side).
     fn solve_u(&self, rt: &[f64], f: &mut [f64]) {
         let (n, p) = (self.n, self.n_terms());
         let ft = &self.gls.ft;
-        let g = &self.gls.g;
         for q in 0..p {
             let s: f64 = ft[q * n..(q + 1) * n]
                 .iter()
@@ -243,13 +263,21 @@ impl KrigingModel {
                 .sum();
             f[q] = s - f[q];
         }
-        // Forward substitution with Gᵀ (lower): (Gᵀ)_{qj} = G_{jq}.
+        self.solve_gt(f);
+    }
+
+    /// Overwrites `v` with `G⁻ᵀv` (forward substitution with the lower triangular Gᵀ): with
+    /// `v = F̃ᵀr̃ − f`, the `u` of the MSE.
+    fn solve_gt(&self, v: &mut [f64]) {
+        let p = self.n_terms();
+        let g = &self.gls.g;
+        // (Gᵀ)_{qj} = G_{jq}.
         for q in 0..p {
-            let mut s = f[q];
+            let mut s = v[q];
             for j in 0..q {
-                s -= g[q * p + j] * f[j];
+                s -= g[q * p + j] * v[j];
             }
-            f[q] = s / g[q * p + q];
+            v[q] = s / g[q * p + q];
         }
     }
 
