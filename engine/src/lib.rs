@@ -4,6 +4,7 @@
 //! `cli` touch the outside world.
 
 pub mod checkpoint;
+pub mod decimal;
 pub mod design;
 pub mod evaluate;
 pub mod init;

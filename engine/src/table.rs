@@ -124,44 +124,80 @@ impl Table {
             });
         }
         let cols = header.len();
-        // No per-row allocation: prediction files of thousands of rows are read on the
-        // critical path of `krigopt fit`.
+        // No per-row allocation, one pass over each line: prediction files of thousands of
+        // rows are read on the critical path of `krigopt fit`.
         let mut values = Vec::with_capacity(text.len() / 8);
         let mut rows = 0;
         let mut row_lines = Vec::new();
         for (line, l) in lines {
-            let n_cells = l.bytes().filter(|&b| b == b',').count() + 1;
-            if n_cells != cols {
+            let row_start = values.len();
+            let mut j = 0;
+            let mut failure = None;
+            // The cells between commas (a byte scan: cells are short, and ',' is ASCII, so
+            // every cut is at a character boundary).
+            let bytes = l.as_bytes();
+            let mut start = 0;
+            loop {
+                // A plain decimal that ends at a comma or at the end of the line is the whole
+                // cell, with nothing to trim: its value is taken as it is read. Anything else
+                // goes through the cell's text.
+                let (value, end) = match crate::decimal::fast_prefix(&bytes[start..]) {
+                    Some((v, len))
+                        if bytes.get(start + len).is_none_or(|&b| b == b',')
+                            && failure.is_none() =>
+                    {
+                        (Some(v), start + len)
+                    }
+                    _ => {
+                        let end = bytes[start..]
+                            .iter()
+                            .position(|&b| b == b',')
+                            .map_or(bytes.len(), |k| start + k);
+                        (None, end)
+                    }
+                };
+                if j < cols && failure.is_none() {
+                    match value.map_or_else(|| parse_cell(&l[start..end], allow_non_finite), Ok) {
+                        Ok(v) => values.push(v),
+                        Err(kind) => failure = Some((j, kind)),
+                    }
+                }
+                j += 1;
+                if end == bytes.len() {
+                    break;
+                }
+                start = end + 1;
+            }
+            // The number of cells is checked before their content, as the message says
+            // which is wrong first.
+            if j != cols {
                 return Err(TableError::Line {
                     path: path.to_path_buf(),
                     line,
-                    message: format!("{n_cells} cells, but the header has {cols} columns"),
+                    message: format!("{j} cells, but the header has {cols} columns"),
                 });
             }
-            for (j, cell) in l.split(',').enumerate() {
-                let cell = cell.trim();
-                let v: f64 = cell.parse().map_err(|_| TableError::Line {
-                    path: path.to_path_buf(),
-                    line,
-                    message: format!(
+            if let Some((j, kind)) = failure {
+                let cell = l.split(',').nth(j).unwrap_or_default().trim();
+                let message = match kind {
+                    CellError::NotANumber => format!(
                         "column {} ('{}'): '{cell}' is not a number",
                         j + 1,
                         header[j]
                     ),
-                })?;
-                if !allow_non_finite && !v.is_finite() {
-                    return Err(TableError::Line {
-                        path: path.to_path_buf(),
-                        line,
-                        message: format!(
-                            "column {} ('{}'): {cell} is not a finite number",
-                            j + 1,
-                            header[j]
-                        ),
-                    });
-                }
-                values.push(v);
+                    CellError::NotFinite => format!(
+                        "column {} ('{}'): {cell} is not a finite number",
+                        j + 1,
+                        header[j]
+                    ),
+                };
+                return Err(TableError::Line {
+                    path: path.to_path_buf(),
+                    line,
+                    message,
+                });
             }
+            debug_assert_eq!(values.len(), row_start + cols);
             rows += 1;
             row_lines.push(line);
         }
@@ -172,6 +208,30 @@ impl Table {
             lines: row_lines,
         })
     }
+}
+
+/// Why a cell is not a value of the table.
+enum CellError {
+    NotANumber,
+    NotFinite,
+}
+
+/// A cell's number: surrounding whitespace trimmed as `str::trim` does (only non-ASCII cells or
+/// cells with ASCII whitespace at an end need the trim), parsed as `str::parse` does
+/// ([`crate::decimal::parse_f64`]).
+#[inline]
+fn parse_cell(cell: &str, allow_non_finite: bool) -> Result<f64, CellError> {
+    let bytes = cell.as_bytes();
+    let plain = match (bytes.first(), bytes.last()) {
+        (Some(a), Some(z)) => a.is_ascii_graphic() && z.is_ascii_graphic(),
+        _ => false,
+    };
+    let cell = if plain { cell } else { cell.trim() };
+    let v = crate::decimal::parse_f64(cell).map_err(|_| CellError::NotANumber)?;
+    if !allow_non_finite && !v.is_finite() {
+        return Err(CellError::NotFinite);
+    }
+    Ok(v)
 }
 
 /// Writes a numeric table as CSV. Floats use the shortest representation that reads back
@@ -240,6 +300,25 @@ mod tests {
         let e = Table::parse("1,2\n", p(), false).unwrap_err().to_string();
         assert!(e.contains("header row"), "{e}");
         assert!(Table::parse("", p(), false).is_err());
+    }
+
+    #[test]
+    fn a_wrong_cell_count_is_reported_before_a_bad_cell_and_cells_are_trimmed() {
+        let e = Table::parse("a,b\n1,x,3\n", p(), false)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "t.csv:2: 3 cells, but the header has 2 columns");
+        let e = Table::parse("a,b\n1, inf \n", p(), false)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "t.csv:2: column 2 ('b'): inf is not a finite number");
+        let e = Table::parse("a,b\n1,\n", p(), false)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "t.csv:2: column 2 ('b'): '' is not a number");
+        // ASCII and Unicode whitespace (a no-break space, U+00A0) around a number, as str::trim.
+        let t = Table::parse("a,b\n 1.5\t,\u{a0}-2e-3\u{a0}\n", p(), false).unwrap();
+        assert_eq!(t.values, vec![1.5, -2e-3]);
     }
 
     #[test]

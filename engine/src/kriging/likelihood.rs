@@ -85,6 +85,8 @@ struct GradientWork {
     r_inv: Vec<f64>,
     gamma: Vec<f64>,
     weights: Vec<f64>,
+    /// The weights times the pair correlations (scratch of [`pair_gradient`]).
+    weighted: Vec<f64>,
     mem: MemBuffer,
 }
 
@@ -350,6 +352,7 @@ impl<'a> Likelihood<'a> {
                 r_inv: zeroed(n.checked_mul(n), n, "the inverse correlation matrix")?,
                 gamma: vec![0.0; n],
                 weights: vec![0.0; self.n_pairs],
+                weighted: Vec::new(),
                 mem,
             });
         }
@@ -370,13 +373,18 @@ impl<'a> Likelihood<'a> {
         );
         // Pair weights W_kl (∂R_kl/∂t enters twice, for kl and lk), in the pairs' order.
         let (gamma, r_inv) = (&work.gamma, &work.r_inv);
-        let mut q = 0;
+        let mut rest = &mut work.weights[..];
         for k in 0..n {
             let gk = gamma[k] / sigma2;
-            for l in k + 1..n {
-                work.weights[q] = 2.0 * (r_inv[k * n + l] - gk * gamma[l]);
-                q += 1;
+            let (row, tail) = rest.split_at_mut(n - k - 1);
+            for ((w, &ri), &gl) in row
+                .iter_mut()
+                .zip(&r_inv[k * n + k + 1..(k + 1) * n])
+                .zip(&gamma[k + 1..])
+            {
+                *w = 2.0 * (ri - gk * gl);
             }
+            rest = tail;
         }
         let m = n as f64;
         let n_theta = theta.len();
@@ -387,6 +395,7 @@ impl<'a> Likelihood<'a> {
             &self.diffs,
             &self.corr,
             &work.weights,
+            &mut work.weighted,
             &mut gradient[..n_theta],
         );
         for g in gradient[..n_theta].iter_mut() {
@@ -463,16 +472,20 @@ fn pair_gradient(
     diffs: &[f64],
     corr: &[f64],
     weights: &[f64],
+    weighted: &mut Vec<f64>,
     out: &mut [f64],
 ) {
     let n_pairs = corr.len();
     let column = |j: usize| &diffs[j * n_pairs..(j + 1) * n_pairs];
     let th = |j: usize| if theta.len() == 1 { theta[0] } else { theta[j] };
     // wr_q = w_q R_q: the exponential-type families' derivative is R times a factor.
-    let wr = || weights.iter().zip(corr).map(|(w, r)| w * r);
+    weighted.clear();
+    if !correlation.is_compact() {
+        weighted.extend(weights.iter().zip(corr).map(|(w, r)| w * r));
+    }
+    let wr: &[f64] = weighted;
     match correlation {
         Correlation::Gauss | Correlation::Exp => {
-            let wr: Vec<f64> = wr().collect();
             if correlation == Correlation::Gauss {
                 slice_sums(diffs, n_pairs, &mut out[..dim], |_, q, d| wr[q] * d * d);
             } else {
@@ -483,7 +496,6 @@ fn pair_gradient(
             }
         }
         Correlation::ExpG => {
-            let wr: Vec<f64> = wr().collect();
             let p = theta[theta.len() - 1];
             let mut exponent = 0.0;
             for j in 0..dim {
@@ -503,7 +515,6 @@ fn pair_gradient(
             out[dim] = -p * exponent;
         }
         Correlation::Matern32 | Correlation::Matern52 => {
-            let wr: Vec<f64> = wr().collect();
             let five_halves = correlation == Correlation::Matern52;
             let c = if five_halves {
                 5f64.sqrt()

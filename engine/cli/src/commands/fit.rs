@@ -2,16 +2,22 @@
 //! [`FitSettings`], the library checks them and the files ([`krigopt::settings::fit`]) and
 //! fits; this file reads, times, writes the CSV and prints the report.
 
+use super::fit_sites::Sites;
 use super::values::{float_list, FloatList};
 use super::Failure;
 use clap::Args;
-use krigopt::kriging::{fit_with, Correlation, FitOptions, Optimizer, Regression, TrainingSet};
-use krigopt::settings::fit::{
-    check_predict_columns, locate, split_variance_column, training_data, FitSettings, NuggetChoice,
+use krigopt::kriging::{
+    fit_with, Correlation, FitOptions, FitReport, KrigingModel, Optimizer, PredictWorkspace,
+    Regression, ThetaChoice, TrainingSet,
 };
-use krigopt::table::{write_csv, write_csv_rows, Table};
+use krigopt::settings::fit::{
+    locate, split_variance_column, training_data, FitSettings, NuggetChoice,
+};
+use krigopt::table::Table;
 use std::io::Write;
-use std::path::{Path, PathBuf};
+use std::ops::Range;
+use std::path::PathBuf;
+use std::sync::{mpsc, OnceLock};
 use std::time::Instant;
 
 #[derive(Args, Debug)]
@@ -114,132 +120,249 @@ pub fn run(args: &FitArgs) -> Result<(), Failure> {
         None => None,
     };
     let started = Instant::now();
-    let result = std::thread::scope(|scope| {
-        // The prediction sites are not needed before the model is fitted: with a second thread
-        // they are read meanwhile (its work fills the gaps of the theta search), else first,
-        // so that a bad predict file fails before the fit rather than after it.
-        let predict_reader = (threads >= 2).then(|| scope.spawn(|| read_table(&args.predict)));
-        let read_first = match predict_reader {
-            Some(_) => None,
-            None => Some(read_table(&args.predict)?),
-        };
-        let predict_table = || match (predict_reader, read_first) {
-            (Some(reader), _) => reader.join().unwrap_or_else(|_| {
-                Err(Failure::Run(format!(
-                    "{}: the reading thread failed",
-                    args.predict.display()
-                )))
-            }),
-            (None, Some(table)) => Ok(table),
-            (None, None) => read_table(&args.predict),
-        };
-        run_with(args, threads, started, out_file.as_mut(), predict_table)
-    });
+    let result = if threads >= 2 {
+        run_on_two_threads(args, threads, started, out_file.as_mut())
+    } else {
+        run_on_one_thread(args, started, out_file.as_mut())
+    };
     if let (Err(_), Some(path)) = (&result, &args.out) {
         let _ = std::fs::remove_file(path);
     }
     result
 }
 
-fn read_table(path: &Path) -> Result<Table, Failure> {
-    Table::read(path, false).map_err(|e| Failure::Usage(e.to_string()))
+/// The training side of the job, read and checked: what the fit needs.
+struct Training {
+    settings: FitSettings,
+    train: Table,
+    x: Vec<f64>,
+    y: Vec<f64>,
+    dim: usize,
+    variance: Option<Vec<f64>>,
+    choice: ThetaChoice,
 }
 
-/// The job after the output file is open; `started` is when reading began (the predict file
-/// may already have been read).
-fn run_with(
+impl Training {
+    fn read(args: &FitArgs) -> Result<Training, Failure> {
+        let settings = fit_settings(args)?;
+        let train = Table::read(&args.train, false).map_err(|e| Failure::Usage(e.to_string()))?;
+        let (train, variance) = split_variance_column(
+            train,
+            settings.nugget == NuggetChoice::Replicates,
+            args.y_var_column.as_deref(),
+            &args.train,
+        )?;
+        let (x, y, dim) = training_data(&train, &args.train)?;
+        settings.check()?;
+        settings.check_rows(train.rows, dim, &args.train)?;
+        let choice = settings.theta_choice(dim)?;
+        Ok(Training {
+            settings,
+            train,
+            x,
+            y,
+            dim,
+            variance,
+            choice,
+        })
+    }
+
+    /// The theta search and the model (`threads` for the search, [`FitOptions`]).
+    fn fit(&self, args: &FitArgs, threads: usize) -> Result<(KrigingModel, FitReport), Failure> {
+        let located = |e| Failure::from(locate(e, &self.train, &args.train));
+        let mut data = TrainingSet::new(&self.x, &self.y, self.dim).map_err(located)?;
+        if let Some(v) = &self.variance {
+            data = data.with_noise_variance(v).map_err(located)?;
+        }
+        fit_with(
+            &data,
+            &self.settings.spec(),
+            &self.choice,
+            FitOptions { threads },
+        )
+        .map_err(located)
+    }
+}
+
+/// The predictions of rows `rows` of the sites and their output text.
+struct Part {
+    y: Vec<f64>,
+    text: String,
+    /// When the predictions were done (the rest of the part is formatting).
+    predicted: Instant,
+}
+
+fn predict_part(model: &KrigingModel, sites: &Sites, rows: Range<usize>, text: String) -> Part {
+    let dim = model.dim;
+    let m = rows.len();
+    let (mut y, mut mse) = (vec![0.0; m], vec![0.0; m]);
+    model.predict_batch(
+        &sites.x[rows.start * dim..rows.end * dim],
+        &mut y,
+        Some(&mut mse),
+        &mut PredictWorkspace::default(),
+    );
+    let predicted = Instant::now();
+    let mut text = text;
+    sites.write_rows(&mut text, rows, &y, &mse);
+    Part { y, text, predicted }
+}
+
+/// When each phase of the job ended.
+struct Phases {
+    started: Instant,
+    /// The training file read and checked.
+    read: Instant,
+    fitted: Instant,
+    /// The prediction sites at hand (read on this thread, or waited for).
+    sites: Instant,
+    predicted: Instant,
+    written: Instant,
+}
+
+/// Everything on the calling thread: the predict file first, so that a bad one fails before
+/// the fit.
+fn run_on_one_thread(
+    args: &FitArgs,
+    started: Instant,
+    out_file: Option<&mut std::fs::File>,
+) -> Result<(), Failure> {
+    let predict = Table::read(&args.predict, false).map_err(|e| Failure::Usage(e.to_string()))?;
+    let training = Training::read(args)?;
+    let sites = Sites::from_table(predict, &args.predict, &training.train, training.dim)?;
+    let read = Instant::now();
+    let (model, report) = training.fit(args, 1)?;
+    let fitted = Instant::now();
+    let part = predict_part(
+        &model,
+        &sites,
+        0..sites.rows,
+        sites.header_line(training.dim),
+    );
+    write_output(args, out_file, &[&part.text])?;
+    let phases = Phases {
+        started,
+        read,
+        fitted,
+        sites: fitted,
+        predicted: part.predicted,
+        written: Instant::now(),
+    };
+    report_fit(
+        args, &training, &sites, &model, &report, &part.y, &phases, 1,
+    )
+}
+
+/// The training file and the fit on the calling thread; on a helper, meanwhile, the predict
+/// file read, checked and its cells formatted; then the predictions and their formatting
+/// halved between the two.
+fn run_on_two_threads(
     args: &FitArgs,
     threads: usize,
     started: Instant,
     out_file: Option<&mut std::fs::File>,
-    predict_table: impl FnOnce() -> Result<Table, Failure>,
 ) -> Result<(), Failure> {
-    let settings = fit_settings(args)?;
-    let (train, variance) = split_variance_column(
-        read_table(&args.train)?,
-        settings.nugget == NuggetChoice::Replicates,
-        args.y_var_column.as_deref(),
-        &args.train,
-    )?;
-    let (x, y, dim) = training_data(&train, &args.train)?;
-    let spec = settings.spec();
-    settings.check()?;
-    settings.check_rows(train.rows, dim, &args.train)?;
-    let choice = settings.theta_choice(dim)?;
+    let training = Training::read(args)?;
+    let read = Instant::now();
+    let dim = training.dim;
+    // Filled on their threads, then read by both; they outlive the scope's threads.
+    let sites_cell: OnceLock<Sites> = OnceLock::new();
+    let model_cell: OnceLock<KrigingModel> = OnceLock::new();
+    std::thread::scope(|scope| {
+        let (sites_tx, sites_rx) = mpsc::channel::<Result<(), Failure>>();
+        let (go_tx, go_rx) = mpsc::channel::<usize>();
+        let (train, sites_ref, model_ref) = (&training.train, &sites_cell, &model_cell);
+        let helper = scope.spawn(move || -> Option<Part> {
+            match Sites::read(&args.predict, train, dim) {
+                Ok(sites) => {
+                    let _ = sites_ref.set(sites);
+                    sites_tx.send(Ok(())).ok()?;
+                }
+                Err(e) => {
+                    let _ = sites_tx.send(Err(e));
+                    return None;
+                }
+            }
+            // The first row of this thread's half, once the model is there (the channel
+            // closes without a value if the job failed).
+            let from = go_rx.recv().ok()?;
+            let (model, sites) = (model_ref.get()?, sites_ref.get()?);
+            Some(predict_part(model, sites, from..sites.rows, String::new()))
+        });
+        let (model, report) = training.fit(args, threads)?;
+        let fitted = Instant::now();
+        let helper_failed = || Failure::Run("the thread reading the predict file failed".into());
+        sites_rx.recv().map_err(|_| helper_failed())??;
+        let sites = sites_cell.get().ok_or_else(helper_failed)?;
+        let sites_at = Instant::now();
+        let model = model_cell.get_or_init(|| model);
+        let half = sites.rows / 2;
+        go_tx.send(half).map_err(|_| helper_failed())?;
+        let own = predict_part(model, sites, 0..half, sites.header_line(dim));
+        let theirs = helper
+            .join()
+            .ok()
+            .flatten()
+            .ok_or_else(|| Failure::Run("the predicting thread failed".into()))?;
+        write_output(args, out_file, &[&own.text, &theirs.text])?;
+        let phases = Phases {
+            started,
+            read,
+            fitted,
+            sites: sites_at,
+            predicted: own.predicted.max(theirs.predicted),
+            written: Instant::now(),
+        };
+        let mut y = own.y;
+        y.extend_from_slice(&theirs.y);
+        report_fit(args, &training, sites, model, &report, &y, &phases, threads)
+    })
+}
 
-    let read_at = started.elapsed();
-    let located = |e| Failure::from(locate(e, &train, &args.train));
-    let mut data = TrainingSet::new(&x, &y, dim).map_err(located)?;
-    if let Some(v) = &variance {
-        data = data.with_noise_variance(v).map_err(located)?;
-    }
-    let (model, report) =
-        fit_with(&data, &spec, &choice, FitOptions { threads }).map_err(located)?;
-    let fitted_at = started.elapsed();
-    let predict = predict_table()?;
-    let truth = check_predict_columns(&train, &predict, &args.predict)?;
-    // Reading the predict file (or waiting for the thread that read it) counts as reading.
-    let predict_read_at = started.elapsed();
-
-    let m = predict.rows;
-    let px: Vec<f64> = (0..m)
-        .flat_map(|i| predict.row(i)[..dim].to_vec())
-        .collect();
-    let mut yp = vec![0.0; m];
-    let mut mse = vec![0.0; m];
-    model.predict_batch_parallel(&px, &mut yp, Some(&mut mse), threads);
-    let predicted_at = started.elapsed();
-
-    // The inputs, the prediction, its mse and standard deviation (what an error bar needs),
-    // and the true value beside them when the predict file has one, so the file alone holds
-    // the residuals.
-    let mut header: Vec<&str> = predict.header[..dim].iter().map(String::as_str).collect();
-    header.extend(["y", "mse", "std"]);
-    let true_y: Option<Vec<f64>> = truth.map(|col| predict.column(col));
-    if true_y.is_some() {
-        header.push("y_true");
-    }
-    let cell = |i: usize, j: usize| match j {
-        j if j < dim => px[i * dim + j],
-        j if j == dim => yp[i],
-        j if j == dim + 1 => mse[i],
-        j if j == dim + 2 => mse[i].max(0.0).sqrt(),
-        _ => true_y.as_ref().map_or(f64::NAN, |t| t[i]),
-    };
-    let csv = if threads >= 2 && m >= 2 {
-        // Formatting 14,000 floats is a sizeable part of the job: half on each thread.
-        let half = m / 2;
-        std::thread::scope(|scope| {
-            let rest = scope.spawn(|| {
-                let mut part = String::with_capacity((m - half) * header.len() * 20);
-                write_csv_rows(&mut part, header.len(), half..m, cell);
-                part
-            });
-            let mut csv = write_csv(&header, half, cell);
-            let rest = rest
-                .join()
-                .map_err(|_| Failure::Run("the formatting thread failed".into()))?;
-            csv.push_str(&rest);
-            Ok::<_, Failure>(csv)
-        })?
-    } else {
-        write_csv(&header, m, cell)
-    };
+/// Writes the output's parts, in order, to `--out` or stdout.
+fn write_output(
+    args: &FitArgs,
+    out_file: Option<&mut std::fs::File>,
+    parts: &[&str],
+) -> Result<(), Failure> {
     match (out_file, &args.out) {
-        (Some(file), Some(path)) => file
-            .write_all(csv.as_bytes())
-            .map_err(|e| Failure::Run(format!("{}: cannot write: {e}", path.display())))?,
-        _ => std::io::stdout()
-            .lock()
-            .write_all(csv.as_bytes())
-            .map_err(|e| Failure::Run(format!("cannot write the predictions to stdout: {e}")))?,
+        (Some(file), Some(path)) => parts.iter().try_for_each(|p| {
+            file.write_all(p.as_bytes())
+                .map_err(|e| Failure::Run(format!("{}: cannot write: {e}", path.display())))
+        }),
+        _ => {
+            let mut stdout = std::io::stdout().lock();
+            parts.iter().try_for_each(|p| {
+                stdout.write_all(p.as_bytes()).map_err(|e| {
+                    Failure::Run(format!("cannot write the predictions to stdout: {e}"))
+                })
+            })
+        }
     }
-    let written_at = started.elapsed();
+}
 
-    eprintln!(
+/// The report on stderr, written at once (one write, not one per piece: stderr is unbuffered,
+/// and a reader on a pipe would be woken some forty times).
+#[allow(clippy::too_many_arguments)]
+fn report_fit(
+    args: &FitArgs,
+    training: &Training,
+    sites: &Sites,
+    model: &KrigingModel,
+    report: &FitReport,
+    y: &[f64],
+    phases: &Phases,
+    threads: usize,
+) -> Result<(), Failure> {
+    use std::fmt::Write as _;
+    let spec = training.settings.spec();
+    let mut text = String::with_capacity(1024);
+    // Writing to a String cannot fail.
+    let _ = writeln!(
+        text,
         "kriging fit: {} sites, {} inputs, regression {}, correlation {}, theta by {}",
-        train.rows,
-        dim,
+        training.train.rows,
+        training.dim,
         spec.regression,
         spec.correlation,
         if args.theta.is_some() {
@@ -248,9 +371,10 @@ fn run_with(
             args.optimizer.to_string()
         }
     );
-    eprintln!("theta  = {}", join(&report.theta));
+    let _ = writeln!(text, "theta  = {}", join(&report.theta));
     if model.gls.sigma2 > DEGENERATE_SIGMA2 {
-        eprintln!(
+        let _ = writeln!(
+            text,
             "warning: the fitted process variance is {} times the variance of y: the \
              correlation matrix is nearly singular (sites nearly coincide, or theta is too small \
              for their spacing) and the predictions are unreliable; try --nugget fit, or a \
@@ -259,25 +383,29 @@ fn run_with(
         );
     }
     if report.nugget > 0.0 {
-        eprintln!("nugget = {}", report.nugget);
+        let _ = writeln!(text, "nugget = {}", report.nugget);
     }
-    eprintln!("beta   = {}", join(&model.gls.beta));
-    eprintln!("sigma2 = {}", model.sigma2());
-    eprintln!("psi    = {}", report.psi);
-    eprintln!(
+    let _ = writeln!(text, "beta   = {}", join(&model.gls.beta));
+    let _ = writeln!(text, "sigma2 = {}", model.sigma2());
+    let _ = writeln!(text, "psi    = {}", report.psi);
+    let p = phases;
+    let _ = writeln!(
+        text,
         "likelihood evaluations: {}; read {:.2} ms, fit {:.2} ms, predict {:.2} ms, write {:.2} \
          ms ({threads} thread(s))",
         report.evaluations,
-        ms(read_at + (predict_read_at - fitted_at)),
-        ms(fitted_at - read_at),
-        ms(predicted_at - predict_read_at),
-        ms(written_at - predicted_at)
+        ms((p.read - p.started) + (p.sites - p.fitted)),
+        ms(p.fitted - p.read),
+        ms(p.predicted - p.sites),
+        ms(p.written - p.predicted)
     );
-    if let (Some(col), true) = (truth, m > 0) {
-        let t = predict.column(col);
-        let rmse = (t.iter().zip(&yp).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / m as f64).sqrt();
-        eprintln!("rmse against column '{}' = {rmse}", predict.header[col]);
+    if let (Some((name, t)), true) = (&sites.truth, sites.rows > 0) {
+        let m = sites.rows;
+        let rmse = (t.iter().zip(y).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / m as f64).sqrt();
+        let _ = writeln!(text, "rmse against column '{name}' = {rmse}");
     }
+    // Like eprintln!, a closed stderr is not an error of the job.
+    let _ = std::io::stderr().lock().write_all(text.as_bytes());
     Ok(())
 }
 

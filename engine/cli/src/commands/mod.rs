@@ -10,6 +10,7 @@ mod bench_strategies;
 mod bench_surrogate;
 pub mod eval;
 pub mod fit;
+mod fit_sites;
 pub mod init;
 pub mod plugin;
 pub mod reproduce;
