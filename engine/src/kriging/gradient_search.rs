@@ -1,5 +1,6 @@
 //! The default theta search: the likelihood maximised in the logarithms of the parameters with
-//! its analytic gradient ([`Likelihood::log_psi_and_gradient`]), by projected BFGS
+//! its analytic gradient ([`Likelihood::log_psi_and_gradient`], computed only at the points the
+//! line search accepts), by projected BFGS
 //! ([`super::quasi_newton`]) from several starts.
 //!
 //! DACE's boxmin takes a handful of multiplicative steps from one start and so stops at the
@@ -19,7 +20,7 @@
 
 use super::data::TrainingSet;
 use super::likelihood::Likelihood;
-use super::quasi_newton::{minimize_in_box, Stopping};
+use super::quasi_newton::{minimize_in_box_lazy, LazyGradient, Stopping};
 use super::spec::KrigingSpec;
 use super::KrigingError;
 use serde::{Deserialize, Serialize};
@@ -63,6 +64,38 @@ impl GradientSearch {
             hypercube_points: 4,
             seed: 0,
             max_evaluations: 50,
+        }
+    }
+}
+
+/// ln ψ over the log-parameters, its gradient computed only where the minimiser accepts a
+/// point. Fatal errors (a badly conditioned F) are kept in `fatal` and turn the value into
+/// `+inf`.
+struct LogPsi<'l, 'd> {
+    lik: &'l mut Likelihood<'d>,
+    /// The parameters of the latest value (not in logarithms).
+    params: Vec<f64>,
+    fatal: Option<KrigingError>,
+}
+
+impl LazyGradient for LogPsi<'_, '_> {
+    fn value(&mut self, x: &[f64]) -> f64 {
+        for (p, v) in self.params.iter_mut().zip(x) {
+            *p = v.exp();
+        }
+        match self.lik.log_psi(&self.params) {
+            Ok(v) => v,
+            Err(e) => {
+                self.fatal.get_or_insert(e);
+                f64::INFINITY
+            }
+        }
+    }
+
+    fn gradient(&mut self, _: &[f64], gradient: &mut [f64]) {
+        if let Err(e) = self.lik.last_gradient(&self.params, gradient) {
+            gradient.fill(0.0);
+            self.fatal.get_or_insert(e);
         }
     }
 }
@@ -201,22 +234,13 @@ pub(super) fn search(
     };
     let run =
         |lik: &mut Likelihood<'_>, x0: &[f64]| -> Result<(f64, Vec<f64>, usize), KrigingError> {
-            let mut fatal = None;
-            let mut params = vec![0.0; p];
-            let mut objective = |x: &[f64], g: &mut [f64]| {
-                for j in 0..p {
-                    params[j] = x[j].exp();
-                }
-                match lik.log_psi_and_gradient(&params, g) {
-                    Ok(v) => v,
-                    Err(e) => {
-                        fatal.get_or_insert(e);
-                        f64::INFINITY
-                    }
-                }
+            let mut objective = LogPsi {
+                lik,
+                params: vec![0.0; p],
+                fatal: None,
             };
-            let m = minimize_in_box(x0, &llo, &lup, &mut objective, stopping);
-            if let Some(e) = fatal {
+            let m = minimize_in_box_lazy(x0, &llo, &lup, &mut objective, stopping);
+            if let Some(e) = objective.fatal {
                 return Err(e);
             }
             Ok((m.value, m.x, m.evaluations))

@@ -76,6 +76,11 @@ pub struct Likelihood<'a> {
     f_rcond: Option<f64>,
     /// The gradient's buffers, allocated at its first evaluation.
     gradient: Option<GradientWork>,
+    /// ψ at `held_params` when the buffers hold that evaluation's factor and GLS solution
+    /// (the latest evaluation, when it had a value): the gradient there and the final GLS fit
+    /// need no second factorisation.
+    held: Option<f64>,
+    held_params: Vec<f64>,
     pub evaluations: usize,
 }
 
@@ -136,6 +141,8 @@ impl<'a> Likelihood<'a> {
             chol_mem,
             f_rcond: None,
             gradient: None,
+            held: None,
+            held_params: Vec::new(),
             evaluations: 0,
         })
     }
@@ -174,6 +181,23 @@ impl<'a> Likelihood<'a> {
     /// The outer error is fatal (a badly conditioned F, which no theta fixes); the inner one is
     /// DACE's "objective is infinite here".
     fn evaluate(&mut self, params: &[f64]) -> Result<Result<f64, ObjectiveFailure>, KrigingError> {
+        let result = self.evaluate_here(params);
+        self.held = match result {
+            Ok(Ok(psi)) => {
+                self.held_params.clear();
+                self.held_params.extend_from_slice(params);
+                Some(psi)
+            }
+            _ => None,
+        };
+        result
+    }
+
+    /// [`Likelihood::evaluate`] without the bookkeeping of what the buffers hold.
+    fn evaluate_here(
+        &mut self,
+        params: &[f64],
+    ) -> Result<Result<f64, ObjectiveFailure>, KrigingError> {
         self.evaluations += 1;
         let (n, p, dim) = (self.data.n, self.p, self.data.dim);
         let (theta, extra) = self.split(params);
@@ -326,23 +350,65 @@ impl<'a> Likelihood<'a> {
         params: &[f64],
         gradient: &mut [f64],
     ) -> Result<f64, KrigingError> {
+        let value = self.log_psi(params)?;
+        if let Some(psi) = self.held {
+            self.gradient_here(psi, params, gradient)?;
+        }
+        Ok(value)
+    }
+
+    /// `ln ψ` at `params` as [`Likelihood::log_psi_and_gradient`] gives it, without the
+    /// gradient; [`Likelihood::last_gradient`] then gives the gradient there, to the bit the
+    /// same, for the cost of the gradient alone. A line search that rejects a trial point
+    /// needs no gradient there.
+    pub fn log_psi(&mut self, params: &[f64]) -> Result<f64, KrigingError> {
         let (n, dim) = (self.data.n, self.data.dim);
-        debug_assert_eq!(gradient.len(), params.len());
         if self.diffs.is_empty() {
             // The gradient runs over the pairs: take the evaluation's pair path.
             self.corr = zeroed(Some(self.n_pairs), n, "the pair correlations")?;
             self.diffs = zeroed(self.n_pairs.checked_mul(dim), n, "the pair differences")?;
             pair_differences(&self.sites_t, n, &mut self.diffs);
         }
-        let psi = match self.evaluate(params)? {
-            Ok(psi) => psi,
-            Err(_) => return Ok(f64::INFINITY),
-        };
+        Ok(match self.evaluate(params)? {
+            Ok(psi) => psi.ln(),
+            Err(_) => f64::INFINITY,
+        })
+    }
+
+    /// The gradient of [`Likelihood::log_psi_and_gradient`] at `params`, which must be the
+    /// point of the latest evaluation, by [`Likelihood::log_psi`], and have had a value.
+    pub fn last_gradient(
+        &mut self,
+        params: &[f64],
+        gradient: &mut [f64],
+    ) -> Result<(), KrigingError> {
+        match self.held {
+            Some(psi) if self.held_params == params && !self.diffs.is_empty() => {
+                self.gradient_here(psi, params, gradient)
+            }
+            _ => Err(KrigingError::Input(
+                "the likelihood's gradient was asked for at a point other than the latest \
+                 one evaluated"
+                    .into(),
+            )),
+        }
+    }
+
+    /// The gradient at `params` from the buffers of their evaluation (ψ = `psi`), on the
+    /// pair path.
+    fn gradient_here(
+        &mut self,
+        psi: f64,
+        params: &[f64],
+        gradient: &mut [f64],
+    ) -> Result<(), KrigingError> {
+        let (n, dim) = (self.data.n, self.data.dim);
+        debug_assert_eq!(gradient.len(), params.len());
         let sigma2 = psi_sigma2(&self.rho);
         if !(psi > 0.0 && psi.is_finite() && sigma2 > 0.0) {
             // A constant y (σ² = 0): every theta is as good.
             gradient.fill(0.0);
-            return Ok(psi.ln());
+            return Ok(());
         }
         if self.gradient.is_none() {
             let mem = MemBuffer::new(
@@ -409,13 +475,19 @@ impl<'a> Likelihood<'a> {
                 .sum();
             gradient[n_theta] = nugget * trace / m;
         }
-        Ok(psi.ln())
+        Ok(())
     }
 
     /// The full GLS fit at `params`, for the predictor. Consumes the workspace: its factor of
     /// R and its F̃ become the fit's, instead of n² + n·p values copied.
     pub fn into_gls(mut self, params: &[f64]) -> Result<GlsFit, KrigingError> {
-        let psi = match self.evaluate(params)? {
+        // The search usually ends on the point it evaluated last: its factor is at hand.
+        let held = self.held.filter(|_| self.held_params == params);
+        let evaluated = match held {
+            Some(psi) => Ok(Ok(psi)),
+            None => self.evaluate(params),
+        };
+        let psi = match evaluated? {
             Ok(psi) => psi,
             Err(ObjectiveFailure::NotPositiveDefinite { pivot }) => {
                 return Err(KrigingError::NotPositiveDefinite {
@@ -683,6 +755,71 @@ mod tests {
                 .flat_map(|j| (j..n).map(move |i| j * n + i))
                 .any(|q| r_first[q].to_bits() != lik.r[q].to_bits());
             assert!(!lower_differs, "{corr}: the Cholesky factors differ");
+        }
+    }
+
+    #[test]
+    fn the_lazy_gradient_and_the_held_gls_equal_fresh_evaluations_to_the_bit() {
+        let dim = 3;
+        let x: Vec<f64> = (0..41 * dim)
+            .map(|i| ((i as f64 * 0.618_033_988_7).fract() - 0.5) * 3.0)
+            .collect();
+        let y: Vec<f64> = (0..41)
+            .map(|i| (i as f64 * 0.41).cos() + 0.1 * i as f64)
+            .collect();
+        let data = TrainingSet::new(&x, &y, dim).unwrap();
+        for (corr, nugget) in [
+            (Correlation::Gauss, Nugget::Dace),
+            (Correlation::Matern52, Nugget::Dace),
+            (
+                Correlation::Gauss,
+                Nugget::Fitted {
+                    initial: 1e-6,
+                    lower: 1e-10,
+                    upper: 1.0,
+                    scan: false,
+                },
+            ),
+        ] {
+            let fitted = matches!(nugget, Nugget::Fitted { .. });
+            let spec = KrigingSpec {
+                correlation: corr,
+                nugget,
+                ..Default::default()
+            };
+            let mut params = vec![0.7, 0.2, 1.3];
+            if fitted {
+                params.push(1e-4);
+            }
+            let other: Vec<f64> = params.iter().map(|v| v * 1.5).collect();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            // Eager: value and gradient at once, on a fresh workspace after another point.
+            let mut eager = Likelihood::new(&data, &spec).unwrap();
+            let mut g_eager = vec![0.0; params.len()];
+            eager.psi(&other).unwrap();
+            let v_eager = eager.log_psi_and_gradient(&params, &mut g_eager).unwrap();
+            // Lazy: the value, then the gradient asked for separately.
+            let mut lazy = Likelihood::new(&data, &spec).unwrap();
+            let mut g_lazy = vec![f64::NAN; params.len()];
+            lazy.psi(&other).unwrap();
+            let v_lazy = lazy.log_psi(&params).unwrap();
+            lazy.last_gradient(&params, &mut g_lazy).unwrap();
+            assert!(v_eager.is_finite(), "{corr}");
+            assert_eq!(v_eager.to_bits(), v_lazy.to_bits(), "{corr}");
+            assert_eq!(bits(&g_eager), bits(&g_lazy), "{corr}");
+            // Not at a point other than the latest.
+            assert!(lazy.last_gradient(&other, &mut g_lazy).is_err(), "{corr}");
+            // The GLS fit from the held evaluation and from a fresh one.
+            let held = lazy.into_gls(&params).unwrap();
+            let mut fresh_lik = Likelihood::new(&data, &spec).unwrap();
+            fresh_lik.psi(&other).unwrap();
+            let fresh = fresh_lik.into_gls(&params).unwrap();
+            assert_eq!(bits(&held.c), bits(&fresh.c), "{corr}");
+            assert_eq!(bits(&held.ft), bits(&fresh.ft), "{corr}");
+            assert_eq!(bits(&held.beta), bits(&fresh.beta), "{corr}");
+            assert_eq!(bits(&held.gamma), bits(&fresh.gamma), "{corr}");
+            assert_eq!(held.psi.to_bits(), fresh.psi.to_bits(), "{corr}");
+            assert_eq!(held.sigma2.to_bits(), fresh.sigma2.to_bits(), "{corr}");
         }
     }
 

@@ -26,6 +26,34 @@ impl<F: FnMut(&[f64], &mut [f64]) -> f64> SmoothObjective for F {
     }
 }
 
+/// An objective whose gradient costs more than its value and can be had afterwards: the
+/// minimiser asks for the gradient only at the points it accepts, not at the trial points
+/// a line search rejects (the likelihood's gradient needs R⁻¹, twice the work of ψ).
+pub trait LazyGradient {
+    /// The value at `x` (`+inf` where undefined).
+    fn value(&mut self, x: &[f64]) -> f64;
+    /// The gradient at `x`, the point of the latest [`LazyGradient::value`] call (which
+    /// returned a finite value).
+    fn gradient(&mut self, x: &[f64], gradient: &mut [f64]);
+}
+
+/// A [`SmoothObjective`] as a [`LazyGradient`]: the gradient computed with every value and
+/// kept until asked for.
+struct Eager<'o, O: ?Sized> {
+    objective: &'o mut O,
+    gradient: Vec<f64>,
+}
+
+impl<O: SmoothObjective + ?Sized> LazyGradient for Eager<'_, O> {
+    fn value(&mut self, x: &[f64]) -> f64 {
+        self.objective.value_and_gradient(x, &mut self.gradient)
+    }
+
+    fn gradient(&mut self, _: &[f64], gradient: &mut [f64]) {
+        gradient.copy_from_slice(&self.gradient);
+    }
+}
+
 /// Stopping rules.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Stopping {
@@ -65,6 +93,23 @@ pub fn minimize_in_box<O: SmoothObjective + ?Sized>(
     objective: &mut O,
     stopping: Stopping,
 ) -> Minimum {
+    let mut eager = Eager {
+        objective,
+        gradient: vec![0.0; x0.len()],
+    };
+    minimize_in_box_lazy(x0, lower, upper, &mut eager, stopping)
+}
+
+/// [`minimize_in_box`] for an objective that gives its gradient on request: the same
+/// iterates, values and gradients (the gradient is asked for at exactly the points whose
+/// gradient [`minimize_in_box`] uses), without the gradients of rejected trial points.
+pub fn minimize_in_box_lazy<O: LazyGradient + ?Sized>(
+    x0: &[f64],
+    lower: &[f64],
+    upper: &[f64],
+    objective: &mut O,
+    stopping: Stopping,
+) -> Minimum {
     let p = x0.len();
     let project = |x: &mut [f64]| {
         for i in 0..p {
@@ -74,7 +119,7 @@ pub fn minimize_in_box<O: SmoothObjective + ?Sized>(
     let mut x = x0.to_vec();
     project(&mut x);
     let mut g = vec![0.0; p];
-    let mut f = objective.value_and_gradient(&x, &mut g);
+    let mut f = objective.value(&x);
     let mut evaluations = 1;
     let mut iterations = 0;
     if !f.is_finite() {
@@ -85,6 +130,7 @@ pub fn minimize_in_box<O: SmoothObjective + ?Sized>(
             iterations,
         };
     }
+    objective.gradient(&x, &mut g);
     // Inverse Hessian approximation, row-major p×p: the identity until the first curvature
     // pair gives it a scale (`scaled`).
     let mut h = identity(p);
@@ -145,12 +191,13 @@ pub fn minimize_in_box<O: SmoothObjective + ?Sized>(
                 x_new[i] = x[i] + alpha * d[i];
             }
             project(&mut x_new);
-            let f_new = objective.value_and_gradient(&x_new, &mut g_new);
+            let f_new = objective.value(&x_new);
             evaluations += 1;
             // Armijo along the projection arc: the decrease the gradient promises for the
             // step actually taken.
             let promised: f64 = (0..p).map(|i| g[i] * (x_new[i] - x[i])).sum();
             if f_new.is_finite() && f_new <= f + ARMIJO * promised {
+                objective.gradient(&x_new, &mut g_new);
                 accepted = Some(f_new);
                 break;
             }
@@ -190,12 +237,13 @@ pub fn minimize_in_box<O: SmoothObjective + ?Sized>(
                 x_far[i] = x[i] + longer * d[i];
             }
             project(&mut x_far);
-            let mut g_far = vec![0.0; p];
-            let f_far = objective.value_and_gradient(&x_far, &mut g_far);
+            let f_far = objective.value(&x_far);
             evaluations += 1;
             if !(f_far.is_finite() && f_far < f_new) {
                 break;
             }
+            let mut g_far = vec![0.0; p];
+            objective.gradient(&x_far, &mut g_far);
             alpha = longer;
             x_new = x_far;
             g_new = g_far;
@@ -312,6 +360,80 @@ mod tests {
         };
         let m = minimize_in_box(&[-3.0], &[-10.0], &[10.0], &mut f, STOP);
         assert!((m.x[0] - 0.9).abs() < 1e-6, "{m:?}");
+    }
+
+    /// A [`LazyGradient`] from a value and a gradient function, counting the gradients asked
+    /// for; `value` must hold the point the gradient is asked at.
+    struct Counting<V, G> {
+        value: V,
+        gradient: G,
+        last: Vec<f64>,
+        gradients: usize,
+    }
+
+    impl<V: FnMut(&[f64]) -> f64, G: FnMut(&[f64], &mut [f64])> LazyGradient for Counting<V, G> {
+        fn value(&mut self, x: &[f64]) -> f64 {
+            self.last = x.to_vec();
+            (self.value)(x)
+        }
+        fn gradient(&mut self, x: &[f64], g: &mut [f64]) {
+            assert_eq!(
+                x,
+                &self.last[..],
+                "the gradient of a point other than the latest"
+            );
+            self.gradients += 1;
+            (self.gradient)(x, g)
+        }
+    }
+
+    #[test]
+    fn lazy_gradients_give_the_same_iterates_with_fewer_gradients() {
+        // Rosenbrock, and a function undefined beyond x0 = 1 whose first steps overshoot
+        // (rejected trials), in two dimensions.
+        let rosen = |x: &[f64]| (1.0 - x[0]).powi(2) + 100.0 * (x[1] - x[0] * x[0]).powi(2);
+        let rosen_g = |x: &[f64], g: &mut [f64]| {
+            g[0] = -2.0 * (1.0 - x[0]) - 400.0 * x[0] * (x[1] - x[0] * x[0]);
+            g[1] = 200.0 * (x[1] - x[0] * x[0]);
+        };
+        let edge = |x: &[f64]| {
+            if x[0] >= 1.0 {
+                f64::INFINITY
+            } else {
+                50.0 * (x[0] - 0.9).powi(2) + (x[1] - 2.0).powi(2)
+            }
+        };
+        let edge_g = |x: &[f64], g: &mut [f64]| {
+            g[0] = 100.0 * (x[0] - 0.9);
+            g[1] = 2.0 * (x[1] - 2.0);
+        };
+        let cases: [(
+            &dyn Fn(&[f64]) -> f64,
+            &dyn Fn(&[f64], &mut [f64]),
+            [f64; 2],
+        ); 2] = [
+            (&rosen, &rosen_g, [-1.2, 1.0]),
+            (&edge, &edge_g, [-3.0, 0.0]),
+        ];
+        let mut rejected_somewhere = false;
+        for (value, gradient, x0) in cases {
+            let mut eager = |x: &[f64], g: &mut [f64]| {
+                gradient(x, g);
+                value(x)
+            };
+            let a = minimize_in_box(&x0, &[-5.0; 2], &[5.0; 2], &mut eager, STOP);
+            let mut lazy = Counting {
+                value: |x: &[f64]| value(x),
+                gradient: |x: &[f64], g: &mut [f64]| gradient(x, g),
+                last: Vec::new(),
+                gradients: 0,
+            };
+            let b = minimize_in_box_lazy(&x0, &[-5.0; 2], &[5.0; 2], &mut lazy, STOP);
+            assert_eq!(a, b);
+            assert!(lazy.gradients <= b.evaluations);
+            rejected_somewhere |= lazy.gradients < b.evaluations;
+        }
+        assert!(rejected_somewhere, "no case rejected a trial point");
     }
 
     #[test]
