@@ -469,6 +469,44 @@ mod tests {
         }
     }
 
+    /// Two threads (the screening split between them from 100 sites, the local searches
+    /// too) give the one-thread fit to the bit.
+    #[test]
+    fn the_gradient_search_on_two_threads_is_the_one_thread_search() {
+        let mut rng = crate::testdata::Lcg::new(29);
+        let (n, dim) = (120, 3);
+        let x: Vec<f64> = (0..n * dim).map(|_| rng.uniform()).collect();
+        let y: Vec<f64> = x
+            .chunks(dim)
+            .map(|r| (5.0 * r[0]).sin() * r[1] + 0.3 * r[2])
+            .collect();
+        let data = TrainingSet::new(&x, &y, dim).unwrap();
+        let spec = KrigingSpec::default();
+        for local_searches in [1, 2] {
+            let search = GradientSearch {
+                local_searches,
+                ..GradientSearch::default_for(dim)
+            };
+            let runs: Vec<FitReport> = [1, 2]
+                .into_iter()
+                .map(|threads| {
+                    let choice = ThetaChoice::Gradient(search.clone());
+                    fit_with(&data, &spec, &choice, FitOptions { threads })
+                        .unwrap()
+                        .1
+                })
+                .collect();
+            let bits = |v: &[f64]| v.iter().map(|t| t.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(&runs[0].theta),
+                bits(&runs[1].theta),
+                "{local_searches}"
+            );
+            assert_eq!(runs[0].psi.to_bits(), runs[1].psi.to_bits());
+            assert_eq!(runs[0].evaluations, runs[1].evaluations);
+        }
+    }
+
     /// The gradient search reaches ψ no higher than DACE's boxmin on data with inputs that do
     /// not matter (the case boxmin from θ0 = 1 in [1e-3, 1e2] handles worst).
     #[test]

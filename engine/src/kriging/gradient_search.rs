@@ -24,6 +24,8 @@ use super::quasi_newton::{minimize_in_box_lazy, LazyGradient, Stopping};
 use super::spec::KrigingSpec;
 use super::KrigingError;
 use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::OnceLock;
 
 /// The settings of the gradient search (theta bounds as for boxmin; a fitted nugget's bounds
 /// and start come from [`super::Nugget::Fitted`]).
@@ -100,6 +102,55 @@ impl LazyGradient for LogPsi<'_, '_> {
     }
 }
 
+/// Sites from which the screening's ψ evaluations are split between two threads (with
+/// `threads ≥ 2`): below it, one evaluation costs less than starting the helper and its
+/// workspace (at n = 100 an evaluation is some 0.1 ms, a helper a few tens of µs).
+const PARALLEL_SCREENING_MIN_SITES: usize = 100;
+
+/// ψ at `points` on the calling thread and a helper with its own workspace, each taking the
+/// next point not yet taken: on a loaded machine, where the helper may wait for a core, the
+/// caller goes on with the rest instead of waiting for a half set aside for the helper (it
+/// waits only for the point the helper is on). ψ at a point does not depend on the workspace,
+/// so the values are those of one thread, in the points' order.
+fn screen_on_two_threads(
+    lik: &mut Likelihood<'_>,
+    data: &TrainingSet,
+    spec: &KrigingSpec,
+    points: &[&[f64]],
+    psi_at: impl Fn(&mut Likelihood<'_>, &[f64]) -> Result<f64, KrigingError> + Sync,
+) -> Vec<Result<f64, KrigingError>> {
+    let next = AtomicUsize::new(0);
+    let slots: Vec<OnceLock<Result<f64, KrigingError>>> =
+        points.iter().map(|_| OnceLock::new()).collect();
+    let work = |lik: &mut Likelihood<'_>| loop {
+        let i = next.fetch_add(1, Ordering::Relaxed);
+        let Some(x) = points.get(i) else { break };
+        let _ = slots[i].set(psi_at(lik, x));
+    };
+    std::thread::scope(|scope| {
+        let helper = scope.spawn(|| {
+            // A workspace cannot fail where `lik` was built from the same data; if it did,
+            // the caller would evaluate every point.
+            if let Ok(mut second) = Likelihood::for_a_few_evaluations(data, spec) {
+                work(&mut second);
+            }
+        });
+        work(lik);
+        // Only the helper's last point can be missing here: it is on it.
+        let _ = helper.join();
+    });
+    slots
+        .into_iter()
+        .map(|slot| {
+            slot.into_inner().unwrap_or_else(|| {
+                Err(KrigingError::Input(
+                    "the screening's helper thread failed".into(),
+                ))
+            })
+        })
+        .collect()
+}
+
 /// One local search's end: ln ψ, the point (log-parameters) and its evaluations.
 type LocalResult = (f64, Vec<f64>, usize);
 
@@ -174,9 +225,20 @@ pub(super) fn search(
             screened.push((f64::NAN, x));
         }
     }
-    for (value, x) in screened.iter_mut() {
+    let psi_at = |lik: &mut Likelihood<'_>, x: &[f64]| {
         let params: Vec<f64> = x.iter().map(|v| v.exp()).collect();
-        *value = lik.psi(&params)?;
+        lik.psi(&params)
+    };
+    let values: Vec<Result<f64, KrigingError>> =
+        if threads >= 2 && data.n >= PARALLEL_SCREENING_MIN_SITES && screened.len() >= 2 {
+            let points: Vec<&[f64]> = screened.iter().map(|(_, x)| &x[..]).collect();
+            screen_on_two_threads(lik, data, spec, &points, psi_at)
+        } else {
+            screened.iter().map(|(_, x)| psi_at(lik, x)).collect()
+        };
+    // The first failure in the points' order, as the sequential loop would stop at.
+    for ((value, _), v) in screened.iter_mut().zip(values) {
+        *value = v?;
         evaluations += 1;
     }
     // Best first; NaN cannot occur (ψ is a value or +inf).

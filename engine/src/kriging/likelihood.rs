@@ -81,6 +81,9 @@ pub struct Likelihood<'a> {
     /// need no second factorisation.
     held: Option<f64>,
     held_params: Vec<f64>,
+    /// Fill R from the sites at every evaluation, never allocating the pair array (a workspace
+    /// for a few evaluations, see [`Likelihood::for_a_few_evaluations`]).
+    sites_only: bool,
     pub evaluations: usize,
 }
 
@@ -143,8 +146,22 @@ impl<'a> Likelihood<'a> {
             gradient: None,
             held: None,
             held_params: Vec::new(),
+            sites_only: false,
             evaluations: 0,
         })
+    }
+
+    /// A workspace for a few ψ evaluations (without gradient), as the screening's helper thread
+    /// does: R is filled from the sites every time, as at a first evaluation, so the n(n−1)/2·d
+    /// pair differences (megabytes at n = 300) are neither allocated nor computed. The values
+    /// are the same to the bit.
+    pub fn for_a_few_evaluations(
+        data: &'a TrainingSet,
+        spec: &KrigingSpec,
+    ) -> Result<Self, KrigingError> {
+        let mut lik = Likelihood::new(data, spec)?;
+        lik.sites_only = true;
+        Ok(lik)
     }
 
     pub fn n_terms(&self) -> usize {
@@ -212,7 +229,7 @@ impl<'a> Likelihood<'a> {
             None => 1.0 + mu,
             Some(&v) => 1.0 + (dace_nugget(n) + extra.max(v)),
         };
-        if self.diffs.is_empty() && self.evaluations == 1 {
+        if self.diffs.is_empty() && (self.evaluations == 1 || self.sites_only) {
             // Column k straight from the sites. The fill sees x_k − x_l here and 0 − (x_k − x_l)
             // from the pair array below; every family is even in the difference, so R is the
             // same to the bit either way.
@@ -755,6 +772,33 @@ mod tests {
                 .flat_map(|j| (j..n).map(move |i| j * n + i))
                 .any(|q| r_first[q].to_bits() != lik.r[q].to_bits());
             assert!(!lower_differs, "{corr}: the Cholesky factors differ");
+        }
+    }
+
+    #[test]
+    fn a_workspace_for_a_few_evaluations_gives_the_same_values_without_the_pairs() {
+        let dim = 4;
+        let x: Vec<f64> = (0..33 * dim)
+            .map(|i| ((i as f64 * 0.381_966).fract() - 0.5) * 2.0)
+            .collect();
+        let y: Vec<f64> = (0..33)
+            .map(|i| (i as f64 * 0.29).sin() * i as f64)
+            .collect();
+        let data = TrainingSet::new(&x, &y, dim).unwrap();
+        for corr in [Correlation::Gauss, Correlation::Exp, Correlation::Matern32] {
+            let spec = KrigingSpec {
+                correlation: corr,
+                ..Default::default()
+            };
+            let mut usual = Likelihood::new(&data, &spec).unwrap();
+            let mut few = Likelihood::for_a_few_evaluations(&data, &spec).unwrap();
+            for k in 0..6 {
+                let params: Vec<f64> = (0..dim).map(|j| 0.05 * (1 + k + j) as f64).collect();
+                let (a, b) = (usual.psi(&params).unwrap(), few.psi(&params).unwrap());
+                assert!(a.is_finite(), "{corr}");
+                assert_eq!(a.to_bits(), b.to_bits(), "{corr}, evaluation {k}");
+            }
+            assert!(!usual.diffs.is_empty() && few.diffs.is_empty(), "{corr}");
         }
     }
 
