@@ -251,7 +251,7 @@ mod tests {
             }
             // And values with few digits, the common case of data files.
             let short = (state % 10_000_000) as f64 / 1e4 - 500.0;
-            same(&buffer.format(short).to_string());
+            same(buffer.format(short));
         }
     }
 }

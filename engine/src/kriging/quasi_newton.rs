@@ -387,6 +387,13 @@ mod tests {
         }
     }
 
+    /// A value function, its gradient and a start.
+    type Case<'f> = (
+        &'f dyn Fn(&[f64]) -> f64,
+        &'f dyn Fn(&[f64], &mut [f64]),
+        [f64; 2],
+    );
+
     #[test]
     fn lazy_gradients_give_the_same_iterates_with_fewer_gradients() {
         // Rosenbrock, and a function undefined beyond x0 = 1 whose first steps overshoot
@@ -407,11 +414,7 @@ mod tests {
             g[0] = 100.0 * (x[0] - 0.9);
             g[1] = 2.0 * (x[1] - 2.0);
         };
-        let cases: [(
-            &dyn Fn(&[f64]) -> f64,
-            &dyn Fn(&[f64], &mut [f64]),
-            [f64; 2],
-        ); 2] = [
+        let cases: [Case; 2] = [
             (&rosen, &rosen_g, [-1.2, 1.0]),
             (&edge, &edge_g, [-3.0, 0.0]),
         ];
