@@ -16,7 +16,9 @@
 //!    starts were spread over threads.
 //!
 //! With two threads the local searches are split between the calling thread and one helper,
-//! each with its own [`Likelihood`] workspace.
+//! each with its own [`Likelihood`] workspace, and from [`PARALLEL_SCREENING_MIN_SITES`] sites
+//! so are the screening's ψ values (taken point by point, never waited for). The result does
+//! not depend on the threads.
 
 use super::data::TrainingSet;
 use super::likelihood::Likelihood;
@@ -25,7 +27,7 @@ use super::spec::KrigingSpec;
 use super::KrigingError;
 use serde::{Deserialize, Serialize};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
 
 /// The settings of the gradient search (theta bounds as for boxmin; a fitted nugget's bounds
 /// and start come from [`super::Nugget::Fitted`]).
@@ -108,47 +110,71 @@ impl LazyGradient for LogPsi<'_, '_> {
 const PARALLEL_SCREENING_MIN_SITES: usize = 100;
 
 /// ψ at `points` on the calling thread and a helper with its own workspace, each taking the
-/// next point not yet taken: on a loaded machine, where the helper may wait for a core, the
-/// caller goes on with the rest instead of waiting for a half set aside for the helper (it
-/// waits only for the point the helper is on). ψ at a point does not depend on the workspace,
-/// so the values are those of one thread, in the points' order.
+/// next point nobody has taken. The calling thread never waits for the helper: on a loaded
+/// machine a thread that waits also waits for the scheduler to run it again (milliseconds
+/// when other processes hold the cores), more than a few evaluations cost. So when no point is
+/// left to take, it evaluates the ones the helper is still on itself, and does not join it: a
+/// late helper finishes the one evaluation it is on and stops. ψ at a point does not depend on
+/// the workspace, so the values are those of one thread (the first one stored is kept), in
+/// the points' order.
 fn screen_on_two_threads(
     lik: &mut Likelihood<'_>,
     data: &TrainingSet,
     spec: &KrigingSpec,
     points: &[&[f64]],
-    psi_at: impl Fn(&mut Likelihood<'_>, &[f64]) -> Result<f64, KrigingError> + Sync,
 ) -> Vec<Result<f64, KrigingError>> {
-    let next = AtomicUsize::new(0);
-    let slots: Vec<OnceLock<Result<f64, KrigingError>>> =
-        points.iter().map(|_| OnceLock::new()).collect();
-    let work = |lik: &mut Likelihood<'_>| loop {
-        let i = next.fetch_add(1, Ordering::Relaxed);
-        let Some(x) = points.get(i) else { break };
-        let _ = slots[i].set(psi_at(lik, x));
-    };
-    std::thread::scope(|scope| {
-        let helper = scope.spawn(|| {
-            // A workspace cannot fail where `lik` was built from the same data; if it did,
-            // the caller would evaluate every point.
-            if let Ok(mut second) = Likelihood::for_a_few_evaluations(data, spec) {
-                work(&mut second);
+    struct Screen {
+        data: TrainingSet,
+        spec: KrigingSpec,
+        points: Vec<Vec<f64>>,
+        next: AtomicUsize,
+        values: Vec<OnceLock<Result<f64, KrigingError>>>,
+    }
+    impl Screen {
+        fn work(&self, lik: &mut Likelihood<'_>) {
+            loop {
+                let i = self.next.fetch_add(1, Ordering::Relaxed);
+                let Some(x) = self.points.get(i) else { break };
+                if self.values[i].get().is_none() {
+                    let _ = self.values[i].set(psi_at(lik, x));
+                }
+            }
+        }
+    }
+    let screen = Arc::new(Screen {
+        data: data.clone(),
+        spec: spec.clone(),
+        points: points.iter().map(|x| x.to_vec()).collect(),
+        next: AtomicUsize::new(0),
+        values: points.iter().map(|_| OnceLock::new()).collect(),
+    });
+    let theirs = Arc::clone(&screen);
+    // If no thread can be started, the calling thread evaluates every point.
+    let _ = std::thread::Builder::new()
+        .name("screening".into())
+        .spawn(move || {
+            // The pair array is not needed for a few ψ values; a workspace cannot fail where
+            // `lik` was built from the same data.
+            if let Ok(mut second) = Likelihood::for_a_few_evaluations(&theirs.data, &theirs.spec) {
+                theirs.work(&mut second);
             }
         });
-        work(lik);
-        // Only the helper's last point can be missing here: it is on it.
-        let _ = helper.join();
-    });
-    slots
-        .into_iter()
-        .map(|slot| {
-            slot.into_inner().unwrap_or_else(|| {
-                Err(KrigingError::Input(
-                    "the screening's helper thread failed".into(),
-                ))
-            })
+    screen.work(lik);
+    screen
+        .points
+        .iter()
+        .zip(&screen.values)
+        .map(|(x, value)| match value.get() {
+            Some(v) => v.clone(),
+            None => psi_at(lik, x),
         })
         .collect()
+}
+
+/// ψ at the log-parameters `x`.
+fn psi_at(lik: &mut Likelihood<'_>, x: &[f64]) -> Result<f64, KrigingError> {
+    let params: Vec<f64> = x.iter().map(|v| v.exp()).collect();
+    lik.psi(&params)
 }
 
 /// One local search's end: ln ψ, the point (log-parameters) and its evaluations.
@@ -225,14 +251,10 @@ pub(super) fn search(
             screened.push((f64::NAN, x));
         }
     }
-    let psi_at = |lik: &mut Likelihood<'_>, x: &[f64]| {
-        let params: Vec<f64> = x.iter().map(|v| v.exp()).collect();
-        lik.psi(&params)
-    };
     let values: Vec<Result<f64, KrigingError>> =
         if threads >= 2 && data.n >= PARALLEL_SCREENING_MIN_SITES && screened.len() >= 2 {
             let points: Vec<&[f64]> = screened.iter().map(|(_, x)| &x[..]).collect();
-            screen_on_two_threads(lik, data, spec, &points, psi_at)
+            screen_on_two_threads(lik, data, spec, &points)
         } else {
             screened.iter().map(|(_, x)| psi_at(lik, x)).collect()
         };

@@ -2,22 +2,21 @@
 //! [`FitSettings`], the library checks them and the files ([`krigopt::settings::fit`]) and
 //! fits; this file reads, times, writes the CSV and prints the report.
 
+use super::fit_shared::{spawn_helper, Shared};
 use super::fit_sites::Sites;
 use super::values::{float_list, FloatList};
 use super::Failure;
 use clap::Args;
 use krigopt::kriging::{
-    fit_with, Correlation, FitOptions, FitReport, KrigingModel, Optimizer, PredictWorkspace,
-    Regression, ThetaChoice, TrainingSet,
+    fit_with, Correlation, FitOptions, FitReport, KrigingModel, Optimizer, Regression, ThetaChoice,
+    TrainingSet,
 };
 use krigopt::settings::fit::{
     locate, split_variance_column, training_data, FitSettings, NuggetChoice,
 };
 use krigopt::table::Table;
 use std::io::Write;
-use std::ops::Range;
 use std::path::PathBuf;
-use std::sync::{mpsc, OnceLock};
 use std::time::Instant;
 
 #[derive(Args, Debug)]
@@ -120,11 +119,7 @@ pub fn run(args: &FitArgs) -> Result<(), Failure> {
         None => None,
     };
     let started = Instant::now();
-    let result = if threads >= 2 {
-        run_on_two_threads(args, threads, started, out_file.as_mut())
-    } else {
-        run_on_one_thread(args, started, out_file.as_mut())
-    };
+    let result = run_job(args, threads, started, out_file.as_mut());
     if let (Err(_), Some(path)) = (&result, &args.out) {
         let _ = std::fs::remove_file(path);
     }
@@ -184,139 +179,71 @@ impl Training {
     }
 }
 
-/// The predictions of rows `rows` of the sites and their output text.
-struct Part {
-    y: Vec<f64>,
-    text: String,
-    /// When the predictions were done (the rest of the part is formatting).
-    predicted: Instant,
-}
-
-fn predict_part(model: &KrigingModel, sites: &Sites, rows: Range<usize>, text: String) -> Part {
-    let dim = model.dim;
-    let m = rows.len();
-    let (mut y, mut mse) = (vec![0.0; m], vec![0.0; m]);
-    model.predict_batch(
-        &sites.x[rows.start * dim..rows.end * dim],
-        &mut y,
-        Some(&mut mse),
-        &mut PredictWorkspace::default(),
-    );
-    let predicted = Instant::now();
-    let mut text = text;
-    sites.write_rows(&mut text, rows, &y, &mse);
-    Part { y, text, predicted }
-}
-
 /// When each phase of the job ended.
 struct Phases {
     started: Instant,
-    /// The training file read and checked.
+    /// The training file read and checked (with one thread, the predict file too).
     read: Instant,
     fitted: Instant,
-    /// The prediction sites at hand (read on this thread, or waited for).
+    /// The prediction sites at hand (read by the helper, or here).
     sites: Instant,
+    /// The predictions made and formatted.
     predicted: Instant,
     written: Instant,
 }
 
-/// Everything on the calling thread: the predict file first, so that a bad one fails before
-/// the fit.
-fn run_on_one_thread(
-    args: &FitArgs,
-    started: Instant,
-    out_file: Option<&mut std::fs::File>,
-) -> Result<(), Failure> {
-    let predict = Table::read(&args.predict, false).map_err(|e| Failure::Usage(e.to_string()))?;
-    let training = Training::read(args)?;
-    let sites = Sites::from_table(predict, &args.predict, &training.train, training.dim)?;
-    let read = Instant::now();
-    let (model, report) = training.fit(args, 1)?;
-    let fitted = Instant::now();
-    let part = predict_part(
-        &model,
-        &sites,
-        0..sites.rows,
-        sites.header_line(training.dim),
-    );
-    write_output(args, out_file, &[&part.text])?;
-    let phases = Phases {
-        started,
-        read,
-        fitted,
-        sites: fitted,
-        predicted: part.predicted,
-        written: Instant::now(),
-    };
-    report_fit(
-        args, &training, &sites, &model, &report, &part.y, &phases, 1,
-    )
-}
-
-/// The training file and the fit on the calling thread; on a helper, meanwhile, the predict
-/// file read, checked and its cells formatted; then the predictions and their formatting
-/// halved between the two.
-fn run_on_two_threads(
+/// The job: the training file read and the model fitted on the calling thread; with two
+/// threads, a helper meanwhile reads the predict file, formats its cells and then shares the
+/// blocks of predictions, never waited for ([`super::fit_shared`]). With one thread the predict
+/// file is read before the fit, so that a bad one fails before the work.
+fn run_job(
     args: &FitArgs,
     threads: usize,
     started: Instant,
     out_file: Option<&mut std::fs::File>,
 ) -> Result<(), Failure> {
     let training = Training::read(args)?;
-    let read = Instant::now();
     let dim = training.dim;
-    // Filled on their threads, then read by both; they outlive the scope's threads.
-    let sites_cell: OnceLock<Sites> = OnceLock::new();
-    let model_cell: OnceLock<KrigingModel> = OnceLock::new();
-    std::thread::scope(|scope| {
-        let (sites_tx, sites_rx) = mpsc::channel::<Result<(), Failure>>();
-        let (go_tx, go_rx) = mpsc::channel::<usize>();
-        let (train, sites_ref, model_ref) = (&training.train, &sites_cell, &model_cell);
-        let helper = scope.spawn(move || -> Option<Part> {
-            match Sites::read(&args.predict, train, dim) {
-                Ok(sites) => {
-                    let _ = sites_ref.set(sites);
-                    sites_tx.send(Ok(())).ok()?;
-                }
-                Err(e) => {
-                    let _ = sites_tx.send(Err(e));
-                    return None;
-                }
-            }
-            // The first row of this thread's half, once the model is there (the channel
-            // closes without a value if the job failed).
-            let from = go_rx.recv().ok()?;
-            let (model, sites) = (model_ref.get()?, sites_ref.get()?);
-            Some(predict_part(model, sites, from..sites.rows, String::new()))
-        });
-        let (model, report) = training.fit(args, threads)?;
-        let fitted = Instant::now();
-        let helper_failed = || Failure::Run("the thread reading the predict file failed".into());
-        sites_rx.recv().map_err(|_| helper_failed())??;
-        let sites = sites_cell.get().ok_or_else(helper_failed)?;
-        let sites_at = Instant::now();
-        let model = model_cell.get_or_init(|| model);
-        let half = sites.rows / 2;
-        go_tx.send(half).map_err(|_| helper_failed())?;
-        let own = predict_part(model, sites, 0..half, sites.header_line(dim));
-        let theirs = helper
-            .join()
-            .ok()
-            .flatten()
-            .ok_or_else(|| Failure::Run("the predicting thread failed".into()))?;
-        write_output(args, out_file, &[&own.text, &theirs.text])?;
-        let phases = Phases {
-            started,
-            read,
-            fitted,
-            sites: sites_at,
-            predicted: own.predicted.max(theirs.predicted),
-            written: Instant::now(),
-        };
-        let mut y = own.y;
-        y.extend_from_slice(&theirs.y);
-        report_fit(args, &training, sites, model, &report, &y, &phases, threads)
-    })
+    let shared = Shared::new(args.predict.clone(), &training.train, dim);
+    let helper = if threads >= 2 {
+        spawn_helper(&shared)
+    } else {
+        None
+    };
+    let helper = helper.as_ref();
+    if helper.is_none() {
+        shared.job().as_ref().map_err(Failure::clone)?;
+    }
+    let read = Instant::now();
+    let fitted_model = training
+        .fit(args, threads)
+        .inspect_err(|_| shared.give_up(helper));
+    let (model, report) = fitted_model?;
+    let fitted = Instant::now();
+    let model = shared.set_model(model, helper);
+    let job = shared.job().as_ref().map_err(|e| {
+        shared.give_up(helper);
+        e.clone()
+    })?;
+    let sites_at = Instant::now();
+    let blocks = shared.blocks(job, model);
+    let predicted = Instant::now();
+    let header = job.sites.header_line(dim);
+    let mut parts = vec![header.as_str()];
+    parts.extend(blocks.iter().map(|b| b.text.as_str()));
+    write_output(args, out_file, &parts)?;
+    let phases = Phases {
+        started,
+        read,
+        fitted,
+        sites: sites_at,
+        predicted,
+        written: Instant::now(),
+    };
+    let y: Vec<f64> = blocks.iter().flat_map(|b| b.y.iter().copied()).collect();
+    report_fit(
+        args, &training, &job.sites, model, &report, &y, &phases, threads,
+    )
 }
 
 /// Writes the output's parts, in order, to `--out` or stdout.

@@ -10,6 +10,7 @@ mod bench_strategies;
 mod bench_surrogate;
 pub mod eval;
 pub mod fit;
+mod fit_shared;
 mod fit_sites;
 pub mod init;
 pub mod plugin;
@@ -22,7 +23,7 @@ pub mod worker;
 use clap::{Parser, Subcommand};
 
 /// A command's failure, with the exit status it maps to.
-#[derive(Debug)]
+#[derive(Clone, Debug)]
 pub enum Failure {
     /// Bad flags, files or configuration: exit 2.
     Usage(String),
