@@ -135,9 +135,10 @@ fn check_positive(name: &str, values: &[f64], n_params: usize) -> Result<(), Kri
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct FitOptions {
     /// Threads for the theta search: 1 is sequential; 2 or more evaluates boxmin's paired
-    /// points on two threads ([`super::concurrent`]), with the same result. The optimizer's
-    /// strategies use 1 (their workers already use the cores); `krigopt fit` uses 2 where
-    /// there are two cores.
+    /// points on two threads ([`super::concurrent`]), and the gradient search's screening
+    /// (from 100 sites) and its local searches ([`super::gradient_search`]), with the same
+    /// result. The optimizer's strategies use 1 (their workers already use the cores);
+    /// `krigopt fit` uses 2 where there are two cores.
     pub threads: usize,
 }
 
