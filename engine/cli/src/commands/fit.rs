@@ -205,7 +205,7 @@ fn run_job(
     let training = Training::read(args)?;
     let dim = training.dim;
     let shared = Shared::new(args.predict.clone(), &training.train, dim);
-    let helper = if threads >= 2 {
+    let helper = if threads >= 2 && worth_a_helper(training.train.rows, &args.predict) {
         spawn_helper(&shared)
     } else {
         None
@@ -244,6 +244,21 @@ fn run_job(
     report_fit(
         args, &training, &job.sites, model, &report, &y, &phases, threads,
     )
+}
+
+/// Training sites from which `krigopt fit` starts its helper thread (with `--threads` ≥ 2).
+const HELPER_MIN_SITES: usize = 50;
+/// Predict-file size from which it does so whatever the number of sites (some 20,000 rows).
+const HELPER_MIN_PREDICT_BYTES: u64 = 1 << 20;
+
+/// Whether a helper thread pays for itself. Below both limits the whole job after reading the
+/// training file takes a couple of milliseconds, and a thread's start, its memory and the
+/// hand-over cost about what it saves: measured on the surrogate panel (2000 prediction
+/// sites, 80 interleaved runs, whole process), one thread against two took 0.91 of the time
+/// at n = 30 and 0.98 at n = 40, but 1.09 at n = 60 and 1.15–1.18 at n = 80–90.
+fn worth_a_helper(sites: usize, predict: &std::path::Path) -> bool {
+    sites >= HELPER_MIN_SITES
+        || std::fs::metadata(predict).is_ok_and(|m| m.len() >= HELPER_MIN_PREDICT_BYTES)
 }
 
 /// Writes the output's parts, in order, to `--out` or stdout.
