@@ -90,7 +90,26 @@ fn ms(d: std::time::Duration) -> f64 {
 /// Two threads where there are two cores: the theta search pairs its evaluations on two
 /// threads and gains nothing from more ([`krigopt::kriging::concurrent`]).
 fn default_threads() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get().min(2))
+    cores().min(2)
+}
+
+/// The cores this process may run on. On Linux its CPU affinity, one system call: std's
+/// `available_parallelism` also reads the cgroup CPU quota from /proc and /sys, which took
+/// some 0.1 ms here, a fiftieth of a small fit's whole process (under a quota below two cores
+/// the two threads then share it; the results do not depend on the threads).
+fn cores() -> usize {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: an all-zero cpu_set_t is a valid (empty) set, and sched_getaffinity writes
+        // at most the size it is given into it.
+        let mut set: libc::cpu_set_t = unsafe { std::mem::zeroed() };
+        let size = std::mem::size_of::<libc::cpu_set_t>();
+        if unsafe { libc::sched_getaffinity(0, size, &mut set) } == 0 {
+            // SAFETY: `set` is an initialised cpu_set_t.
+            return usize::try_from(unsafe { libc::CPU_COUNT(&set) }).map_or(1, |n| n.max(1));
+        }
+    }
+    std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 fn parse_regression(s: &str) -> Result<Regression, String> {
