@@ -9,6 +9,8 @@
 #   KRIGOPT_BASELINE=/path/to/other/krigopt bash bench/egobox/overhead.sh [N]
 #
 # With KRIGOPT_BASELINE (e.g. main's build), its --version and fit run in the same rounds.
+# Then, per panel set, the median CPU and wall time of the whole `krigopt fit` process (and the
+# baseline's, and egobox-gp's), N/10 interleaved runs each.
 set -euo pipefail
 n=${1:-200}
 here=$(cd "$(dirname "$0")" && pwd)
@@ -55,4 +57,29 @@ print(f"| command ({n} runs each, interleaved) | median wall ms | median CPU ms 
 print("|---|---|---|")
 for name, _ in commands:
     print(f"| {name} | {st.median(wall[name]):.2f} | {st.median(cpu[name]):.2f} |")
+
+# Per set: the whole process's CPU time.
+sets = sorted(f[len("train_"):-len(".csv")] for f in os.listdir(data) if f.startswith("train_"))
+tools = [("krigopt", krigopt)] + ([("baseline", baseline)] if baseline else [])
+rounds = max(n // 10, 1)
+print()
+head = " | ".join(f"{t} CPU ms | {t} wall ms" for t, _ in tools)
+print(f"| set ({rounds} runs each, interleaved) | {head} | egobox-gp CPU ms | egobox-gp / krigopt CPU |")
+print("|---|" + "---|---|" * len(tools) + "---|---|")
+for s in sets:
+    tr, te = f"{data}/train_{s}.csv", f"{data}/test_{s}.csv"
+    runs = [(t, [b, "fit", "--train", tr, "--predict", te, "--out", f"{data}/out.csv"]) for t, b in tools]
+    runs.append(("egobox", [egobox, tr, te, "0"]))
+    c = {t: [] for t, _ in runs}
+    w = {t: [] for t, _ in runs}
+    for _ in range(rounds):
+        for t, cmd in runs:
+            start = time.perf_counter()
+            p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            _, status, usage = os.wait4(p.pid, 0)
+            w[t].append((time.perf_counter() - start) * 1e3)
+            c[t].append((usage.ru_utime + usage.ru_stime) * 1e3)
+    cells = " | ".join(f"{st.median(c[t]):.2f} | {st.median(w[t]):.2f}" for t, _ in tools)
+    e, k = st.median(c["egobox"]), st.median(c["krigopt"])
+    print(f"| {s} | {cells} | {e:.2f} | {e / k:.1f}× |")
 EOF
