@@ -201,7 +201,7 @@ impl Training {
 /// When each phase of the job ended.
 struct Phases {
     started: Instant,
-    /// The training file read and checked (with one thread, the predict file too).
+    /// The training file read and checked (without the helper, the predict file too).
     read: Instant,
     fitted: Instant,
     /// The prediction sites at hand (read by the helper, or here).
@@ -212,9 +212,10 @@ struct Phases {
 }
 
 /// The job: the training file read and the model fitted on the calling thread; with two
-/// threads, a helper meanwhile reads the predict file, formats its cells and then shares the
-/// blocks of predictions, never waited for ([`super::fit_shared`]). With one thread the predict
-/// file is read before the fit, so that a bad one fails before the work.
+/// threads and a job worth it ([`worth_a_helper`]), a helper meanwhile reads the predict file,
+/// formats its cells and then shares the blocks of predictions, never waited for
+/// ([`super::fit_shared`]). Without the helper the predict file is read before the fit, so
+/// that a bad one fails before the work.
 fn run_job(
     args: &FitArgs,
     threads: usize,
