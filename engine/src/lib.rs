@@ -12,6 +12,7 @@ pub mod journal;
 pub mod kriging;
 pub mod optimizer;
 pub mod params;
+pub mod pareto;
 pub mod progress;
 pub mod run;
 pub mod sampling;
