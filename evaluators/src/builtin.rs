@@ -5,7 +5,7 @@
 //! engine itself (strategy comparisons, regression tests, `docs/design.md` figures).
 
 use crate::{EvalError, Evaluator, EvaluatorFactory, Input, Problem, RunDefaults};
-use functions::{Spec, TestFunction};
+use functions::{MultiFunction, Spec, TestFunction};
 
 /// The test functions: the `krigopt-functions` crate, which the `testfns` plugin exports too.
 /// Not the `krigopt-testfns` crate itself: a plugin crate's rlib carries its exported
@@ -25,16 +25,64 @@ pub enum BuiltinError {
 
 /// The names accepted by [`builtin`], in documentation order.
 pub fn builtin_names() -> Vec<&'static str> {
-    TestFunction::ALL.iter().map(|f| f.name()).collect()
+    TestFunction::ALL
+        .iter()
+        .map(|f| f.name())
+        .chain(MultiFunction::ALL.iter().map(|f| f.name()))
+        .collect()
+}
+
+/// The names for error messages: `"branin, ..., branin_currin"`.
+fn known_names() -> String {
+    builtin_names().join(", ")
+}
+
+/// What a built-in computes: one test function, or a problem with several objectives.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Model {
+    Single(Spec),
+    Multi(MultiFunction),
+}
+
+impl Model {
+    pub fn name(self) -> &'static str {
+        match self {
+            Model::Single(s) => s.function.name(),
+            Model::Multi(f) => f.name(),
+        }
+    }
+
+    pub fn dim(self) -> usize {
+        match self {
+            Model::Single(s) => s.dim,
+            Model::Multi(f) => f.dim(),
+        }
+    }
+
+    fn eval(self, x: &[f64]) -> Vec<f64> {
+        match self {
+            Model::Single(s) => vec![s.eval(x)],
+            Model::Multi(f) => f.eval(x),
+        }
+    }
 }
 
 /// The built-in `name` in `dim` dimensions. `dim = None` means the function's own dimension
 /// (branin 2, hartmann6 6) or 5 for the dimension-free ones; branin and hartmann6 accept only
 /// their own dimension.
 pub fn builtin(name: &str, dim: Option<usize>) -> Result<BuiltinFactory, BuiltinError> {
+    if let Some(f) = MultiFunction::from_name(name) {
+        return match dim {
+            Some(d) if d != f.dim() => Err(BuiltinError::BadDim {
+                name: name.to_owned(),
+                message: format!("{name} is {}-dimensional; dim = {d} was given", f.dim()),
+            }),
+            _ => Ok(BuiltinFactory::multi(f)),
+        };
+    }
     let function = TestFunction::from_name(name).ok_or_else(|| BuiltinError::UnknownName {
         name: name.to_owned(),
-        known: TestFunction::known_names(),
+        known: known_names(),
     })?;
     let spec = Spec::new(function.name(), dim).map_err(|message| BuiltinError::BadDim {
         name: name.to_owned(),
@@ -46,45 +94,68 @@ pub fn builtin(name: &str, dim: Option<usize>) -> Result<BuiltinFactory, Builtin
 /// Builds [`BuiltinEvaluator`]s; any number may run in parallel.
 #[derive(Clone, Debug)]
 pub struct BuiltinFactory {
-    spec: Spec,
+    model: Model,
     problem: Arc<Problem>,
 }
 
 impl BuiltinFactory {
     pub fn new(spec: Spec) -> Self {
-        let inputs = spec
-            .input_names()
+        Self::with_model(
+            Model::Single(spec),
+            spec.input_names(),
+            spec.bounds(),
+            vec!["y".to_owned()],
+        )
+    }
+
+    /// A problem with several objectives: inputs `x1..xd`, one named output per objective.
+    pub fn multi(f: MultiFunction) -> Self {
+        let names = (1..=f.dim()).map(|i| format!("x{i}")).collect();
+        let outputs = f.outputs().into_iter().map(str::to_owned).collect();
+        Self::with_model(Model::Multi(f), names, f.bounds(), outputs)
+    }
+
+    fn with_model(
+        model: Model,
+        names: Vec<String>,
+        bounds: Vec<(f64, f64)>,
+        outputs: Vec<String>,
+    ) -> Self {
+        let inputs = names
             .into_iter()
-            .zip(spec.bounds())
+            .zip(bounds)
             .map(|(name, (lower, upper))| Input { name, lower, upper })
             .collect();
         let problem = Problem {
             inputs,
-            outputs: vec!["y".to_owned()],
+            outputs,
             stochastic: false,
             run_defaults: RunDefaults::default(),
-            config: serde_json::json!({"function": spec.function.name(), "dim": spec.dim}),
+            config: serde_json::json!({"function": model.name(), "dim": model.dim()}),
             traces: Vec::new(),
         };
         BuiltinFactory {
-            spec,
+            model,
             problem: Arc::new(problem),
         }
     }
 
-    pub fn spec(&self) -> Spec {
-        self.spec
+    pub fn model(&self) -> Model {
+        self.model
     }
 
-    /// The known global minimum, for tests and reports.
-    pub fn known_minimum(&self) -> f64 {
-        self.spec.function.minimum()
+    /// The known global minimum of a single-objective built-in, for tests and reports.
+    pub fn known_minimum(&self) -> Option<f64> {
+        match self.model {
+            Model::Single(s) => Some(s.function.minimum()),
+            Model::Multi(_) => None,
+        }
     }
 
     /// A concrete (not boxed) evaluator, e.g. for benchmarks.
     pub fn evaluator(&self) -> BuiltinEvaluator {
         BuiltinEvaluator {
-            spec: self.spec,
+            model: self.model,
             problem: Arc::clone(&self.problem),
         }
     }
@@ -103,7 +174,7 @@ impl EvaluatorFactory for BuiltinFactory {
 /// One built-in evaluator instance (stateless; cloning is free).
 #[derive(Clone, Debug)]
 pub struct BuiltinEvaluator {
-    spec: Spec,
+    model: Model,
     problem: Arc<Problem>,
 }
 
@@ -113,15 +184,15 @@ impl Evaluator for BuiltinEvaluator {
     }
 
     fn evaluate(&mut self, x: &[f64], _seed: u64) -> Result<Vec<f64>, EvalError> {
-        if x.len() != self.spec.dim {
+        if x.len() != self.model.dim() {
             return Err(EvalError::Failed(format!(
                 "built-in {} expects {} inputs, got {}",
-                self.spec.function.name(),
-                self.spec.dim,
+                self.model.name(),
+                self.model.dim(),
                 x.len()
             )));
         }
-        Ok(vec![self.spec.eval(x)])
+        Ok(self.model.eval(x))
     }
 }
 
@@ -135,11 +206,13 @@ mod tests {
         assert_eq!(
             e.to_string(),
             "unknown built-in function `brannin`; known: branin, hartmann6, ackley, rastrigin, \
-             rosenbrock, sphere"
+             rosenbrock, sphere, branin_currin"
         );
         let e = builtin("branin", Some(5)).unwrap_err();
         assert!(e.to_string().contains("2-dimensional"), "{e}");
-        assert_eq!(builtin_names().len(), 6);
+        assert_eq!(builtin_names().len(), 7);
+        let e = builtin("branin_currin", Some(3)).unwrap_err();
+        assert!(e.to_string().contains("2-dimensional"), "{e}");
     }
 
     #[test]
@@ -167,8 +240,22 @@ mod tests {
         );
         assert_eq!(
             builtin("hartmann6", None).unwrap().known_minimum(),
-            -3.32237
+            Some(-3.32237)
         );
+    }
+
+    #[test]
+    fn branin_currin_has_two_named_outputs() {
+        let f = builtin("branin_currin", None).unwrap();
+        let p = EvaluatorFactory::problem(&f);
+        assert_eq!(p.outputs, vec!["branin", "currin"]);
+        assert_eq!(p.dim(), 2);
+        assert_eq!((p.inputs[1].lower, p.inputs[1].upper), (0.0, 1.0));
+        assert_eq!(f.known_minimum(), None);
+        // (0, 0): Branin at its box corner (−5, 0) ≈ 308.129, Currin 60/20 = 3.
+        let y = f.create().unwrap().evaluate(&[0.0, 0.0], 0).unwrap();
+        assert_eq!(y.len(), 2);
+        assert!((y[0] - 308.129_096).abs() < 1e-5 && y[1] == 3.0, "{y:?}");
     }
 
     /// Built-ins take the trait's defaults: a batch is the loop of single calls (no native

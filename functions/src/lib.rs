@@ -13,7 +13,15 @@
 //! | `rastrigin`  | `[-5.12,5.12]^d`  | d (5)    | 0           | 0                                    |
 //! | `rosenbrock` | `[-5,10]^d`       | d (5)    | 0           | (1, …, 1)                            |
 //! | `sphere`     | `[-5,5]^d`        | d (5)    | 0           | 0                                    |
+//!
+//! Several objectives: [`branin_currin`] (two outputs on `[0,1]²`, reference point (18, 6)),
+//! the `branin_currin` built-in of [`MultiFunction`].
 
+mod branin_currin;
+
+pub use branin_currin::{
+    branin_currin, currin, BRANIN_CURRIN_MAX_HV, BRANIN_CURRIN_OUTPUTS, BRANIN_CURRIN_REFERENCE,
+};
 use std::f64::consts::{E, PI};
 
 /// The default dimension of the dimension-free functions (the paper's 5-D setting).
@@ -123,6 +131,60 @@ impl TestFunction {
             TestFunction::Rastrigin => rastrigin(x),
             TestFunction::Rosenbrock => rosenbrock(x),
             TestFunction::Sphere => sphere(x),
+        }
+    }
+}
+
+/// A test problem with several objectives (all minimised).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum MultiFunction {
+    BraninCurrin,
+}
+
+impl MultiFunction {
+    pub const ALL: [MultiFunction; 1] = [MultiFunction::BraninCurrin];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            MultiFunction::BraninCurrin => "branin_currin",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<MultiFunction> {
+        Self::ALL.into_iter().find(|f| f.name() == name)
+    }
+
+    pub fn dim(self) -> usize {
+        match self {
+            MultiFunction::BraninCurrin => 2,
+        }
+    }
+
+    /// The box of every input.
+    pub fn bounds(self) -> Vec<(f64, f64)> {
+        match self {
+            MultiFunction::BraninCurrin => vec![(0.0, 1.0); 2],
+        }
+    }
+
+    /// The names of the outputs, in the order [`MultiFunction::eval`] returns them.
+    pub fn outputs(self) -> Vec<&'static str> {
+        match self {
+            MultiFunction::BraninCurrin => BRANIN_CURRIN_OUTPUTS.to_vec(),
+        }
+    }
+
+    /// The published hypervolume reference point (minimised sense).
+    pub fn reference(self) -> Vec<f64> {
+        match self {
+            MultiFunction::BraninCurrin => BRANIN_CURRIN_REFERENCE.to_vec(),
+        }
+    }
+
+    /// Every objective at `x` (the caller guarantees `x.len() == self.dim()`).
+    pub fn eval(self, x: &[f64]) -> Vec<f64> {
+        match self {
+            MultiFunction::BraninCurrin => branin_currin(x).to_vec(),
         }
     }
 }

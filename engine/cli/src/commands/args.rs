@@ -87,7 +87,8 @@ pub struct EvaluatorArgs {
     /// An external program run once per evaluation (one JSON line in, a result out).
     #[arg(long, value_name = "CMD", group = "evaluator")]
     pub exec_oneshot: Option<String>,
-    /// A built-in test function: branin, hartmann6, ackley, rastrigin, rosenbrock, sphere.
+    /// A built-in test function: branin, hartmann6, ackley, rastrigin, rosenbrock, sphere,
+    /// branin_currin (two objectives).
     #[arg(long, value_name = "NAME", group = "evaluator")]
     pub builtin: Option<String>,
     /// Configuration file (TOML, or JSON if it ends in .json).
