@@ -3,10 +3,12 @@
 //! reproduction draws ([`line_chart_svg`]), all written with the small SVG writer of [`svg`].
 //! Figures are strings; only [`run_report::RunReport::write`] touches files.
 
+pub mod pareto_plot;
 pub mod run_report;
 pub mod svg;
 pub mod trace_plot;
 
+pub use pareto_plot::{pareto_svg, Highlight, ParetoPlot};
 pub use run_report::{BestTrace, RunReport, REPORT_FILE};
 pub use svg::PALETTE;
 use svg::{Axis, Chart, Mark, Scale};
