@@ -6,8 +6,10 @@
 
 pub mod archive;
 pub mod hypervolume;
+pub mod objectives;
 pub mod parego;
 
 pub use archive::{dominates, Member, ParetoArchive};
 pub use hypervolume::{derived_reference, hypervolume, HypervolumeError};
+pub use objectives::{MultiObjective, MAX_OBJECTIVES};
 pub use parego::{augmented_chebyshev, lattice_weights, normalise, scalarise, RHO};
