@@ -322,6 +322,22 @@ impl Candidate {
             (Some(_), None) => true,
             (None, _) => false,
         };
+        self.step_schedule(success);
+    }
+
+    /// Records a result of a run with several objectives, where "better" is not one number:
+    /// a point of this strategy that joined the Pareto front is a success, any other result a
+    /// failure (Knowles 2006's ParEGO has no step schedule; this keeps the candidate
+    /// strategy's own). Trials of earlier cycles and points it did not propose are ignored.
+    pub fn observe_front(&mut self, trial: u64, joined: bool) {
+        if trial < self.cycle_start || self.proposed.binary_search(&trial).is_err() {
+            return;
+        }
+        self.step_schedule(joined);
+    }
+
+    /// The step-size schedule: successes double the step, failures halve it.
+    fn step_schedule(&mut self, success: bool) {
         if success {
             self.successes += 1;
             self.failures = 0;
