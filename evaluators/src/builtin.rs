@@ -133,6 +133,8 @@ impl BuiltinFactory {
             run_defaults: RunDefaults::default(),
             config: serde_json::json!({"function": model.name(), "dim": model.dim()}),
             traces: Vec::new(),
+            objectives: Vec::new(),
+            constraints: Vec::new(),
         };
         BuiltinFactory {
             model,
