@@ -29,7 +29,9 @@ pub const MAGIC: [u8; 8] = *b"KRIGOPTC";
 /// state records the dispatch mode and the consecutive-failure limit.
 /// 6: a trial keeps every declared output of its result (`outputs`), and the optimizer
 /// configuration records the output roles (objective, constraints).
-pub const FORMAT_VERSION: u32 = 6;
+/// 7: several objectives: the optimizer keeps its Pareto archive, the configuration the
+/// hypervolume's reference point.
+pub const FORMAT_VERSION: u32 = 7;
 const HEADER: usize = 8 + 4 + 8 + 8;
 /// Refuse absurd payload sizes before allocating (a corrupt length field).
 const MAX_PAYLOAD: u64 = 1 << 32;
@@ -287,6 +289,7 @@ mod tests {
             seed: 3,
             direction: Default::default(),
             roles: Default::default(),
+            reference: None,
         };
         let mut opt = Optimizer::new(space, config).unwrap();
         for n in 1..=600 {

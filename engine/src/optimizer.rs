@@ -13,6 +13,7 @@
 //! arrived when a point is asked can make asynchronous runs differ.
 
 use crate::design::{initial_design, Design};
+use crate::pareto::{MultiObjective, ParetoArchive, RHO};
 use crate::space::{Kind, Space, SpaceError};
 use crate::strategy::candidate::{Candidate, CandidateSettings};
 use crate::strategy::ei::{EiSettings, ExpectedImprovement};
@@ -63,6 +64,11 @@ pub struct OptimizerConfig {
     /// no constraints).
     #[serde(default)]
     pub roles: OutputRoles,
+    /// The hypervolume's reference point of a run with several objectives, in the objectives'
+    /// own units (`[problem] reference`); None: derived from the front (docs/design.md,
+    /// "Several objectives"). It changes no proposal, only what the summary reports.
+    #[serde(default)]
+    pub reference: Option<Vec<f64>>,
 }
 
 /// Which way the objective is better.
@@ -256,6 +262,13 @@ pub enum ConfigError {
     Design(String),
     #[error("budget {budget} is smaller than the initial design ({initial} points)")]
     BudgetBelowDesign { budget: usize, initial: usize },
+    #[error(
+        "the GA cannot optimize several objectives ({objectives}): it ranks one fitness per \
+         generation; use --strategy candidate, ei or random"
+    )]
+    GaMultiObjective { objectives: String },
+    #[error("[problem] reference: {0}")]
+    Reference(String),
 }
 
 /// The ask/tell optimizer.
@@ -275,6 +288,8 @@ pub struct Optimizer {
     stop: StopRules,
     /// Set when an ask found no unused point of a discrete space.
     exhausted: bool,
+    /// A run with several objectives: their Pareto archive and ParEGO scalarisation.
+    multi: Option<MultiObjective>,
 }
 
 /// SplitMix64's finaliser: a bijective 64-bit mix (Steele, Lea & Flood 2014).
@@ -310,6 +325,38 @@ impl Optimizer {
                 return Err(ConfigError::BudgetBelowDesign { budget: b, initial });
             }
         }
+        let multi = (config.roles.objectives.len() > 1)
+            .then(|| MultiObjective::new(config.roles.objectives.clone()));
+        if let Some(m) = &multi {
+            let names = || {
+                let n: Vec<String> = m.indices().iter().map(|&k| config.roles.name(k)).collect();
+                n.join(", ")
+            };
+            if is_ga {
+                return Err(ConfigError::GaMultiObjective {
+                    objectives: names(),
+                });
+            }
+            if let Some(r) = &config.reference {
+                if r.len() != m.count() {
+                    return Err(ConfigError::Reference(format!(
+                        "{} values given for {} objectives ({})",
+                        r.len(),
+                        m.count(),
+                        names()
+                    )));
+                }
+                if let Some(v) = r.iter().find(|v| !v.is_finite()) {
+                    return Err(ConfigError::Reference(format!(
+                        "expected finite numbers, found {v}"
+                    )));
+                }
+            }
+        } else if config.reference.is_some() {
+            return Err(ConfigError::Reference(
+                "a reference point needs several objectives (objectives = [...])".into(),
+            ));
+        }
         let design_queue = if initial > 0 {
             initial_design(
                 config.design,
@@ -341,7 +388,28 @@ impl Optimizer {
             strategy,
             stop: StopRules::default(),
             exhausted: false,
+            multi,
         })
+    }
+
+    /// The multi-objective layer of a run with several objectives (None: one objective).
+    pub fn multi_objective(&self) -> Option<&MultiObjective> {
+        self.multi.as_ref()
+    }
+
+    /// The Pareto archive of a run with several objectives.
+    pub fn pareto(&self) -> Option<&ParetoArchive> {
+        self.multi.as_ref().map(|m| m.archive())
+    }
+
+    /// A successful trial's objectives as the evaluator returned them (several objectives).
+    pub fn objective_values(&self, trial: u64) -> Option<Vec<f64>> {
+        let m = self.multi.as_ref()?;
+        let t = self.trial(trial)?;
+        match t.status {
+            Status::Ok { .. } => m.values(&t.outputs, 1.0),
+            _ => None,
+        }
     }
 
     pub fn config(&self) -> &OptimizerConfig {
@@ -414,7 +482,18 @@ impl Optimizer {
 
     /// The best successful trial (lowest y; the earliest on ties).
     /// The best successful trial (lowest y, highest when maximising; the earliest on ties).
+    /// With several objectives: the member of the Pareto front best in the first objective.
     pub fn best(&self) -> Option<&Trial> {
+        if let Some(m) = &self.multi {
+            let mut best: Option<(u64, f64)> = None;
+            for member in m.archive().members() {
+                let v = member.values[0];
+                if best.is_none_or(|(_, b)| v < b) {
+                    best = Some((member.trial, v));
+                }
+            }
+            return best.and_then(|(id, _)| self.trial(id));
+        }
         let sign = self.config.direction.sign();
         let mut best: Option<(&Trial, f64)> = None;
         for t in &self.trials {
@@ -720,6 +799,33 @@ impl Optimizer {
 
     fn propose(&mut self, n: usize) -> Vec<(Vec<f64>, serde_json::Value)> {
         let sign = self.config.direction.sign();
+        // Several objectives: this step's ParEGO scalar of every successful trial, under a
+        // weight vector drawn now (the random strategy needs none, and draws none).
+        let mut weights: Option<Vec<f64>> = None;
+        let mut scalar_of: std::collections::HashMap<u64, f64> = Default::default();
+        if let (Some(m), false) = (
+            &self.multi,
+            matches!(self.strategy, StrategyState::Random(_)),
+        ) {
+            let roles = &self.config.roles;
+            let mut feasible: Vec<(u64, &[f64])> = Vec::new();
+            let mut infeasible: Vec<(u64, f64)> = Vec::new();
+            for t in &self.trials {
+                if let Status::Ok { .. } = t.status {
+                    match roles.violation(&t.outputs) {
+                        v if v > 0.0 => infeasible.push((t.id, v)),
+                        _ => feasible.push((t.id, &t.outputs)),
+                    }
+                }
+            }
+            let (w, scalars) = m.scalarised(&feasible, sign, &mut self.rng);
+            scalar_of.extend(scalars);
+            // Above every feasible scalar (those are at most 1 + ρ), growing with the violation.
+            for (id, v) in infeasible {
+                scalar_of.insert(id, 1.0 + RHO + v / (1.0 + v));
+            }
+            weights = Some(w);
+        }
         let mut evaluated: Vec<Evaluated> = self
             .trials
             .iter()
@@ -729,7 +835,10 @@ impl Optimizer {
                 Status::Ok { y } => Some(Evaluated {
                     trial: t.id,
                     x: t.u.clone(),
-                    y: Some(sign * *y),
+                    y: match &weights {
+                        Some(_) => scalar_of.get(&t.id).copied(),
+                        None => Some(sign * *y),
+                    },
                 }),
                 Status::Failed { .. } => Some(Evaluated {
                     trial: t.id,
@@ -755,7 +864,7 @@ impl Optimizer {
             space: Some(&self.space),
         };
         let rng = &mut self.rng;
-        match &mut self.strategy {
+        let proposals = match &mut self.strategy {
             StrategyState::Candidate(c) => c.propose(&ctx, n, rng),
             StrategyState::Ei(e) => e.propose(&ctx, n, rng),
             StrategyState::Ga(g) => g
@@ -767,6 +876,22 @@ impl Optimizer {
                 .propose(&ctx, n, rng)
                 .into_iter()
                 .map(|u| (u, serde_json::Value::Null))
+                .collect(),
+        };
+        match weights {
+            None => proposals,
+            // The step's weights go into each proposal's diagnostics (the journal).
+            Some(w) => proposals
+                .into_iter()
+                .map(|(u, mut diag)| {
+                    match &mut diag {
+                        serde_json::Value::Object(o) => {
+                            o.insert("parego_weights".into(), serde_json::json!(w));
+                        }
+                        _ => diag = serde_json::json!({ "parego_weights": w }),
+                    }
+                    (u, diag)
+                })
                 .collect(),
         }
     }
@@ -784,6 +909,19 @@ impl Optimizer {
         }
         let roles = &self.config.roles;
         t.status = match outcome {
+            Outcome::Value(_) if roles.objectives.len() > 1 => Status::Failed {
+                message: format!(
+                    "the result has one value; this run has {} objectives ({}): tell every \
+                     output",
+                    roles.objectives.len(),
+                    roles
+                        .objectives
+                        .iter()
+                        .map(|&k| roles.name(k))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            },
             Outcome::Value(_) if !roles.constraints.is_empty() => Status::Failed {
                 message: format!(
                     "the result has no value for the constraint output '{}' (only the \
@@ -805,10 +943,22 @@ impl Optimizer {
             },
             Outcome::Failed(m) => Status::Failed { message: m },
         };
+        let sign = self.config.direction.sign();
         let y = match &t.status {
-            Status::Ok { y } => Some(self.config.direction.sign() * *y),
+            Status::Ok { y } => Some(sign * *y),
             _ => None,
         };
+        if let Some(m) = &mut self.multi {
+            // Only feasible successes enter the front; a proposal that joins it is a success
+            // of the candidate strategy's step schedule.
+            let joined = y.is_some()
+                && self.config.roles.violation(&t.outputs) <= 0.0
+                && m.observe(trial, &t.outputs, sign);
+            if let StrategyState::Candidate(c) = &mut self.strategy {
+                c.observe_front(trial, joined);
+            }
+            return Ok(());
+        }
         match &mut self.strategy {
             StrategyState::Candidate(c) => c.observe(trial, y),
             StrategyState::Ga(g) => g.observe(trial, y),
@@ -846,3 +996,7 @@ impl Optimizer {
 #[cfg(test)]
 #[path = "optimizer_outputs_tests.rs"]
 mod outputs_tests;
+
+#[cfg(test)]
+#[path = "optimizer_pareto_tests.rs"]
+mod pareto_tests;

@@ -26,6 +26,7 @@ fn optimizer(roles: OutputRoles) -> Optimizer {
         seed: 5,
         direction: Direction::Minimize,
         roles,
+        reference: None,
     };
     Optimizer::new(space, config).unwrap()
 }

@@ -107,6 +107,7 @@ fn run_once(native: bool, tag: &str) -> (Vec<Record>, Vec<usize>) {
         seed: 7,
         direction: Default::default(),
         roles: Default::default(),
+        reference: None,
     };
     let mut state = RunState {
         optimizer: Optimizer::new(space, config).unwrap(),

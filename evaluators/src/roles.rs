@@ -79,8 +79,10 @@ impl Default for OutputRoles {
     }
 }
 
-/// The most objectives the engine optimizes at once today.
-pub const MAX_OBJECTIVES: usize = 1;
+/// The most objectives a run may have: the engine's exact hypervolume and ParEGO's weight
+/// lattices are sized for two and three (Knowles 2006 tested 2–3; docs/design.md, "Several
+/// objectives").
+pub const MAX_OBJECTIVES: usize = 3;
 
 impl OutputRoles {
     /// Checks `objectives` (empty: the first output) and `constraints` against `outputs`.
@@ -121,8 +123,8 @@ impl OutputRoles {
         }
         if obj.len() > MAX_OBJECTIVES {
             return Err(format!(
-                "{at}: objectives: {} objectives ({}) given; this krigopt optimizes one \
-                 objective at a time (name one output, or combine them into one)",
+                "{at}: objectives: {} objectives ({}) given; krigopt optimizes one to \
+                 {MAX_OBJECTIVES} objectives at a time (drop some, or combine them into one)",
                 objectives.len(),
                 objectives.join(", ")
             ));
@@ -326,9 +328,13 @@ mod tests {
             m.contains("'ise'") && m.contains("objective") && m.contains("constraint"),
             "{m}"
         );
-        let m = err(&["ise", "isu"], &[]);
+        // Two or three objectives are a multi-objective run; four are refused.
+        let r = OutputRoles::resolve(&outs, &names(&["isu", "ise"]), &[], "t").unwrap();
+        assert_eq!(r.objectives, vec![2, 1]);
+        let four = names(&["a", "b", "c", "d"]);
+        let m = OutputRoles::resolve(&four, &four, &[], "p.toml [problem]").unwrap_err();
         assert!(
-            m.contains("objectives") && m.contains("one objective"),
+            m.contains("4 objectives (a, b, c, d)") && m.contains("one to 3"),
             "{m}"
         );
         let m = err(

@@ -9,7 +9,7 @@ pub mod svg;
 pub mod trace_plot;
 
 pub use pareto_plot::{pareto_svg, Highlight, ParetoPlot};
-pub use run_report::{BestTrace, RunReport, REPORT_FILE};
+pub use run_report::{BestTrace, RunReport, PARETO_FILE, REPORT_FILE};
 pub use svg::PALETTE;
 use svg::{Axis, Chart, Mark, Scale};
 pub use trace_plot::trace_svg;

@@ -3,6 +3,7 @@
 //! name with its outputs, the run's facts and warnings, the best trials), self-contained (no
 //! script or style from elsewhere), so it opens from a mail attachment as well as from disk.
 
+use crate::pareto_plot::{pareto_svg, ParetoPlot};
 use crate::svg::{esc, tick_label, Axis, Chart, Mark, Scale, Shape, PALETTE};
 use crate::trace_plot::trace_svg;
 use krigopt::journal::ResultRecord;
@@ -20,6 +21,7 @@ pub const REPORT_FILE: &str = "report.html";
 pub const CONVERGENCE_FILE: &str = "convergence.svg";
 pub const IMPORTANCE_FILE: &str = "importance.svg";
 pub const SLICES_FILE: &str = "slices.svg";
+pub const PARETO_FILE: &str = "pareto.svg";
 
 /// What a report is made of.
 pub struct RunReport<'a> {
@@ -448,6 +450,53 @@ impl RunReport<'_> {
         Some(o)
     }
 
+    /// `pareto.svg` of a run with several objectives: every successful trial's objectives,
+    /// the front and the hypervolume's reference point (None with one objective).
+    pub fn pareto_figure(&self) -> Option<String> {
+        let opt = self.optimizer;
+        let m = opt.multi_objective()?;
+        let roles = &opt.config().roles;
+        let names: Vec<String> = m.indices().iter().map(|&k| roles.name(k)).collect();
+        let evaluated: Vec<Vec<f64>> = opt
+            .trials()
+            .iter()
+            .filter_map(|t| opt.objective_values(t.id))
+            .collect();
+        let front: Vec<Vec<f64>> = self
+            .summary
+            .pareto
+            .iter()
+            .map(|p| p.objectives.0.iter().map(|(_, v)| *v).collect())
+            .collect();
+        let hv = self.summary.hypervolume.as_ref();
+        let note = match hv {
+            Some(h) => format!(
+                "hypervolume {} w.r.t. ({}){}; {} evaluations",
+                num(h.value),
+                h.reference
+                    .iter()
+                    .map(|v| num(*v))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                if h.derived { ", derived" } else { "" },
+                self.summary.evaluations
+            ),
+            None => format!("{} evaluations", self.summary.evaluations),
+        };
+        let signs = vec![opt.config().direction.sign(); names.len()];
+        let title = format!("Pareto front: {}", self.problem);
+        pareto_svg(&ParetoPlot {
+            title: &title,
+            names: &names,
+            signs: &signs,
+            evaluated: &evaluated,
+            front: &front,
+            reference: hv.map(|h| h.reference.as_slice()),
+            note: &note,
+            highlights: &[],
+        })
+    }
+
     /// Writes the figures and `report.html` into `dir`; returns the files written.
     pub fn write(&self, dir: &Path) -> std::io::Result<Vec<PathBuf>> {
         let mut written = Vec::new();
@@ -478,11 +527,16 @@ impl RunReport<'_> {
         if let Some(svg) = &trace {
             put(BEST_TRACE_SVG, svg)?;
         }
+        let pareto = self.pareto_figure();
+        if let Some(svg) = &pareto {
+            put(PARETO_FILE, svg)?;
+        }
         let html = self.html(
             &convergence,
             importance.as_deref(),
             slices.as_deref(),
             trace.as_deref(),
+            pareto.as_deref(),
         );
         put(REPORT_FILE, &html)?;
         Ok(written)
@@ -495,6 +549,7 @@ impl RunReport<'_> {
         importance: Option<&str>,
         slices: Option<&str>,
         trace: Option<&str>,
+        pareto: Option<&str>,
     ) -> String {
         let s = self.summary;
         let mut o = String::new();
@@ -562,6 +617,13 @@ th{{background:#f3f3f3}}td.l,th.l{{text-align:left}}figure{{margin:1em 0}}svg{{m
             s.restarts,
             s.wall_time
         );
+        if let Some(svg) = pareto {
+            let _ = write!(
+                o,
+                r#"<h2>Pareto front</h2><p>{} trials on the front; the best trial above is its member best in the first objective.</p><figure id="fig-pareto">{svg}</figure>"#,
+                s.pareto.len()
+            );
+        }
         let _ = write!(
             o,
             r#"<h2>Convergence</h2><figure id="fig-convergence">{convergence}</figure>"#

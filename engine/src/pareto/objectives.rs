@@ -12,9 +12,7 @@ use super::parego::{draw_weights, scalarise};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-/// The most objectives a run may have: the exact hypervolume and the lattices are sized for
-/// two and three, and ParEGO's scalarisation loses its spread beyond (Knowles 2006 tested 2–3).
-pub const MAX_OBJECTIVES: usize = 3;
+pub use krigopt_evaluators::roles::MAX_OBJECTIVES;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct MultiObjective {

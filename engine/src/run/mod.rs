@@ -6,6 +6,7 @@
 
 pub mod driver;
 pub mod files;
+pub mod front;
 pub mod recommend;
 pub mod recovery;
 pub mod settings;
@@ -18,6 +19,7 @@ pub mod warm_start;
 
 pub use driver::{result_records, run, RunError, RunOptions};
 pub use files::*;
+pub use front::{front, front_hypervolume, FrontPoint, Hypervolume};
 pub use recovery::{journal_warm_start, recover_from_journal, Recovery};
 pub use setup::{prepare, PreparedRun, RunRequest, SetupError};
 pub use state::{Dispatch, RunState};

@@ -123,6 +123,7 @@ mod tests {
             seed: 1,
             direction: Default::default(),
             roles: Default::default(),
+            reference: None,
         };
         Optimizer::new(space, config).unwrap()
     }

@@ -172,6 +172,7 @@ fn prepare_in(
     let problem = factory.problem().clone();
     let space = space_of(&problem, file.problem.as_ref())?;
     let roles = roles_of(&problem, file.problem.as_ref(), "[problem]")?;
+    let reference = file.problem.as_ref().and_then(|p| p.reference.as_ref());
     // A resumed run may be given a larger budget (it is extended); every other setting comes
     // from its folder.
     let extend_to = match resuming {
@@ -255,7 +256,7 @@ fn prepare_in(
             )));
         }
         check_same_run(
-            &optimizer_config(&settings, &roles)?,
+            &optimizer_config(&settings, &roles, reference)?,
             state.optimizer.config(),
             &ckpt_path,
         )?;
@@ -323,7 +324,7 @@ fn prepare_in(
         }
         state
     } else {
-        let config = optimizer_config(&settings, &roles)?;
+        let config = optimizer_config(&settings, &roles, reference)?;
         let mut optimizer = Optimizer::new(space, config).map_err(|e| usage(e.to_string()))?;
         optimizer.set_stop_rules(settings.stop.clone());
         // The warm start first: a bad file leaves no run folder behind.
@@ -379,12 +380,15 @@ fn io_err(path: &Path, e: std::io::Error) -> SetupError {
 /// another run, or a `config.toml` edited since, would otherwise be resumed silently (the
 /// checkpoint wins) and its results written over this run's summary.
 /// The optimizer of these settings with the problem's output roles.
+/// `reference` is `[problem] reference`, the hypervolume's reference point.
 fn optimizer_config(
     settings: &RunSettings,
     roles: &OutputRoles,
+    reference: Option<&Vec<f64>>,
 ) -> Result<OptimizerConfig, SettingsError> {
     let mut config = settings.search.optimizer_config()?;
     config.roles = roles.clone();
+    config.reference = reference.cloned();
     Ok(config)
 }
 

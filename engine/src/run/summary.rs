@@ -1,6 +1,7 @@
 //! `summary.json`: what a finished (or stopped) run found, by name: the best trial's inputs and
 //! outputs (with their spread over the replicates), the inputs that sit on a bound, restarts.
 
+use super::front::{front, front_hypervolume, FrontPoint, Hypervolume};
 use super::recommend::BestPredicted;
 use super::state::RunState;
 use crate::journal::ResultRecord;
@@ -38,6 +39,13 @@ pub struct Summary {
     /// Things the user should look at (an input of the best point on its bound, ...).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// Several objectives: the Pareto front's trials (`best` is its member best in the first
+    /// objective).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub pareto: Vec<FrontPoint>,
+    /// Several objectives: the front's hypervolume and its reference point.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hypervolume: Option<Hypervolume>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -153,6 +161,8 @@ pub fn summary(
         stop_reason: opt.stop_reason(state.elapsed_before + started.elapsed().as_secs_f64()),
         wall_time: state.elapsed_before + started.elapsed().as_secs_f64(),
         out_dir: out_dir.display().to_string(),
+        pareto: front(opt),
+        hypervolume: front_hypervolume(opt),
     }
 }
 

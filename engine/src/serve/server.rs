@@ -592,12 +592,21 @@ impl Server {
         })
     }
 
+    /// `best`'s answer. With several objectives it carries the front (`pareto`) and its
+    /// `hypervolume`; `trial`, `x`, `y` are the front's member best in the first objective.
     fn best_value(&self) -> Value {
         match self.best_point() {
-            Some(b) => json!({
-                "trial": b.trial, "x": b.x, "y": b.y,
-                "evaluations": self.optimizer.evaluations(),
-            }),
+            Some(b) => {
+                let mut v = json!({
+                    "trial": b.trial, "x": b.x, "y": b.y,
+                    "evaluations": self.optimizer.evaluations(),
+                });
+                if self.optimizer.multi_objective().is_some() {
+                    v["pareto"] = json!(crate::run::front(&self.optimizer));
+                    v["hypervolume"] = json!(crate::run::front_hypervolume(&self.optimizer));
+                }
+                v
+            }
             None => Value::Null,
         }
     }
@@ -730,6 +739,8 @@ impl Server {
                 .best_point()
                 .map(|b| bound_warnings(&b.on_bound))
                 .unwrap_or_default(),
+            pareto: crate::run::front(&self.optimizer),
+            hypervolume: crate::run::front_hypervolume(&self.optimizer),
         }
     }
 

@@ -126,6 +126,8 @@ pub fn prepare(args: &SessionRequest) -> Result<PreparedSession, SettingsError> 
     // The output roles: the plugin's outputs refined by the [problem] table, or the table's
     // own outputs, objectives and constraints.
     let mut roles = None;
+    // The hypervolume's reference point (several objectives): the [problem] table's.
+    let mut reference = file.problem.as_ref().and_then(|p| p.reference.clone());
     let space = if let Some(spec) = &plugin {
         let mut options = file.evaluator.clone();
         apply_sets(&mut options, &args.sets)?;
@@ -155,6 +157,7 @@ pub fn prepare(args: &SessionRequest) -> Result<PreparedSession, SettingsError> 
             (Some(p), _) => {
                 let table = FileConfig::read(p)?.problem;
                 roles = Some(roles_of_table(table.as_ref(), &at(p))?);
+                reference = table.as_ref().and_then(|t| t.reference.clone());
                 Some(space_from_table(p, table.as_ref())?)
             }
             (None, Some(c)) if file.problem.is_some() => {
@@ -241,6 +244,7 @@ pub fn prepare(args: &SessionRequest) -> Result<PreparedSession, SettingsError> 
                 .resolve(space.dim(), &defaults)?
                 .optimizer_config()?;
             config.roles = roles.unwrap_or_default();
+            config.reference = reference;
             Optimizer::new(space, config).map_err(|e| SettingsError(e.to_string()))?
         }
         (None, None) => {

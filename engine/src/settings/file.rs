@@ -36,6 +36,10 @@ pub struct ProblemTable {
     /// `[[problem.constraints]]` entries (`output`, `lower` and/or `upper`).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub constraints: Vec<ConstraintSpec>,
+    /// `reference = [18, 6]`: the hypervolume's reference point of a run with several
+    /// objectives, one value per objective in its own units (absent: derived from the front).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference: Option<Vec<f64>>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Deserialize)]

@@ -240,6 +240,7 @@ impl SearchSettings {
             seed: self.seed,
             direction: self.direction,
             roles: Default::default(),
+            reference: None,
         })
     }
 }

@@ -295,6 +295,7 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
         seed: 1,
         direction: Default::default(),
         roles: Default::default(),
+        reference: None,
     };
     let mut opt = Optimizer::new(space.clone(), config).map_err(|e| Failure::Run(e.to_string()))?;
     // Skip the design: tell n points directly (warm start), so the step sees n observations.

@@ -65,6 +65,7 @@ pub fn one_run(
         seed,
         direction: Default::default(),
         roles: Default::default(),
+        reference: None,
     };
     let mut opt = Optimizer::new(space, config).map_err(|e| e.to_string())?;
     let mut ask_time = 0.0;

@@ -1,0 +1,139 @@
+//! Several objectives in the optimizer: the archive is the front of every told trial, the
+//! ParEGO weights are drawn from the run's RNG (a checkpoint resumes the stream bit for bit),
+//! and bad configurations are refused by name.
+
+use super::*;
+use crate::pareto::dominates;
+use crate::strategy::candidate::CandidateSettings;
+use krigopt_evaluators::builtin::functions::branin_currin;
+use krigopt_evaluators::roles::OutputRoles;
+use std::path::Path;
+
+fn roles() -> OutputRoles {
+    let outputs: Vec<String> = ["branin", "currin", "note"].map(String::from).to_vec();
+    OutputRoles::resolve(&outputs, &["branin".into(), "currin".into()], &[], "test").unwrap()
+}
+
+fn config(strategy: StrategyConfig, budget: usize) -> OptimizerConfig {
+    OptimizerConfig {
+        initial: 6,
+        budget: Some(budget),
+        design: Design::Slhd,
+        design_best_of: 1,
+        strategy,
+        seed: 11,
+        direction: Direction::Minimize,
+        roles: roles(),
+        reference: Some(vec![18.0, 6.0]),
+    }
+}
+
+fn optimizer(strategy: StrategyConfig, budget: usize) -> Optimizer {
+    let space = Space::from_bounds(&[(0.0, 1.0); 2]).unwrap();
+    Optimizer::new(space, config(strategy, budget)).unwrap()
+}
+
+fn candidate() -> StrategyConfig {
+    StrategyConfig::Candidate(CandidateSettings::default())
+}
+
+/// Asks and tells one trial at a time until `stop` trials are told.
+fn drive(opt: &mut Optimizer, stop: usize) {
+    while opt.evaluations() < stop {
+        let asked = opt.ask(1);
+        let Some(a) = asked.first() else { break };
+        let [b, c] = branin_currin(&a.x);
+        opt.tell(a.trial, Outcome::Outputs(vec![b, c, 0.0]))
+            .unwrap();
+    }
+}
+
+#[test]
+fn the_archive_is_the_front_of_the_told_trials() {
+    let mut opt = optimizer(candidate(), 30);
+    drive(&mut opt, 30);
+    let told: Vec<(u64, Vec<f64>)> = opt
+        .trials()
+        .iter()
+        .map(|t| (t.id, t.outputs[..2].to_vec()))
+        .collect();
+    let brute: Vec<u64> = told
+        .iter()
+        .filter(|(_, p)| !told.iter().any(|(_, q)| dominates(q, p)))
+        .map(|(t, _)| *t)
+        .collect();
+    assert_eq!(opt.pareto().unwrap().trials(), brute);
+    // best: the front's member lowest in the first objective.
+    let b = opt.best().unwrap();
+    let lowest = told
+        .iter()
+        .filter(|(t, _)| brute.contains(t))
+        .min_by(|a, b| a.1[0].total_cmp(&b.1[0]))
+        .unwrap();
+    assert_eq!(b.id, lowest.0);
+    // Every adaptive proposal records the weights it was scored with, from Knowles's lattice.
+    let lattice = crate::pareto::lattice_weights(2);
+    for t in opt.trials().iter().filter(|t| t.origin == Origin::Strategy) {
+        let d: serde_json::Value = serde_json::from_str(&t.diagnostics).unwrap();
+        let w: Vec<f64> = serde_json::from_value(d["parego_weights"].clone()).unwrap();
+        assert!(lattice.contains(&w), "trial {}: {w:?}", t.id);
+    }
+}
+
+#[test]
+fn a_checkpoint_resumes_the_multi_objective_run_bit_for_bit() {
+    for strategy in [candidate(), StrategyConfig::Ei(Default::default())] {
+        let mut full = optimizer(strategy.clone(), 24);
+        drive(&mut full, 24);
+        let mut first = optimizer(strategy.clone(), 24);
+        drive(&mut first, 13);
+        let bytes = crate::checkpoint::encode(&first).unwrap();
+        let mut resumed: Optimizer = crate::checkpoint::decode(&bytes, Path::new("c.bin")).unwrap();
+        assert_eq!(resumed.pareto(), first.pareto());
+        drive(&mut resumed, 24);
+        let key = |o: &Optimizer| -> Vec<Vec<u64>> {
+            o.trials()
+                .iter()
+                .map(|t| t.x.iter().map(|v| v.to_bits()).collect())
+                .collect()
+        };
+        assert_eq!(key(&resumed), key(&full), "{}", strategy.name());
+        assert_eq!(resumed.pareto(), full.pareto());
+    }
+}
+
+#[test]
+fn bad_configurations_and_single_values_are_refused_by_name() {
+    let space = || Space::from_bounds(&[(0.0, 1.0); 2]).unwrap();
+    let e =
+        Optimizer::new(space(), config(StrategyConfig::Ga(Default::default()), 30)).unwrap_err();
+    assert!(
+        e.to_string().contains("GA") && e.to_string().contains("branin, currin"),
+        "{e}"
+    );
+    let mut c = config(candidate(), 30);
+    c.reference = Some(vec![18.0]);
+    let e = Optimizer::new(space(), c).unwrap_err();
+    assert!(
+        e.to_string().contains("1 values given for 2 objectives"),
+        "{e}"
+    );
+    let mut c = config(candidate(), 30);
+    c.roles = OutputRoles::default();
+    let e = Optimizer::new(space(), c).unwrap_err();
+    assert!(e.to_string().contains("needs several objectives"), "{e}");
+    // A lone value cannot be a multi-objective result.
+    let mut opt = optimizer(candidate(), 30);
+    let a = opt.ask(1);
+    opt.tell(a[0].trial, Outcome::Value(1.0)).unwrap();
+    match &opt.trial(a[0].trial).unwrap().status {
+        Status::Failed { message } => {
+            assert!(
+                message.contains("2 objectives (branin, currin)"),
+                "{message}"
+            )
+        }
+        s => panic!("{s:?}"),
+    }
+    assert!(opt.pareto().unwrap().is_empty());
+}
