@@ -54,6 +54,9 @@ def run(binary, plugin, controller, seed, budget, repeats, out, config=None):
     with open(os.path.join(out, "trials.csv")) as f:
         for r in csv.DictReader(f):
             if r["status"] == "ok" and r.get("unstable", "0") in ("0", "0.0"):
+                # trials.csv writes the first objective as `y`.
+                if "ise" not in r:
+                    r["ise"] = r["y"]
                 rows.append(r)
     return summary, rows
 

@@ -14,7 +14,9 @@ are measured the same way:
 - uniform random sampling (Optuna `RandomSampler`), as the floor.
 
 Usage: /work/venv-peers/bin/python bench/multiobjective/run.py [--seeds 20] [--budget 100]
-       [--krigopt target/release/krigopt] [--strategies candidate,ei] [--no-peers]
+       [--krigopt target/release/krigopt] [--strategies candidate,ei,candidate:21] [--no-peers]
+(`STRATEGY:N` gives that run --initial N; krigopt's default design is 2(d+1) = 6 points,
+Knowles's ParEGO uses 11d - 1 = 21.)
 Prints a table and writes it to bench/multiobjective/results.md.
 """
 
@@ -98,7 +100,7 @@ def main():
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--budget", type=int, default=100)
     ap.add_argument("--krigopt", default=os.path.join(ROOT, "target", "release", "krigopt"))
-    ap.add_argument("--strategies", default="candidate,ei")
+    ap.add_argument("--strategies", default="candidate,ei,candidate:21,ei:21")
     ap.add_argument("--initial", type=int, default=0, help="krigopt --initial (0: its default)")
     ap.add_argument("--no-peers", action="store_true")
     ap.add_argument("--no-krigopt", action="store_true")
@@ -106,10 +108,14 @@ def main():
     seeds = list(range(1, args.seeds + 1))
     methods = []
     if not args.no_krigopt:
-        for s in [s for s in args.strategies.split(",") if s]:
-            methods.append((f"krigopt --strategy {s} (ParEGO)",
-                            lambda seed, s=s: krigopt_run(args.krigopt, s, seed, args.budget,
-                                                          args.initial)))
+        # `candidate:21` runs the candidate strategy with --initial 21.
+        for spec in [s for s in args.strategies.split(",") if s]:
+            s, _, init = spec.partition(":")
+            init = int(init) if init else args.initial
+            label = f"krigopt --strategy {s}" + (f" --initial {init}" if init else "")
+            methods.append((label + " (ParEGO)",
+                            lambda seed, s=s, init=init: krigopt_run(
+                                args.krigopt, s, seed, args.budget, init)))
     if not args.no_peers:
         methods.append(("Optuna NSGA-II (population 50)",
                         lambda seed: optuna_run("nsga2", seed, args.budget)))

@@ -184,8 +184,11 @@ fn result_lines(dir: &Path) -> usize {
         .unwrap_or(0)
 }
 
-/// (trial, x bits, status, every output's bits) of each result, by trial.
-fn results(dir: &Path) -> Vec<(u64, Vec<u64>, String, Vec<(String, u64)>)> {
+/// One result: (trial, x bits, status, every output's bits by name).
+type ResultKey = (u64, Vec<u64>, String, Vec<(String, u64)>);
+
+/// Every result of a journal, by trial.
+fn results(dir: &Path) -> Vec<ResultKey> {
     let text = std::fs::read_to_string(dir.join("journal.jsonl")).expect("journal");
     let mut out: Vec<_> = text
         .lines()

@@ -124,6 +124,7 @@ const PROBLEM_KEYS: &[&str] = &[
     "direction",
     "objectives",
     "constraints",
+    "reference",
 ];
 const STRATEGY_KEYS: &[&str] = &["name", "preset", "initial", "budget", "design", "seed"];
 const KRIGING_KEYS: &[&str] = &[
