@@ -98,10 +98,10 @@ def main():
              f"{args.budget} --repeats {args.repeats}`: objectives `ise`, `isu` (= ISDCO) with "
              "`unstable <= 0`; the w = 0.7 optimum is krigopt's best J over the same seeds. "
              "Re-evaluation: 50 common realizations (seed 999, trial 0).", "",
-             "| controller | front points (union of seeds) | hypervolume per seed (derived ref.) | "
+             "| controller | front points (union of seeds) | "
              "w = 0.7 optimum: ise, isu, J (50 realizations) | least-J front member: ise, isu, J | "
              "J(optimum) − J(front) ± s.e. | front members dominating the optimum |",
-             "|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|"]
     os.makedirs(os.path.join(ROOT, "docs", "figures"), exist_ok=True)
     for controller in ["pid", "fopid"]:
         with tempfile.TemporaryDirectory() as tmp:
@@ -141,7 +141,6 @@ def main():
         dominating = sum(1 for p in front if p[0] <= so_pt[0] and p[1] <= so_pt[1])
         lines.append(
             f"| {controller.upper()} | {len(front)} | "
-            f"{', '.join(f'{h:.3g}' for h in hvs)} | "
             f"{o_ise:.4g}, {o_isu:.4g}, {j_of(o_ise, o_isu):.4g} | "
             f"{f_ise:.4g}, {f_isu:.4g}, {j_of(f_ise, f_isu):.4g} | "
             f"{mean(d):+.2g} ± {se:.2g} | {dominating} of {len(front)} |")
@@ -154,15 +153,21 @@ def main():
         ax.scatter([so_pt[0]], [so_pt[1]], marker="*", s=220, c="#d62728", zorder=5,
                    label="w = 0.7 optimum (best J)")
         jstar = j_of(*so_pt)
-        xs = [min(fx + [so_pt[0]]) * 0.9, max(fx + [so_pt[0]]) * 1.1]
+        # Log axes: the front spans decades in ISE, and the w = 0.7 optimum sits at its
+        # low-ISE end. The iso-J line 0.7·ise + 3e-5·isu = J* is a curve here.
+        x_lo = min(fx + [so_pt[0]]) * 0.7
+        x_hi = max(fx + [so_pt[0]]) * 1.5
+        n = 400
+        xs = [x_lo * (jstar / W / x_lo) ** (i / n) for i in range(n)]
+        xs = [x for x in xs if x < jstar / W]
         ax.plot(xs, [(jstar - W * x) * KN / (1 - W) for x in xs], "--", c="#d62728", lw=1,
                 label=f"J = {jstar:.4g} (0.7·ise + 3e-5·isu)")
-        lo_y = min(fy + [so_pt[1]]) * 0.8
-        hi_y = max(fy + [so_pt[1]]) * 1.2
-        ax.set_ylim(lo_y, hi_y)
-        ax.set_xlim(xs[0], xs[1])
-        ax.set_xlabel("ISE = ∫Δf² dt")
-        ax.set_ylabel("ISDCO = ∫Δu² dt (isu)")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlim(x_lo, x_hi)
+        ax.set_ylim(min(fy + [so_pt[1]]) * 0.8, max(fy + [so_pt[1]]) * 1.3)
+        ax.set_xlabel("ISE = ∫Δf² dt (log)")
+        ax.set_ylabel("ISDCO = ∫Δu² dt (isu, log)")
         ax.set_title(f"{controller.upper()}: the ISE–ISDCO front, {args.budget} evaluations × "
                      f"{args.repeats} realizations")
         ax.legend(fontsize=8)
