@@ -13,7 +13,7 @@
 //! arrived when a point is asked can make asynchronous runs differ.
 
 use crate::design::{initial_design, Design};
-use crate::pareto::{MultiObjective, ParetoArchive, RHO};
+use crate::pareto::{MultiObjective, ParetoArchive};
 use crate::space::{Kind, Space, SpaceError};
 use crate::strategy::candidate::{Candidate, CandidateSettings};
 use crate::strategy::ei::{EiSettings, ExpectedImprovement};
@@ -480,9 +480,48 @@ impl Optimizer {
             .count()
     }
 
-    /// The best successful trial (lowest y; the earliest on ties).
-    /// The best successful trial (lowest y, highest when maximising; the earliest on ties).
-    /// With several objectives: the member of the Pareto front best in the first objective.
+    /// A trial's constraint values, in the order of the roles' constraints (empty when
+    /// unconstrained or when the trial has no outputs).
+    fn constraint_values(&self, t: &Trial) -> Vec<f64> {
+        let cs = &self.config.roles.constraints;
+        if cs.is_empty() || t.outputs.is_empty() {
+            return Vec::new();
+        }
+        cs.iter()
+            .map(|c| t.outputs.get(c.index).copied().unwrap_or(f64::NAN))
+            .collect()
+    }
+
+    /// The summed constraint violation of trial `id` (0: feasible, or unconstrained; +inf for
+    /// a trial that is not a success).
+    pub fn violation(&self, id: u64) -> f64 {
+        let Some(t) = self.trial(id) else {
+            return f64::INFINITY;
+        };
+        if !matches!(t.status, Status::Ok { .. }) {
+            return f64::INFINITY;
+        }
+        let cs = &self.config.roles.constraints;
+        if cs.is_empty() {
+            return 0.0;
+        }
+        crate::strategy::feasibility::violation(cs, &self.constraint_values(t))
+    }
+
+    /// Whether trial `id` succeeded and satisfies every constraint.
+    pub fn is_feasible(&self, id: u64) -> bool {
+        self.violation(id) == 0.0
+    }
+
+    /// Whether the problem has constraints.
+    pub fn constrained(&self) -> bool {
+        self.config.roles.constrained()
+    }
+
+    /// The best feasible trial (lowest y, highest when maximising; the earliest on ties).
+    /// With constraints only feasible trials count: None while no trial is feasible.
+    /// With several objectives: the member of the Pareto front best in the first objective
+    /// (the archive holds feasible trials only).
     pub fn best(&self) -> Option<&Trial> {
         if let Some(m) = &self.multi {
             let mut best: Option<(u64, f64)> = None;
@@ -498,6 +537,9 @@ impl Optimizer {
         let mut best: Option<(&Trial, f64)> = None;
         for t in &self.trials {
             if let Status::Ok { y } = t.status {
+                if !self.is_feasible(t.id) {
+                    continue;
+                }
                 let v = sign * y;
                 if best.is_none_or(|(_, b)| v < b) {
                     best = Some((t, v));
@@ -558,7 +600,8 @@ impl Optimizer {
         let mut history = Vec::new();
         for t in &self.trials {
             match &t.status {
-                Status::Ok { y } => best = best.min(sign * y),
+                Status::Ok { y } if self.is_feasible(t.id) => best = best.min(sign * y),
+                Status::Ok { .. } => {}
                 Status::Failed { .. } => {}
                 Status::Pending => continue,
             }
@@ -800,7 +843,10 @@ impl Optimizer {
     fn propose(&mut self, n: usize) -> Vec<(Vec<f64>, serde_json::Value)> {
         let sign = self.config.direction.sign();
         // Several objectives: this step's ParEGO scalar of every successful trial, under a
-        // weight vector drawn now (the random strategy needs none, and draws none).
+        // weight vector drawn now (the random strategy needs none, and draws none). Infeasible
+        // trials keep their true scalar (normalised by the feasible trials' ranges) and their
+        // constraint values `g`: the strategies' constraint models and Deb's rules keep the
+        // search feasible, as with one objective.
         let mut weights: Option<Vec<f64>> = None;
         let mut scalar_of: std::collections::HashMap<u64, f64> = Default::default();
         if let (Some(m), false) = (
@@ -808,22 +854,20 @@ impl Optimizer {
             matches!(self.strategy, StrategyState::Random(_)),
         ) {
             let roles = &self.config.roles;
-            let mut feasible: Vec<(u64, &[f64])> = Vec::new();
-            let mut infeasible: Vec<(u64, f64)> = Vec::new();
-            for t in &self.trials {
-                if let Status::Ok { .. } = t.status {
-                    match roles.violation(&t.outputs) {
-                        v if v > 0.0 => infeasible.push((t.id, v)),
-                        _ => feasible.push((t.id, &t.outputs)),
-                    }
-                }
-            }
-            let (w, scalars) = m.scalarised(&feasible, sign, &mut self.rng);
+            let successes: Vec<(u64, &[f64], bool)> = self
+                .trials
+                .iter()
+                .filter(|t| matches!(t.status, Status::Ok { .. }))
+                .map(|t| {
+                    (
+                        t.id,
+                        t.outputs.as_slice(),
+                        roles.violation(&t.outputs) <= 0.0,
+                    )
+                })
+                .collect();
+            let (w, scalars) = m.scalarised(&successes, sign, &mut self.rng);
             scalar_of.extend(scalars);
-            // Above every feasible scalar (those are at most 1 + ρ), growing with the violation.
-            for (id, v) in infeasible {
-                scalar_of.insert(id, 1.0 + RHO + v / (1.0 + v));
-            }
             weights = Some(w);
         }
         let mut evaluated: Vec<Evaluated> = self
@@ -839,11 +883,13 @@ impl Optimizer {
                         Some(_) => scalar_of.get(&t.id).copied(),
                         None => Some(sign * *y),
                     },
+                    g: self.constraint_values(t),
                 }),
                 Status::Failed { .. } => Some(Evaluated {
                     trial: t.id,
                     x: t.u.clone(),
                     y: None,
+                    g: Vec::new(),
                 }),
             })
             .collect();
@@ -862,6 +908,7 @@ impl Optimizer {
             remaining: self.remaining(),
             budget: self.config.budget,
             space: Some(&self.space),
+            constraints: &self.config.roles.constraints,
         };
         let rng = &mut self.rng;
         let proposals = match &mut self.strategy {
@@ -959,9 +1006,11 @@ impl Optimizer {
             }
             return Ok(());
         }
+        let violation = self.violation(trial);
         match &mut self.strategy {
-            StrategyState::Candidate(c) => c.observe(trial, y),
-            StrategyState::Ga(g) => g.observe(trial, y),
+            // The step schedule counts an infeasible result as no success.
+            StrategyState::Candidate(c) => c.observe(trial, y.filter(|_| violation == 0.0)),
+            StrategyState::Ga(g) => g.observe_constrained(trial, y, violation),
             StrategyState::Ei(_) | StrategyState::Random(_) => {}
         }
         Ok(())

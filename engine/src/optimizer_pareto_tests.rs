@@ -137,3 +137,68 @@ fn bad_configurations_and_single_values_are_refused_by_name() {
     }
     assert!(opt.pareto().unwrap().is_empty());
 }
+
+/// Constraints with several objectives: the archive is the front of the feasible trials only,
+/// `best` is feasible, and the strategies' constraint models (which get every trial's
+/// constraint values beside its ParEGO scalar) keep the adaptive proposals mostly feasible.
+#[test]
+fn with_constraints_the_front_holds_feasible_trials_and_proposals_stay_feasible() {
+    // BraninCurrin with `slack = 0.5 - x0 <= 0`: the right half of the square is feasible, and
+    // the unconstrained front lies left of it.
+    let outputs: Vec<String> = ["branin", "currin", "slack"].map(String::from).to_vec();
+    let limit = krigopt_evaluators::roles::ConstraintSpec {
+        output: "slack".into(),
+        lower: None,
+        upper: Some(0.0),
+    };
+    for strategy in [candidate(), StrategyConfig::Ei(Default::default())] {
+        let mut c = config(strategy.clone(), 30);
+        c.roles = OutputRoles::resolve(
+            &outputs,
+            &["branin".into(), "currin".into()],
+            std::slice::from_ref(&limit),
+            "test",
+        )
+        .unwrap();
+        let space = Space::from_bounds(&[(0.0, 1.0); 2]).unwrap();
+        let mut opt = Optimizer::new(space, c).unwrap();
+        while opt.evaluations() < 30 {
+            let asked = opt.ask(1);
+            let Some(a) = asked.first() else { break };
+            let [b, cu] = branin_currin(&a.x);
+            opt.tell(a.trial, Outcome::Outputs(vec![b, cu, 0.5 - a.x[0]]))
+                .unwrap();
+        }
+        let feasible: Vec<(u64, Vec<f64>)> = opt
+            .trials()
+            .iter()
+            .filter(|t| t.x[0] >= 0.5)
+            .map(|t| (t.id, t.outputs[..2].to_vec()))
+            .collect();
+        let brute: Vec<u64> = feasible
+            .iter()
+            .filter(|(_, p)| !feasible.iter().any(|(_, q)| dominates(q, p)))
+            .map(|(t, _)| *t)
+            .collect();
+        assert!(!brute.is_empty(), "{}", strategy.name());
+        assert_eq!(opt.pareto().unwrap().trials(), brute, "{}", strategy.name());
+        let best = opt.best().unwrap();
+        assert!(best.x[0] >= 0.5 && opt.is_feasible(best.id), "{best:?}");
+        // Without the constraint values beside the scalars (measured by withholding them: 0
+        // of 24 candidate-strategy proposals feasible) the search follows the scalar into the
+        // infeasible half; with them every one was feasible.
+        let adaptive: Vec<bool> = opt
+            .trials()
+            .iter()
+            .filter(|t| t.origin == Origin::Strategy)
+            .map(|t| t.x[0] >= 0.5)
+            .collect();
+        let share = adaptive.iter().filter(|&&f| f).count() as f64 / adaptive.len() as f64;
+        assert!(
+            share >= 0.7,
+            "{}: {share} of {} adaptive proposals feasible",
+            strategy.name(),
+            adaptive.len()
+        );
+    }
+}

@@ -4,8 +4,9 @@
 //! They are cheap, deterministic and have known minima, which makes them the yardstick for the
 //! engine itself (strategy comparisons, regression tests, `docs/design.md` figures).
 
+use crate::roles::ConstraintSpec;
 use crate::{EvalError, Evaluator, EvaluatorFactory, Input, Problem, RunDefaults};
-use functions::{MultiFunction, Spec, TestFunction};
+use functions::{ConstrainedFunction, MultiFunction, Spec, TestFunction};
 
 /// The test functions: the `krigopt-functions` crate, which the `testfns` plugin exports too.
 /// Not the `krigopt-testfns` crate itself: a plugin crate's rlib carries its exported
@@ -23,24 +24,31 @@ pub enum BuiltinError {
     BadDim { name: String, message: String },
 }
 
-/// The names accepted by [`builtin`], in documentation order.
+/// The names accepted by [`builtin`], in documentation order (the constrained problems, then
+/// the multi-objective ones, last).
 pub fn builtin_names() -> Vec<&'static str> {
     TestFunction::ALL
         .iter()
         .map(|f| f.name())
+        .chain(ConstrainedFunction::ALL.iter().map(|f| f.name()))
         .chain(MultiFunction::ALL.iter().map(|f| f.name()))
         .collect()
 }
 
-/// The names for error messages: `"branin, ..., branin_currin"`.
+/// The names for error messages: `"branin, ..., gomez3, branin_currin"`.
 fn known_names() -> String {
     builtin_names().join(", ")
 }
 
-/// What a built-in computes: one test function, or a problem with several objectives.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// What a built-in computes: one test function, a constrained problem, or a problem with
+/// several objectives.
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Model {
+    /// One objective, output `y`.
     Single(Spec),
+    /// Outputs `y, g1, g2, ...`, declared as constraints `g_j ≤ 0`.
+    Constrained(ConstrainedFunction),
+    /// One named output per objective.
     Multi(MultiFunction),
 }
 
@@ -48,6 +56,7 @@ impl Model {
     pub fn name(self) -> &'static str {
         match self {
             Model::Single(s) => s.function.name(),
+            Model::Constrained(c) => c.name(),
             Model::Multi(f) => f.name(),
         }
     }
@@ -55,6 +64,7 @@ impl Model {
     pub fn dim(self) -> usize {
         match self {
             Model::Single(s) => s.dim,
+            Model::Constrained(c) => c.dim(),
             Model::Multi(f) => f.dim(),
         }
     }
@@ -62,6 +72,10 @@ impl Model {
     fn eval(self, x: &[f64]) -> Vec<f64> {
         match self {
             Model::Single(s) => vec![s.eval(x)],
+            Model::Constrained(c) => {
+                let (y, g) = c.eval(x);
+                std::iter::once(y).chain(g).collect()
+            }
             Model::Multi(f) => f.eval(x),
         }
     }
@@ -71,6 +85,15 @@ impl Model {
 /// (branin 2, hartmann6 6) or 5 for the dimension-free ones; branin and hartmann6 accept only
 /// their own dimension.
 pub fn builtin(name: &str, dim: Option<usize>) -> Result<BuiltinFactory, BuiltinError> {
+    if let Some(c) = ConstrainedFunction::from_name(name) {
+        return match dim {
+            Some(d) if d != c.dim() => Err(BuiltinError::BadDim {
+                name: name.to_owned(),
+                message: format!("{name} is {}-dimensional; dim = {d} was given", c.dim()),
+            }),
+            _ => Ok(BuiltinFactory::constrained(c)),
+        };
+    }
     if let Some(f) = MultiFunction::from_name(name) {
         return match dim {
             Some(d) if d != f.dim() => Err(BuiltinError::BadDim {
@@ -105,6 +128,32 @@ impl BuiltinFactory {
             spec.input_names(),
             spec.bounds(),
             vec!["y".to_owned()],
+            Vec::new(),
+        )
+    }
+
+    /// A constrained problem: inputs `x0..`, outputs `y, g1, ...`, each `g_j ≤ 0` declared as
+    /// a constraint.
+    pub fn constrained(f: ConstrainedFunction) -> Self {
+        let names = (0..f.dim()).map(|k| format!("x{k}")).collect();
+        let g: Vec<String> = (1..=f.constraints()).map(|j| format!("g{j}")).collect();
+        let outputs = std::iter::once("y".to_owned())
+            .chain(g.iter().cloned())
+            .collect();
+        let constraints = g
+            .into_iter()
+            .map(|output| ConstraintSpec {
+                output,
+                lower: None,
+                upper: Some(0.0),
+            })
+            .collect();
+        Self::with_model(
+            Model::Constrained(f),
+            names,
+            f.bounds(),
+            outputs,
+            constraints,
         )
     }
 
@@ -112,7 +161,7 @@ impl BuiltinFactory {
     pub fn multi(f: MultiFunction) -> Self {
         let names = (1..=f.dim()).map(|i| format!("x{i}")).collect();
         let outputs = f.outputs().into_iter().map(str::to_owned).collect();
-        Self::with_model(Model::Multi(f), names, f.bounds(), outputs)
+        Self::with_model(Model::Multi(f), names, f.bounds(), outputs, Vec::new())
     }
 
     fn with_model(
@@ -120,6 +169,7 @@ impl BuiltinFactory {
         names: Vec<String>,
         bounds: Vec<(f64, f64)>,
         outputs: Vec<String>,
+        constraints: Vec<ConstraintSpec>,
     ) -> Self {
         let inputs = names
             .into_iter()
@@ -134,7 +184,7 @@ impl BuiltinFactory {
             config: serde_json::json!({"function": model.name(), "dim": model.dim()}),
             traces: Vec::new(),
             objectives: Vec::new(),
-            constraints: Vec::new(),
+            constraints,
         };
         BuiltinFactory {
             model,
@@ -146,10 +196,12 @@ impl BuiltinFactory {
         self.model
     }
 
-    /// The known global minimum of a single-objective built-in, for tests and reports.
+    /// The known global (feasible) minimum of a single-objective built-in, for tests and
+    /// reports (None with several objectives).
     pub fn known_minimum(&self) -> Option<f64> {
         match self.model {
             Model::Single(s) => Some(s.function.minimum()),
+            Model::Constrained(c) => Some(c.minimum()),
             Model::Multi(_) => None,
         }
     }
@@ -208,13 +260,34 @@ mod tests {
         assert_eq!(
             e.to_string(),
             "unknown built-in function `brannin`; known: branin, hartmann6, ackley, rastrigin, \
-             rosenbrock, sphere, branin_currin"
+             rosenbrock, sphere, g24, g06, gomez3, branin_currin"
         );
         let e = builtin("branin", Some(5)).unwrap_err();
         assert!(e.to_string().contains("2-dimensional"), "{e}");
-        assert_eq!(builtin_names().len(), 7);
+        assert_eq!(builtin_names().len(), 10);
+        let e = builtin("g24", Some(3)).unwrap_err();
+        assert!(e.to_string().contains("2-dimensional"), "{e}");
         let e = builtin("branin_currin", Some(3)).unwrap_err();
         assert!(e.to_string().contains("2-dimensional"), "{e}");
+    }
+    #[test]
+    fn constrained_builtins_declare_their_constraints() {
+        let f = builtin("g24", None).unwrap();
+        let p = EvaluatorFactory::problem(&f);
+        assert_eq!(p.outputs, ["y", "g1", "g2"]);
+        let roles = p.roles("g24").unwrap();
+        assert_eq!(roles.constraints.len(), 2);
+        assert_eq!(roles.constraints[1].upper, Some(0.0));
+        // At the published optimum both constraints are active and the objective is −5.508.
+        let v = f
+            .evaluator()
+            .evaluate(&[2.329_520_197_477_623, 3.178_493_074_175_742], 0)
+            .unwrap();
+        // (The published point and value are rounded: they agree to 6e-11.)
+        assert!((v[0] + 5.508_013_271_595_479).abs() < 1e-9, "{v:?}");
+        assert!(v[1].abs() < 1e-9 && v[2].abs() < 1e-9, "{v:?}");
+        assert!(roles.violation(&v) < 1e-9);
+        assert!(roles.violation(&[v[0], 0.5, -1.0]) == 0.5);
     }
 
     #[test]

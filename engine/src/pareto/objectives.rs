@@ -8,7 +8,7 @@
 //! results arrive and checkpointed with the optimizer, so a resumed run continues bit for bit.
 
 use super::archive::ParetoArchive;
-use super::parego::{draw_weights, scalarise};
+use super::parego::{draw_weights, scalarise_by};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -61,25 +61,32 @@ impl MultiObjective {
     }
 
     /// The scalar of each successful trial for this step: a weight vector drawn with `rng`,
-    /// then ParEGO's normalised augmented Chebyshev value of every `(trial, outputs)` given
-    /// (outputs in the problem's order, `sign` the direction's factor). Returns the weights and
-    /// the scalars in the order of `trials`.
+    /// then ParEGO's normalised augmented Chebyshev value of every `(trial, outputs, feasible)`
+    /// given (outputs in the problem's order, `sign` the direction's factor). The ranges of
+    /// the normalisation are those of the feasible trials (of all, while none is feasible);
+    /// infeasible trials get their true scalar too, since the constraint models, not the
+    /// scalar, keep the search feasible. Returns the weights and the scalars in the order of
+    /// `trials`.
     pub fn scalarised<R: Rng + ?Sized>(
         &self,
-        trials: &[(u64, &[f64])],
+        trials: &[(u64, &[f64], bool)],
         sign: f64,
         rng: &mut R,
     ) -> (Vec<f64>, Vec<(u64, f64)>) {
         let weights = draw_weights(self.count(), rng);
         let mut ids = Vec::with_capacity(trials.len());
         let mut rows = Vec::with_capacity(trials.len());
-        for (id, outputs) in trials {
+        let mut reference = Vec::new();
+        for (id, outputs, feasible) in trials {
             if let Some(v) = self.values(outputs, sign) {
                 ids.push(*id);
+                if *feasible {
+                    reference.push(v.clone());
+                }
                 rows.push(v);
             }
         }
-        let scalars = scalarise(&rows, &weights);
+        let scalars = scalarise_by(&rows, &reference, &weights);
         (weights, ids.into_iter().zip(scalars).collect())
     }
 }
@@ -118,7 +125,7 @@ mod tests {
         let a = [0.0, 10.0];
         let b = [10.0, 0.0];
         let c = [5.0, 5.0];
-        let trials: Vec<(u64, &[f64])> = vec![(4, &a), (7, &b), (9, &c)];
+        let trials: Vec<(u64, &[f64], bool)> = vec![(4, &a, true), (7, &b, true), (9, &c, true)];
         let mut rng = ChaCha8Rng::seed_from_u64(2);
         let (w, s) = m.scalarised(&trials, 1.0, &mut rng);
         assert_eq!(s.iter().map(|p| p.0).collect::<Vec<_>>(), vec![4, 7, 9]);
@@ -131,5 +138,29 @@ mod tests {
         // The same seed draws the same weights: the step is reproducible.
         let (w2, _) = m.scalarised(&trials, 1.0, &mut ChaCha8Rng::seed_from_u64(2));
         assert_eq!(w, w2);
+    }
+
+    #[test]
+    fn feasible_trials_set_the_normalisation() {
+        let m = MultiObjective::new(vec![0, 1]);
+        let a = [0.0, 10.0];
+        let b = [10.0, 0.0];
+        // Infeasible, far outside the feasible ranges: normalised (3, -1) by (a, b)'s ranges.
+        let c = [30.0, -10.0];
+        let trials: Vec<(u64, &[f64], bool)> = vec![(1, &a, true), (2, &b, true), (3, &c, false)];
+        let (w, s) = m.scalarised(&trials, 1.0, &mut ChaCha8Rng::seed_from_u64(5));
+        let by_hand =
+            |f: [f64; 2]| (w[0] * f[0]).max(w[1] * f[1]) + 0.05 * (w[0] * f[0] + w[1] * f[1]);
+        for (got, f) in s.iter().zip([[0.0, 1.0], [1.0, 0.0], [3.0, -1.0]]) {
+            assert!((got.1 - by_hand(f)).abs() < 1e-15, "{got:?} vs {f:?}");
+        }
+        // None feasible: the ranges of all trials.
+        let none: Vec<(u64, &[f64], bool)> = vec![(1, &a, false), (3, &c, false)];
+        let (w, s) = m.scalarised(&none, 1.0, &mut ChaCha8Rng::seed_from_u64(5));
+        let by_hand =
+            |f: [f64; 2]| (w[0] * f[0]).max(w[1] * f[1]) + 0.05 * (w[0] * f[0] + w[1] * f[1]);
+        for (got, f) in s.iter().zip([[0.0, 1.0], [1.0, 0.0]]) {
+            assert!((got.1 - by_hand(f)).abs() < 1e-15, "{got:?} vs {f:?}");
+        }
     }
 }

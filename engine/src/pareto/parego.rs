@@ -71,13 +71,26 @@ pub fn draw_weights<R: Rng + ?Sized>(k: usize, rng: &mut R) -> Vec<f64> {
 /// Each objective mapped to [0, 1] by the range observed over `values` (rows are points,
 /// columns objectives). An objective of zero spread maps to 0.
 pub fn normalise(values: &[Vec<f64>]) -> Vec<Vec<f64>> {
-    let Some(first) = values.first() else {
+    normalise_by(values, values)
+}
+
+/// Each objective of `values` mapped by the range observed over `reference` (the range of
+/// `values` itself when `reference` is empty), so points outside that range fall outside
+/// [0, 1]. With constraints the reference is the feasible trials: an infeasible region's
+/// objective values (a diverged simulation, say) must not squeeze the feasible ones together.
+pub fn normalise_by(values: &[Vec<f64>], reference: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let reference = if reference.is_empty() {
+        values
+    } else {
+        reference
+    };
+    let Some(first) = reference.first() else {
         return Vec::new();
     };
     let k = first.len();
     let mut lo = vec![f64::INFINITY; k];
     let mut hi = vec![f64::NEG_INFINITY; k];
-    for v in values {
+    for v in reference {
         for j in 0..k {
             lo[j] = lo[j].min(v[j]);
             hi[j] = hi[j].max(v[j]);
@@ -115,7 +128,13 @@ pub fn augmented_chebyshev(f: &[f64], weights: &[f64], rho: f64) -> f64 {
 /// ParEGO's scalar for every point: normalise by the observed ranges, then the augmented
 /// Chebyshev function with `weights` and ρ = [`RHO`].
 pub fn scalarise(values: &[Vec<f64>], weights: &[f64]) -> Vec<f64> {
-    normalise(values)
+    scalarise_by(values, values, weights)
+}
+
+/// ParEGO's scalar for every point of `values`, normalised by the ranges of `reference`
+/// ([`normalise_by`]).
+pub fn scalarise_by(values: &[Vec<f64>], reference: &[Vec<f64>], weights: &[f64]) -> Vec<f64> {
+    normalise_by(values, reference)
         .iter()
         .map(|f| augmented_chebyshev(f, weights, RHO))
         .collect()
