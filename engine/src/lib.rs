@@ -16,6 +16,7 @@ pub mod pareto;
 pub mod progress;
 pub mod run;
 pub mod sampling;
+pub mod seeds;
 pub mod serve;
 pub mod settings;
 pub mod space;

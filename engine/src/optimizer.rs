@@ -14,6 +14,7 @@
 
 use crate::design::{initial_design, Design};
 use crate::pareto::{MultiObjective, ParetoArchive};
+pub use crate::seeds::{replicate_seed, trial_seed};
 use crate::space::{Kind, Space, SpaceError};
 use crate::strategy::candidate::{Candidate, CandidateSettings};
 use crate::strategy::ei::{EiSettings, ExpectedImprovement};
@@ -206,6 +207,11 @@ pub struct Trial {
     /// Every output of the result in the problem's declared order (`roles.outputs`), the
     /// objective among them; empty while pending, for a failure, or when only `y` was told.
     pub outputs: Vec<f64>,
+    /// The noise variance of the told value, in the objective's units squared, when it was
+    /// measured: for a mean of k replicates with sample variance s², s²/k (`run --repeats`,
+    /// serve's `y_var` or `replicates`). The nugget mode `replicates` puts it on the
+    /// surrogate's diagonal; `best_predicted` uses it. None: not measured.
+    pub y_var: Option<f64>,
 }
 
 /// What `ask` hands out.
@@ -237,6 +243,8 @@ pub enum TellError {
     AlreadyTold(u64),
     #[error(transparent)]
     BadPoint(#[from] SpaceError),
+    #[error("the noise variance of trial {trial} is {value}; it must be a finite number >= 0")]
+    BadVariance { trial: u64, value: f64 },
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -269,6 +277,8 @@ pub enum ConfigError {
     GaMultiObjective { objectives: String },
     #[error("[problem] reference: {0}")]
     Reference(String),
+    #[error("seed: {0}")]
+    Seed(String),
 }
 
 /// The ask/tell optimizer.
@@ -292,31 +302,10 @@ pub struct Optimizer {
     multi: Option<MultiObjective>,
 }
 
-/// SplitMix64's finaliser: a bijective 64-bit mix (Steele, Lea & Flood 2014).
-fn mix64(mut z: u64) -> u64 {
-    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^ (z >> 31)
-}
-
-/// The seed of trial `trial` in a run with seed `run_seed`.
-pub fn trial_seed(run_seed: u64, trial: u64) -> u64 {
-    mix64(mix64(run_seed) ^ trial.wrapping_mul(0xD6E8_FEB8_6659_FD93))
-}
-
-/// The seed of replicate `r` of a trial (`repeats`): derived from (run seed, trial,
-/// replicate), so results do not depend on which worker evaluates what.
-pub fn replicate_seed(run_seed: u64, trial: u64, replicate: u64) -> u64 {
-    if replicate == 0 {
-        return trial_seed(run_seed, trial);
-    }
-    mix64(trial_seed(run_seed, trial) ^ replicate.wrapping_mul(0xA076_1D64_78BD_642F))
-}
-
 impl Optimizer {
     pub fn new(space: Space, config: OptimizerConfig) -> Result<Self, ConfigError> {
         let dim = space.dim();
+        crate::seeds::check_run_seed(config.seed).map_err(ConfigError::Seed)?;
         let mut rng = ChaCha8Rng::seed_from_u64(config.seed);
         let is_ga = matches!(config.strategy, StrategyConfig::Ga(_));
         let initial = if is_ga { 0 } else { config.initial };
@@ -371,7 +360,13 @@ impl Optimizer {
         };
         let strategy = match &config.strategy {
             StrategyConfig::Candidate(s) => {
-                StrategyState::Candidate(Box::new(Candidate::new(s.clone(), dim, initial)))
+                let mut s = s.clone();
+                if multi.is_some() {
+                    // ParEGO draws new weights every step, so the best scalarised point moves
+                    // from step to step: a trust region around it would chase a moving target.
+                    s.local = None;
+                }
+                StrategyState::Candidate(Box::new(Candidate::new(s, dim, initial)))
             }
             StrategyConfig::Ei(s) => StrategyState::Ei(ExpectedImprovement::new(s.clone(), dim)),
             StrategyConfig::Ga(s) => StrategyState::Ga(Box::new(Ga::new(s.clone(), dim))),
@@ -683,6 +678,7 @@ impl Optimizer {
             status: Status::Pending,
             diagnostics,
             outputs: Vec::new(),
+            y_var: None,
         });
         Asked { trial: id, x, seed }
     }
@@ -884,12 +880,14 @@ impl Optimizer {
                         None => Some(sign * *y),
                     },
                     g: self.constraint_values(t),
+                    y_var: t.y_var,
                 }),
                 Status::Failed { .. } => Some(Evaluated {
                     trial: t.id,
                     x: t.u.clone(),
                     y: None,
                     g: Vec::new(),
+                    y_var: None,
                 }),
             })
             .collect();
@@ -946,7 +944,23 @@ impl Optimizer {
     /// Records the result of an asked trial. A non-finite value is a failure
     /// ("non-finite objective").
     pub fn tell(&mut self, trial: u64, outcome: Outcome) -> Result<(), TellError> {
+        self.tell_with_variance(trial, outcome, None)
+    }
+
+    /// [`tell`](Self::tell) with the noise variance of the value (`y_var`: for a mean of k
+    /// replicates, their sample variance over k), kept with the trial for the nugget mode
+    /// `replicates` and `best_predicted`. Ignored for a failure; refused when not a finite
+    /// number ≥ 0 (nothing is recorded then).
+    pub fn tell_with_variance(
+        &mut self,
+        trial: u64,
+        outcome: Outcome,
+        y_var: Option<f64>,
+    ) -> Result<(), TellError> {
         let asked = self.trials.len() as u64;
+        if let Some(v) = y_var.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(TellError::BadVariance { trial, value: v });
+        }
         let t = self
             .trials
             .get_mut(trial as usize)
@@ -995,6 +1009,7 @@ impl Optimizer {
             Status::Ok { y } => Some(sign * *y),
             _ => None,
         };
+        t.y_var = y.and(y_var);
         if let Some(m) = &mut self.multi {
             // Only feasible successes enter the front; a proposal that joins it is a success
             // of the candidate strategy's step schedule.
@@ -1019,12 +1034,29 @@ impl Optimizer {
     /// Records a point that was never asked (warm start); it gets the next trial number and
     /// counts against the budget.
     pub fn tell_new(&mut self, x: &[f64], outcome: Outcome) -> Result<u64, TellError> {
+        self.tell_new_with_variance(x, outcome, None)
+    }
+
+    /// [`tell_new`](Self::tell_new) with the value's noise variance (see
+    /// [`tell_with_variance`](Self::tell_with_variance)).
+    pub fn tell_new_with_variance(
+        &mut self,
+        x: &[f64],
+        outcome: Outcome,
+        y_var: Option<f64>,
+    ) -> Result<u64, TellError> {
+        if let Some(v) = y_var.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(TellError::BadVariance {
+                trial: self.trials.len() as u64,
+                value: v,
+            });
+        }
         self.space.check(x)?;
         let u = self.space.to_unit(x);
         let asked = self.push_trial(u, Origin::WarmStart, String::new());
         // Keep the user's exact coordinates (the unit-cube round trip may move the last bit).
         self.trials[asked.trial as usize].x = x.to_vec();
-        self.tell(asked.trial, outcome)?;
+        self.tell_with_variance(asked.trial, outcome, y_var)?;
         Ok(asked.trial)
     }
 
@@ -1049,3 +1081,55 @@ mod outputs_tests;
 #[cfg(test)]
 #[path = "optimizer_pareto_tests.rs"]
 mod pareto_tests;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn random_optimizer() -> Optimizer {
+        let space = Space::from_bounds(&[(0.0, 1.0), (0.0, 1.0)]).unwrap();
+        let config = OptimizerConfig {
+            initial: 0,
+            budget: None,
+            design: Design::Slhd,
+            design_best_of: 1,
+            strategy: StrategyConfig::Random,
+            seed: 1,
+            direction: Direction::Minimize,
+            roles: OutputRoles::default(),
+            reference: None,
+        };
+        Optimizer::new(space, config).unwrap()
+    }
+
+    /// A told variance stays with its trial (and through a checkpoint's encoding); a failure
+    /// drops it; a negative or non-finite one is refused and records nothing.
+    #[test]
+    fn a_told_variance_is_kept_with_its_trial() {
+        let mut opt = random_optimizer();
+        let asked = opt.ask(3);
+        opt.tell_with_variance(asked[0].trial, Outcome::Value(1.0), Some(0.25))
+            .unwrap();
+        opt.tell_with_variance(asked[1].trial, Outcome::Failed("x".into()), Some(0.5))
+            .unwrap();
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let e = opt
+                .tell_with_variance(asked[2].trial, Outcome::Value(2.0), Some(bad))
+                .unwrap_err();
+            assert!(matches!(e, TellError::BadVariance { trial, .. } if trial == asked[2].trial));
+            assert!(e.to_string().contains("finite number >= 0"), "{e}");
+        }
+        assert_eq!(opt.trial(asked[2].trial).unwrap().status, Status::Pending);
+        let warm = opt
+            .tell_new_with_variance(&[0.5, 0.5], Outcome::Value(3.0), Some(0.0))
+            .unwrap();
+        let vars: Vec<Option<f64>> = opt.trials().iter().map(|t| t.y_var).collect();
+        assert_eq!(vars, vec![Some(0.25), None, None, Some(0.0)]);
+        assert_eq!(warm, 3);
+        let bytes = crate::checkpoint::encode(&opt).unwrap();
+        let back: Optimizer =
+            crate::checkpoint::decode(&bytes, std::path::Path::new("c.bin")).unwrap();
+        let again: Vec<Option<f64>> = back.trials().iter().map(|t| t.y_var).collect();
+        assert_eq!(again, vars);
+    }
+}

@@ -112,6 +112,23 @@ pub fn krigopt(args: &[&str]) -> Output {
         .expect("run krigopt")
 }
 
+/// `krigopt ARGS` with no stdin and the microgrid plugin's folder as `KRIGOPT_PLUGIN_PATH`, so
+/// `--plugin microgrid` and `krigopt reproduce` find the cdylib under test.
+pub fn krigopt_microgrid(args: &[&str]) -> Output {
+    microgrid_command(args).output().expect("run krigopt")
+}
+
+/// The command of [`krigopt_microgrid`], not started (for a test that kills it mid-way).
+pub fn microgrid_command(args: &[&str]) -> Command {
+    let plugin = plugin_cdylib("krigopt-microgrid");
+    let dir = plugin.parent().expect("plugin folder").to_path_buf();
+    let mut cmd = Command::new(krigopt_bin());
+    cmd.args(args)
+        .env("KRIGOPT_PLUGIN_PATH", dir)
+        .stdin(Stdio::null());
+    cmd
+}
+
 /// Stdout and stderr of an output, for assertion messages.
 pub fn describe(out: &Output) -> String {
     format!(
@@ -276,4 +293,39 @@ pub fn cquad(dir: &Path) -> Option<PathBuf> {
     let src = std::fs::read_to_string(workspace_root().join("examples/c_plugin/cquad.c"))
         .expect("examples/c_plugin/cquad.c");
     compile_c_plugin(dir, "libkrigopt_cquad.so", &src)
+}
+
+/// Every `"seed":` number in a raw JSON line, read as a client that holds numbers as doubles
+/// would (JavaScript, Go's default decoding): the literal must be a plain integer below 2^53
+/// whose text parsed as an f64 and converted back is the same integer. Panics naming the line
+/// otherwise; returns the seeds in order.
+pub fn double_exact_seeds(line: &str) -> Vec<u64> {
+    const KEY: &str = "\"seed\":";
+    let mut seeds = Vec::new();
+    let mut rest = line;
+    while let Some(at) = rest.find(KEY) {
+        let after = rest[at + KEY.len()..].trim_start();
+        let end = after
+            .find(|c: char| !(c.is_ascii_digit() || "+-.eE".contains(c)))
+            .unwrap_or(after.len());
+        let token = &after[..end];
+        assert!(
+            !token.is_empty() && token.bytes().all(|b| b.is_ascii_digit()),
+            "seed {token:?} is not a plain non-negative integer in: {line}"
+        );
+        let exact: u64 = token
+            .parse()
+            .unwrap_or_else(|e| panic!("seed {token}: {e} in: {line}"));
+        let as_double: f64 = token
+            .parse()
+            .unwrap_or_else(|e| panic!("seed {token}: {e} in: {line}"));
+        assert!(exact < 1 << 53, "seed {exact} is not below 2^53 in: {line}");
+        assert_eq!(
+            as_double as u64, exact,
+            "seed {token} does not survive a double in: {line}"
+        );
+        seeds.push(exact);
+        rest = &after[end..];
+    }
+    seeds
 }

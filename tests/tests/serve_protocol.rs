@@ -2,7 +2,9 @@
 //! describes. Every read has a time limit, so a server that hangs fails its test instead of
 //! blocking the suite.
 
-use krigopt_tests::{describe, krigopt, krigopt_bin, plugin_cdylib, scratch_dir};
+use krigopt_tests::{
+    describe, double_exact_seeds, krigopt, krigopt_bin, plugin_cdylib, scratch_dir,
+};
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::path::{Path, PathBuf};
@@ -90,6 +92,20 @@ impl Serve {
                 self.stderr()
             ),
         }
+    }
+
+    /// Sends a request and returns the response line as the server wrote it.
+    fn call_raw(&mut self, method: &str, params: Value) -> String {
+        let id = self.next_id;
+        self.next_id += 1;
+        let req = json!({"jsonrpc": "2.0", "id": id, "method": method, "params": params});
+        self.send_raw(&req.to_string());
+        self.lines.recv_timeout(LINE_TIMEOUT).unwrap_or_else(|e| {
+            panic!(
+                "no response within {LINE_TIMEOUT:?} ({e}); stderr:\n{}",
+                self.stderr()
+            )
+        })
     }
 
     /// Sends a request and returns the whole response (checking its id).
@@ -704,6 +720,51 @@ fn plugin_evaluates_out_of_process_and_finds_branins_minimum() {
     assert_eq!(status.code(), Some(0));
 }
 
+/// The seeds in `ask` results, read from the raw lines as a JavaScript or Go client reads
+/// numbers (as doubles), are exact integers below 2^53 and distinct, for the smallest and the
+/// largest run seed allowed; a run seed of 2^53 is refused before serving.
+#[test]
+fn ask_seeds_survive_clients_that_read_numbers_as_doubles() {
+    for run_seed in ["1", "9007199254740991"] {
+        let (mut s, _dir) = serve_branin("serve-seeds", &["--budget", "30", "--seed", run_seed]);
+        let hello = s.call_raw("initialize", json!({"protocol": {"versions": [1]}}));
+        assert_eq!(
+            double_exact_seeds(&hello),
+            [run_seed.parse::<u64>().unwrap()]
+        );
+        let mut seeds = Vec::new();
+        while seeds.len() < 30 {
+            let line = s.call_raw("ask", json!({"n": 4}));
+            let resp: Value = serde_json::from_str(&line).expect("JSON");
+            let trials = resp["result"]["trials"].as_array().expect("trials").clone();
+            let found = double_exact_seeds(&line);
+            assert_eq!(found.len(), trials.len(), "{line}");
+            seeds.extend(found);
+            for t in &trials {
+                s.ok(
+                    "tell",
+                    json!({"trial": t["trial"], "y": branin(&xs(&t["x"]))}),
+                );
+            }
+        }
+        let distinct: std::collections::HashSet<u64> = seeds.iter().copied().collect();
+        assert_eq!(distinct.len(), seeds.len(), "repeated seeds: {seeds:?}");
+        s.ok("shutdown", json!({}));
+    }
+    let dir = scratch_dir("serve-seed-limit");
+    let space = branin_space(&dir);
+    let o = krigopt(&[
+        "serve",
+        "--space",
+        space.to_str().unwrap(),
+        "--seed",
+        "9007199254740992",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", describe(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--seed") && err.contains("2^53"), "{err}");
+}
+
 #[test]
 fn bad_flags_and_files_exit_2_before_serving() {
     let dir = scratch_dir("serve-flags");
@@ -892,4 +953,121 @@ fn serve_isolate_survives_an_aborting_plugin() {
     assert_eq!(again["status"], "ok", "{again}");
     let (status, _) = s.finish();
     assert_eq!(status.code(), Some(0));
+}
+
+/// A tell may carry its measured noise (docs/protocol.md): `y_var`, or the `replicates`
+/// themselves (y their mean, y_var their sample variance over their count). The journal
+/// records them; a bad variance, or both fields, is refused naming the field; `best` and
+/// `status` give `best_predicted`, null until a noise was measured, then the told point with
+/// the lowest smoothed value: a draw far below its neighbours at a point whose truth is
+/// poor is the best observation, not the recommendation.
+#[test]
+fn a_tell_carries_its_noise_and_best_predicted_sees_through_a_lucky_draw() {
+    let dir = scratch_dir("serve-noise");
+    let space = branin_space(&dir);
+    let out = dir.join("out");
+    let mut s = Serve::start(&[
+        "--space",
+        space.to_str().unwrap(),
+        "--budget",
+        "60",
+        "--nugget",
+        "replicates",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let asked = s.ok("ask", json!({"n": 1}));
+    let t0 = asked["trials"][0]["trial"].as_u64().unwrap();
+    s.ok("tell", json!({"trial": t0, "y": 50.0}));
+    assert_eq!(s.ok("best", json!({}))["best_predicted"], Value::Null);
+    assert_eq!(s.ok("status", json!({}))["best_predicted"], Value::Null);
+    // Errors name the field; nothing is recorded.
+    let asked = s.ok("ask", json!({"n": 1}));
+    let t1 = asked["trials"][0]["trial"].clone();
+    let e = s.err(
+        "tell",
+        json!({"trial": t1, "y": 1.0, "y_var": -1.0}),
+        -32602,
+    );
+    assert!(e["message"].as_str().unwrap().contains("y_var"), "{e}");
+    let e = s.err(
+        "tell",
+        json!({"trial": t1, "replicates": [1.0, 2.0], "y_var": 0.1}),
+        -32602,
+    );
+    assert!(e["message"].as_str().unwrap().contains("not both"), "{e}");
+    let e = s.err("tell", json!({"trial": t1, "replicates": []}), -32602);
+    assert!(e["message"].as_str().unwrap().contains("replicates"), "{e}");
+    // Replicates: y is their mean.
+    s.ok(
+        "tell",
+        json!({"trial": t1, "replicates": [10.0, 12.0, 14.0]}),
+    );
+    // The rest of the budget: branin plus a deterministic ±1 "noise" as three replicates,
+    // told with y_var; one warm-start point far from every minimum gets a lucky draw.
+    let mut k = 0u64;
+    loop {
+        let r = s.ok("ask", json!({"n": 1}));
+        let Some(t) = r["trials"].as_array().and_then(|a| a.first()).cloned() else {
+            break;
+        };
+        let x = xs(&t["x"]);
+        let f = branin(&x);
+        k += 1;
+        let shift = if k % 2 == 0 { 0.5 } else { -0.5 };
+        let reps = [f + shift - 1.0, f + shift, f + shift + 1.0];
+        if k == 30 {
+            // The lucky draw: at a point where branin is 81, replicates with mean -30 and
+            // sample sd 46 (y_var 700): 4 standard errors below the truth.
+            let lucky = [2.0, 12.0];
+            let truth = branin(&lucky);
+            assert!(truth > 80.0, "{truth}");
+            s.ok(
+                "tell",
+                json!({"x": lucky, "replicates": [-80.0, -20.0, 10.0]}),
+            );
+        }
+        s.ok("tell", json!({"trial": t["trial"], "replicates": reps}));
+        if r["done"] == true {
+            break;
+        }
+    }
+    let best = s.ok("best", json!({}));
+    assert_eq!(best["y"], -30.0, "{best}");
+    let p = &best["best_predicted"];
+    let px = xs(&p["x"]);
+    assert!(
+        branin(&px) < 5.0,
+        "best_predicted {p} has branin {} (the lucky draw's point has {})",
+        branin(&px),
+        branin(&[2.0, 12.0])
+    );
+    assert!(p["y_predicted"].as_f64().unwrap() > -30.0, "{p}");
+    assert_eq!(s.ok("status", json!({}))["best_predicted"], *p);
+    s.ok("shutdown", json!({}));
+    let (status, stderr) = s.finish();
+    assert_eq!(status.code(), Some(0), "{stderr}");
+    let journal = std::fs::read_to_string(out.join("journal.jsonl")).unwrap();
+    let recs: Vec<Value> = journal
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .filter(|r: &Value| r["kind"] == "result")
+        .collect();
+    // Trial t1's record: mean 12, sample sd 2, y_var = 4/3, three replicates.
+    let r1 = recs.iter().find(|r| r["trial"] == t1).unwrap();
+    assert_eq!(r1["y"], 12.0, "{r1}");
+    assert_eq!(r1["y_std"], 2.0, "{r1}");
+    assert!(
+        (r1["y_var"].as_f64().unwrap() - 4.0 / 3.0).abs() < 1e-12,
+        "{r1}"
+    );
+    assert_eq!(r1["replicates"], 3, "{r1}");
+    let r0 = recs.iter().find(|r| r["trial"] == t0).unwrap();
+    assert!(r0.get("y_var").is_none(), "{r0}");
+    let summary: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["best_predicted"]["trial"], p["trial"], "{summary}");
+    let last: Value = serde_json::from_str(journal.lines().last().unwrap()).unwrap();
+    assert_eq!(last["kind"], "recommendation", "{last}");
+    assert_eq!(last["best_predicted"], *p, "{last}");
 }

@@ -9,6 +9,7 @@ pub mod files;
 pub mod front;
 pub mod recommend;
 pub mod recovery;
+pub mod reevaluate;
 pub mod settings;
 pub mod setup;
 pub mod state;

@@ -21,6 +21,10 @@ pub struct Summary {
     /// the lowest draw. Only for a stochastic evaluator run with replicates (`--repeats` > 1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub best_predicted: Option<BestPredicted>,
+    /// `[run] reevaluate_best = K`: the recommended trial evaluated again with K fresh seeds
+    /// at the end ([`super::reevaluate`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reevaluation: Option<super::reevaluate::Reevaluation>,
     pub evaluations: usize,
     pub failures: usize,
     pub budget: Option<usize>,
@@ -186,8 +190,9 @@ pub fn summary(
         // a deterministic simulator (an exec worker's problem cannot say which it is)
         // smooths the optimum away and recommends a neighbour of the best point.
         best_predicted: (problem.stochastic && state.repeats > 1)
-            .then(|| super::recommend::best_predicted(opt, records, state.repeats))
+            .then(|| super::recommend::best_predicted(opt))
             .flatten(),
+        reevaluation: None,
         evaluations: opt.evaluations(),
         failures: opt.failures(),
         budget: opt.config().budget,

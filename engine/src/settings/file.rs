@@ -69,6 +69,10 @@ pub struct KrigingTable {
     /// The strategies' theta search (`boxmin`, `bfgs`); unset: the preset's.
     #[serde(default, deserialize_with = "opt_named")]
     pub optimizer: Option<Optimizer>,
+    /// The strategies' noise model (`dace`, a number, `fit`, `replicates`); unset: the
+    /// preset's.
+    #[serde(default, deserialize_with = "super::nugget::opt_nugget")]
+    pub nugget: Option<super::nugget::NuggetMode>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -88,6 +92,8 @@ pub struct RunTable {
     #[serde(rename = "async")]
     pub async_dispatch: Option<bool>,
     pub max_consecutive_failures: Option<usize>,
+    /// At the end, evaluate the recommended trial with this many fresh seeds.
+    pub reevaluate_best: Option<usize>,
     /// The folder the run was started from: external commands run there, so a resume works
     /// from anywhere.
     pub cwd: Option<String>,
@@ -134,6 +140,7 @@ const KRIGING_KEYS: &[&str] = &[
     "theta_refit_growth",
     "alternative_correlations",
     "optimizer",
+    "nugget",
 ];
 const RUN_KEYS: &[&str] = &[
     "plugin",
@@ -149,6 +156,7 @@ const RUN_KEYS: &[&str] = &[
     "warm_start",
     "async",
     "max_consecutive_failures",
+    "reevaluate_best",
     "cwd",
     "target",
     "max_wall_time",

@@ -232,6 +232,7 @@ mod tests {
             x: vec![trial as f64 / 10.0],
             y,
             g: vec![g],
+            y_var: None,
         }
     }
 
