@@ -11,8 +11,9 @@ Three constrained problems with published optima (functions/src/constrained.rs),
 - G06 (CEC 2006 g06): 2 inputs, 2 constraints, a thin feasible crescent (0.0066 % of the box),
   f* = -6961.813876 at (14.095, 0.842961); 40 evaluations.
 
-Methods, same budgets and seeds: krigopt `run --builtin NAME` with the candidate strategy (the
-default) and with EI x probability of feasibility (`--strategy ei`), each from a 3-point LHS
+Methods, same budgets and seeds: krigopt `run --builtin NAME` with its default (no
+`--strategy`: EI x PoF on a constrained problem), with the candidate strategy and with EI x
+probability of feasibility (`--strategy ei`), each from a 3-point LHS
 (`--design lhs --initial 3`), and Optuna's TPE with `constraints_func` (its default startup
 trials, seeded). Reported per problem: the median over seeds of the best feasible value (a seed
 without a feasible point counts as +inf), its gap to f*, and the fraction of seeds that found a
@@ -70,9 +71,11 @@ def run_krigopt(binary, name, seed, strategy):
     fn, _, budget, _ = PROBLEMS[name]
     with tempfile.TemporaryDirectory() as d:
         out = os.path.join(d, "run")
-        cmd = [binary, "run", "--builtin", name, "--strategy", strategy, "--design", "lhs",
+        cmd = [binary, "run", "--builtin", name, "--design", "lhs",
                "--initial", "3", "--budget", str(budget), "--seed", str(seed), "--quiet",
                "--no-trace", "--out", out]
+        if strategy:
+            cmd += ["--strategy", strategy]
         subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         with open(os.path.join(out, "summary.json")) as f:
             s = json.load(f)
@@ -112,6 +115,7 @@ def main():
     ap.add_argument("--krigopt", default=os.path.join(ROOT, "target", "release", "krigopt"))
     args = ap.parse_args()
     methods = [
+        ("krigopt default (no --strategy)", lambda n, s: run_krigopt(args.krigopt, n, s, None)),
         ("krigopt candidate", lambda n, s: run_krigopt(args.krigopt, n, s, "candidate")),
         ("krigopt ei x PoF", lambda n, s: run_krigopt(args.krigopt, n, s, "ei")),
         ("Optuna TPE (constraints_func)", run_optuna),

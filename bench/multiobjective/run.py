@@ -15,7 +15,8 @@ are measured the same way:
 
 Usage: /work/venv-peers/bin/python bench/multiobjective/run.py [--seeds 20] [--budget 100]
        [--krigopt target/release/krigopt] [--strategies candidate,ei,candidate:21] [--no-peers]
-(`STRATEGY:N` gives that run --initial N; krigopt's default design is 2(d+1) = 6 points,
+(`default` runs without --strategy, EI with several objectives; `STRATEGY:N` gives that run
+--initial N; krigopt's default design is 2(d+1) = 6 points,
 Knowles's ParEGO uses 11d - 1 = 21.)
 Prints a table and writes it to bench/multiobjective/results.md.
 """
@@ -80,8 +81,9 @@ def krigopt_run(binary, strategy, seed, budget, initial):
             f.write('[problem]\nobjectives = ["branin", "currin"]\nreference = [18.0, 6.0]\n')
         out = os.path.join(tmp, "run")
         cmd = [binary, "run", "--builtin", "branin_currin", "--config", cfg,
-               "--strategy", strategy, "--budget", str(budget), "--seed", str(seed),
-               "--out", out, "--quiet"]
+               "--budget", str(budget), "--seed", str(seed), "--out", out, "--quiet"]
+        if strategy != "default":
+            cmd += ["--strategy", strategy]
         if initial:
             cmd += ["--initial", str(initial)]
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
@@ -100,7 +102,7 @@ def main():
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--budget", type=int, default=100)
     ap.add_argument("--krigopt", default=os.path.join(ROOT, "target", "release", "krigopt"))
-    ap.add_argument("--strategies", default="candidate,ei,candidate:21,ei:21")
+    ap.add_argument("--strategies", default="default,candidate,ei,candidate:21,ei:21")
     ap.add_argument("--initial", type=int, default=0, help="krigopt --initial (0: its default)")
     ap.add_argument("--no-peers", action="store_true")
     ap.add_argument("--no-krigopt", action="store_true")
@@ -112,7 +114,8 @@ def main():
         for spec in [s for s in args.strategies.split(",") if s]:
             s, _, init = spec.partition(":")
             init = int(init) if init else args.initial
-            label = f"krigopt --strategy {s}" + (f" --initial {init}" if init else "")
+            label = ("krigopt (default: no --strategy)" if s == "default"
+                     else f"krigopt --strategy {s}") + (f" --initial {init}" if init else "")
             methods.append((label + " (ParEGO)",
                             lambda seed, s=s, init=init: krigopt_run(
                                 args.krigopt, s, seed, args.budget, init)))

@@ -48,9 +48,8 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-const SEARCH: [&str; 8] = [
-    "--strategy",
-    "ei",
+/// The engine's default strategy (EI × probability of feasibility on a constrained problem).
+const SEARCH: [&str; 6] = [
     "--design",
     "lhs",
     "--initial",
@@ -77,6 +76,7 @@ fn g24_through_run_finds_the_optimum_and_never_reports_an_infeasible_best() {
         let summary: Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
                 .unwrap();
+        assert_eq!(summary["strategy"], "ei", "the default on a constrained problem");
         let best = &summary["best"];
         let x = floats(&best["x"]);
         assert!(

@@ -30,9 +30,13 @@ pub struct BestPredicted {
 /// The fewest successful trials a recommendation is fitted to.
 const MIN_TRIALS: usize = 4;
 
-/// The evaluated point with the lowest kriging mean (in the run's direction); `None` with
-/// fewer than [`MIN_TRIALS`] successful trials or when no model can be fitted.
+/// The feasible evaluated point with the lowest kriging mean (in the run's direction); `None`
+/// with fewer than [`MIN_TRIALS`] successful trials, when no model can be fitted, when no
+/// trial is feasible, or with several objectives (a front has no single recommendation).
 pub fn best_predicted(opt: &Optimizer) -> Option<BestPredicted> {
+    if opt.multi_objective().is_some() {
+        return None;
+    }
     let sign = opt.config().direction.sign();
     let ok: Vec<(&Trial, f64)> = opt
         .trials()
@@ -84,7 +88,9 @@ pub fn best_predicted(opt: &Optimizer) -> Option<BestPredicted> {
     let (k, m) = means
         .iter()
         .enumerate()
-        .filter(|&(i, m)| m.is_finite() && capped[i] == ys[i])
+        // The model is fitted to every success (an infeasible point still says where the
+        // objective is low); only a feasible one may be recommended, as `best` is.
+        .filter(|&(i, m)| m.is_finite() && capped[i] == ys[i] && opt.is_feasible(ok[i].0.id))
         .min_by(|a, b| a.1.total_cmp(b.1))?;
     let (t, y) = ok[k];
     let names: Vec<&str> = opt.space().dims().iter().map(|d| d.name.as_str()).collect();
@@ -173,6 +179,54 @@ mod tests {
         let p = best_predicted(&opt).unwrap();
         assert_ne!(p.x, vec![0.5], "{p:?}");
         assert!(p.y_observed < 1.0, "{p:?}");
+    }
+
+    /// With a constraint the recommendation is feasible: f(x) = (x − 0.5)² with g = 0.4 − x
+    /// (feasible for x ≥ 0.4) and a little noise; the lowest means lie on both sides of 0.5
+    /// but every trial below 0.4 is excluded, however low its mean.
+    #[test]
+    fn the_recommendation_is_feasible() {
+        use krigopt_evaluators::roles::{ConstraintSpec, OutputRoles};
+        let outputs: Vec<String> = ["f", "g"].map(String::from).to_vec();
+        let c = ConstraintSpec {
+            output: "g".into(),
+            lower: None,
+            upper: Some(0.0),
+        };
+        let space = Space::from_bounds(&[(0.0, 1.0)]).unwrap();
+        let config = OptimizerConfig {
+            roles: OutputRoles::resolve(&outputs, &[], &[c], "test").unwrap(),
+            ..optimizer().config().clone()
+        };
+        let mut opt = Optimizer::new(space, config).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for i in 0..=40 {
+            let x = i as f64 / 40.0;
+            let noise: f64 = (0..12).map(|_| rng.random::<f64>()).sum::<f64>() - 6.0;
+            // Lowest (and lucky) where infeasible.
+            let y = if x < 0.4 {
+                -1.0 + 0.01 * noise
+            } else {
+                (x - 0.5).powi(2) + 0.01 * noise
+            };
+            opt.tell_new_with_variance(&[x], Outcome::Outputs(vec![y, 0.4 - x]), Some(1e-4))
+                .unwrap();
+        }
+        let p = best_predicted(&opt).expect("a recommendation");
+        assert!(p.x[0] >= 0.4, "infeasible recommendation {p:?}");
+        assert!((p.x[0] - 0.5).abs() <= 0.1, "{p:?}");
+        // No feasible trial at all: no recommendation.
+        let mut none = Optimizer::new(
+            Space::from_bounds(&[(0.0, 1.0)]).unwrap(),
+            opt.config().clone(),
+        )
+        .unwrap();
+        for i in 0..10 {
+            let x = i as f64 / 40.0;
+            none.tell_new(&[x], Outcome::Outputs(vec![x, 0.4 - x]))
+                .unwrap();
+        }
+        assert!(best_predicted(&none).is_none());
     }
 
     /// Without noise the model interpolates, and the recommendation is the best observation.

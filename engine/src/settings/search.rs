@@ -13,6 +13,7 @@ use crate::optimizer::{Direction, OptimizerConfig, StrategyConfig};
 use crate::strategy::candidate::CandidateSettings;
 use crate::strategy::ei::{Acquisition, EiSettings};
 use crate::strategy::ga::GaSettings;
+use krigopt_evaluators::roles::OutputRoles;
 use crate::strategy::surrogate::{SurrogateSettings, YTransform};
 use krigopt_evaluators::RunDefaults;
 use serde_json::{json, Value};
@@ -82,6 +83,25 @@ impl SearchOverrides {
             design: self.design.or(other.design),
             seed: self.seed.or(other.seed),
             direction: self.direction.or(other.direction),
+        }
+    }
+
+    /// The strategy for the problem's output roles when neither a strategy nor a preset is
+    /// named: expected improvement (times the probability of feasibility with constraints;
+    /// on ParEGO's scalarisation with several objectives) for a constrained or multi-objective
+    /// problem, the candidate method otherwise. Measured (docs/benchmarks.md, "Constraints"
+    /// and "Several objectives"): EI × PoF reached a better median on G24, G06 and Gomez3 (gap
+    /// to f* 0.011 against 0.18, 241 against 841, 0.10 against 0.94), and EI-ParEGO never lost
+    /// the front on BraninCurrin where the candidate steps, drawn around one scalarisation's
+    /// incumbent, piled up in one corner on 3 of 20 seeds (hypervolume 0).
+    pub fn for_roles(self, roles: &OutputRoles) -> SearchOverrides {
+        let structured = roles.constrained() || roles.objectives.len() > 1;
+        match (self.strategy, self.preset, structured) {
+            (None, None, true) => SearchOverrides {
+                strategy: Some(StrategyKind::Ei),
+                ..self
+            },
+            _ => self,
         }
     }
 
@@ -290,6 +310,42 @@ mod tests {
         // Never more than the default or the budget.
         assert_eq!(fitted_initial(8, 10, 5), 8);
         assert_eq!(fitted_initial(50, 6, 5), 6);
+    }
+
+    /// Constraints or several objectives make EI the default; a named strategy or preset is
+    /// kept, and a plain problem keeps the candidate method.
+    #[test]
+    fn the_default_strategy_follows_the_output_roles() {
+        use krigopt_evaluators::roles::ConstraintSpec;
+        let outputs: Vec<String> = ["f", "g", "h"].map(String::from).to_vec();
+        let c = ConstraintSpec {
+            output: "g".into(),
+            lower: None,
+            upper: Some(0.0),
+        };
+        let constrained = OutputRoles::resolve(&outputs, &[], &[c], "t").unwrap();
+        let two = OutputRoles::resolve(&outputs, &["f".into(), "h".into()], &[], "t").unwrap();
+        let plain = OutputRoles::resolve(&outputs, &[], &[], "t").unwrap();
+        let pick = |o: SearchOverrides, r: &OutputRoles| {
+            o.for_roles(r)
+                .resolve(2, &RunDefaults::default())
+                .unwrap()
+                .strategy
+        };
+        let none = SearchOverrides::default;
+        assert_eq!(pick(none(), &constrained), StrategyKind::Ei);
+        assert_eq!(pick(none(), &two), StrategyKind::Ei);
+        assert_eq!(pick(none(), &plain), StrategyKind::Candidate);
+        let named = SearchOverrides {
+            strategy: Some(StrategyKind::Candidate),
+            ..none()
+        };
+        assert_eq!(pick(named, &constrained), StrategyKind::Candidate);
+        let preset = SearchOverrides {
+            preset: Some(Preset::RegisShoemaker),
+            ..none()
+        };
+        assert_eq!(pick(preset, &two), StrategyKind::Candidate);
     }
 
     fn families(flags: SearchOverrides, kriging: KrigingTable) -> Result<Vec<Correlation>, String> {
