@@ -13,6 +13,32 @@ use std::collections::BTreeMap;
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
+/// The observations of a record, by name. An observation the evaluator did not report is NaN
+/// in memory; JSON has no NaN (serde_json writes `null`), so it is left out of the map when
+/// written, and a `null` (journals written before this rule) reads as left out. A reader
+/// maps a missing name back to NaN (`run::recovery::told_outputs`).
+mod observations {
+    use serde::{Deserialize, Deserializer, Serialize, Serializer};
+    use std::collections::BTreeMap;
+
+    pub fn serialize<S: Serializer>(map: &BTreeMap<String, f64>, s: S) -> Result<S::Ok, S::Error> {
+        let finite: BTreeMap<&String, f64> = map
+            .iter()
+            .filter(|(_, v)| v.is_finite())
+            .map(|(k, v)| (k, *v))
+            .collect();
+        finite.serialize(s)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<BTreeMap<String, f64>, D::Error> {
+        let raw = BTreeMap::<String, Option<f64>>::deserialize(d)?;
+        Ok(raw
+            .into_iter()
+            .filter_map(|(k, v)| v.map(|v| (k, v)))
+            .collect())
+    }
+}
+
 /// One evaluation of one replicate.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ReplicateRecord {
@@ -23,7 +49,7 @@ pub struct ReplicateRecord {
     /// "ok" or "failed".
     pub status: String,
     pub y: Option<f64>,
-    #[serde(default)]
+    #[serde(default, with = "observations")]
     pub outputs: BTreeMap<String, f64>,
     pub message: Option<String>,
     /// Seconds the evaluation took.
@@ -51,7 +77,7 @@ pub struct ResultRecord {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub y_var: Option<f64>,
     /// Mean of each observation over the successful replicates.
-    #[serde(default)]
+    #[serde(default, with = "observations")]
     pub outputs: BTreeMap<String, f64>,
     pub message: Option<String>,
     pub replicates: u64,
@@ -82,7 +108,7 @@ pub struct ReevaluationRecord {
     /// "ok" or "failed".
     pub status: String,
     pub y: Option<f64>,
-    #[serde(default)]
+    #[serde(default, with = "observations")]
     pub outputs: BTreeMap<String, f64>,
     pub message: Option<String>,
     pub wall_time: f64,
@@ -279,5 +305,27 @@ mod tests {
         assert_eq!(recs.len(), 3);
         assert_eq!(recs[2], result(2));
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// An observation the evaluator did not report (NaN) is left out of the written record,
+    /// and a `null` written by an older engine reads as left out: both journals read back.
+    #[test]
+    fn a_missing_observation_round_trips() {
+        let mut r = result(0);
+        if let Record::Result(rr) = &mut r {
+            rr.outputs = BTreeMap::from([("a".to_owned(), f64::NAN), ("b".to_owned(), 2.5)]);
+        }
+        let line = serde_json::to_string(&r).unwrap();
+        assert!(line.contains(r#""outputs":{"b":2.5}"#), "{line}");
+        let back: Record = serde_json::from_str(&line).unwrap();
+        let Record::Result(back) = back else {
+            panic!("{back:?}")
+        };
+        assert_eq!(back.outputs, BTreeMap::from([("b".to_owned(), 2.5)]));
+        let old = line.replace(r#""outputs":{"b":2.5}"#, r#""outputs":{"a":null,"b":2.5}"#);
+        let Record::Result(old) = serde_json::from_str::<Record>(&old).unwrap() else {
+            panic!()
+        };
+        assert_eq!(old.outputs, back.outputs);
     }
 }

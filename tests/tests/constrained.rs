@@ -49,14 +49,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// The engine's default strategy (EI × probability of feasibility on a constrained problem).
-const SEARCH: [&str; 6] = [
-    "--design",
-    "lhs",
-    "--initial",
-    "3",
-    "--budget",
-    "23",
-];
+const SEARCH: [&str; 6] = ["--design", "lhs", "--initial", "3", "--budget", "23"];
 
 /// 3 initial points and 20 iterations, 20 seeds: the median distance of the best feasible
 /// point to the optimum is within 3e-2, every reported best (summary, every journal record's
@@ -76,7 +69,10 @@ fn g24_through_run_finds_the_optimum_and_never_reports_an_infeasible_best() {
         let summary: Value =
             serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap())
                 .unwrap();
-        assert_eq!(summary["strategy"], "ei", "the default on a constrained problem");
+        assert_eq!(
+            summary["strategy"], "ei",
+            "the default on a constrained problem"
+        );
         let best = &summary["best"];
         let x = floats(&best["x"]);
         assert!(

@@ -619,3 +619,72 @@ fn resume_writes_back_results_the_journal_lost_and_names_skipped_lines() {
     );
     assert_eq!(results(&dir), before, "the journal has every result again");
 }
+
+/// A worker that reports an observation only sometimes (here `a`, when x0 > 0.5): the run
+/// finishes, the journal holds no `null`, trials.csv leaves the missing cells empty and has
+/// the reported values exactly, and the run resumes and extends from its folder.
+#[test]
+fn an_observation_reported_only_sometimes_is_kept_and_resumes() {
+    if !python_available() {
+        eprintln!("SKIPPED: python3 is needed for the exec worker");
+        return;
+    }
+    let dir = scratch_dir("sometimes-output");
+    let worker = dir.join("w.py");
+    std::fs::write(
+        &worker,
+        r#"import json, sys
+for line in sys.stdin:
+    req = json.loads(line)
+    r = {}
+    if req["method"] == "evaluate":
+        x = req["params"]["x"]
+        out = {"a": 10 * x[0]} if x[0] > 0.5 else {}
+        r = {"status": "ok", "y": (x[0] - 0.3) ** 2 + x[1] ** 2, "outputs": out}
+    print(json.dumps({"jsonrpc": "2.0", "id": req["id"], "result": r}), flush=True)
+"#,
+    )
+    .unwrap();
+    let config = dir.join("p.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[run]\nexec = \"python3 {}\"\n[problem]\noutputs = [\"y\", \"a\"]\n\
+             [[problem.inputs]]\nname = \"x0\"\nlower = 0.0\nupper = 1.0\n\
+             [[problem.inputs]]\nname = \"x1\"\nlower = 0.0\nupper = 1.0\n",
+            worker.display()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("run");
+    let (cfg, o) = (config.to_str().unwrap(), out.to_str().unwrap());
+    let first = krigopt(&[
+        "run", "--config", cfg, "--budget", "12", "--out", o, "--quiet",
+    ]);
+    assert!(first.status.success(), "{}", describe(&first));
+    let journal = std::fs::read_to_string(out.join("journal.jsonl")).unwrap();
+    assert!(!journal.contains("\"a\":null"), "{journal}");
+    let more = krigopt(&["run", "--resume", o, "--budget", "16", "--quiet"]);
+    assert!(more.status.success(), "{}", describe(&more));
+    let csv = std::fs::read_to_string(out.join("trials.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let (ix, ia) = (
+        header.iter().position(|h| *h == "x0").unwrap(),
+        header.iter().position(|h| *h == "a").unwrap(),
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 16);
+    let (mut with, mut without) = (0, 0);
+    for r in &rows {
+        let x0: f64 = r[ix].parse().unwrap();
+        if x0 > 0.5 {
+            assert_eq!(r[ia].parse::<f64>().unwrap(), 10.0 * x0, "{r:?}");
+            with += 1;
+        } else {
+            assert_eq!(r[ia], "", "{r:?}");
+            without += 1;
+        }
+    }
+    assert!(with > 0 && without > 0, "{with} with, {without} without");
+}

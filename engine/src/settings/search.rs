@@ -13,8 +13,8 @@ use crate::optimizer::{Direction, OptimizerConfig, StrategyConfig};
 use crate::strategy::candidate::CandidateSettings;
 use crate::strategy::ei::{Acquisition, EiSettings};
 use crate::strategy::ga::GaSettings;
-use krigopt_evaluators::roles::OutputRoles;
 use crate::strategy::surrogate::{SurrogateSettings, YTransform};
+use krigopt_evaluators::roles::OutputRoles;
 use krigopt_evaluators::RunDefaults;
 use serde_json::{json, Value};
 
