@@ -41,12 +41,14 @@ def j_of(ise, isu):
     return W * ise + (1 - W) / KN * isu
 
 
-def run(binary, plugin, controller, seed, budget, repeats, out, config=None):
+def run(binary, plugin, controller, seed, budget, repeats, out, config=None, strategy=None):
     cmd = [binary, "run", "--plugin", plugin, "--set", f"controller={controller}",
            "--budget", str(budget), "--repeats", str(repeats), "--seed", str(seed),
            "--out", out, "--quiet"]
     if config:
         cmd += ["--config", config]
+    if strategy:
+        cmd += ["--strategy", strategy]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     with open(os.path.join(out, "summary.json")) as f:
         summary = json.load(f)
@@ -88,21 +90,29 @@ def main():
     ap.add_argument("--krigopt", default=os.path.join(ROOT, "target", "release", "krigopt"))
     ap.add_argument("--plugin", default=os.path.join(ROOT, "target", "release",
                                                      "libkrigopt_microgrid.so"))
+    ap.add_argument("--mo-strategy", default=None,
+                    help="--strategy for the multi-objective runs (default: krigopt's own)")
+    ap.add_argument("--out-dir", default=None,
+                    help="write the table and figures here instead of the repository")
     args = ap.parse_args()
+    md_path = os.path.join(args.out_dir or HERE, "microgrid_front.md")
+    fig_dir = args.out_dir or os.path.join(ROOT, "docs", "figures")
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     lines = ["# The ISE–ISDCO front against the w = 0.7 optimum", "",
              f"`bench/multiobjective/microgrid_front.py --seeds {args.seeds} --budget "
-             f"{args.budget} --repeats {args.repeats}`: objectives `ise`, `isu` (= ISDCO) with "
+             f"{args.budget} --repeats {args.repeats}"
+             + (f" --mo-strategy {args.mo_strategy}" if args.mo_strategy else "")
+             + "`: objectives `ise`, `isu` (= ISDCO) with "
              "`unstable <= 0`; the w = 0.7 optimum is krigopt's best J over the same seeds. "
              "Re-evaluation: 50 common realizations (seed 999, trial 0).", "",
              "| controller | front points (union of seeds) | "
              "w = 0.7 optimum: ise, isu, J (50 realizations) | least-J front member: ise, isu, J | "
              "J(optimum) − J(front) ± s.e. | front members dominating the optimum |",
              "|---|---|---|---|---|---|"]
-    os.makedirs(os.path.join(ROOT, "docs", "figures"), exist_ok=True)
+    os.makedirs(fig_dir, exist_ok=True)
     for controller in ["pid", "fopid"]:
         with tempfile.TemporaryDirectory() as tmp:
             cfg = os.path.join(tmp, "mo.toml")
@@ -112,7 +122,8 @@ def main():
             evaluated, front_rows, hvs, so_best = [], [], [], None
             for seed in range(1, args.seeds + 1):
                 s, rows = run(args.krigopt, args.plugin, controller, seed, args.budget,
-                              args.repeats, os.path.join(tmp, f"mo{seed}"), cfg)
+                              args.repeats, os.path.join(tmp, f"mo{seed}"), cfg,
+                              args.mo_strategy)
                 hvs.append(s["hypervolume"]["value"])
                 for r in rows:
                     evaluated.append((float(r["ise"]), float(r["isu"])))
@@ -172,11 +183,11 @@ def main():
                      f"{args.repeats} realizations")
         ax.legend(fontsize=8)
         fig.tight_layout()
-        fig.savefig(os.path.join(ROOT, "docs", "figures", f"microgrid-front-{controller}.svg"))
+        fig.savefig(os.path.join(fig_dir, f"microgrid-front-{controller}.svg"))
         plt.close(fig)
     text = "\n".join(lines)
     print(text)
-    with open(os.path.join(HERE, "microgrid_front.md"), "w") as f:
+    with open(md_path, "w") as f:
         f.write(text + "\n")
 
 

@@ -183,10 +183,9 @@ fn prepare_in(
         false => None,
     };
     let mut notes = Vec::new();
-    let search = search
-        .or(SearchOverrides::from_file(&file))
-        .for_roles(&roles);
+    let search = search.or(SearchOverrides::from_file(&file));
     let user_initial = search.initial.is_some();
+    let search = search.for_roles(&roles, space.dim(), &problem.run_defaults);
     let search = search.resolve(space.dim(), &problem.run_defaults)?;
     if let (false, false, Some(default)) = (resuming, user_initial, problem.run_defaults.initial) {
         if search.initial < default {

@@ -241,7 +241,11 @@ pub fn prepare(args: &SessionRequest) -> Result<PreparedSession, SettingsError> 
                 .search
                 .clone()
                 .or(SearchOverrides::from_file(&file))
-                .for_roles(roles.as_ref().unwrap_or(&Default::default()))
+                .for_roles(
+                    roles.as_ref().unwrap_or(&Default::default()),
+                    space.dim(),
+                    &defaults,
+                )
                 .resolve(space.dim(), &defaults)?
                 .optimizer_config()?;
             config.roles = roles.unwrap_or_default();
