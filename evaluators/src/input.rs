@@ -30,6 +30,14 @@ impl InputType {
         ("ordinal", InputType::Ordinal),
         ("categorical", InputType::Categorical),
     ];
+
+    /// The name a configuration or declaration writes (`"integer"`).
+    pub fn name(self) -> &'static str {
+        InputType::NAMES
+            .iter()
+            .find(|(_, t)| *t == self)
+            .map_or("continuous", |(n, _)| n)
+    }
 }
 
 /// `scale = "..."`.
@@ -38,6 +46,16 @@ impl InputType {
 pub enum ScaleName {
     Linear,
     Log,
+}
+
+impl ScaleName {
+    /// The name a configuration or declaration writes (`"log"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            ScaleName::Linear => "linear",
+            ScaleName::Log => "log",
+        }
+    }
 }
 
 /// One bounded, named input of a problem (user units), with its optional typing.

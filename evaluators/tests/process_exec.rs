@@ -158,8 +158,12 @@ fn python_worker_declares_branin_and_matches_the_analytic_values() {
     let _ = std::fs::remove_dir_all(logs);
 }
 
+/// A worker that declares its inputs defines the problem, as a plugin's `describe` does: the
+/// configuration's inputs are then not compared with it here (the engine refines the declared
+/// problem by the user's `[[problem.inputs]]`, and refuses widening there:
+/// tests/tests/exec_refine.rs); they are the problem only for a worker that declares none.
 #[test]
-fn user_problem_must_agree_with_the_worker() {
+fn a_declaring_worker_defines_the_problem_whatever_the_configuration_lists() {
     if !have_python() {
         return;
     }
@@ -180,27 +184,15 @@ fn user_problem_must_agree_with_the_worker() {
         ]
     };
     let mut cfg = ExecConfig::new(python_cmd("python_exec/evaluator.py"));
-    cfg.inputs = Some(inputs(15.0));
-    let f = ExecFactory::start(cfg.clone()).unwrap();
-    assert_eq!(f.problem().inputs, inputs(15.0));
-    drop(f);
-
-    cfg.inputs = Some(inputs(20.0));
-    match ExecFactory::start(cfg.clone()) {
-        Err(ExecError::Problem(m)) => assert!(m.contains("input 1") && m.contains("20"), "{m}"),
-        Err(e) => panic!("{e}"),
-        Ok(_) => panic!("bounds disagreement accepted"),
-    }
-    cfg.inputs = Some(inputs(15.0)[..1].to_vec());
-    match ExecFactory::start(cfg) {
-        Err(ExecError::Problem(m)) => {
-            assert!(
-                m.contains("declares 2 inputs") && m.contains("has 1"),
-                "{m}"
-            )
-        }
-        Err(e) => panic!("{e}"),
-        Ok(_) => panic!("count disagreement accepted"),
+    for user in [
+        None,
+        Some(inputs(15.0)),
+        Some(inputs(12.0)),
+        Some(inputs(15.0)[..1].to_vec()),
+    ] {
+        cfg.inputs = user.clone();
+        let f = ExecFactory::start(cfg.clone()).unwrap();
+        assert_eq!(f.problem().inputs, inputs(15.0), "configuration {user:?}");
     }
 }
 

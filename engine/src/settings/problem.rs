@@ -114,10 +114,15 @@ impl InputEntry {
         let (dl, du) = (declared.lower, declared.upper);
         let lower = self.lower.unwrap_or(dl);
         let upper = self.upper.unwrap_or(du);
-        if lower < dl || upper > du {
+        let widened = match (lower < dl, upper > du) {
+            (true, _) => Some(format!("lower = {lower} (expected ≥ {dl})")),
+            (false, true) => Some(format!("upper = {upper} (expected ≤ {du})")),
+            (false, false) => None,
+        };
+        if let Some(key) = widened {
             return Err(SettingsError(format!(
-                "{at}: input '{name}': [{lower}, {upper}] widens the evaluator's bounds [{dl}, \
-                 {du}]; a problem file may only narrow them"
+                "{at}: input '{name}': {key}: [{lower}, {upper}] widens the evaluator's bounds \
+                 [{dl}, {du}]; a problem file may only narrow them"
             )));
         }
         let kind = match (self.kind.is_some() || self.levels.is_some(), &declared.kind) {
@@ -155,6 +160,25 @@ impl InputEntry {
                 }
                 k
             }
+        };
+        // An ordinal input's bounds are its extreme levels: narrowing them keeps the levels
+        // inside (ignoring them would search the evaluator's whole level set).
+        let kind = match kind {
+            Kind::Ordinal { levels } if self.lower.is_some() || self.upper.is_some() => {
+                let kept: Vec<f64> = levels
+                    .iter()
+                    .copied()
+                    .filter(|v| (lower..=upper).contains(v))
+                    .collect();
+                if kept.is_empty() {
+                    return Err(SettingsError(format!(
+                        "{at}: input '{name}': lower = {lower}, upper = {upper}: none of its \
+                         levels {levels:?} lies inside"
+                    )));
+                }
+                Kind::Ordinal { levels: kept }
+            }
+            k => k,
         };
         Ok(Dimension {
             name: name.clone(),
@@ -204,6 +228,26 @@ pub fn declared(input: &Input, at: &str) -> Result<Dimension, SettingsError> {
         )));
     }
     entry.dimension(at)
+}
+
+/// A dimension as the problem model's declaration of an input (the keys of an exec worker's
+/// `initialize` inputs and of a plugin's `describe`): its box, and `type`, `scale`, `levels`,
+/// `fixed` where they differ from a continuous, linear, free input. The inverse of
+/// [`declared`], so a client that reads it (`serve`'s `initialize`) knows exactly the space
+/// the engine searches.
+pub fn as_input(d: &Dimension) -> Input {
+    let (kind, levels) = match &d.kind {
+        Kind::Continuous => (None, None),
+        Kind::Integer => (Some(InputType::Integer), None),
+        Kind::Ordinal { levels } => (Some(InputType::Ordinal), Some(levels.clone())),
+    };
+    Input {
+        kind,
+        scale: (d.scale == Scale::Log).then_some(ScaleName::Log),
+        levels,
+        fixed: d.fixed,
+        ..Input::bounded(d.name.clone(), d.lower, d.upper)
+    }
 }
 
 /// The space of a problem: the evaluator's declared inputs (if any) refined by the user's
@@ -412,6 +456,88 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(m.contains("declares it integer"), "{m}");
+    }
+
+    #[test]
+    fn narrowing_names_the_key_and_keeps_discrete_inputs_valid() {
+        let declared = vec![
+            Input {
+                kind: Some(InputType::Integer),
+                ..input("order", 1.0, 8.0)
+            },
+            Input {
+                levels: Some(vec![1.0, 2.0, 4.0, 8.0]),
+                ..input("size", 1.0, 8.0)
+            },
+            input("x", -2.0, 2.0),
+        ];
+        let run = |e: InputEntry| space(&declared, &[e], "p.toml");
+        // Narrowing an ordinal's bounds keeps the levels inside them.
+        let s = run(InputEntry::bounded("size", 2.0, 5.0)).unwrap();
+        assert_eq!(
+            s.dims()[1].kind,
+            Kind::Ordinal {
+                levels: vec![2.0, 4.0]
+            }
+        );
+        assert_eq!((s.dims()[1].lower, s.dims()[1].upper), (2.0, 4.0));
+        let m = run(InputEntry::bounded("size", 5.0, 7.0))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            m.contains("'size'") && m.contains("none of its levels"),
+            "{m}"
+        );
+        // A narrowed integer input keeps whole-number bounds.
+        let m = run(InputEntry::bounded("order", 2.5, 8.0))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            m.contains("'order'") && m.contains("whole-number bounds") && m.contains("2.5"),
+            "{m}"
+        );
+        // Widening names the key, expected against found.
+        let m = run(InputEntry {
+            name: "x".into(),
+            upper: Some(3.0),
+            ..InputEntry::default()
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(
+            m.contains("'x'") && m.contains("upper = 3 (expected ≤ 2)") && m.contains("widens"),
+            "{m}"
+        );
+        let m = run(InputEntry::bounded("order", 0.0, 8.0))
+            .unwrap_err()
+            .to_string();
+        assert!(m.contains("lower = 0 (expected ≥ 1)"), "{m}");
+    }
+
+    #[test]
+    fn a_space_reads_back_as_the_declaration_it_came_from() {
+        let inputs = vec![
+            Input {
+                kind: Some(InputType::Integer),
+                scale: Some(ScaleName::Log),
+                ..input("n", 1.0, 64.0)
+            },
+            Input {
+                kind: Some(InputType::Ordinal),
+                levels: Some(vec![0.5, 1.0, 3.0]),
+                ..input("k", 0.5, 3.0)
+            },
+            Input {
+                fixed: Some(0.25),
+                ..input("w", 0.0, 1.0)
+            },
+            input("a", -1.0, 1.0),
+        ];
+        let s = space(&inputs, &[], "p").unwrap();
+        let back: Vec<Input> = s.dims().iter().map(as_input).collect();
+        assert_eq!(back, inputs);
+        // And the space it makes again is the same.
+        assert_eq!(space(&back, &[], "p").unwrap(), s);
     }
 
     #[test]

@@ -20,8 +20,11 @@ pub struct ExecConfig {
     pub workers: usize,
     /// The user's evaluator configuration (`[evaluator]`), sent untouched in `initialize`.
     pub options: Value,
-    /// Inputs from the user's `[problem]` table, if any. When the worker declares inputs too,
-    /// both must agree.
+    /// Inputs from the user's `[problem]` table, if any: the problem when the worker declares
+    /// no inputs. A worker's declaration is the problem otherwise (these are then not used):
+    /// refining it by the user's entries (narrower bounds, fixed values) is the host's job,
+    /// as for a plugin (the engine applies `[[problem.inputs]]` by name to the declared
+    /// problem).
     pub inputs: Option<Vec<Input>>,
     /// Output names from the user's configuration, if any (first = objective).
     pub outputs: Option<Vec<String>>,

@@ -4,11 +4,11 @@
 use super::child::lock;
 use super::config::{ExecConfig, ExecError, Reporter};
 use super::pool::{shutdown_workers, Pool, PoolState, Slot};
-use super::problem::resolve_problem;
+use super::problem::{check_same_inputs, resolve_problem};
 use super::worker::{spawn_worker, SpawnSpec, Worker};
 use crate::protocol::{Capabilities, ExecInitializeResult, Software};
 use crate::{EvalContext, EvalError, Evaluator, EvaluatorFactory, Job, Problem, Trace};
-use serde_json::Value;
+
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
 use std::thread;
@@ -94,12 +94,7 @@ impl ExecFactory {
             }
         };
         for (w, init) in workers.iter().skip(1) {
-            if let Err(e) = resolve_problem(
-                Some(&problem.inputs),
-                None,
-                init.problem.as_ref(),
-                &Value::Null,
-            ) {
+            if let Err(e) = check_same_inputs(&problem.inputs, init.problem.as_ref()) {
                 let msg = format!("worker {} disagrees with worker 0: {e}", w.slot);
                 abort(workers);
                 return Err(ExecError::Problem(msg));

@@ -2,10 +2,10 @@
 //! back-off, the exclusive retry after a death, and the staged shutdown.
 
 use super::child::lock;
-use super::problem::resolve_problem;
+use super::problem::check_same_inputs;
 use super::worker::{spawn_worker, CallError, SpawnSpec, Worker};
 use crate::protocol::{self, ExecInitializeResult, RpcError};
-use crate::{EvalError, Input, Problem};
+use crate::{EvalError, Problem};
 use serde_json::Value;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
@@ -101,9 +101,7 @@ impl Pool {
 
     /// Checks that a (re)started worker still declares the run's inputs.
     fn check_restarted(&self, init: &ExecInitializeResult) -> Result<(), String> {
-        let user: Option<Vec<Input>> = Some(self.problem.inputs.clone());
-        let declared = init.problem.as_ref();
-        resolve_problem(user.as_deref(), None, declared, &Value::Null).map(|_| ())
+        check_same_inputs(&self.problem.inputs, init.problem.as_ref())
     }
 
     /// Claims room on a live worker, restarting a dead one when none has room. An `exclusive`
