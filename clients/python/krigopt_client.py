@@ -41,10 +41,12 @@ import subprocess
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import IO, Any, Deque, Dict, Iterable, List, Mapping, Optional, Sequence, Type, Union
+from typing import (IO, Any, Deque, Dict, Iterable, List, Literal, Mapping, Optional, Sequence,
+                    Tuple, Type, Union)
 
 __all__ = [
     "Client",
+    "Input",
     "Trial",
     "AskResult",
     "KrigoptError",
@@ -64,7 +66,7 @@ __all__ = [
     "Result",
 ]
 
-__version__ = "0.2.0"
+__version__ = "0.3.0"
 PROTOCOL_VERSIONS = (1,)
 DEFAULT_TIMEOUT = 120.0
 STDERR_TAIL_LINES = 40
@@ -189,6 +191,74 @@ def error_from_response(error: Mapping[str, Any]) -> KrigoptError:
 # ------------------------------------------------------------------------------------------
 
 
+#: What values an input takes (docs/design.md, "Problem model").
+InputType = Literal["continuous", "integer", "ordinal"]
+#: How an input is spread over the search (``log``: equal ratios take equal steps).
+InputScale = Literal["linear", "log"]
+#: Whether the session minimises or maximises the objective.
+Direction = Literal["minimize", "maximize"]
+
+
+@dataclass(frozen=True)
+class Input:
+    """One input of the session's problem as ``initialize`` describes it (docs/design.md,
+    "Problem model"): its box, what values it takes (``type``: ``"integer"`` means whole
+    numbers in the box, ``"ordinal"`` one of ``levels``), its ``scale``, and ``fixed``, the
+    value it is held at (None when it is searched). Every point the server hands out obeys
+    them."""
+
+    name: str
+    lower: float
+    upper: float
+    type: InputType = "continuous"
+    scale: InputScale = "linear"
+    levels: Optional[Tuple[float, ...]] = None
+    fixed: Optional[float] = None
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any], index: int = 0) -> "Input":
+        """Reads one entry of ``problem.inputs`` (absent keys take their defaults); raises
+        :class:`ProtocolViolation`, naming the input and the key, on anything else."""
+        name = str(d.get("name", f"x{index}"))
+
+        def fail(key: str, expected: str) -> ProtocolViolation:
+            return ProtocolViolation(
+                f"initialize: problem.inputs[{index}] ({name}): {key}: expected {expected}, "
+                f"found {d.get(key)!r}")
+
+        def number(key: str) -> float:
+            v = d.get(key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise fail(key, "a number")
+            return float(v)
+
+        kind = d.get("type", "continuous")
+        if kind not in ("continuous", "integer", "ordinal"):
+            raise fail("type", '"continuous", "integer" or "ordinal"')
+        scale = d.get("scale", "linear")
+        if scale not in ("linear", "log"):
+            raise fail("scale", '"linear" or "log"')
+        levels: Optional[Tuple[float, ...]] = None
+        if d.get("levels") is not None:
+            raw = d["levels"]
+            if not isinstance(raw, list) or any(
+                    isinstance(v, bool) or not isinstance(v, (int, float)) for v in raw):
+                raise fail("levels", "an array of numbers")
+            levels = tuple(float(v) for v in raw)
+        fixed = number("fixed") if d.get("fixed") is not None else None
+        return cls(name, number("lower"), number("upper"), kind, scale, levels, fixed)
+
+    def admits(self, value: float) -> bool:
+        """Whether ``value`` is one this input takes (its fixed value, a level, a whole number
+        in the box, or any number in the box)."""
+        if self.fixed is not None:
+            return value == self.fixed
+        if self.levels is not None:
+            return value in self.levels
+        inside = self.lower <= value <= self.upper
+        return inside and (self.type != "integer" or float(value).is_integer())
+
+
 @dataclass(frozen=True)
 class Trial:
     """A point to evaluate: its trial number, coordinates (user units), seed, and the
@@ -275,6 +345,11 @@ class Client:
         self._closed = False
         #: Input names, known after :meth:`initialize` (they fill :attr:`Trial.params`).
         self.input_names: List[str] = []
+        #: The inputs with their typing (:class:`Input`), known after :meth:`initialize`.
+        self.inputs: List[Input] = []
+        #: Whether the session minimises or maximises, known after :meth:`initialize` ("best"
+        #: everywhere follows it; values are always the objective as told).
+        self.direction: Direction = "minimize"
         self._stdout_thread = threading.Thread(
             target=self._pump_stdout, name="krigopt-stdout", daemon=True
         )
@@ -444,13 +519,21 @@ class Client:
     def initialize(self, versions: Iterable[int] = PROTOCOL_VERSIONS, name: str = "krigopt_client",
                    version: str = __version__) -> Dict[str, Any]:
         """Negotiates the protocol version; returns the problem, budget, strategy and seed.
-        Afterwards every :class:`Trial` carries its ``params`` by input name."""
+        Afterwards every :class:`Trial` carries its ``params`` by input name, :attr:`inputs`
+        holds each input's typing (:class:`Input`) and :attr:`direction` the objective's."""
         r = self.call("initialize", {
             "protocol": {"versions": list(versions)},
             "client": {"name": name, "version": version},
         })
-        inputs = (r.get("problem") or {}).get("inputs") or []
-        self.input_names = [str(i.get("name", f"x{k}")) for k, i in enumerate(inputs)]
+        problem = r.get("problem") or {}
+        self.inputs = [Input.from_json(i, k) for k, i in enumerate(problem.get("inputs") or [])]
+        self.input_names = [i.name for i in self.inputs]
+        direction = problem.get("direction", "minimize")
+        if direction not in ("minimize", "maximize"):
+            raise ProtocolViolation(
+                f'initialize: problem.direction: expected "minimize" or "maximize", found '
+                f"{direction!r}")
+        self.direction = direction
         return r
 
     def ask(self, n: int = 1) -> AskResult:

@@ -95,6 +95,50 @@ class ClientTest(unittest.TestCase):
         self.assertEqual(c.close(), 0)
         self.assertIn("best y = 12.5", c.stderr_tail())
 
+    def test_initialize_gives_typed_inputs_and_the_direction(self) -> None:
+        typed = os.path.join(self.tmp.name, "typed.toml")
+        with open(typed, "w") as f:
+            f.write('[[problem.inputs]]\nname = "n"\ntype = "integer"\nlower = 1\nupper = 16\n'
+                    'scale = "log"\n\n[[problem.inputs]]\nname = "k"\ntype = "ordinal"\n'
+                    'levels = [0.5, 1.0, 3.0]\n\n[[problem.inputs]]\nname = "w"\nlower = 0.0\n'
+                    'upper = 1.0\nfixed = 0.25\n\n[[problem.inputs]]\nname = "a"\n'
+                    'lower = -1.0\nupper = 1.0\n')
+        c = kc.Client.start(["--space", typed, "--budget", "10", "--maximize"], binary=BINARY,
+                            timeout=60.0)
+        self.addCleanup(self._cleanup, c)
+        self.assertEqual(c.inputs, [])
+        c.initialize()
+        self.assertEqual(c.inputs, [
+            kc.Input("n", 1.0, 16.0, type="integer", scale="log"),
+            kc.Input("k", 0.5, 3.0, type="ordinal", levels=(0.5, 1.0, 3.0)),
+            kc.Input("w", 0.0, 1.0, fixed=0.25),
+            kc.Input("a", -1.0, 1.0),
+        ])
+        self.assertEqual(c.direction, "maximize")
+        self.assertEqual(c.input_names, ["n", "k", "w", "a"])
+        told = []
+        for t in c.ask(10).trials:
+            for inp, v in zip(c.inputs, t.x):
+                self.assertTrue(inp.admits(v), f"{inp.name} = {v}")
+            y = t.x[0] + t.x[1] + t.x[3]
+            c.tell(t, y)
+            told.append(y)
+        # Maximised: the best is the largest value told.
+        self.assertEqual(c.best()["y"], max(told))
+        self.assertEqual(c.close(), 0)
+
+    def test_input_descriptions_are_checked_by_key(self) -> None:
+        i = kc.Input.from_json({"name": "g", "lower": 1e-3, "upper": 10, "scale": "log"})
+        self.assertEqual(i, kc.Input("g", 1e-3, 10.0, scale="log"))
+        self.assertFalse(kc.Input("n", 1, 4, type="integer").admits(2.5))
+        self.assertTrue(kc.Input("n", 1, 4, type="integer").admits(2.0))
+        for bad, key in [({"name": "n", "lower": 1, "upper": 4, "type": "int"}, "type"),
+                         ({"name": "n", "lower": "1", "upper": 4}, "lower"),
+                         ({"name": "n", "lower": 1, "upper": 4, "levels": [1, "b"]}, "levels")]:
+            with self.assertRaises(kc.ProtocolViolation) as e:
+                kc.Input.from_json(bad, 2)
+            self.assertIn(f"problem.inputs[2] (n): {key}", str(e.exception))
+
     def test_noisy_tells_carry_their_variance_and_best_predicted(self) -> None:
         c = self.start("--budget", "12", "--nugget", "replicates")
         with self.assertRaises(ValueError):

@@ -218,6 +218,53 @@ fn ask_tell_loop(s: &mut Serve, count: usize) -> Vec<Vec<f64>> {
     out
 }
 
+/// `initialize` describes the space as the problem model does: each input's type, levels,
+/// scale and fixed value as the `--space` file gave them, and the direction; and every point
+/// asked obeys that description (checked against the file's values, not the server's echo).
+#[test]
+fn initialize_echoes_each_inputs_typing_and_the_direction() {
+    let dir = scratch_dir("serve-typing");
+    let space = dir.join("space.toml");
+    std::fs::write(
+        &space,
+        "[[problem.inputs]]\nname = \"n\"\ntype = \"integer\"\nlower = 1\nupper = 16\n\
+         scale = \"log\"\n\n\
+         [[problem.inputs]]\nname = \"k\"\ntype = \"ordinal\"\nlevels = [0.5, 1.0, 3.0]\n\n\
+         [[problem.inputs]]\nname = \"w\"\nlower = 0.0\nupper = 1.0\nfixed = 0.25\n\n\
+         [[problem.inputs]]\nname = \"a\"\nlower = -1.0\nupper = 1.0\n",
+    )
+    .unwrap();
+    for (extra, direction) in [(None, "minimize"), (Some("--maximize"), "maximize")] {
+        let mut args = vec!["--space", space.to_str().unwrap(), "--budget", "12"];
+        args.extend(extra);
+        let mut s = Serve::start(&args);
+        let init = s.ok("initialize", json!({}));
+        assert_eq!(
+            init["problem"]["inputs"],
+            json!([
+                {"name": "n", "lower": 1.0, "upper": 16.0, "type": "integer", "scale": "log"},
+                {"name": "k", "lower": 0.5, "upper": 3.0, "type": "ordinal",
+                 "levels": [0.5, 1.0, 3.0]},
+                {"name": "w", "lower": 0.0, "upper": 1.0, "fixed": 0.25},
+                {"name": "a", "lower": -1.0, "upper": 1.0},
+            ]),
+            "{init}"
+        );
+        assert_eq!(init["problem"]["direction"], direction, "{init}");
+        let asked = s.ok("ask", json!({"n": 12}));
+        for t in asked["trials"].as_array().unwrap() {
+            let x = xs(&t["x"]);
+            assert_eq!(x.len(), 4, "{t}");
+            assert!(x[0].fract() == 0.0 && (1.0..=16.0).contains(&x[0]), "{t}");
+            assert!([0.5, 1.0, 3.0].contains(&x[1]), "{t}");
+            assert_eq!(x[2], 0.25, "{t}");
+            assert!((-1.0..=1.0).contains(&x[3]), "{t}");
+        }
+        s.finish();
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn sample_session_of_the_protocol() {
     let (mut s, _dir) = serve_branin("serve-sample", &["--budget", "40"]);

@@ -350,14 +350,20 @@ impl Server {
         let p: InitializeParams = parse_params(&req.params)?;
         let version = negotiate_version(p.protocol.as_ref())?;
         let cfg = self.optimizer.config();
-        let inputs: Vec<Value> = self
+        // Each input as the problem model declares it (an exec worker's `initialize` keys):
+        // the box, and `type`, `scale`, `levels`, `fixed` where they are not the default, so
+        // the client knows which values are valid and which are held.
+        let inputs: Vec<krigopt_evaluators::Input> = self
             .optimizer
             .space()
             .dims()
             .iter()
-            .map(|d| json!({"name": d.name, "lower": d.lower, "upper": d.upper}))
+            .map(crate::settings::problem::as_input)
             .collect();
-        let mut problem = json!({ "inputs": inputs });
+        let mut problem = json!({
+            "inputs": inputs,
+            "direction": cfg.direction.name(),
+        });
         let roles = &cfg.roles;
         let names = match &self.factory {
             Some(f) => f.problem().outputs.clone(),
