@@ -90,6 +90,18 @@ impl Direction {
             Direction::Maximize => "maximize",
         }
     }
+
+    /// Whether the objective value `y` is strictly better than `best` (a tie is not: the
+    /// earliest trial stays the best). Every consumer that ranks told values (user units)
+    /// compares through this or [`Direction::best_first`], never with a raw `<`.
+    pub fn improves(self, y: f64, best: f64) -> bool {
+        self.sign() * y < self.sign() * best
+    }
+
+    /// Orders two objective values best first (a sort of trials by quality).
+    pub fn best_first(self, a: f64, b: f64) -> std::cmp::Ordering {
+        (self.sign() * a).total_cmp(&(self.sign() * b))
+    }
 }
 
 /// When a run stops before its budget (docs/cli.md, "Stopping rules"). None of them changes

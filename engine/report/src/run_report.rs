@@ -643,7 +643,9 @@ th{{background:#f3f3f3}}td.l,th.l{{text-align:left}}figure{{margin:1em 0}}svg{{m
                 _ => None,
             })
             .collect();
-        ok.sort_by(|a, b| a.1.total_cmp(&b.1));
+        // Best first in the run's direction (the highest first when maximising).
+        let direction = self.direction();
+        ok.sort_by(|a, b| direction.best_first(a.1, b.1));
         o.push_str(r#"<h2>Best trials</h2>"#);
         if self.optimizer.constrained() {
             let infeasible = self

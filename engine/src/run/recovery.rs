@@ -32,6 +32,7 @@ fn append_results(
     ids: &[u64],
     source: &str,
 ) -> Result<(), RunError> {
+    let direction = opt.config().direction;
     let mut best: Option<f64> = None;
     let mut records = Vec::new();
     for (k, t) in opt.trials().iter().enumerate() {
@@ -41,7 +42,9 @@ fn append_results(
             _ => ("pending", None, None),
         };
         if let Some(v) = y.filter(|_| opt.is_feasible(t.id)) {
-            best = Some(best.map_or(v, |b: f64| b.min(v)));
+            if best.is_none_or(|b| direction.improves(v, b)) {
+                best = Some(v);
+            }
         }
         if !ids.contains(&t.id) {
             continue;

@@ -103,17 +103,18 @@ pub struct BestPoint {
 }
 
 /// Best-so-far after each told trial, in trial order (failed and infeasible trials repeat
-/// the previous best).
+/// the previous best). "Best" follows the run's direction (the lowest value, the highest when
+/// maximising); the values are the objective as told.
 pub fn best_so_far(opt: &Optimizer) -> Vec<Option<f64>> {
+    let direction = opt.config().direction;
     let mut best: Option<f64> = None;
     opt.trials()
         .iter()
         .filter(|t| t.status != Status::Pending)
         .map(|t| {
             if let (Status::Ok { y }, true) = (&t.status, opt.is_feasible(t.id)) {
-                let y = *y;
-                if best.is_none_or(|b| y < b) {
-                    best = Some(y);
+                if best.is_none_or(|b| direction.improves(*y, b)) {
+                    best = Some(*y);
                 }
             }
             best
@@ -213,4 +214,71 @@ pub fn best_y(opt: &Optimizer) -> Option<f64> {
         Status::Ok { y } => Some(y),
         _ => None,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::design::Design;
+    use crate::optimizer::{Direction, OptimizerConfig, Outcome, StrategyConfig};
+    use crate::space::Space;
+
+    fn told(direction: Direction, ys: &[Option<f64>]) -> Optimizer {
+        let config = OptimizerConfig {
+            initial: 0,
+            budget: None,
+            design: Design::Slhd,
+            design_best_of: 1,
+            strategy: StrategyConfig::Random,
+            seed: 1,
+            direction,
+            roles: Default::default(),
+        };
+        let mut opt = Optimizer::new(Space::from_bounds(&[(0.0, 1.0)]).unwrap(), config).unwrap();
+        for (i, y) in ys.iter().enumerate() {
+            let outcome = match y {
+                Some(y) => Outcome::Value(*y),
+                None => Outcome::Failed("diverged".into()),
+            };
+            opt.tell_new(&[i as f64 / 10.0], outcome).unwrap();
+        }
+        opt
+    }
+
+    /// The best so far follows the direction: non-increasing when minimising, non-decreasing
+    /// when maximising, a failure repeating the previous best, and the last value the one
+    /// `best_y` (the optimizer's best) gives.
+    #[test]
+    fn best_so_far_follows_the_direction() {
+        let ys = [
+            Some(1.0),
+            Some(3.0),
+            None,
+            Some(2.0),
+            Some(5.0),
+            Some(-4.0),
+            Some(4.0),
+        ];
+        let min = told(Direction::Minimize, &ys);
+        assert_eq!(
+            best_so_far(&min),
+            [1.0, 1.0, 1.0, 1.0, 1.0, -4.0, -4.0].map(Some)
+        );
+        assert_eq!(best_y(&min), Some(-4.0));
+        let max = told(Direction::Maximize, &ys);
+        assert_eq!(
+            best_so_far(&max),
+            [1.0, 3.0, 3.0, 3.0, 5.0, 5.0, 5.0].map(Some)
+        );
+        assert_eq!(best_y(&max), Some(5.0));
+        // A tie keeps the earliest trial, as Optimizer::best does.
+        let tie = told(Direction::Maximize, &[Some(2.0), Some(2.0)]);
+        assert_eq!(tie.best().map(|t| t.id), Some(0));
+        assert!(!Direction::Maximize.improves(2.0, 2.0));
+        let mut v = vec![3.0, -1.0, 7.0];
+        v.sort_by(|a, b| Direction::Maximize.best_first(*a, *b));
+        assert_eq!(v, [7.0, 3.0, -1.0]);
+        v.sort_by(|a, b| Direction::Minimize.best_first(*a, *b));
+        assert_eq!(v, [-1.0, 3.0, 7.0]);
+    }
 }
