@@ -102,7 +102,7 @@ def main():
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--budget", type=int, default=100)
     ap.add_argument("--krigopt", default=os.path.join(ROOT, "target", "release", "krigopt"))
-    ap.add_argument("--strategies", default="default,ei,candidate:6,ei:6")
+    ap.add_argument("--strategies", default="default,candidate,candidate:21,ei:21")
     ap.add_argument("--initial", type=int, default=0, help="krigopt --initial (0: its default)")
     ap.add_argument("--no-peers", action="store_true")
     ap.add_argument("--no-krigopt", action="store_true")

@@ -185,7 +185,7 @@ fn prepare_in(
     let mut notes = Vec::new();
     let search = search.or(SearchOverrides::from_file(&file));
     let user_initial = search.initial.is_some();
-    let search = search.for_roles(&roles, space.dim(), &problem.run_defaults);
+    let search = search.for_roles(&roles);
     let search = search.resolve(space.dim(), &problem.run_defaults)?;
     if let (false, false, Some(default)) = (resuming, user_initial, problem.run_defaults.initial) {
         if search.initial < default {

@@ -243,6 +243,7 @@ mod tests {
             seed: 1,
             direction,
             roles: Default::default(),
+            reference: None,
         };
         let mut opt = Optimizer::new(Space::from_bounds(&[(0.0, 1.0)]).unwrap(), config).unwrap();
         for (i, y) in ys.iter().enumerate() {

@@ -241,11 +241,7 @@ pub fn prepare(args: &SessionRequest) -> Result<PreparedSession, SettingsError> 
                 .search
                 .clone()
                 .or(SearchOverrides::from_file(&file))
-                .for_roles(
-                    roles.as_ref().unwrap_or(&Default::default()),
-                    space.dim(),
-                    &defaults,
-                )
+                .for_roles(roles.as_ref().unwrap_or(&Default::default()))
                 .resolve(space.dim(), &defaults)?
                 .optimizer_config()?;
             config.roles = roles.unwrap_or_default();

@@ -86,33 +86,24 @@ impl SearchOverrides {
         }
     }
 
-    /// The defaults that depend on the problem's output roles (docs/benchmarks.md,
-    /// "Constraints" and "Several objectives"):
+    /// The strategy for the problem's output roles when neither a strategy nor a preset is
+    /// named: expected improvement (times the probability of feasibility with constraints; on
+    /// ParEGO's scalarisation with several objectives, which is ParEGO proper) for a
+    /// constrained or multi-objective problem, the candidate method otherwise. Measured
+    /// (docs/benchmarks.md, "Constraints" and "Several objectives"):
     ///
-    /// - several objectives: Knowles's 11d − 1 initial points (ParEGO, 2006) unless the user
-    ///   or the evaluator sets the design (fitted to a small budget as an evaluator's design
-    ///   is). With 2(d + 1) points the candidate method missed BraninCurrin's Currin end on 3
-    ///   of 20 seeds (hypervolume 0); with 21 every seed kept at least 52.9 of 59.4. The
-    ///   strategy stays the candidate method: EI needs no larger design there, but on the
-    ///   microgrid's ISE–ISDCO front (the evaluator's 50-point design) the candidate steps
-    ///   refined the low-ISE end further (FOPID: least J on the front 0.000812 against EI's
-    ///   0.000873) with more front points (42 against 36);
-    /// - one objective with constraints, when neither a strategy nor a preset is named:
-    ///   expected improvement × the probability of feasibility, which reached a better median
-    ///   than the candidate method on G24, G06 and Gomez #3 (gap to f* 0.011 against 0.18, 241
-    ///   against 841, 0.10 against 0.94).
-    pub fn for_roles(self, roles: &OutputRoles, dim: usize, defaults: &RunDefaults) -> Self {
-        if roles.objectives.len() > 1 {
-            let initial = match (self.initial, defaults.initial) {
-                (None, None) => {
-                    let budget = self.budget.or(defaults.budget).unwrap_or(DEFAULT_BUDGET);
-                    Some(fitted_initial((11 * dim).saturating_sub(1), budget, dim))
-                }
-                (given, _) => given,
-            };
-            return SearchOverrides { initial, ..self };
-        }
-        match (roles.constrained(), self.strategy, self.preset) {
+    /// - EI × PoF reached a better median than the candidate method on G24, G06 and Gomez #3
+    ///   (gap to f* 0.011 against 0.18, 241 against 841, 0.10 against 0.94);
+    /// - on BraninCurrin (20 seeds at budgets 30, 50 and 100) EI with the 2(d + 1) design was
+    ///   the only variant without a lost front (hypervolume 0) at 50 and 100 evaluations and
+    ///   had the best median at 30: the candidate steps, drawn around one scalarisation's
+    ///   incumbent, missed the front's Currin end on 2, 5 and 3 seeds, and Knowles's 11d − 1
+    ///   design, which removed that at 100, cost median hypervolume at 30 and 50 (41.2 and
+    ///   48.8 against EI's 43.3 and 51.2). On the microgrid's ISE–ISDCO front the candidate
+    ///   steps refined the low-ISE end further (3 seeds; `--strategy candidate` keeps them).
+    pub fn for_roles(self, roles: &OutputRoles) -> Self {
+        let structured = roles.constrained() || roles.objectives.len() > 1;
+        match (structured, self.strategy, self.preset) {
             (true, None, None) => SearchOverrides {
                 strategy: Some(StrategyKind::Ei),
                 ..self
@@ -331,12 +322,10 @@ mod tests {
         assert_eq!(fitted_initial(50, 6, 5), 6);
     }
 
-    /// Constraints with one objective make EI the default unless a strategy or preset is
-    /// named; several objectives get an 11d − 1 design unless the user or the evaluator sets
-    /// one (fitted to a small budget), whatever the strategy; a plain problem keeps the
-    /// candidate method and its 2(d + 1) design.
+    /// Constraints or several objectives make EI the default; a named strategy or preset is
+    /// kept, and a plain problem keeps the candidate method. The design is not changed.
     #[test]
-    fn the_defaults_follow_the_output_roles() {
+    fn the_default_strategy_follows_the_output_roles() {
         use krigopt_evaluators::roles::ConstraintSpec;
         let outputs: Vec<String> = ["f", "g", "h"].map(String::from).to_vec();
         let c = || ConstraintSpec {
@@ -349,49 +338,28 @@ mod tests {
         let two_c = OutputRoles::resolve(&outputs, &["f".into(), "h".into()], &[c()], "t").unwrap();
         let plain = OutputRoles::resolve(&outputs, &[], &[], "t").unwrap();
         let none = SearchOverrides::default;
-        let pick = |o: SearchOverrides, r: &OutputRoles, d: &RunDefaults| {
-            let s = o.for_roles(r, 2, d).resolve(2, d).unwrap();
+        let no = RunDefaults::default();
+        let pick = |o: SearchOverrides, r: &OutputRoles| {
+            let s = o.for_roles(r).resolve(2, &no).unwrap();
             (s.strategy, s.initial)
         };
-        let no = RunDefaults::default();
         use StrategyKind::{Candidate, Ei};
-        assert_eq!(pick(none(), &constrained, &no), (Ei, 6));
-        assert_eq!(pick(none(), &plain, &no), (Candidate, 6));
-        assert_eq!(pick(none(), &two, &no), (Candidate, 21));
-        assert_eq!(pick(none(), &two_c, &no), (Candidate, 21));
-        // A budget of 30 cannot afford 21 points: the design is fitted (max(6, 30/3) = 10).
-        let small = SearchOverrides {
-            budget: Some(30),
-            ..none()
-        };
-        assert_eq!(pick(small, &two, &no), (Candidate, 10));
-        // The evaluator's design, or the user's, is kept.
-        let evaluator = RunDefaults {
-            initial: Some(50),
-            ..RunDefaults::default()
-        };
-        assert_eq!(pick(none(), &two, &evaluator), (Candidate, 50));
-        let user = SearchOverrides {
-            initial: Some(8),
-            ..none()
-        };
-        assert_eq!(pick(user, &two, &no), (Candidate, 8));
+        assert_eq!(pick(none(), &constrained), (Ei, 6));
+        assert_eq!(pick(none(), &two), (Ei, 6));
+        assert_eq!(pick(none(), &two_c), (Ei, 6));
+        assert_eq!(pick(none(), &plain), (Candidate, 6));
         let named = SearchOverrides {
             strategy: Some(Candidate),
             ..none()
         };
-        assert_eq!(pick(named, &constrained, &no), (Candidate, 6));
+        assert_eq!(pick(named.clone(), &constrained), (Candidate, 6));
+        assert_eq!(pick(named, &two), (Candidate, 6));
         let preset = SearchOverrides {
             preset: Some(Preset::RegisShoemaker),
             ..none()
         };
-        assert_eq!(pick(preset.clone(), &two, &no), (Candidate, 21));
-        let ei = SearchOverrides {
-            strategy: Some(Ei),
-            ..none()
-        };
-        assert_eq!(pick(ei, &two, &no), (Ei, 21));
-        assert_eq!(pick(preset, &constrained, &no), (Candidate, 6));
+        assert_eq!(pick(preset.clone(), &two), (Candidate, 6));
+        assert_eq!(pick(preset, &constrained), (Candidate, 6));
     }
 
     fn families(flags: SearchOverrides, kriging: KrigingTable) -> Result<Vec<Correlation>, String> {
