@@ -13,6 +13,7 @@
 //! arrived when a point is asked can make asynchronous runs differ.
 
 use crate::design::{initial_design, Design};
+use crate::pareto::{MultiObjective, ParetoArchive};
 pub use crate::seeds::{replicate_seed, trial_seed};
 use crate::space::{Kind, Space, SpaceError};
 use crate::strategy::candidate::{Candidate, CandidateSettings};
@@ -64,6 +65,11 @@ pub struct OptimizerConfig {
     /// no constraints).
     #[serde(default)]
     pub roles: OutputRoles,
+    /// The hypervolume's reference point of a run with several objectives, in the objectives'
+    /// own units (`[problem] reference`); None: derived from the front (docs/design.md,
+    /// "Several objectives"). It changes no proposal, only what the summary reports.
+    #[serde(default)]
+    pub reference: Option<Vec<f64>>,
 }
 
 /// Which way the objective is better.
@@ -276,6 +282,13 @@ pub enum ConfigError {
     Design(String),
     #[error("budget {budget} is smaller than the initial design ({initial} points)")]
     BudgetBelowDesign { budget: usize, initial: usize },
+    #[error(
+        "the GA cannot optimize several objectives ({objectives}): it ranks one fitness per \
+         generation; use --strategy candidate, ei or random"
+    )]
+    GaMultiObjective { objectives: String },
+    #[error("[problem] reference: {0}")]
+    Reference(String),
     #[error("seed: {0}")]
     Seed(String),
 }
@@ -297,6 +310,8 @@ pub struct Optimizer {
     stop: StopRules,
     /// Set when an ask found no unused point of a discrete space.
     exhausted: bool,
+    /// A run with several objectives: their Pareto archive and ParEGO scalarisation.
+    multi: Option<MultiObjective>,
 }
 
 impl Optimizer {
@@ -310,6 +325,38 @@ impl Optimizer {
             if b < initial {
                 return Err(ConfigError::BudgetBelowDesign { budget: b, initial });
             }
+        }
+        let multi = (config.roles.objectives.len() > 1)
+            .then(|| MultiObjective::new(config.roles.objectives.clone()));
+        if let Some(m) = &multi {
+            let names = || {
+                let n: Vec<String> = m.indices().iter().map(|&k| config.roles.name(k)).collect();
+                n.join(", ")
+            };
+            if is_ga {
+                return Err(ConfigError::GaMultiObjective {
+                    objectives: names(),
+                });
+            }
+            if let Some(r) = &config.reference {
+                if r.len() != m.count() {
+                    return Err(ConfigError::Reference(format!(
+                        "{} values given for {} objectives ({})",
+                        r.len(),
+                        m.count(),
+                        names()
+                    )));
+                }
+                if let Some(v) = r.iter().find(|v| !v.is_finite()) {
+                    return Err(ConfigError::Reference(format!(
+                        "expected finite numbers, found {v}"
+                    )));
+                }
+            }
+        } else if config.reference.is_some() {
+            return Err(ConfigError::Reference(
+                "a reference point needs several objectives (objectives = [...])".into(),
+            ));
         }
         let design_queue = if initial > 0 {
             initial_design(
@@ -325,7 +372,13 @@ impl Optimizer {
         };
         let strategy = match &config.strategy {
             StrategyConfig::Candidate(s) => {
-                StrategyState::Candidate(Box::new(Candidate::new(s.clone(), dim, initial)))
+                let mut s = s.clone();
+                if multi.is_some() {
+                    // ParEGO draws new weights every step, so the best scalarised point moves
+                    // from step to step: a trust region around it would chase a moving target.
+                    s.local = None;
+                }
+                StrategyState::Candidate(Box::new(Candidate::new(s, dim, initial)))
             }
             StrategyConfig::Ei(s) => StrategyState::Ei(ExpectedImprovement::new(s.clone(), dim)),
             StrategyConfig::Ga(s) => StrategyState::Ga(Box::new(Ga::new(s.clone(), dim))),
@@ -342,7 +395,28 @@ impl Optimizer {
             strategy,
             stop: StopRules::default(),
             exhausted: false,
+            multi,
         })
+    }
+
+    /// The multi-objective layer of a run with several objectives (None: one objective).
+    pub fn multi_objective(&self) -> Option<&MultiObjective> {
+        self.multi.as_ref()
+    }
+
+    /// The Pareto archive of a run with several objectives.
+    pub fn pareto(&self) -> Option<&ParetoArchive> {
+        self.multi.as_ref().map(|m| m.archive())
+    }
+
+    /// A successful trial's objectives as the evaluator returned them (several objectives).
+    pub fn objective_values(&self, trial: u64) -> Option<Vec<f64>> {
+        let m = self.multi.as_ref()?;
+        let t = self.trial(trial)?;
+        match t.status {
+            Status::Ok { .. } => m.values(&t.outputs, 1.0),
+            _ => None,
+        }
     }
 
     pub fn config(&self) -> &OptimizerConfig {
@@ -453,7 +527,19 @@ impl Optimizer {
 
     /// The best feasible trial (lowest y, highest when maximising; the earliest on ties).
     /// With constraints only feasible trials count: None while no trial is feasible.
+    /// With several objectives: the member of the Pareto front best in the first objective
+    /// (the archive holds feasible trials only).
     pub fn best(&self) -> Option<&Trial> {
+        if let Some(m) = &self.multi {
+            let mut best: Option<(u64, f64)> = None;
+            for member in m.archive().members() {
+                let v = member.values[0];
+                if best.is_none_or(|(_, b)| v < b) {
+                    best = Some((member.trial, v));
+                }
+            }
+            return best.and_then(|(id, _)| self.trial(id));
+        }
         let sign = self.config.direction.sign();
         let mut best: Option<(&Trial, f64)> = None;
         for t in &self.trials {
@@ -764,6 +850,34 @@ impl Optimizer {
 
     fn propose(&mut self, n: usize) -> Vec<(Vec<f64>, serde_json::Value)> {
         let sign = self.config.direction.sign();
+        // Several objectives: this step's ParEGO scalar of every successful trial, under a
+        // weight vector drawn now (the random strategy needs none, and draws none). Infeasible
+        // trials keep their true scalar (normalised by the feasible trials' ranges) and their
+        // constraint values `g`: the strategies' constraint models and Deb's rules keep the
+        // search feasible, as with one objective.
+        let mut weights: Option<Vec<f64>> = None;
+        let mut scalar_of: std::collections::HashMap<u64, f64> = Default::default();
+        if let (Some(m), false) = (
+            &self.multi,
+            matches!(self.strategy, StrategyState::Random(_)),
+        ) {
+            let roles = &self.config.roles;
+            let successes: Vec<(u64, &[f64], bool)> = self
+                .trials
+                .iter()
+                .filter(|t| matches!(t.status, Status::Ok { .. }))
+                .map(|t| {
+                    (
+                        t.id,
+                        t.outputs.as_slice(),
+                        roles.violation(&t.outputs) <= 0.0,
+                    )
+                })
+                .collect();
+            let (w, scalars) = m.scalarised(&successes, sign, &mut self.rng);
+            scalar_of.extend(scalars);
+            weights = Some(w);
+        }
         let mut evaluated: Vec<Evaluated> = self
             .trials
             .iter()
@@ -773,7 +887,10 @@ impl Optimizer {
                 Status::Ok { y } => Some(Evaluated {
                     trial: t.id,
                     x: t.u.clone(),
-                    y: Some(sign * *y),
+                    y: match &weights {
+                        Some(_) => scalar_of.get(&t.id).copied(),
+                        None => Some(sign * *y),
+                    },
                     g: self.constraint_values(t),
                     y_var: t.y_var,
                 }),
@@ -804,7 +921,7 @@ impl Optimizer {
             constraints: &self.config.roles.constraints,
         };
         let rng = &mut self.rng;
-        match &mut self.strategy {
+        let proposals = match &mut self.strategy {
             StrategyState::Candidate(c) => c.propose(&ctx, n, rng),
             StrategyState::Ei(e) => e.propose(&ctx, n, rng),
             StrategyState::Ga(g) => g
@@ -816,6 +933,22 @@ impl Optimizer {
                 .propose(&ctx, n, rng)
                 .into_iter()
                 .map(|u| (u, serde_json::Value::Null))
+                .collect(),
+        };
+        match weights {
+            None => proposals,
+            // The step's weights go into each proposal's diagnostics (the journal).
+            Some(w) => proposals
+                .into_iter()
+                .map(|(u, mut diag)| {
+                    match &mut diag {
+                        serde_json::Value::Object(o) => {
+                            o.insert("parego_weights".into(), serde_json::json!(w));
+                        }
+                        _ => diag = serde_json::json!({ "parego_weights": w }),
+                    }
+                    (u, diag)
+                })
                 .collect(),
         }
     }
@@ -849,6 +982,19 @@ impl Optimizer {
         }
         let roles = &self.config.roles;
         t.status = match outcome {
+            Outcome::Value(_) if roles.objectives.len() > 1 => Status::Failed {
+                message: format!(
+                    "the result has one value; this run has {} objectives ({}): tell every \
+                     output",
+                    roles.objectives.len(),
+                    roles
+                        .objectives
+                        .iter()
+                        .map(|&k| roles.name(k))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            },
             Outcome::Value(_) if !roles.constraints.is_empty() => Status::Failed {
                 message: format!(
                     "the result has no value for the constraint output '{}' (only the \
@@ -870,11 +1016,23 @@ impl Optimizer {
             },
             Outcome::Failed(m) => Status::Failed { message: m },
         };
+        let sign = self.config.direction.sign();
         let y = match &t.status {
-            Status::Ok { y } => Some(self.config.direction.sign() * *y),
+            Status::Ok { y } => Some(sign * *y),
             _ => None,
         };
         t.y_var = y.and(y_var);
+        if let Some(m) = &mut self.multi {
+            // Only feasible successes enter the front; a proposal that joins it is a success
+            // of the candidate strategy's step schedule.
+            let joined = y.is_some()
+                && self.config.roles.violation(&t.outputs) <= 0.0
+                && m.observe(trial, &t.outputs, sign);
+            if let StrategyState::Candidate(c) = &mut self.strategy {
+                c.observe_front(trial, joined);
+            }
+            return Ok(());
+        }
         let violation = self.violation(trial);
         match &mut self.strategy {
             // The step schedule counts an infeasible result as no success.
@@ -933,6 +1091,10 @@ impl Optimizer {
 mod outputs_tests;
 
 #[cfg(test)]
+#[path = "optimizer_pareto_tests.rs"]
+mod pareto_tests;
+
+#[cfg(test)]
 mod tests {
     use super::*;
 
@@ -947,6 +1109,7 @@ mod tests {
             seed: 1,
             direction: Direction::Minimize,
             roles: OutputRoles::default(),
+            reference: None,
         };
         Optimizer::new(space, config).unwrap()
     }

@@ -681,13 +681,22 @@ impl Server {
         })
     }
 
+    /// `best`'s answer. With several objectives it carries the front (`pareto`) and its
+    /// `hypervolume`; `trial`, `x`, `y` are the front's member best in the first objective.
     fn best_value(&self) -> Value {
         match self.best_point() {
-            Some(b) => json!({
-                "trial": b.trial, "x": b.x, "y": b.y,
-                "evaluations": self.optimizer.evaluations(),
-                "best_predicted": self.best_predicted(),
-            }),
+            Some(b) => {
+                let mut v = json!({
+                    "trial": b.trial, "x": b.x, "y": b.y,
+                    "evaluations": self.optimizer.evaluations(),
+                    "best_predicted": self.best_predicted(),
+                });
+                if self.optimizer.multi_objective().is_some() {
+                    v["pareto"] = json!(crate::run::front(&self.optimizer));
+                    v["hypervolume"] = json!(crate::run::front_hypervolume(&self.optimizer));
+                }
+                v
+            }
             None => Value::Null,
         }
     }
@@ -844,6 +853,8 @@ impl Server {
                 .unwrap_or_default(),
             warnings: summary_warnings(&self.optimizer, self.best_point().as_ref()),
             feasible_trials: feasible_trials(&self.optimizer),
+            pareto: crate::run::front(&self.optimizer),
+            hypervolume: crate::run::front_hypervolume(&self.optimizer),
         }
     }
 

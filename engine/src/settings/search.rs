@@ -14,6 +14,7 @@ use crate::strategy::candidate::CandidateSettings;
 use crate::strategy::ei::{Acquisition, EiSettings};
 use crate::strategy::ga::GaSettings;
 use crate::strategy::surrogate::{SurrogateSettings, YTransform};
+use krigopt_evaluators::roles::OutputRoles;
 use krigopt_evaluators::RunDefaults;
 use serde_json::{json, Value};
 
@@ -85,6 +86,32 @@ impl SearchOverrides {
         }
     }
 
+    /// The strategy for the problem's output roles when neither a strategy nor a preset is
+    /// named: expected improvement (times the probability of feasibility with constraints; on
+    /// ParEGO's scalarisation with several objectives, which is ParEGO proper) for a
+    /// constrained or multi-objective problem, the candidate method otherwise. Measured
+    /// (docs/benchmarks.md, "Constraints" and "Several objectives"):
+    ///
+    /// - EI × PoF reached a better median than the candidate method on G24, G06 and Gomez #3
+    ///   (gap to f* 0.011 against 0.18, 241 against 841, 0.10 against 0.94);
+    /// - on BraninCurrin (20 seeds at budgets 30, 50 and 100) EI with the 2(d + 1) design was
+    ///   the only variant without a lost front (hypervolume 0) at 50 and 100 evaluations and
+    ///   had the best median at 30: the candidate steps, drawn around one scalarisation's
+    ///   incumbent, missed the front's Currin end on 2, 5 and 3 seeds, and Knowles's 11d − 1
+    ///   design, which removed that at 100, cost median hypervolume at 30 and 50 (41.2 and
+    ///   48.8 against EI's 43.3 and 51.2). On the microgrid's ISE–ISDCO front the candidate
+    ///   steps refined the low-ISE end further (3 seeds; `--strategy candidate` keeps them).
+    pub fn for_roles(self, roles: &OutputRoles) -> Self {
+        let structured = roles.constrained() || roles.objectives.len() > 1;
+        match (structured, self.strategy, self.preset) {
+            (true, None, None) => SearchOverrides {
+                strategy: Some(StrategyKind::Ei),
+                ..self
+            },
+            _ => self,
+        }
+    }
+
     /// Resolves against the defaults: the evaluator's run defaults, then the preset's, then the
     /// design card's (docs/cli.md: initial 2(d+1), budget 150, seed 1).
     pub fn resolve(
@@ -93,7 +120,7 @@ impl SearchOverrides {
         defaults: &RunDefaults,
     ) -> Result<SearchSettings, SettingsError> {
         let preset = self.preset.unwrap_or_default();
-        let budget = self.budget.or(defaults.budget).unwrap_or(150);
+        let budget = self.budget.or(defaults.budget).unwrap_or(DEFAULT_BUDGET);
         let settings = SearchSettings {
             strategy: self.strategy.unwrap_or(StrategyKind::Candidate),
             preset,
@@ -125,6 +152,9 @@ impl SearchOverrides {
         Ok(settings)
     }
 }
+
+/// The budget when neither the user nor the evaluator gives one (docs/cli.md).
+const DEFAULT_BUDGET: usize = 150;
 
 /// The alternative families of a preset when none are configured: the default preset's
 /// (Matérn 5/2), none for Regis–Shoemaker (the paper fits one family).
@@ -259,6 +289,7 @@ impl SearchSettings {
             seed: self.seed,
             direction: self.direction,
             roles: Default::default(),
+            reference: None,
         })
     }
 }
@@ -289,6 +320,46 @@ mod tests {
         // Never more than the default or the budget.
         assert_eq!(fitted_initial(8, 10, 5), 8);
         assert_eq!(fitted_initial(50, 6, 5), 6);
+    }
+
+    /// Constraints or several objectives make EI the default; a named strategy or preset is
+    /// kept, and a plain problem keeps the candidate method. The design is not changed.
+    #[test]
+    fn the_default_strategy_follows_the_output_roles() {
+        use krigopt_evaluators::roles::ConstraintSpec;
+        let outputs: Vec<String> = ["f", "g", "h"].map(String::from).to_vec();
+        let c = || ConstraintSpec {
+            output: "g".into(),
+            lower: None,
+            upper: Some(0.0),
+        };
+        let constrained = OutputRoles::resolve(&outputs, &[], &[c()], "t").unwrap();
+        let two = OutputRoles::resolve(&outputs, &["f".into(), "h".into()], &[], "t").unwrap();
+        let two_c = OutputRoles::resolve(&outputs, &["f".into(), "h".into()], &[c()], "t").unwrap();
+        let plain = OutputRoles::resolve(&outputs, &[], &[], "t").unwrap();
+        let none = SearchOverrides::default;
+        let no = RunDefaults::default();
+        let pick = |o: SearchOverrides, r: &OutputRoles| {
+            let s = o.for_roles(r).resolve(2, &no).unwrap();
+            (s.strategy, s.initial)
+        };
+        use StrategyKind::{Candidate, Ei};
+        assert_eq!(pick(none(), &constrained), (Ei, 6));
+        assert_eq!(pick(none(), &two), (Ei, 6));
+        assert_eq!(pick(none(), &two_c), (Ei, 6));
+        assert_eq!(pick(none(), &plain), (Candidate, 6));
+        let named = SearchOverrides {
+            strategy: Some(Candidate),
+            ..none()
+        };
+        assert_eq!(pick(named.clone(), &constrained), (Candidate, 6));
+        assert_eq!(pick(named, &two), (Candidate, 6));
+        let preset = SearchOverrides {
+            preset: Some(Preset::RegisShoemaker),
+            ..none()
+        };
+        assert_eq!(pick(preset.clone(), &two), (Candidate, 6));
+        assert_eq!(pick(preset, &constrained), (Candidate, 6));
     }
 
     fn families(flags: SearchOverrides, kriging: KrigingTable) -> Result<Vec<Correlation>, String> {
