@@ -329,3 +329,36 @@ pub fn double_exact_seeds(line: &str) -> Vec<u64> {
     }
     seeds
 }
+
+/// The number of `"kind":"result"` lines in a journal (0 while it does not exist).
+pub fn result_lines(journal: &Path) -> usize {
+    std::fs::read_to_string(journal)
+        .map(|t| {
+            t.lines()
+                .filter(|l| l.contains("\"kind\":\"result\""))
+                .count()
+        })
+        .unwrap_or(0)
+}
+
+/// Starts `cmd` (its stdout and stderr discarded), waits until `journal` holds `cut` results
+/// (or the process ended, or `limit` passed), then kills it with SIGKILL: no chance to clean
+/// up. Returns the results the journal holds after the kill.
+pub fn kill_after_results(cmd: &mut Command, journal: &Path, cut: usize, limit: Duration) -> usize {
+    let mut child = cmd
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start krigopt");
+    let t0 = Instant::now();
+    while result_lines(journal) < cut && t0.elapsed() < limit {
+        if child.try_wait().ok().flatten().is_some() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    result_lines(journal)
+}

@@ -7,11 +7,12 @@
 //! finishes with exactly the trials and report of an uninterrupted one, a finished calibration
 //! rerun computes nothing new, and a folder of other settings is refused.
 
-use krigopt_tests::{describe, krigopt_microgrid, microgrid_command, scratch_dir};
+use krigopt_tests::{
+    describe, kill_after_results, krigopt_microgrid, microgrid_command, scratch_dir,
+};
 use serde_json::Value;
 use std::path::Path;
-use std::process::Stdio;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 const BUDGET: usize = 36;
 /// Held-out runs per row and controller.
@@ -84,16 +85,6 @@ fn trials(out: &Path) -> Vec<(u64, Vec<u64>, Option<u64>)> {
     v
 }
 
-fn result_lines(out: &Path) -> usize {
-    std::fs::read_to_string(out.join("search/journal.jsonl"))
-        .map(|t| {
-            t.lines()
-                .filter(|l| l.contains("\"kind\":\"result\""))
-                .count()
-        })
-        .unwrap_or(0)
-}
-
 fn read(p: &Path) -> String {
     std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
@@ -151,21 +142,12 @@ fn a_killed_calibration_resumes_to_the_same_result_and_the_report_is_complete() 
     for cut in [6usize, 30] {
         let dir = base.join(format!("cut{cut}"));
         let a = args(&dir, "3");
-        let mut child = microgrid_command(&a.iter().map(String::as_str).collect::<Vec<_>>())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("start krigopt");
-        let t0 = Instant::now();
-        while result_lines(&dir) < cut && t0.elapsed() < Duration::from_secs(120) {
-            if child.try_wait().ok().flatten().is_some() {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(2));
-        }
-        let _ = child.kill();
-        let _ = child.wait();
-        let told = result_lines(&dir);
+        let told = kill_after_results(
+            &mut microgrid_command(&a.iter().map(String::as_str).collect::<Vec<_>>()),
+            &dir.join("search/journal.jsonl"),
+            cut,
+            Duration::from_secs(120),
+        );
         assert!(
             told < BUDGET,
             "cut {cut}: the search finished before it was killed ({told} results)"

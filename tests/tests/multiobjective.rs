@@ -2,11 +2,13 @@
 //! hypervolume and draws `pareto.svg`; a multi-objective microgrid run killed with SIGKILL
 //! resumes to the same trials and front as an uninterrupted run.
 
-use krigopt_tests::{describe, krigopt, krigopt_bin, path_str, plugin_cdylib, scratch_dir};
+use krigopt_tests::{
+    describe, kill_after_results, krigopt, krigopt_bin, path_str, plugin_cdylib, scratch_dir,
+};
 use serde_json::Value;
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 fn read_json(p: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(p).expect("file")).expect("json")
@@ -174,16 +176,6 @@ fn microgrid_args(dir: &Path, cfg: &Path) -> Vec<String> {
     .to_vec()
 }
 
-fn result_lines(dir: &Path) -> usize {
-    std::fs::read_to_string(dir.join("journal.jsonl"))
-        .map(|t| {
-            t.lines()
-                .filter(|l| l.contains("\"kind\":\"result\""))
-                .count()
-        })
-        .unwrap_or(0)
-}
-
 /// One result: (trial, x bits, status, every output's bits by name).
 type ResultKey = (u64, Vec<u64>, String, Vec<(String, u64)>);
 
@@ -262,24 +254,12 @@ fn a_multi_objective_microgrid_run_resumes_bit_for_bit_after_kill_9() {
     }
     for cut in [4usize, 15, 28] {
         let dir = base.join(format!("cut{cut}"));
-        let mut child = Command::new(krigopt_bin())
-            .args(microgrid_args(&dir, &cfg))
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("start krigopt");
-        let t0 = Instant::now();
-        while result_lines(&dir) < cut && t0.elapsed() < Duration::from_secs(120) {
-            if child.try_wait().ok().flatten().is_some() {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(1));
-        }
-        // SIGKILL: no chance to clean up.
-        let _ = child.kill();
-        let _ = child.wait();
-        let told = result_lines(&dir);
+        let told = kill_after_results(
+            Command::new(krigopt_bin()).args(microgrid_args(&dir, &cfg)),
+            &dir.join("journal.jsonl"),
+            cut,
+            Duration::from_secs(120),
+        );
         assert!(
             told < 36,
             "cut {cut}: the run finished before it was killed"

@@ -1,11 +1,14 @@
 //! `krigopt run` end to end: determinism across worker counts, kill -9 then `--resume` at
 //! several cut points, and corrupt checkpoints.
 
-use krigopt_tests::{describe, journal_results, krigopt, krigopt_bin, scratch_dir, workspace_root};
+use krigopt_tests::{
+    describe, journal_results, kill_after_results, krigopt, krigopt_bin, scratch_dir,
+    workspace_root,
+};
 use serde_json::Value;
 use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
 /// One result record: (trial, x, seed, status, y), floats as bit patterns.
 type ResultKey = (u64, Vec<u64>, u64, String, Option<u64>);
@@ -143,16 +146,6 @@ fn python_available() -> bool {
         .is_ok_and(|o| o.status.success())
 }
 
-fn result_lines(dir: &Path) -> usize {
-    std::fs::read_to_string(dir.join("journal.jsonl"))
-        .map(|t| {
-            t.lines()
-                .filter(|l| l.contains("\"kind\":\"result\""))
-                .count()
-        })
-        .unwrap_or(0)
-}
-
 #[test]
 fn kill_minus_nine_then_resume_equals_an_uninterrupted_run() {
     if !python_available() {
@@ -173,24 +166,12 @@ fn kill_minus_nine_then_resume_equals_an_uninterrupted_run() {
 
     for cut in [3usize, 9, 17, 24] {
         let dir = base.join(format!("cut{cut}"));
-        let mut child = Command::new(krigopt_bin())
-            .args(exec_args(&dir))
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("start krigopt");
-        let t0 = Instant::now();
-        while result_lines(&dir) < cut && t0.elapsed() < Duration::from_secs(60) {
-            if child.try_wait().ok().flatten().is_some() {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(2));
-        }
-        // SIGKILL: no chance to clean up.
-        let _ = child.kill();
-        let _ = child.wait();
-        let told = result_lines(&dir);
+        let told = kill_after_results(
+            Command::new(krigopt_bin()).args(exec_args(&dir)),
+            &dir.join("journal.jsonl"),
+            cut,
+            Duration::from_secs(60),
+        );
         assert!(
             told < 26,
             "cut {cut}: the run finished before it was killed"
