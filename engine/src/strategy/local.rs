@@ -5,8 +5,9 @@
 //! `min_distance` (1e-3 of the unit cube) from every known point and their steps are a few
 //! fixed fractions of the box, so on a smooth basin the incumbent stalls at about that
 //! resolution. At the pure-exploitation weight the strategy instead fits a kriging model to
-//! the `neighbors` evaluated points nearest the incumbent (DACE normalises their coordinates
-//! and values, so the model has the resolution of the neighbourhood, whatever its size) and
+//! the evaluated points nearest the incumbent (DACE normalises their coordinates and values,
+//! so the model has the resolution of the neighbourhood, whatever its size; in low dimension
+//! with a quadratic trend, see [`LocalTrend`]) and
 //! proposes the minimiser of its mean within a box of half-width `radius` around the
 //! incumbent, found by projected BFGS. The radius follows the classical trust-region rule
 //! (Conn, Gould & Toint 2000, *Trust-Region Methods*, alg. 6.1.1; Powell's UOBYQA and
@@ -20,12 +21,14 @@ use super::distance::min_distance;
 use super::surrogate::{Surrogate, SurrogateSettings, YTransform};
 use super::Evaluated;
 use crate::kriging::quasi_newton::{minimize_in_box, Stopping};
+use crate::kriging::Regression;
 use serde::{Deserialize, Serialize};
 
 /// Settings of the local phase (see the module documentation).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LocalSettings {
-    /// Points of the local model: `neighbors_per_input·(d + 1)` nearest the incumbent.
+    /// Points of the local model: `neighbors_per_input·(d + 1)` nearest the incumbent (with
+    /// the global model's trend), unless `trend` applies.
     pub neighbors_per_input: usize,
     /// The first radius of a cycle, as a fraction of the neighbourhood's half-width (the
     /// largest coordinate distance of a neighbour from the incumbent).
@@ -48,6 +51,43 @@ pub struct LocalSettings {
     /// while the steps are wide the run is still choosing its basin, and the polished
     /// candidate, which may move far along a valley, serves the w = 1 step better.
     pub max_step_scale: f64,
+    /// A trend of the local model's own, on a neighbourhood of its own size, where that
+    /// neighbourhood can determine it (None: always the global model's trend on
+    /// `neighbors_per_input·(d + 1)` points). Absent from checkpoints written before it: None.
+    #[serde(default)]
+    pub trend: Option<LocalTrend>,
+}
+
+/// The local model's trend (see `LocalSettings::trend`). A quadratic trend is the model of
+/// classical trust-region methods (Conn, Gould & Toint 2000, ch. 6; Powell's UOBYQA): it
+/// carries the curvature of a curved or ill-conditioned valley, which the constant-trend
+/// kriging mean of a small neighbourhood flattens between its points; the kriging part then
+/// models what the quadratic misses.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct LocalTrend {
+    pub regression: Regression,
+    /// Points of the local model with this trend: `neighbors_per_input·(d + 1)`.
+    pub neighbors_per_input: usize,
+    /// The trend is used only when those points are at least `redundancy` times its terms
+    /// ([`Regression::n_terms`]); otherwise the global model's trend on the plain
+    /// neighbourhood. A quadratic has (d + 1)(d + 2)/2 terms, so with 8·(d + 1) points and a
+    /// redundancy of 3 it is used for d ≤ 3.
+    pub redundancy: f64,
+}
+
+impl LocalSettings {
+    /// The local model's points and trend in dimension `d`, given the global model's trend.
+    pub fn model_shape(&self, d: usize, global: Regression) -> (usize, Regression) {
+        match &self.trend {
+            Some(t)
+                if (t.neighbors_per_input * (d + 1)) as f64
+                    >= t.redundancy * t.regression.n_terms(d) as f64 =>
+            {
+                (t.neighbors_per_input * (d + 1), t.regression)
+            }
+            _ => (self.neighbors_per_input * (d + 1), global),
+        }
+    }
 }
 
 impl Default for LocalSettings {
@@ -75,6 +115,26 @@ impl Default for LocalSettings {
     /// phase has converged (radius below `min_radius`) instead of after the step schedule's
     /// halvings (BBOB 0.254; hartmann6 still 65 and 66 of 100 runs in the global basin, seeds
     /// 1–100 and 101–200, the same as without it).
+    ///
+    /// The local model's trend and neighbourhood (`trend`; BBOB here is the egobox subset,
+    /// then its smooth group f1, f2, f5, f8–f12, 80 problems; before: 0.259, smooth 0.372,
+    /// d = 2 0.298, d = 5 0.221, egobox 0.258 / 0.424 / 0.319 / 0.198). A quadratic trend on
+    /// k·(d + 1) points at every d: k = 4: 0.256 / 0.374; 5: 0.262 / 0.372; 6: 0.259 / 0.379;
+    /// 7: 0.264 / 0.394; 8: 0.271 / 0.399 (d = 2 0.319, d = 5 0.224); 10: 0.261 / 0.381; 12:
+    /// 0.255 / 0.372. The gain is at d = 2 (and 3); at d = 5 every k stays within 0.221–0.229,
+    /// and `bench strategies --seeds 100` is worse on rosenbrock5 (k = 8: 4.00, k = 4: 4.02,
+    /// against 2.97; k = 4 also ackley5 0.0226 against 0.0137), so the trend is used only where
+    /// its neighbourhood has ≥ 3 points per term (d ≤ 3) and d ≥ 4 keep the previous local
+    /// model exactly. On fresh instances 8–15 at d = 2 (192 problems, krigopt alone): constant
+    /// trend on 4(d + 1) 0.293 / smooth 0.434; quadratic on 7(d + 1) 0.300 / 0.457, 8(d + 1)
+    /// 0.306 / 0.474, 10(d + 1) 0.305 / 0.458. At d = 3 (instances 3–7, 120 problems): 0.269 /
+    /// 0.375 → 0.276 / 0.386. The default: BBOB 0.270, smooth 0.391, d = 2 0.319 (f7 0.29 →
+    /// 0.40, f8 0.21 → 0.25, f9 0.22 → 0.26, f12 0.10 → 0.22; lost: f2 0.31 → 0.28, f16 0.25 →
+    /// 0.20, f10 0.084 → 0.069). Not kept: a linear trend on 8(d + 1) (0.263 / 0.381, f2 −0.05);
+    /// the local theta by the gradient search with θ ≥ 1e-6 (constant trend 0.261 / 0.382 but
+    /// f10 0.059; with the quadratic on 8(d + 1) 0.271 / 0.403, f10 0.053); with the quadratic
+    /// on 8(d + 1), `max_step_scale` 1/2 (0.274 / 0.398; 1/2 had cost rosenbrock5 before) or
+    /// `min_radius` 1e-4 (0.271 / 0.398).
     fn default() -> Self {
         LocalSettings {
             neighbors_per_input: 4,
@@ -87,6 +147,11 @@ impl Default for LocalSettings {
             max_evaluations: 60,
             defer_restart: true,
             max_step_scale: 0.25,
+            trend: Some(LocalTrend {
+                regression: Regression::Quadratic,
+                neighbors_per_input: 8,
+                redundancy: 3.0,
+            }),
         }
     }
 }
@@ -153,7 +218,7 @@ impl TrustRegion {
             return None;
         }
         let d = center.len();
-        let k = s.neighbors_per_input * (d + 1);
+        let (k, regression) = s.model_shape(d, surrogate.regression);
         let mut near: Vec<(f64, &[f64], f64)> = data
             .iter()
             .filter_map(|e| {
@@ -184,6 +249,7 @@ impl TrustRegion {
         let local = SurrogateSettings {
             y_transform: YTransform::None,
             theta_refit_growth: 0.0,
+            regression,
             ..surrogate.clone()
         };
         let model = local.fit(&xs, &ys, seed).ok().flatten()?;
@@ -382,8 +448,10 @@ mod tests {
                 1,
             )
             .expect("a local step");
-        // The 12 nearest of 30 points: the radius is half their spread, capped at 0.2.
-        let k = s.neighbors_per_input * 3;
+        // The 24 nearest of 30 points (8·(d + 1) with the quadratic trend at d = 2, see
+        // `the_local_trend_is_used_where_the_neighbourhood_determines_it`): the radius is half
+        // their spread, capped at 0.2.
+        let k = 24;
         let mut dist: Vec<f64> = avoid
             .iter()
             .map(|x| (x[0] - best.1[0]).abs().max((x[1] - best.1[1]).abs()))
@@ -482,5 +550,29 @@ mod tests {
             )
             .expect("a step");
         assert!(p.predicted < best);
+    }
+
+    /// The quadratic trend is used where 8·(d + 1) points are at least 3 times its
+    /// (d + 1)(d + 2)/2 terms: d = 1 (16 ≥ 9), 2 (24 ≥ 18), 3 (32 ≥ 30); not d = 4 (40 < 45)
+    /// or beyond, where the local model is the previous one: 4·(d + 1) points with the global
+    /// model's trend. Without a trend, every dimension gets the latter.
+    #[test]
+    fn the_local_trend_is_used_where_the_neighbourhood_determines_it() {
+        let s = LocalSettings::default();
+        let c = Regression::Constant;
+        assert_eq!(s.model_shape(1, c), (16, Regression::Quadratic));
+        assert_eq!(s.model_shape(2, c), (24, Regression::Quadratic));
+        assert_eq!(s.model_shape(3, c), (32, Regression::Quadratic));
+        assert_eq!(s.model_shape(4, c), (20, c));
+        assert_eq!(s.model_shape(5, c), (24, c));
+        assert_eq!(
+            s.model_shape(10, Regression::Linear),
+            (44, Regression::Linear)
+        );
+        let plain = LocalSettings {
+            trend: None,
+            ..LocalSettings::default()
+        };
+        assert_eq!(plain.model_shape(2, c), (12, c));
     }
 }
