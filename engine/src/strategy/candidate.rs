@@ -143,8 +143,11 @@ impl Default for CandidateSettings {
     /// - **The local phase** ([`LocalSettings`], issue 19): COCO/BBOB egobox subset 0.234 →
     ///   0.259 (f1 sphere 0.61 → 0.96); `bench strategies --seeds 100` ackley5 0.0171 →
     ///   0.0137, rastrigin5 5.97 → 5.97, rosenbrock5 2.83 → 2.97, hartmann6 in the global basin
-    ///   71 → 65 of 100 (the restart deferral keeps some local-basin runs refining). The
-    ///   variants tried are in `LocalSettings::default`'s comment.
+    ///   71 → 65 of 100 (the restart deferral keeps some local-basin runs refining). Its
+    ///   local model with a quadratic trend at d ≤ 3 ([`super::local::LocalTrend`]): BBOB
+    ///   0.259 → 0.270, its smooth group 0.372 → 0.391; branin unchanged, the other four
+    ///   (d ≥ 5) take the same path as before. The variants tried are in
+    ///   `LocalSettings::default`'s comment.
     fn default() -> Self {
         CandidateSettings {
             perturbed_per_dim: 100,
