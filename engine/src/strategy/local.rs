@@ -575,4 +575,38 @@ mod tests {
         };
         assert_eq!(plain.model_shape(2, c), (12, c));
     }
+
+    /// With the quadratic trend, the local mean of a rotated, ill-conditioned quadratic
+    /// (condition 100, axes at 30°) is the quadratic itself: its minimiser is the analytic one
+    /// to high precision, from 24 scattered points of which none is near it (with the constant
+    /// trend the same fit misses it by about 2e-2).
+    #[test]
+    fn the_quadratic_trend_recovers_an_ill_conditioned_valley() {
+        let truth = [0.52, 0.47];
+        let (c, sn) = (30f64.to_radians().cos(), 30f64.to_radians().sin());
+        let f = |x: &[f64]| {
+            let (u, v) = (x[0] - truth[0], x[1] - truth[1]);
+            let (a, b) = (c * u + sn * v, -sn * u + c * v);
+            100.0 * a * a + b * b + 3.0
+        };
+        let xs: Vec<Vec<f64>> = (0..24)
+            .map(|i| {
+                let t = i as f64;
+                vec![(t * 0.618_034 + 0.05) % 1.0, (t * 0.414_214 + 0.1) % 1.0]
+            })
+            .filter(|x| (x[0] - truth[0]).abs().max((x[1] - truth[1]).abs()) > 0.02)
+            .collect();
+        let ys: Vec<f64> = xs.iter().map(|x| f(x)).collect();
+        let settings = SurrogateSettings {
+            y_transform: YTransform::None,
+            regression: Regression::Quadratic,
+            ..SurrogateSettings::default()
+        };
+        let m = settings.fit(&xs, &ys, 1).unwrap().unwrap();
+        let p = minimise_mean(&m, &[0.4, 0.4], 0.3, 200);
+        assert!(!p.on_boundary);
+        let err = (p.x[0] - truth[0]).abs().max((p.x[1] - truth[1]).abs());
+        assert!(err < 1e-5, "{:?}, error {err:e}", p.x);
+        assert!((p.predicted - 3.0).abs() < 1e-6, "{}", p.predicted);
+    }
 }
