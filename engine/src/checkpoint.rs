@@ -31,7 +31,8 @@ pub const MAGIC: [u8; 8] = *b"KRIGOPTC";
 /// variance (`y_var`); the optimizer configuration records the output roles (objective,
 /// constraints) and the surrogate its nugget mode `replicates` (`replicate_noise`).
 /// 7: several objectives: the optimizer keeps its Pareto archive, the configuration the
-/// hypervolume's reference point.
+/// hypervolume's reference point; the candidate strategy's local phase has its own trend
+/// (`LocalSettings::trend`).
 pub const FORMAT_VERSION: u32 = 7;
 const HEADER: usize = 8 + 4 + 8 + 8;
 /// Refuse absurd payload sizes before allocating (a corrupt length field).
