@@ -94,12 +94,12 @@ impl SearchOverrides {
     ///
     /// - EI × PoF reached a better median than the candidate method on G24, G06 and Gomez #3
     ///   (gap to f* 0.011 against 0.18, 241 against 841, 0.10 against 0.94);
-    /// - on BraninCurrin (20 seeds at budgets 30, 50 and 100) EI with the 2(d + 1) design was
-    ///   the only variant without a lost front (hypervolume 0) at 50 and 100 evaluations and
-    ///   had the best median at 30: the candidate steps, drawn around one scalarisation's
-    ///   incumbent, missed the front's Currin end on 2, 5 and 3 seeds, and Knowles's 11d − 1
-    ///   design, which removed that at 100, cost median hypervolume at 30 and 50 (41.2 and
-    ///   48.8 against EI's 43.3 and 51.2). On the microgrid's ISE–ISDCO front the candidate
+    /// - on BraninCurrin (20 seeds at budgets 30, 50 and 100) EI with the 2(d + 1) design lost
+    ///   no front (hypervolume 0) at 50 and 100 evaluations and had the best median at 30: the
+    ///   candidate steps, drawn around one scalarisation's incumbent, missed the front's
+    ///   Currin end on 2, 5 and 3 seeds, and Knowles's 11d − 1 design, which removed that at
+    ///   50 and 100, cost median hypervolume at 30 and 50 (41.2 and 48.8 against EI's 43.3 and
+    ///   51.2). On the microgrid's ISE–ISDCO front the candidate
     ///   steps refined the low-ISE end further (3 seeds; `--strategy candidate` keeps them).
     pub fn for_roles(self, roles: &OutputRoles) -> Self {
         let structured = roles.constrained() || roles.objectives.len() > 1;
