@@ -30,7 +30,10 @@ pub const MAGIC: [u8; 8] = *b"KRIGOPTC";
 /// 6: a trial keeps every declared output of its result (`outputs`) and its measured noise
 /// variance (`y_var`); the optimizer configuration records the output roles (objective,
 /// constraints) and the surrogate its nugget mode `replicates` (`replicate_noise`).
-pub const FORMAT_VERSION: u32 = 6;
+/// 7: several objectives: the optimizer keeps its Pareto archive, the configuration the
+/// hypervolume's reference point; the candidate strategy's local phase has its own trend
+/// (`LocalSettings::trend`).
+pub const FORMAT_VERSION: u32 = 7;
 const HEADER: usize = 8 + 4 + 8 + 8;
 /// Refuse absurd payload sizes before allocating (a corrupt length field).
 const MAX_PAYLOAD: u64 = 1 << 32;
@@ -288,6 +291,7 @@ mod tests {
             seed: 3,
             direction: Default::default(),
             roles: Default::default(),
+            reference: None,
         };
         let mut opt = Optimizer::new(space, config).unwrap();
         for n in 1..=600 {

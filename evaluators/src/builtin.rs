@@ -10,7 +10,7 @@
 
 use crate::roles::ConstraintSpec;
 use crate::{EvalError, Evaluator, EvaluatorFactory, Input, Problem, RunDefaults};
-use functions::{ConstrainedFunction, Spec, TestFunction};
+use functions::{ConstrainedFunction, MultiFunction, Spec, TestFunction};
 
 /// The test functions: the `krigopt-functions` crate, which the `testfns` plugin exports too.
 /// Not the `krigopt-testfns` crate itself: a plugin crate's rlib carries its exported
@@ -28,21 +28,61 @@ pub enum BuiltinError {
     BadDim { name: String, message: String },
 }
 
-/// The names accepted by [`builtin`], in documentation order (the constrained problems last).
+/// The names accepted by [`builtin`], in documentation order (the constrained problems, then
+/// the multi-objective ones, last).
 pub fn builtin_names() -> Vec<&'static str> {
     TestFunction::ALL
         .iter()
         .map(|f| f.name())
         .chain(ConstrainedFunction::ALL.iter().map(|f| f.name()))
+        .chain(MultiFunction::ALL.iter().map(|f| f.name()))
         .collect()
 }
 
-/// What a built-in computes.
+/// The names for error messages: `"branin, ..., gomez3, branin_currin"`.
+fn known_names() -> String {
+    builtin_names().join(", ")
+}
+
+/// What a built-in computes: one test function, a constrained problem, or a problem with
+/// several objectives.
 #[derive(Clone, Copy, Debug, PartialEq)]
-enum Function {
-    Plain(Spec),
+pub enum Model {
+    /// One objective, output `y`.
+    Single(Spec),
     /// Outputs `y, g1, g2, ...`, declared as constraints `g_j ≤ 0`.
     Constrained(ConstrainedFunction),
+    /// One named output per objective.
+    Multi(MultiFunction),
+}
+
+impl Model {
+    pub fn name(self) -> &'static str {
+        match self {
+            Model::Single(s) => s.function.name(),
+            Model::Constrained(c) => c.name(),
+            Model::Multi(f) => f.name(),
+        }
+    }
+
+    pub fn dim(self) -> usize {
+        match self {
+            Model::Single(s) => s.dim,
+            Model::Constrained(c) => c.dim(),
+            Model::Multi(f) => f.dim(),
+        }
+    }
+
+    fn eval(self, x: &[f64]) -> Vec<f64> {
+        match self {
+            Model::Single(s) => vec![s.eval(x)],
+            Model::Constrained(c) => {
+                let (y, g) = c.eval(x);
+                std::iter::once(y).chain(g).collect()
+            }
+            Model::Multi(f) => f.eval(x),
+        }
+    }
 }
 
 /// The built-in `name` in `dim` dimensions. `dim = None` means the function's own dimension
@@ -58,9 +98,18 @@ pub fn builtin(name: &str, dim: Option<usize>) -> Result<BuiltinFactory, Builtin
             _ => Ok(BuiltinFactory::constrained(c)),
         };
     }
+    if let Some(f) = MultiFunction::from_name(name) {
+        return match dim {
+            Some(d) if d != f.dim() => Err(BuiltinError::BadDim {
+                name: name.to_owned(),
+                message: format!("{name} is {}-dimensional; dim = {d} was given", f.dim()),
+            }),
+            _ => Ok(BuiltinFactory::multi(f)),
+        };
+    }
     let function = TestFunction::from_name(name).ok_or_else(|| BuiltinError::UnknownName {
         name: name.to_owned(),
-        known: builtin_names().join(", "),
+        known: known_names(),
     })?;
     let spec = Spec::new(function.name(), dim).map_err(|message| BuiltinError::BadDim {
         name: name.to_owned(),
@@ -72,7 +121,7 @@ pub fn builtin(name: &str, dim: Option<usize>) -> Result<BuiltinFactory, Builtin
 /// Builds [`BuiltinEvaluator`]s; any number may run in parallel.
 #[derive(Clone, Debug)]
 pub struct BuiltinFactory {
-    function: Function,
+    model: Model,
     problem: Arc<Problem>,
     /// The standard deviation of the additive Gaussian noise (0: deterministic).
     noise_sd: f64,
@@ -99,96 +148,94 @@ impl BuiltinFactory {
     }
 
     pub fn new(spec: Spec) -> Self {
-        let inputs = spec
-            .input_names()
-            .into_iter()
-            .zip(spec.bounds())
-            .map(|(name, (lower, upper))| Input {
-                name,
-                lower,
-                upper,
-                ..Default::default()
-            })
-            .collect();
-        let problem = Problem {
-            inputs,
-            outputs: vec!["y".to_owned()],
-            stochastic: false,
-            run_defaults: RunDefaults::default(),
-            config: serde_json::json!({"function": spec.function.name(), "dim": spec.dim}),
-            traces: Vec::new(),
-            objectives: Vec::new(),
-            constraints: Vec::new(),
-        };
-        BuiltinFactory {
-            function: Function::Plain(spec),
-            problem: Arc::new(problem),
-            noise_sd: 0.0,
-        }
+        Self::with_model(
+            Model::Single(spec),
+            spec.input_names(),
+            spec.bounds(),
+            vec!["y".to_owned()],
+            Vec::new(),
+        )
     }
 
-    /// A constrained problem: outputs `y, g1, ...`, each `g_j ≤ 0` declared as a constraint.
+    /// A constrained problem: inputs `x0..`, outputs `y, g1, ...`, each `g_j ≤ 0` declared as
+    /// a constraint.
     pub fn constrained(f: ConstrainedFunction) -> Self {
-        let names = ["x0", "x1", "x2", "x3"];
-        let inputs = f
-            .bounds()
+        let names = (0..f.dim()).map(|k| format!("x{k}")).collect();
+        let g: Vec<String> = (1..=f.constraints()).map(|j| format!("g{j}")).collect();
+        let outputs = std::iter::once("y".to_owned())
+            .chain(g.iter().cloned())
+            .collect();
+        let constraints = g
             .into_iter()
-            .enumerate()
-            .map(|(k, (lower, upper))| {
-                Input::bounded(
-                    names.get(k).map_or(format!("x{k}"), |s| s.to_string()),
-                    lower,
-                    upper,
-                )
+            .map(|output| ConstraintSpec {
+                output,
+                lower: None,
+                upper: Some(0.0),
             })
             .collect();
-        let g: Vec<String> = (1..=f.constraints()).map(|j| format!("g{j}")).collect();
+        Self::with_model(
+            Model::Constrained(f),
+            names,
+            f.bounds(),
+            outputs,
+            constraints,
+        )
+    }
+
+    /// A problem with several objectives: inputs `x1..xd`, one named output per objective.
+    pub fn multi(f: MultiFunction) -> Self {
+        let names = (1..=f.dim()).map(|i| format!("x{i}")).collect();
+        let outputs = f.outputs().into_iter().map(str::to_owned).collect();
+        Self::with_model(Model::Multi(f), names, f.bounds(), outputs, Vec::new())
+    }
+
+    fn with_model(
+        model: Model,
+        names: Vec<String>,
+        bounds: Vec<(f64, f64)>,
+        outputs: Vec<String>,
+        constraints: Vec<ConstraintSpec>,
+    ) -> Self {
+        let inputs = names
+            .into_iter()
+            .zip(bounds)
+            .map(|(name, (lower, upper))| Input::bounded(name, lower, upper))
+            .collect();
         let problem = Problem {
             inputs,
-            outputs: std::iter::once("y".to_owned())
-                .chain(g.iter().cloned())
-                .collect(),
+            outputs,
             stochastic: false,
             run_defaults: RunDefaults::default(),
-            config: serde_json::json!({"function": f.name(), "dim": f.dim()}),
+            config: serde_json::json!({"function": model.name(), "dim": model.dim()}),
             traces: Vec::new(),
             objectives: Vec::new(),
-            constraints: g
-                .into_iter()
-                .map(|output| ConstraintSpec {
-                    output,
-                    lower: None,
-                    upper: Some(0.0),
-                })
-                .collect(),
+            constraints,
         };
         BuiltinFactory {
-            function: Function::Constrained(f),
+            model,
             problem: Arc::new(problem),
             noise_sd: 0.0,
         }
     }
 
-    /// The plain function's name and dimension (None for a constrained problem).
-    pub fn spec(&self) -> Option<Spec> {
-        match self.function {
-            Function::Plain(s) => Some(s),
-            Function::Constrained(_) => None,
-        }
+    pub fn model(&self) -> Model {
+        self.model
     }
 
-    /// The known global (feasible) minimum, for tests and reports.
-    pub fn known_minimum(&self) -> f64 {
-        match self.function {
-            Function::Plain(s) => s.function.minimum(),
-            Function::Constrained(c) => c.minimum(),
+    /// The known global (feasible) minimum of a single-objective built-in, for tests and
+    /// reports (None with several objectives).
+    pub fn known_minimum(&self) -> Option<f64> {
+        match self.model {
+            Model::Single(s) => Some(s.function.minimum()),
+            Model::Constrained(c) => Some(c.minimum()),
+            Model::Multi(_) => None,
         }
     }
 
     /// A concrete (not boxed) evaluator, e.g. for benchmarks.
     pub fn evaluator(&self) -> BuiltinEvaluator {
         BuiltinEvaluator {
-            function: self.function,
+            model: self.model,
             problem: Arc::clone(&self.problem),
             noise_sd: self.noise_sd,
         }
@@ -208,7 +255,7 @@ impl EvaluatorFactory for BuiltinFactory {
 /// One built-in evaluator instance (stateless; cloning is free).
 #[derive(Clone, Debug)]
 pub struct BuiltinEvaluator {
-    function: Function,
+    model: Model,
     problem: Arc<Problem>,
     noise_sd: f64,
 }
@@ -237,23 +284,15 @@ impl Evaluator for BuiltinEvaluator {
     }
 
     fn evaluate(&mut self, x: &[f64], seed: u64) -> Result<Vec<f64>, EvalError> {
-        let (name, dim) = match self.function {
-            Function::Plain(s) => (s.function.name(), s.dim),
-            Function::Constrained(c) => (c.name(), c.dim()),
-        };
-        if x.len() != dim {
+        if x.len() != self.model.dim() {
             return Err(EvalError::Failed(format!(
-                "built-in {name} expects {dim} inputs, got {}",
+                "built-in {} expects {} inputs, got {}",
+                self.model.name(),
+                self.model.dim(),
                 x.len()
             )));
         }
-        let mut out = match self.function {
-            Function::Plain(s) => vec![s.eval(x)],
-            Function::Constrained(c) => {
-                let (y, g) = c.eval(x);
-                std::iter::once(y).chain(g).collect()
-            }
-        };
+        let mut out = self.model.eval(x);
         if self.noise_sd > 0.0 {
             // The noisy objective in place, the noise-free value last (`y_true`).
             let y = out[0];
@@ -274,15 +313,16 @@ mod tests {
         assert_eq!(
             e.to_string(),
             "unknown built-in function `brannin`; known: branin, hartmann6, ackley, rastrigin, \
-             rosenbrock, sphere, g24, g06, gomez3"
+             rosenbrock, sphere, g24, g06, gomez3, branin_currin"
         );
         let e = builtin("branin", Some(5)).unwrap_err();
         assert!(e.to_string().contains("2-dimensional"), "{e}");
-        assert_eq!(builtin_names().len(), 9);
+        assert_eq!(builtin_names().len(), 10);
         let e = builtin("g24", Some(3)).unwrap_err();
         assert!(e.to_string().contains("2-dimensional"), "{e}");
+        let e = builtin("branin_currin", Some(3)).unwrap_err();
+        assert!(e.to_string().contains("2-dimensional"), "{e}");
     }
-
     #[test]
     fn constrained_builtins_declare_their_constraints() {
         let f = builtin("g24", None).unwrap();
@@ -328,8 +368,22 @@ mod tests {
         );
         assert_eq!(
             builtin("hartmann6", None).unwrap().known_minimum(),
-            -3.32237
+            Some(-3.32237)
         );
+    }
+
+    #[test]
+    fn branin_currin_has_two_named_outputs() {
+        let f = builtin("branin_currin", None).unwrap();
+        let p = EvaluatorFactory::problem(&f);
+        assert_eq!(p.outputs, vec!["branin", "currin"]);
+        assert_eq!(p.dim(), 2);
+        assert_eq!((p.inputs[1].lower, p.inputs[1].upper), (0.0, 1.0));
+        assert_eq!(f.known_minimum(), None);
+        // (0, 0): Branin at its box corner (−5, 0) ≈ 308.129, Currin 60/20 = 3.
+        let y = f.create().unwrap().evaluate(&[0.0, 0.0], 0).unwrap();
+        assert_eq!(y.len(), 2);
+        assert!((y[0] - 308.129_096).abs() < 1e-5 && y[1] == 3.0, "{y:?}");
     }
 
     /// With noise: y − y_true is σ times a standard normal of the seed (mean 0 and variance

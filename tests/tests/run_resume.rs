@@ -1,11 +1,14 @@
 //! `krigopt run` end to end: determinism across worker counts, kill -9 then `--resume` at
 //! several cut points, and corrupt checkpoints.
 
-use krigopt_tests::{describe, journal_results, krigopt, krigopt_bin, scratch_dir, workspace_root};
+use krigopt_tests::{
+    describe, journal_results, kill_after_results, krigopt, krigopt_bin, scratch_dir,
+    workspace_root,
+};
 use serde_json::Value;
 use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
 /// One result record: (trial, x, seed, status, y), floats as bit patterns.
 type ResultKey = (u64, Vec<u64>, u64, String, Option<u64>);
@@ -143,16 +146,6 @@ fn python_available() -> bool {
         .is_ok_and(|o| o.status.success())
 }
 
-fn result_lines(dir: &Path) -> usize {
-    std::fs::read_to_string(dir.join("journal.jsonl"))
-        .map(|t| {
-            t.lines()
-                .filter(|l| l.contains("\"kind\":\"result\""))
-                .count()
-        })
-        .unwrap_or(0)
-}
-
 #[test]
 fn kill_minus_nine_then_resume_equals_an_uninterrupted_run() {
     if !python_available() {
@@ -173,24 +166,12 @@ fn kill_minus_nine_then_resume_equals_an_uninterrupted_run() {
 
     for cut in [3usize, 9, 17, 24] {
         let dir = base.join(format!("cut{cut}"));
-        let mut child = Command::new(krigopt_bin())
-            .args(exec_args(&dir))
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("start krigopt");
-        let t0 = Instant::now();
-        while result_lines(&dir) < cut && t0.elapsed() < Duration::from_secs(60) {
-            if child.try_wait().ok().flatten().is_some() {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(2));
-        }
-        // SIGKILL: no chance to clean up.
-        let _ = child.kill();
-        let _ = child.wait();
-        let told = result_lines(&dir);
+        let told = kill_after_results(
+            Command::new(krigopt_bin()).args(exec_args(&dir)),
+            &dir.join("journal.jsonl"),
+            cut,
+            Duration::from_secs(60),
+        );
         assert!(
             told < 26,
             "cut {cut}: the run finished before it was killed"
@@ -618,4 +599,73 @@ fn resume_writes_back_results_the_journal_lost_and_names_skipped_lines() {
         "{err}"
     );
     assert_eq!(results(&dir), before, "the journal has every result again");
+}
+
+/// A worker that reports an observation only sometimes (here `a`, when x0 > 0.5): the run
+/// finishes, the journal holds no `null`, trials.csv leaves the missing cells empty and has
+/// the reported values exactly, and the run resumes and extends from its folder.
+#[test]
+fn an_observation_reported_only_sometimes_is_kept_and_resumes() {
+    if !python_available() {
+        eprintln!("SKIPPED: python3 is needed for the exec worker");
+        return;
+    }
+    let dir = scratch_dir("sometimes-output");
+    let worker = dir.join("w.py");
+    std::fs::write(
+        &worker,
+        r#"import json, sys
+for line in sys.stdin:
+    req = json.loads(line)
+    r = {}
+    if req["method"] == "evaluate":
+        x = req["params"]["x"]
+        out = {"a": 10 * x[0]} if x[0] > 0.5 else {}
+        r = {"status": "ok", "y": (x[0] - 0.3) ** 2 + x[1] ** 2, "outputs": out}
+    print(json.dumps({"jsonrpc": "2.0", "id": req["id"], "result": r}), flush=True)
+"#,
+    )
+    .unwrap();
+    let config = dir.join("p.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[run]\nexec = \"python3 {}\"\n[problem]\noutputs = [\"y\", \"a\"]\n\
+             [[problem.inputs]]\nname = \"x0\"\nlower = 0.0\nupper = 1.0\n\
+             [[problem.inputs]]\nname = \"x1\"\nlower = 0.0\nupper = 1.0\n",
+            worker.display()
+        ),
+    )
+    .unwrap();
+    let out = dir.join("run");
+    let (cfg, o) = (config.to_str().unwrap(), out.to_str().unwrap());
+    let first = krigopt(&[
+        "run", "--config", cfg, "--budget", "12", "--out", o, "--quiet",
+    ]);
+    assert!(first.status.success(), "{}", describe(&first));
+    let journal = std::fs::read_to_string(out.join("journal.jsonl")).unwrap();
+    assert!(!journal.contains("\"a\":null"), "{journal}");
+    let more = krigopt(&["run", "--resume", o, "--budget", "16", "--quiet"]);
+    assert!(more.status.success(), "{}", describe(&more));
+    let csv = std::fs::read_to_string(out.join("trials.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let (ix, ia) = (
+        header.iter().position(|h| *h == "x0").unwrap(),
+        header.iter().position(|h| *h == "a").unwrap(),
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 16);
+    let (mut with, mut without) = (0, 0);
+    for r in &rows {
+        let x0: f64 = r[ix].parse().unwrap();
+        if x0 > 0.5 {
+            assert_eq!(r[ia].parse::<f64>().unwrap(), 10.0 * x0, "{r:?}");
+            with += 1;
+        } else {
+            assert_eq!(r[ia], "", "{r:?}");
+            without += 1;
+        }
+    }
+    assert!(with > 0 && without > 0, "{with} with, {without} without");
 }

@@ -259,6 +259,7 @@ mod tests {
             seed: 3,
             direction: Default::default(),
             roles: Default::default(),
+            reference: None,
         };
         let mut opt = Optimizer::new(space, config).unwrap();
         let asked = opt.ask(40);

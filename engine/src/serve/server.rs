@@ -350,14 +350,20 @@ impl Server {
         let p: InitializeParams = parse_params(&req.params)?;
         let version = negotiate_version(p.protocol.as_ref())?;
         let cfg = self.optimizer.config();
-        let inputs: Vec<Value> = self
+        // Each input as the problem model declares it (an exec worker's `initialize` keys):
+        // the box, and `type`, `scale`, `levels`, `fixed` where they are not the default, so
+        // the client knows which values are valid and which are held.
+        let inputs: Vec<krigopt_evaluators::Input> = self
             .optimizer
             .space()
             .dims()
             .iter()
-            .map(|d| json!({"name": d.name, "lower": d.lower, "upper": d.upper}))
+            .map(crate::settings::problem::as_input)
             .collect();
-        let mut problem = json!({ "inputs": inputs });
+        let mut problem = json!({
+            "inputs": inputs,
+            "direction": cfg.direction.name(),
+        });
         let roles = &cfg.roles;
         let names = match &self.factory {
             Some(f) => f.problem().outputs.clone(),
@@ -675,13 +681,22 @@ impl Server {
         })
     }
 
+    /// `best`'s answer. With several objectives it carries the front (`pareto`) and its
+    /// `hypervolume`; `trial`, `x`, `y` are the front's member best in the first objective.
     fn best_value(&self) -> Value {
         match self.best_point() {
-            Some(b) => json!({
-                "trial": b.trial, "x": b.x, "y": b.y,
-                "evaluations": self.optimizer.evaluations(),
-                "best_predicted": self.best_predicted(),
-            }),
+            Some(b) => {
+                let mut v = json!({
+                    "trial": b.trial, "x": b.x, "y": b.y,
+                    "evaluations": self.optimizer.evaluations(),
+                    "best_predicted": self.best_predicted(),
+                });
+                if self.optimizer.multi_objective().is_some() {
+                    v["pareto"] = json!(crate::run::front(&self.optimizer));
+                    v["hypervolume"] = json!(crate::run::front_hypervolume(&self.optimizer));
+                }
+                v
+            }
             None => Value::Null,
         }
     }
@@ -838,6 +853,8 @@ impl Server {
                 .unwrap_or_default(),
             warnings: summary_warnings(&self.optimizer, self.best_point().as_ref()),
             feasible_trials: feasible_trials(&self.optimizer),
+            pareto: crate::run::front(&self.optimizer),
+            hypervolume: crate::run::front_hypervolume(&self.optimizer),
         }
     }
 

@@ -143,8 +143,11 @@ impl Default for CandidateSettings {
     /// - **The local phase** ([`LocalSettings`], issue 19): COCO/BBOB egobox subset 0.234 →
     ///   0.259 (f1 sphere 0.61 → 0.96); `bench strategies --seeds 100` ackley5 0.0171 →
     ///   0.0137, rastrigin5 5.97 → 5.97, rosenbrock5 2.83 → 2.97, hartmann6 in the global basin
-    ///   71 → 65 of 100 (the restart deferral keeps some local-basin runs refining). The
-    ///   variants tried are in `LocalSettings::default`'s comment.
+    ///   71 → 65 of 100 (the restart deferral keeps some local-basin runs refining). Its
+    ///   local model with a quadratic trend at d ≤ 3 ([`super::local::LocalTrend`]): BBOB
+    ///   0.259 → 0.270, its smooth group 0.372 → 0.391; branin unchanged, the other four
+    ///   (d ≥ 5) take the same path as before. The variants tried are in
+    ///   `LocalSettings::default`'s comment.
     fn default() -> Self {
         CandidateSettings {
             perturbed_per_dim: 100,
@@ -363,6 +366,26 @@ impl Candidate {
             (Some(_), None) => true,
             (None, _) => false,
         };
+        self.step_schedule(success);
+        if local_improved {
+            // The basin is still being refined: its cycle goes on.
+            self.shrinks_without_success = 0;
+        }
+    }
+
+    /// Records a result of a run with several objectives, where "better" is not one number:
+    /// a point of this strategy that joined the Pareto front is a success, any other result a
+    /// failure (Knowles 2006's ParEGO has no step schedule; this keeps the candidate
+    /// strategy's own). Trials of earlier cycles and points it did not propose are ignored.
+    pub fn observe_front(&mut self, trial: u64, joined: bool) {
+        if trial < self.cycle_start || self.proposed.binary_search(&trial).is_err() {
+            return;
+        }
+        self.step_schedule(joined);
+    }
+
+    /// The step-size schedule: successes double the step, failures halve it.
+    fn step_schedule(&mut self, success: bool) {
         if success {
             self.successes += 1;
             self.failures = 0;
@@ -379,10 +402,6 @@ impl Candidate {
                 self.failures = 0;
                 self.shrinks_without_success += 1;
             }
-        }
-        if local_improved {
-            // The basin is still being refined: its cycle goes on.
-            self.shrinks_without_success = 0;
         }
     }
 
