@@ -199,6 +199,8 @@ fn bad_output_roles_are_refused_by_name() {
         for e in expected {
             assert!(err.contains(e), "{text}: {err}");
         }
+        let file = format!("{}: [problem]", config.display());
+        assert!(err.contains(&file), "{text}: {file:?} not in {err}");
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

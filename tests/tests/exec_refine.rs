@@ -209,6 +209,8 @@ fn widening_an_unknown_name_and_fractional_integer_bounds_are_refused_by_name() 
         for n in needles {
             assert!(err.contains(n), "{tag}: {n:?} not in:\n{err}");
         }
+        let file = format!("{}: [[problem.inputs]]", cfg.display());
+        assert!(err.contains(&file), "{tag}: {file:?} not in:\n{err}");
         assert!(seen(&log).is_empty(), "{tag}: evaluated before refusing");
     }
     let _ = std::fs::remove_dir_all(&dir);

@@ -13,7 +13,7 @@ use super::warm_start::warm_start;
 use crate::checkpoint;
 use crate::optimizer::{Optimizer, OptimizerConfig};
 use crate::settings::evaluator::{
-    build_factory, space_of, EvaluatorChoice, EvaluatorOverrides, Hosting,
+    build_factory, problem_at, space_of, EvaluatorChoice, EvaluatorOverrides, Hosting,
 };
 use crate::settings::file::FileConfig;
 use crate::settings::outputs::roles_of;
@@ -92,6 +92,11 @@ fn prepare_in(
     created: &mut Option<PathBuf>,
 ) -> Result<PreparedRun, SetupError> {
     let resuming = request.resume.is_some();
+    // Where the problem table came from, for messages about it (`run/config.toml: [problem]`).
+    let config_path = match &request.resume {
+        Some(dir) => Some(dir.join(CONFIG_FILE)),
+        None => request.evaluator.config.clone(),
+    };
     let (file, out) = match &request.resume {
         Some(dir) => {
             let cfg = dir.join(CONFIG_FILE);
@@ -173,8 +178,9 @@ fn prepare_in(
         },
     )?;
     let problem = factory.problem().clone();
-    let space = space_of(&problem, file.problem.as_ref())?;
-    let roles = roles_of(&problem, file.problem.as_ref(), "[problem]")?;
+    let source = config_path.as_deref();
+    let space = space_of(&problem, file.problem.as_ref(), source)?;
+    let roles = roles_of(&problem, file.problem.as_ref(), &problem_at(source))?;
     let reference = file.problem.as_ref().and_then(|p| p.reference.as_ref());
     // A resumed run may be given a larger budget (it is extended); every other setting comes
     // from its folder.

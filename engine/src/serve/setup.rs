@@ -8,7 +8,9 @@ use super::server::ServerOptions;
 use crate::checkpoint;
 use crate::optimizer::Optimizer;
 use crate::run::RunState;
-use crate::settings::evaluator::{apply_sets, build_factory, space_of, EvaluatorChoice, Hosting};
+use crate::settings::evaluator::{
+    apply_sets, build_factory, problem_at, space_of, EvaluatorChoice, Hosting,
+};
 use crate::settings::file::{FileConfig, ProblemTable};
 use crate::settings::outputs::{roles_of, roles_of_table};
 use crate::settings::search::SearchOverrides;
@@ -142,8 +144,13 @@ pub fn prepare(args: &SessionRequest) -> Result<PreparedSession, SettingsError> 
             },
         )?;
         defaults = f.problem().run_defaults.clone();
-        let space = space_of(f.problem(), file.problem.as_ref())?;
-        roles = Some(roles_of(f.problem(), file.problem.as_ref(), "[problem]")?);
+        let source = args.config.as_deref();
+        let space = space_of(f.problem(), file.problem.as_ref(), source)?;
+        roles = Some(roles_of(
+            f.problem(),
+            file.problem.as_ref(),
+            &problem_at(source),
+        )?);
         factory = Some(f);
         Some(space)
     } else {

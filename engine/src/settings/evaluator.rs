@@ -357,10 +357,28 @@ fn shell_quote(s: &str) -> String {
 }
 
 /// The optimizer's space for a problem: the evaluator's inputs refined by the user's
-/// `[[problem.inputs]]` entries (narrower bounds, types, scales, fixed values).
-pub fn space_of(problem: &Problem, user: Option<&ProblemTable>) -> Result<Space, SettingsError> {
+/// `[[problem.inputs]]` entries (narrower bounds, types, scales, fixed values). `source` is the
+/// configuration file the entries come from, named in messages.
+pub fn space_of(
+    problem: &Problem,
+    user: Option<&ProblemTable>,
+    source: Option<&Path>,
+) -> Result<Space, SettingsError> {
     let entries = user.map(|p| p.inputs.as_slice()).unwrap_or_default();
-    super::problem::space(&problem.inputs, entries, "[[problem.inputs]]")
+    let at = match source {
+        Some(p) => format!("{}: [[problem.inputs]]", p.display()),
+        None => "[[problem.inputs]]".to_string(),
+    };
+    super::problem::space(&problem.inputs, entries, &at)
+}
+
+/// How messages name the `[problem]` table of the configuration file `source`
+/// (`run.toml: [problem]`), or `[problem]` alone when there is no file.
+pub fn problem_at(source: Option<&Path>) -> String {
+    match source {
+        Some(p) => format!("{}: [problem]", p.display()),
+        None => "[problem]".to_string(),
+    }
 }
 
 #[cfg(test)]
