@@ -33,7 +33,12 @@ pub const MAGIC: [u8; 8] = *b"KRIGOPTC";
 /// 7: several objectives: the optimizer keeps its Pareto archive, the configuration the
 /// hypervolume's reference point; the candidate strategy's local phase has its own trend
 /// (`LocalSettings::trend`).
-pub const FORMAT_VERSION: u32 = 7;
+/// 8: the strategy `ei-candidate` (EI and candidate steps in turn, with its turn counter),
+/// appended as the last variant of the strategy's state and configuration, so a version-7
+/// payload decodes unchanged: version 7 is still read ([`OLDEST_READABLE`]).
+pub const FORMAT_VERSION: u32 = 8;
+/// The oldest format version whose payload decodes as the current one.
+pub const OLDEST_READABLE: u32 = 7;
 const HEADER: usize = 8 + 4 + 8 + 8;
 /// Refuse absurd payload sizes before allocating (a corrupt length field).
 const MAX_PAYLOAD: u64 = 1 << 32;
@@ -47,10 +52,11 @@ pub enum CheckpointError {
     },
     #[error("{}: not a krigopt checkpoint (bad magic bytes)", path.display())]
     BadMagic { path: PathBuf },
-    #[error("{}: checkpoint format version {found}, this krigopt reads version {expected}", path.display())]
+    #[error("{}: checkpoint format version {found}, this krigopt reads versions {oldest} to {expected}", path.display())]
     Version {
         path: PathBuf,
         found: u32,
+        oldest: u32,
         expected: u32,
     },
     #[error("{}: truncated checkpoint: {found} bytes, expected {expected}", path.display())]
@@ -113,10 +119,11 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8], path: &Path) -> Result<T, Check
         u64::from_le_bytes(b)
     };
     let version = word(8..12) as u32;
-    if version != FORMAT_VERSION {
+    if !(OLDEST_READABLE..=FORMAT_VERSION).contains(&version) {
         return Err(CheckpointError::Version {
             path: p(),
             found: version,
+            oldest: OLDEST_READABLE,
             expected: FORMAT_VERSION,
         });
     }
@@ -247,8 +254,20 @@ mod tests {
         v[8] = 9;
         let e = decode::<S>(&v, p).unwrap_err().to_string();
         assert!(
-            e.contains("version 9") && e.contains(&format!("version {FORMAT_VERSION}")),
+            e.contains("version 9")
+                && e.contains(&format!("versions {OLDEST_READABLE} to {FORMAT_VERSION}")),
             "{e}"
+        );
+        v[8] = (OLDEST_READABLE - 1) as u8;
+        let e = decode::<S>(&v, p).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("version {}", OLDEST_READABLE - 1)),
+            "{e}"
+        );
+        v[8] = OLDEST_READABLE as u8;
+        assert!(
+            decode::<S>(&v, p).is_ok(),
+            "the oldest readable version decodes"
         );
         let e = decode::<S>(b"hello world", p).unwrap_err().to_string();
         assert!(e.contains("bad magic"), "{e}");

@@ -33,6 +33,12 @@ pub enum StrategyConfig {
     Ei(EiSettings),
     Ga(GaSettings),
     Random,
+    /// Expected improvement and candidate steps in turn ([`StrategyState::EiCandidate`]), the
+    /// default with several objectives (docs/design.md, "Several objectives").
+    EiCandidate {
+        ei: EiSettings,
+        candidate: CandidateSettings,
+    },
 }
 
 impl StrategyConfig {
@@ -42,6 +48,7 @@ impl StrategyConfig {
             StrategyConfig::Ei(_) => "ei",
             StrategyConfig::Ga(_) => "ga",
             StrategyConfig::Random => "random",
+            StrategyConfig::EiCandidate { .. } => "ei-candidate",
         }
     }
 }
@@ -165,6 +172,18 @@ enum StrategyState {
     Ei(ExpectedImprovement),
     Ga(Box<Ga>),
     Random(RandomSearch),
+    /// EI and the candidate steps in turn, EI first; `steps` counts the proposals made so far,
+    /// so the turn is part of the checkpointed state. EI (ParEGO proper) covers the front, the
+    /// extremes included, where the candidate steps alone lost its ends on BraninCurrin; the
+    /// candidate steps' multi-scale perturbations of the scalarisation's incumbent follow a
+    /// long valley to the optimum, where EI, whose candidates are one Gaussian cloud of σ = 0.1
+    /// around the incumbent, crept (the microgrid's FOPID: docs/microgrid.md, "The ISE–ISDCO
+    /// front"). Appended last, so checkpoints of format 7 decode unchanged.
+    EiCandidate {
+        ei: ExpectedImprovement,
+        candidate: Box<Candidate>,
+        steps: u64,
+    },
 }
 
 /// Where a trial came from.
@@ -383,6 +402,18 @@ impl Optimizer {
             StrategyConfig::Ei(s) => StrategyState::Ei(ExpectedImprovement::new(s.clone(), dim)),
             StrategyConfig::Ga(s) => StrategyState::Ga(Box::new(Ga::new(s.clone(), dim))),
             StrategyConfig::Random => StrategyState::Random(RandomSearch),
+            StrategyConfig::EiCandidate { ei, candidate } => {
+                let mut c = candidate.clone();
+                if multi.is_some() {
+                    // As for the candidate strategy: no trust region on a moving target.
+                    c.local = None;
+                }
+                StrategyState::EiCandidate {
+                    ei: ExpectedImprovement::new(ei.clone(), dim),
+                    candidate: Box::new(Candidate::new(c, dim, initial)),
+                    steps: 0,
+                }
+            }
         };
         Ok(Optimizer {
             config,
@@ -924,6 +955,19 @@ impl Optimizer {
         let proposals = match &mut self.strategy {
             StrategyState::Candidate(c) => c.propose(&ctx, n, rng),
             StrategyState::Ei(e) => e.propose(&ctx, n, rng),
+            StrategyState::EiCandidate {
+                ei,
+                candidate,
+                steps,
+            } => {
+                let turn = *steps;
+                *steps += 1;
+                if turn % 2 == 0 {
+                    ei.propose(&ctx, n, rng)
+                } else {
+                    candidate.propose(&ctx, n, rng)
+                }
+            }
             StrategyState::Ga(g) => g
                 .propose(&ctx, n, rng)
                 .into_iter()
@@ -1028,8 +1072,12 @@ impl Optimizer {
             let joined = y.is_some()
                 && self.config.roles.violation(&t.outputs) <= 0.0
                 && m.observe(trial, &t.outputs, sign);
-            if let StrategyState::Candidate(c) = &mut self.strategy {
-                c.observe_front(trial, joined);
+            match &mut self.strategy {
+                StrategyState::Candidate(c) => c.observe_front(trial, joined),
+                StrategyState::EiCandidate { candidate, .. } => {
+                    candidate.observe_front(trial, joined)
+                }
+                _ => {}
             }
             return Ok(());
         }
@@ -1037,6 +1085,9 @@ impl Optimizer {
         match &mut self.strategy {
             // The step schedule counts an infeasible result as no success.
             StrategyState::Candidate(c) => c.observe(trial, y.filter(|_| violation == 0.0)),
+            StrategyState::EiCandidate { candidate, .. } => {
+                candidate.observe(trial, y.filter(|_| violation == 0.0))
+            }
             StrategyState::Ga(g) => g.observe_constrained(trial, y, violation),
             StrategyState::Ei(_) | StrategyState::Random(_) => {}
         }

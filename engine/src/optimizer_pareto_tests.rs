@@ -37,6 +37,13 @@ fn candidate() -> StrategyConfig {
     StrategyConfig::Candidate(CandidateSettings::default())
 }
 
+fn ei_candidate() -> StrategyConfig {
+    StrategyConfig::EiCandidate {
+        ei: Default::default(),
+        candidate: CandidateSettings::default(),
+    }
+}
+
 /// Asks and tells one trial at a time until `stop` trials are told.
 fn drive(opt: &mut Optimizer, stop: usize) {
     while opt.evaluations() < stop {
@@ -82,7 +89,11 @@ fn the_archive_is_the_front_of_the_told_trials() {
 
 #[test]
 fn a_checkpoint_resumes_the_multi_objective_run_bit_for_bit() {
-    for strategy in [candidate(), StrategyConfig::Ei(Default::default())] {
+    for strategy in [
+        candidate(),
+        StrategyConfig::Ei(Default::default()),
+        ei_candidate(),
+    ] {
         let mut full = optimizer(strategy.clone(), 24);
         drive(&mut full, 24);
         let mut first = optimizer(strategy.clone(), 24);
@@ -100,6 +111,53 @@ fn a_checkpoint_resumes_the_multi_objective_run_bit_for_bit() {
         assert_eq!(key(&resumed), key(&full), "{}", strategy.name());
         assert_eq!(resumed.pareto(), full.pareto());
     }
+}
+
+/// `ei-candidate` hands its steps to EI and the candidate strategy in turn, EI first: the
+/// journal's diagnostics of the adaptive trials alternate between EI's (an `acquisition`
+/// value) and the candidate strategy's (a `sigma_scale`), each with the step's ParEGO weights.
+/// The candidate part's local phase is off with several objectives, as for `candidate`.
+#[test]
+fn ei_candidate_alternates_its_two_strategies_ei_first() {
+    let mut opt = optimizer(ei_candidate(), 20);
+    drive(&mut opt, 20);
+    let adaptive: Vec<serde_json::Value> = opt
+        .trials()
+        .iter()
+        .filter(|t| t.origin == Origin::Strategy)
+        .map(|t| serde_json::from_str(&t.diagnostics).unwrap())
+        .collect();
+    assert_eq!(adaptive.len(), 14);
+    for (i, d) in adaptive.iter().enumerate() {
+        let ei = d.get("acquisition").is_some();
+        let cand = d.get("sigma_scale").is_some();
+        assert_eq!((ei, cand), (i % 2 == 0, i % 2 == 1), "step {i}: {d}");
+        assert!(d.get("local_radius").is_none(), "step {i}: {d}");
+        assert!(d.get("parego_weights").is_some(), "step {i}: {d}");
+    }
+}
+
+/// A version-7 checkpoint (written before `ei-candidate` existed) still decodes, and the run
+/// resumed from it continues as the uninterrupted run.
+#[test]
+fn a_format_7_checkpoint_still_resumes() {
+    let ei = StrategyConfig::Ei(Default::default());
+    let mut full = optimizer(ei.clone(), 20);
+    drive(&mut full, 20);
+    let mut first = optimizer(ei, 20);
+    drive(&mut first, 10);
+    let mut bytes = crate::checkpoint::encode(&first).unwrap();
+    // The header's version field (bytes 8..12); the checksum covers the payload only.
+    bytes[8..12].copy_from_slice(&7u32.to_le_bytes());
+    let mut resumed: Optimizer = crate::checkpoint::decode(&bytes, Path::new("c.bin")).unwrap();
+    drive(&mut resumed, 20);
+    let xs = |o: &Optimizer| -> Vec<Vec<u64>> {
+        o.trials()
+            .iter()
+            .map(|t| t.x.iter().map(|v| v.to_bits()).collect())
+            .collect()
+    };
+    assert_eq!(xs(&resumed), xs(&full));
 }
 
 #[test]

@@ -726,6 +726,7 @@ impl Server {
         let surrogate = match &self.optimizer.config().strategy {
             StrategyConfig::Candidate(s) => &s.surrogate,
             StrategyConfig::Ei(s) => &s.surrogate,
+            StrategyConfig::EiCandidate { ei, .. } => &ei.surrogate,
             StrategyConfig::Ga(_) | StrategyConfig::Random => return Value::Null,
         };
         let diagnostics = self

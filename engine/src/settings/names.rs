@@ -57,6 +57,9 @@ pub enum StrategyKind {
     Ga,
     /// Uniform random search.
     Random,
+    /// Expected improvement and candidate steps in turn (the default with several
+    /// objectives).
+    EiCandidate,
 }
 
 impl Named for StrategyKind {
@@ -66,6 +69,7 @@ impl Named for StrategyKind {
         StrategyKind::Lcb,
         StrategyKind::Ga,
         StrategyKind::Random,
+        StrategyKind::EiCandidate,
     ];
     const WHAT: &'static str = "strategy";
     fn canonical(self) -> &'static str {
@@ -75,6 +79,7 @@ impl Named for StrategyKind {
             StrategyKind::Lcb => "lcb",
             StrategyKind::Ga => "ga",
             StrategyKind::Random => "random",
+            StrategyKind::EiCandidate => "ei-candidate",
         }
     }
 }

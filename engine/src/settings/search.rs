@@ -87,25 +87,30 @@ impl SearchOverrides {
     }
 
     /// The strategy for the problem's output roles when neither a strategy nor a preset is
-    /// named: expected improvement (times the probability of feasibility with constraints; on
-    /// ParEGO's scalarisation with several objectives, which is ParEGO proper) for a
-    /// constrained or multi-objective problem, the candidate method otherwise. Measured
+    /// named: expected improvement times the probability of feasibility for a constrained
+    /// problem with one objective, EI and candidate steps in turn (`ei-candidate`, on ParEGO's
+    /// scalarisation) with several objectives, the candidate method otherwise. Measured
     /// (docs/benchmarks.md, "Constraints" and "Several objectives"):
     ///
     /// - EI × PoF reached a better median than the candidate method on G24, G06 and Gomez #3
     ///   (gap to f* 0.011 against 0.18, 241 against 841, 0.10 against 0.94);
-    /// - on BraninCurrin (20 seeds at budgets 30, 50 and 100) EI with the 2(d + 1) design lost
-    ///   no front (hypervolume 0) at 50 and 100 evaluations and had the best median at 30: the
-    ///   candidate steps, drawn around one scalarisation's incumbent, missed the front's
-    ///   Currin end on 2, 5 and 3 seeds, and Knowles's 11d − 1 design, which removed that at
-    ///   50 and 100, cost median hypervolume at 30 and 50 (41.2 and 48.8 against EI's 43.3 and
-    ///   51.2). On the microgrid's ISE–ISDCO front the candidate
-    ///   steps refined the low-ISE end further (3 seeds; `--strategy candidate` keeps them).
+    /// - on BraninCurrin (20 seeds) EI alone lost no front at 100 evaluations where the
+    ///   candidate steps alone, drawn around one scalarisation's incumbent, missed the front's
+    ///   Currin end on 2, 5 and 3 seeds (budgets 30, 50, 100); on the microgrid's FOPID front
+    ///   EI crept along the valley to the low-ISE end (least-J front member 1.34 times the
+    ///   single-objective optimum, geometric mean over seeds 1–6) where the candidate steps
+    ///   reached it (0.97). In turn they had the best BraninCurrin medians at 30, 50 and 100
+    ///   evaluations (46.3, 51.8, 55.87 against EI's 43.3, 51.2, 55.51) and 1.07 on FOPID.
     pub fn for_roles(self, roles: &OutputRoles) -> Self {
-        let structured = roles.constrained() || roles.objectives.len() > 1;
+        let several = roles.objectives.len() > 1;
+        let structured = roles.constrained() || several;
         match (structured, self.strategy, self.preset) {
             (true, None, None) => SearchOverrides {
-                strategy: Some(StrategyKind::Ei),
+                strategy: Some(if several {
+                    StrategyKind::EiCandidate
+                } else {
+                    StrategyKind::Ei
+                }),
                 ..self
             },
             _ => self,
@@ -268,6 +273,16 @@ impl SearchSettings {
             }),
             StrategyKind::Ga => StrategyConfig::Ga(GaSettings::default()),
             StrategyKind::Random => StrategyConfig::Random,
+            StrategyKind::EiCandidate => StrategyConfig::EiCandidate {
+                ei: EiSettings {
+                    surrogate: surrogate.clone(),
+                    ..EiSettings::default()
+                },
+                candidate: CandidateSettings {
+                    surrogate,
+                    ..candidate
+                },
+            },
         };
         if self.budget == 0 {
             return Err(usage("--budget must be at least 1".into()));
@@ -322,7 +337,7 @@ mod tests {
         assert_eq!(fitted_initial(50, 6, 5), 6);
     }
 
-    /// Constraints or several objectives make EI the default; a named strategy or preset is
+    /// Constraints make EI the default, several objectives `ei-candidate`; a named strategy or preset is
     /// kept, and a plain problem keeps the candidate method. The design is not changed.
     #[test]
     fn the_default_strategy_follows_the_output_roles() {
@@ -343,10 +358,10 @@ mod tests {
             let s = o.for_roles(r).resolve(2, &no).unwrap();
             (s.strategy, s.initial)
         };
-        use StrategyKind::{Candidate, Ei};
+        use StrategyKind::{Candidate, Ei, EiCandidate};
         assert_eq!(pick(none(), &constrained), (Ei, 6));
-        assert_eq!(pick(none(), &two), (Ei, 6));
-        assert_eq!(pick(none(), &two_c), (Ei, 6));
+        assert_eq!(pick(none(), &two), (EiCandidate, 6));
+        assert_eq!(pick(none(), &two_c), (EiCandidate, 6));
         assert_eq!(pick(none(), &plain), (Candidate, 6));
         let named = SearchOverrides {
             strategy: Some(Candidate),
