@@ -88,7 +88,7 @@ fn every_design_and_strategy_asks_only_valid_points_also_across_resume() {
     std::fs::write(&cfg, PROBLEM).unwrap();
     let mut cases: Vec<Vec<&str>> = Vec::new();
     for design in ["slhd", "lhs"] {
-        for strategy in ["candidate", "ei", "lcb", "random"] {
+        for strategy in ["candidate", "ei", "lcb", "random", "ei-candidate"] {
             cases.push(vec!["--design", design, "--strategy", strategy]);
         }
     }
