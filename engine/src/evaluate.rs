@@ -1,8 +1,11 @@
 //! Evaluating one point as a run would (`krigopt eval`): `repeats` replicates with the seeds
 //! `replicate_seed(seed, trial, r)`, the mean told, the first failure failing the point, and
-//! one JSON document describing it all (docs/cli.md, "eval").
+//! one JSON document describing it all (docs/cli.md, "eval"). `y` is the objective the output
+//! roles name (the configuration's `objectives`, else the evaluator's declaration, else the
+//! first output), as a run's `y`; with several objectives, `objectives` holds each of them.
 
 use crate::optimizer::replicate_seed;
+use krigopt_evaluators::roles::OutputRoles;
 use krigopt_evaluators::{EvalContext, EvalError, EvaluatorFactory, Problem};
 use serde_json::{json, Map, Value};
 use std::collections::BTreeMap;
@@ -15,7 +18,8 @@ pub struct EvalPointError(pub String);
 
 /// What [`evaluate_point`] found.
 pub struct PointResult {
-    /// `{"x", "seed", "trial", "status", "message", "y", "outputs", "replicates"}`.
+    /// `{"x", "seed", "trial", "status", "message", "y", "outputs", "replicates"}`, plus
+    /// `objectives` with several objectives.
     pub document: Value,
     /// Why the point failed (the first failed replicate), if it did.
     pub failure: Option<String>,
@@ -30,6 +34,28 @@ fn num(v: f64) -> Value {
     }
 }
 
+/// Every objective by name: the first is `y`, the others are among the outputs.
+fn objectives_of(
+    roles: &OutputRoles,
+    y: f64,
+    outputs: &BTreeMap<String, f64>,
+) -> Map<String, Value> {
+    roles
+        .objectives
+        .iter()
+        .enumerate()
+        .map(|(i, &k)| {
+            let name = roles.name(k);
+            let v = if i == 0 {
+                y
+            } else {
+                outputs.get(&name).copied().unwrap_or(f64::NAN)
+            };
+            (name, num(v))
+        })
+        .collect()
+}
+
 /// One replicate's record and, when it succeeded, its objective and observations.
 struct Replicate {
     record: Value,
@@ -41,22 +67,27 @@ fn replicate_record(
     r: u64,
     seed: u64,
     outcome: Result<Vec<f64>, EvalError>,
+    roles: &OutputRoles,
     names: &[String],
     wall: f64,
 ) -> Replicate {
+    let objective = roles.objective();
     let (value, message) = match outcome {
-        Ok(v) => match v.first() {
-            Some(y) if y.is_finite() => {
+        Ok(v) if v.is_empty() => (None, Some("the evaluator returned no values".to_owned())),
+        // A missing or non-finite objective fails the replicate with the output's name, as
+        // it fails a run's trial.
+        Ok(v) => match roles.missing(&v) {
+            Some(m) => (None, Some(m)),
+            None => {
                 let outputs: BTreeMap<String, f64> = names
                     .iter()
-                    .skip(1)
-                    .zip(v.iter().skip(1))
-                    .map(|(n, x)| (n.clone(), *x))
+                    .zip(&v)
+                    .enumerate()
+                    .filter(|(k, _)| *k != objective)
+                    .map(|(_, (n, x))| (n.clone(), *x))
                     .collect();
-                (Some((*y, outputs)), None)
+                (Some((v[objective], outputs)), None)
             }
-            Some(y) => (None, Some(format!("non-finite objective ({y})"))),
-            None => (None, Some("the evaluator returned no values".to_owned())),
         },
         Err(e) => (None, Some(e.to_string())),
     };
@@ -64,7 +95,7 @@ fn replicate_record(
         .as_ref()
         .map(|(_, o)| o.iter().map(|(k, v)| (k.clone(), num(*v))).collect())
         .unwrap_or_default();
-    let record = json!({
+    let mut record = json!({
         "replicate": r,
         "seed": seed,
         "status": if value.is_some() { "ok" } else { "failed" },
@@ -73,6 +104,12 @@ fn replicate_record(
         "message": message,
         "wall_time": wall,
     });
+    if roles.objectives.len() > 1 {
+        record["objectives"] = match &value {
+            Some((y, o)) => Value::Object(objectives_of(roles, *y, o)),
+            None => Value::Object(Map::new()),
+        };
+    }
     Replicate {
         record,
         value,
@@ -81,10 +118,12 @@ fn replicate_record(
 }
 
 /// Evaluates `x` (checked against the problem by the caller) `repeats` ≥ 1 times with the seeds
-/// trial `trial` of a run with seed `seed` would use.
+/// trial `trial` of a run with seed `seed` would use; `roles` (resolved against `problem`'s
+/// outputs) say which output is `y`.
 pub fn evaluate_point(
     factory: &dyn EvaluatorFactory,
     problem: &Problem,
+    roles: &OutputRoles,
     x: &[f64],
     seed: u64,
     trial: u64,
@@ -107,7 +146,14 @@ pub fn evaluate_point(
         // As in a run: an unusable instance is replaced for the next replicate; this one
         // stays failed.
         let fatal = matches!(outcome, Err(EvalError::Fatal(_)));
-        replicates.push(replicate_record(r, rseed, outcome, &problem.outputs, wall));
+        replicates.push(replicate_record(
+            r,
+            rseed,
+            outcome,
+            roles,
+            &problem.outputs,
+            wall,
+        ));
         if fatal && r + 1 < repeats as u64 {
             instance = factory.create().map_err(|e| {
                 EvalPointError(format!(
@@ -128,7 +174,7 @@ pub fn evaluate_point(
             }
         })
     });
-    let (y, outputs) = if failure.is_none() {
+    let (y, outputs, objectives) = if failure.is_none() {
         let n = replicates.len() as f64;
         let y = replicates
             .iter()
@@ -141,12 +187,14 @@ pub fn evaluate_point(
                 *sums.entry(k.clone()).or_insert(0.0) += v;
             }
         }
-        let outputs: Map<String, Value> = sums.into_iter().map(|(k, v)| (k, num(v / n))).collect();
-        (num(y), outputs)
+        let means: BTreeMap<String, f64> = sums.into_iter().map(|(k, v)| (k, v / n)).collect();
+        let objectives = objectives_of(roles, y, &means);
+        let outputs: Map<String, Value> = means.into_iter().map(|(k, v)| (k, num(v))).collect();
+        (num(y), outputs, objectives)
     } else {
-        (Value::Null, Map::new())
+        (Value::Null, Map::new(), Map::new())
     };
-    let doc = json!({
+    let mut doc = json!({
         "x": x,
         "seed": seed,
         "trial": trial,
@@ -156,6 +204,9 @@ pub fn evaluate_point(
         "outputs": outputs,
         "replicates": replicates.into_iter().map(|r| r.record).collect::<Vec<_>>(),
     });
+    if roles.objectives.len() > 1 {
+        doc["objectives"] = Value::Object(objectives);
+    }
     Ok(PointResult {
         document: doc,
         failure,

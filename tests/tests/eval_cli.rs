@@ -2,7 +2,9 @@
 //! their seeds, failures (exit 1 with the JSON still printed) and bad `--x` (exit 2 naming the
 //! flag and what was expected). Every child runs under a deadline.
 
-use krigopt_tests::{describe, krigopt_timed, plugin_cdylib, stderr_text, stdout_json};
+use krigopt_tests::{
+    describe, krigopt_timed, path_str, plugin_cdylib, scratch_dir, stderr_text, stdout_json,
+};
 use serde_json::Value;
 use std::process::Output;
 
@@ -245,5 +247,59 @@ fn repeats_default_comes_from_the_config_file() {
         stderr_text(&out).contains("--repeats"),
         "{}",
         describe(&out)
+    );
+}
+
+/// BraninCurrin at (0.5, 0.25), computed independently from the published formulas (BoTorch's
+/// BraninCurrin: Branin on the rescaled square, Currin's exponential function).
+const BRANIN_AT: f64 = 3.156_436_450_015_981;
+const CURRIN_AT: f64 = 10.129_316_760_328_459;
+
+/// `y` is the objective the configuration names, as a run's `y`, not the first output; with
+/// several objectives `objectives` holds each by name; an unknown objective is a usage error.
+#[test]
+fn y_is_the_configured_objective_and_several_objectives_are_listed() {
+    let dir = scratch_dir("eval-objectives");
+    let eval = |config: Option<&str>| {
+        let mut args = vec!["eval", "--builtin", "branin_currin", "--x", "0.5,0.25"];
+        let path = dir.join(format!("c{}.toml", config.map_or(0, str::len)));
+        if let Some(text) = config {
+            std::fs::write(&path, text).unwrap();
+            args.extend(["--config", path_str(&path)]);
+        }
+        run_timed(&args)
+    };
+    let close = |v: &Value, want: f64| v.as_f64().is_some_and(|v| (v - want).abs() < 1e-12);
+    // No roles given: the first output, as before.
+    let out = eval(None);
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
+    let doc = stdout_json(&out);
+    assert!(close(&doc["y"], BRANIN_AT), "{doc:#}");
+    assert!(close(&doc["outputs"]["currin"], CURRIN_AT), "{doc:#}");
+    assert!(doc.get("objectives").is_none(), "{doc:#}");
+    // The second output named as the objective: it is `y`, the first is among the outputs.
+    let out = eval(Some("[problem]\nobjectives = [\"currin\"]\n"));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
+    let doc = stdout_json(&out);
+    assert!(close(&doc["y"], CURRIN_AT), "{doc:#}");
+    assert!(close(&doc["replicates"][0]["y"], CURRIN_AT), "{doc:#}");
+    assert!(close(&doc["outputs"]["branin"], BRANIN_AT), "{doc:#}");
+    assert!(doc["outputs"].get("currin").is_none(), "{doc:#}");
+    // Two objectives, the second first: `y` is the first named, `objectives` both.
+    let out = eval(Some("[problem]\nobjectives = [\"currin\", \"branin\"]\n"));
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
+    let doc = stdout_json(&out);
+    assert!(close(&doc["y"], CURRIN_AT), "{doc:#}");
+    for o in [&doc["objectives"], &doc["replicates"][0]["objectives"]] {
+        assert!(close(&o["currin"], CURRIN_AT), "{doc:#}");
+        assert!(close(&o["branin"], BRANIN_AT), "{doc:#}");
+    }
+    // An objective the evaluator does not declare.
+    let out = eval(Some("[problem]\nobjectives = [\"nope\"]\n"));
+    assert_eq!(out.status.code(), Some(2), "{}", describe(&out));
+    let err = stderr_text(&out);
+    assert!(
+        err.contains("'nope'") && err.contains("branin, currin"),
+        "{err}"
     );
 }

@@ -9,8 +9,10 @@
 //!   `--trial` 0 by default. So `krigopt eval --seed S --trial T --repeats R --x X` evaluates
 //!   with exactly the seeds trial T of `krigopt run --seed S --repeats R` used; with the
 //!   default trial 0 it reproduces a run's first trial. A deterministic evaluator ignores seeds.
-//! - the printed `y` is the mean of the replicates' objectives and `outputs` the means of the
-//!   observations, as a run tells them; if any replicate fails, the evaluation fails (as a run
+//! - the printed `y` is the mean of the replicates' objective (the output the configuration's
+//!   `objectives` names, else the evaluator's declared objective, else the first output) and
+//!   `outputs` the means of the other outputs, as a run tells them; with several objectives
+//!   `objectives` maps each objective's name to its mean; if any replicate fails, the evaluation fails (as a run
 //!   fails the trial), `y` is null and the exit status is 1.
 //!
 //! stdout gets one JSON document:
@@ -29,6 +31,7 @@ use clap::Args;
 use krigopt::evaluate::evaluate_point;
 use krigopt::optimizer::replicate_seed;
 use krigopt::settings::evaluator::{build_factory, Hosting};
+use krigopt::settings::outputs::roles_of;
 use krigopt::trace;
 use krigopt_evaluators::Problem;
 use std::path::{Path, PathBuf};
@@ -127,6 +130,9 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
     let factory = build_factory(&choice, &options, file.problem.as_ref(), hosting)?;
     let problem = factory.problem().clone();
     let x = parse_point(&args.x, &problem)?;
+    // The output roles as a run resolves them: `y` is the run's objective.
+    let roles = roles_of(&problem, file.problem.as_ref(), "[problem]")
+        .map_err(|e| Failure::Usage(e.to_string()))?;
     let seed = krigopt::seeds::check_run_seed(args.seed.or(file.strategy.seed).unwrap_or(1))
         .map_err(|m| Failure::Usage(format!("--seed / [strategy] seed: {m}")))?;
     let repeats = args
@@ -161,8 +167,16 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
             "--trace-every 0: expected at least 1 (keep every sample)".into(),
         ));
     }
-    let point = evaluate_point(factory.as_ref(), &problem, &x, seed, args.trial, repeats)
-        .map_err(|e| Failure::Run(e.0))?;
+    let point = evaluate_point(
+        factory.as_ref(),
+        &problem,
+        &roles,
+        &x,
+        seed,
+        args.trial,
+        repeats,
+    )
+    .map_err(|e| Failure::Run(e.0))?;
     let (mut doc, mut failure) = (point.document, point.failure);
     if let Some(file) = &args.trace {
         let rseed = replicate_seed(seed, args.trial, 0);
