@@ -301,17 +301,7 @@ mod tests {
         use crate::optimizer::{Optimizer, OptimizerConfig, Outcome, StrategyConfig};
         use crate::space::Space;
         let space = Space::from_bounds(&[(0.0, 1.0); 5]).unwrap();
-        let config = OptimizerConfig {
-            initial: 0,
-            budget: None,
-            design: crate::design::Design::Slhd,
-            design_best_of: 1,
-            strategy: StrategyConfig::Random,
-            seed: 3,
-            direction: Default::default(),
-            roles: Default::default(),
-            reference: None,
-        };
+        let config = OptimizerConfig::new(StrategyConfig::Random, 0, None, 3);
         let mut opt = Optimizer::new(space, config).unwrap();
         for n in 1..=600 {
             for a in opt.ask(1) {

@@ -41,6 +41,27 @@ pub enum StrategyConfig {
     },
 }
 
+impl OptimizerConfig {
+    /// A configuration with the given strategy, design size, budget and seed, and the rest at
+    /// its default: the SLHD design (first draw), minimised, the first output the objective,
+    /// no constraints, no reference point. Callers change the rest with struct update syntax
+    /// (`OptimizerConfig { roles, ..OptimizerConfig::new(..) }`), so a new field is given its
+    /// default here once instead of in every test and bench.
+    pub fn new(strategy: StrategyConfig, initial: usize, budget: Option<usize>, seed: u64) -> Self {
+        OptimizerConfig {
+            initial,
+            budget,
+            design: Design::Slhd,
+            design_best_of: 1,
+            strategy,
+            seed,
+            direction: Direction::Minimize,
+            roles: OutputRoles::default(),
+            reference: None,
+        }
+    }
+}
+
 impl StrategyConfig {
     pub fn name(&self) -> &'static str {
         match self {
@@ -1151,17 +1172,7 @@ mod tests {
 
     fn random_optimizer() -> Optimizer {
         let space = Space::from_bounds(&[(0.0, 1.0), (0.0, 1.0)]).unwrap();
-        let config = OptimizerConfig {
-            initial: 0,
-            budget: None,
-            design: Design::Slhd,
-            design_best_of: 1,
-            strategy: StrategyConfig::Random,
-            seed: 1,
-            direction: Direction::Minimize,
-            roles: OutputRoles::default(),
-            reference: None,
-        };
+        let config = OptimizerConfig::new(StrategyConfig::Random, 0, None, 1);
         Optimizer::new(space, config).unwrap()
     }
 

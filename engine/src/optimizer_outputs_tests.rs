@@ -18,15 +18,8 @@ fn constrained() -> OutputRoles {
 fn optimizer(roles: OutputRoles) -> Optimizer {
     let space = Space::from_bounds(&[(0.0, 1.0); 2]).unwrap();
     let config = OptimizerConfig {
-        initial: 4,
-        budget: Some(10),
-        design: Design::Slhd,
-        design_best_of: 1,
-        strategy: StrategyConfig::Random,
-        seed: 5,
-        direction: Direction::Minimize,
         roles,
-        reference: None,
+        ..OptimizerConfig::new(StrategyConfig::Random, 4, Some(10), 5)
     };
     Optimizer::new(space, config).unwrap()
 }

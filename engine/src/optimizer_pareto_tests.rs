@@ -16,15 +16,9 @@ fn roles() -> OutputRoles {
 
 fn config(strategy: StrategyConfig, budget: usize) -> OptimizerConfig {
     OptimizerConfig {
-        initial: 6,
-        budget: Some(budget),
-        design: Design::Slhd,
-        design_best_of: 1,
-        strategy,
-        seed: 11,
-        direction: Direction::Minimize,
         roles: roles(),
         reference: Some(vec![18.0, 6.0]),
+        ..OptimizerConfig::new(strategy, 6, Some(budget), 11)
     }
 }
 

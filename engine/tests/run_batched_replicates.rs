@@ -2,7 +2,6 @@
 //! evaluator has a native batch, and the run is the same as with one call per replicate: the
 //! same trials, seeds and values in the journal (docs/design.md "Evaluators", run/driver.rs).
 
-use krigopt::design::Design;
 use krigopt::journal::{self, Record};
 use krigopt::optimizer::{Optimizer, OptimizerConfig, StrategyConfig};
 use krigopt::progress::Progress;
@@ -99,17 +98,12 @@ fn run_once(native: bool, tag: &str) -> (Vec<Record>, Vec<usize>) {
     let _ = std::fs::remove_dir_all(&out);
     std::fs::create_dir_all(&out).unwrap();
     let space = Space::from_bounds(&[(-5.0, 5.0); 3]).unwrap();
-    let config = OptimizerConfig {
-        initial: 8,
-        budget: Some(16),
-        design: Design::Slhd,
-        design_best_of: 1,
-        strategy: StrategyConfig::Candidate(CandidateSettings::default()),
-        seed: 7,
-        direction: Default::default(),
-        roles: Default::default(),
-        reference: None,
-    };
+    let config = OptimizerConfig::new(
+        StrategyConfig::Candidate(CandidateSettings::default()),
+        8,
+        Some(16),
+        7,
+    );
     let mut state = RunState {
         optimizer: Optimizer::new(space, config).unwrap(),
         repeats: 4,

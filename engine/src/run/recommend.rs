@@ -106,24 +106,13 @@ pub fn best_predicted(opt: &Optimizer) -> Option<BestPredicted> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::design::Design;
     use crate::optimizer::{OptimizerConfig, Outcome, StrategyConfig};
     use crate::space::Space;
     use rand::{Rng, SeedableRng};
 
     fn optimizer() -> Optimizer {
         let space = Space::from_bounds(&[(0.0, 1.0)]).unwrap();
-        let config = OptimizerConfig {
-            initial: 0,
-            budget: None,
-            design: Design::Slhd,
-            design_best_of: 1,
-            strategy: StrategyConfig::Random,
-            seed: 1,
-            direction: Default::default(),
-            roles: Default::default(),
-            reference: None,
-        };
+        let config = OptimizerConfig::new(StrategyConfig::Random, 0, None, 1);
         Optimizer::new(space, config).unwrap()
     }
 

@@ -241,7 +241,6 @@ fn record_of(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::design::Design;
     use crate::optimizer::{OptimizerConfig, StrategyConfig};
     use crate::space::Space;
 
@@ -250,17 +249,7 @@ mod tests {
     #[test]
     fn fresh_seeds_avoid_the_runs_seeds() {
         let space = Space::from_bounds(&[(0.0, 1.0)]).unwrap();
-        let config = OptimizerConfig {
-            initial: 5,
-            budget: Some(40),
-            design: Design::Slhd,
-            design_best_of: 1,
-            strategy: StrategyConfig::Random,
-            seed: 3,
-            direction: Default::default(),
-            roles: Default::default(),
-            reference: None,
-        };
+        let config = OptimizerConfig::new(StrategyConfig::Random, 5, Some(40), 3);
         let mut opt = Optimizer::new(space, config).unwrap();
         let asked = opt.ask(40);
         let seeds = fresh_seeds(&opt, 4, 100);

@@ -229,21 +229,13 @@ pub fn best_y(opt: &Optimizer) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::design::Design;
     use crate::optimizer::{Direction, OptimizerConfig, Outcome, StrategyConfig};
     use crate::space::Space;
 
     fn told(direction: Direction, ys: &[Option<f64>]) -> Optimizer {
         let config = OptimizerConfig {
-            initial: 0,
-            budget: None,
-            design: Design::Slhd,
-            design_best_of: 1,
-            strategy: StrategyConfig::Random,
-            seed: 1,
             direction,
-            roles: Default::default(),
-            reference: None,
+            ..OptimizerConfig::new(StrategyConfig::Random, 0, None, 1)
         };
         let mut opt = Optimizer::new(Space::from_bounds(&[(0.0, 1.0)]).unwrap(), config).unwrap();
         for (i, y) in ys.iter().enumerate() {

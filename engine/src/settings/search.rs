@@ -296,15 +296,9 @@ impl SearchSettings {
             )));
         }
         Ok(OptimizerConfig {
-            initial: self.initial,
-            budget: Some(self.budget),
             design: self.design,
-            design_best_of: 1,
-            strategy,
-            seed: self.seed,
             direction: self.direction,
-            roles: Default::default(),
-            reference: None,
+            ..OptimizerConfig::new(strategy, self.initial, Some(self.budget), self.seed)
         })
     }
 }

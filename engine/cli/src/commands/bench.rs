@@ -286,17 +286,7 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
     } else {
         super::bench_strategies::tweaked_default(&args.tweak)?
     };
-    let config = OptimizerConfig {
-        initial: 0,
-        budget: None,
-        design: krigopt::design::Design::Slhd,
-        design_best_of: 1,
-        strategy: StrategyConfig::Candidate(settings.clone()),
-        seed: 1,
-        direction: Default::default(),
-        roles: Default::default(),
-        reference: None,
-    };
+    let config = OptimizerConfig::new(StrategyConfig::Candidate(settings.clone()), 0, None, 1);
     let mut opt = Optimizer::new(space.clone(), config).map_err(|e| Failure::Run(e.to_string()))?;
     // Skip the design: tell n points directly (warm start), so the step sees n observations.
     for i in 0..n {

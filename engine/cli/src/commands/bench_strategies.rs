@@ -56,17 +56,7 @@ pub fn one_run(
     )
     .map_err(|e| e.to_string())?;
     let d = space.dim();
-    let config = OptimizerConfig {
-        initial: 2 * (d + 1),
-        budget: Some(budget),
-        design: krigopt::design::Design::Slhd,
-        design_best_of: 1,
-        strategy: strategy.clone(),
-        seed,
-        direction: Default::default(),
-        roles: Default::default(),
-        reference: None,
-    };
+    let config = OptimizerConfig::new(strategy.clone(), 2 * (d + 1), Some(budget), seed);
     let mut opt = Optimizer::new(space, config).map_err(|e| e.to_string())?;
     let mut ask_time = 0.0;
     let mut steps = 0;
