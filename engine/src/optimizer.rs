@@ -944,7 +944,14 @@ impl Optimizer {
                         None => Some(sign * *y),
                     },
                     g: self.constraint_values(t),
-                    y_var: t.y_var,
+                    // A trial's measured variance is that of its first objective's value; the
+                    // ParEGO scalar is a max over normalised objectives, whose variance it is
+                    // not, so with several objectives the scalarised model gets none (the
+                    // nugget mode `replicates` falls back to its fitted floor).
+                    y_var: match &weights {
+                        Some(_) => None,
+                        None => t.y_var,
+                    },
                 }),
                 Status::Failed { .. } => Some(Evaluated {
                     trial: t.id,

@@ -254,3 +254,51 @@ fn with_constraints_the_front_holds_feasible_trials_and_proposals_stay_feasible(
         );
     }
 }
+
+/// With several objectives the measured variances (those of the first objective) do not reach
+/// the scalarised model: under the nugget mode `replicates` a run told huge variances proposes
+/// what a run told none proposes. With one objective the same variances change the proposals,
+/// so the comparison can tell the difference.
+#[test]
+fn measured_variances_do_not_enter_the_scalarised_model() {
+    use crate::settings::nugget::NuggetMode;
+    use crate::strategy::ei::EiSettings;
+    use crate::strategy::surrogate::SurrogateSettings;
+    let ei = StrategyConfig::Ei(EiSettings {
+        surrogate: NuggetMode::Replicates.apply(SurrogateSettings::default()),
+        ..EiSettings::default()
+    });
+    let proposals = |roles: OutputRoles, y_var: Option<f64>| {
+        let space = Space::from_bounds(&[(0.0, 1.0); 2]).unwrap();
+        let reference = (roles.objectives.len() > 1).then(|| vec![18.0, 6.0]);
+        let config = OptimizerConfig {
+            roles,
+            reference,
+            ..OptimizerConfig::new(ei.clone(), 6, Some(14), 11)
+        };
+        let mut opt = Optimizer::new(space, config).unwrap();
+        let mut xs = Vec::new();
+        while opt.evaluations() < 14 {
+            let a = opt.ask(1).remove(0);
+            let [b, c] = branin_currin(&a.x);
+            // Varying per trial, as measured variances are.
+            let v = y_var.map(|v| v * (1.0 + (a.trial % 3) as f64));
+            opt.tell_with_variance(a.trial, Outcome::Outputs(vec![b, c, 0.0]), v)
+                .unwrap();
+            xs.push(a.x);
+        }
+        xs
+    };
+    assert_eq!(
+        proposals(roles(), Some(50.0)),
+        proposals(roles(), None),
+        "several objectives"
+    );
+    let outputs: Vec<String> = ["branin", "currin", "note"].map(String::from).to_vec();
+    let one = OutputRoles::resolve(&outputs, &["branin".into()], &[], "test").unwrap();
+    assert_ne!(
+        proposals(one.clone(), Some(50.0)),
+        proposals(one, None),
+        "one objective: the variances are used"
+    );
+}
