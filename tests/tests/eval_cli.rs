@@ -303,3 +303,52 @@ fn y_is_the_configured_objective_and_several_objectives_are_listed() {
         "{err}"
     );
 }
+
+/// `eval` evaluates a point as a run of the configuration would: a point outside the
+/// configuration's narrowed box or off an integer input is refused (exit 2) naming the input,
+/// its value, what it admits and the file, with nothing evaluated; a point inside is
+/// evaluated to Branin's analytic value.
+#[test]
+fn a_point_the_configured_problem_cannot_ask_is_refused() {
+    let dir = scratch_dir("eval-narrowed");
+    let config = dir.join("narrow.toml");
+    std::fs::write(
+        &config,
+        "[[problem.inputs]]\nname = \"x1\"\nlower = 0\nupper = 5\ntype = \"integer\"\n",
+    )
+    .unwrap();
+    let eval = |x: &str| {
+        run_timed(&[
+            "eval",
+            "--builtin",
+            "branin",
+            "--config",
+            path_str(&config),
+            "--x",
+            x,
+        ])
+    };
+    for (x, needles) in [
+        ("-2,3", vec!["'x1'", "-2", "[0, 5]"]),
+        ("2.5,3", vec!["'x1'", "2.5", "whole number"]),
+    ] {
+        let out = eval(x);
+        assert_eq!(out.status.code(), Some(2), "{x}: {}", describe(&out));
+        let err = stderr_text(&out);
+        for n in needles.iter().chain([&"--x", &path_str(&config)]) {
+            assert!(err.contains(n), "{x}: {n:?} not in {err}");
+        }
+        assert!(out.stdout.is_empty(), "{x}: evaluated anyway");
+    }
+    // Branin at (3, 2): (x2 − 5.1/(4π²)·x1² + 5/π·x1 − 6)² + 10(1 − 1/(8π))cos x1 + 10.
+    let (x1, x2) = (3.0f64, 2.0f64);
+    let pi = std::f64::consts::PI;
+    let expected = (x2 - 5.1 / (4.0 * pi * pi) * x1 * x1 + 5.0 / pi * x1 - 6.0).powi(2)
+        + 10.0 * (1.0 - 1.0 / (8.0 * pi)) * x1.cos()
+        + 10.0;
+    let out = eval("3,2");
+    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
+    let y = stdout_json(&out)["y"].as_f64().expect("y");
+    assert!((y - expected).abs() < 1e-9, "y = {y}, expected {expected}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -30,7 +30,7 @@ use super::Failure;
 use clap::Args;
 use krigopt::evaluate::evaluate_point;
 use krigopt::optimizer::replicate_seed;
-use krigopt::settings::evaluator::{build_factory, Hosting};
+use krigopt::settings::evaluator::{build_factory, problem_at, space_of, Hosting};
 use krigopt::settings::outputs::roles_of;
 use krigopt::trace;
 use krigopt_evaluators::Problem;
@@ -130,8 +130,20 @@ pub fn run(args: &EvalArgs) -> Result<(), Failure> {
     let factory = build_factory(&choice, &options, file.problem.as_ref(), hosting)?;
     let problem = factory.problem().clone();
     let x = parse_point(&args.x, &problem)?;
-    // The output roles as a run resolves them: `y` is the run's objective.
-    let roles = roles_of(&problem, file.problem.as_ref(), "[problem]")
+    // The space and the output roles as a run resolves them: a point the run could not ask
+    // (outside a narrowed box, off an integer or a level, not at a fixed value) is refused,
+    // and `y` is the run's objective.
+    let source = ev.config.as_deref();
+    let space = space_of(&problem, file.problem.as_ref(), source)
+        .map_err(|e| Failure::Usage(e.to_string()))?;
+    if let Err(e) = space.check(&x) {
+        let whose = match source {
+            Some(p) => format!("the problem of {}", p.display()),
+            None => "the evaluator's inputs".to_string(),
+        };
+        return Err(Failure::Usage(format!("--x {}: {e} ({whose})", args.x)));
+    }
+    let roles = roles_of(&problem, file.problem.as_ref(), &problem_at(source))
         .map_err(|e| Failure::Usage(e.to_string()))?;
     let seed = krigopt::seeds::check_run_seed(args.seed.or(file.strategy.seed).unwrap_or(1))
         .map_err(|m| Failure::Usage(format!("--seed / [strategy] seed: {m}")))?;
