@@ -33,7 +33,9 @@ pub const MAGIC: [u8; 8] = *b"KRIGOPTC";
 /// 7: several objectives: the optimizer keeps its Pareto archive, the configuration the
 /// hypervolume's reference point; the candidate strategy's local phase has its own trend
 /// (`LocalSettings::trend`).
-pub const FORMAT_VERSION: u32 = 7;
+/// 8: the candidate strategy's late phase (`CandidateSettings::late`, LogEI in the last part
+/// of the budget).
+pub const FORMAT_VERSION: u32 = 8;
 const HEADER: usize = 8 + 4 + 8 + 8;
 /// Refuse absurd payload sizes before allocating (a corrupt length field).
 const MAX_PAYLOAD: u64 = 1 << 32;

@@ -377,6 +377,8 @@ impl Optimizer {
                     // ParEGO draws new weights every step, so the best scalarised point moves
                     // from step to step: a trust region around it would chase a moving target.
                     s.local = None;
+                    // The late phase's LogEI was measured on one objective only.
+                    s.late = None;
                 }
                 StrategyState::Candidate(Box::new(Candidate::new(s, dim, initial)))
             }

@@ -19,9 +19,11 @@
 //! The default preset adds a local phase ([`super::local`]): once the step scale is at most
 //! 1/4, the w = 1 step is the minimiser of a local kriging mean in a trust region around the
 //! incumbent, which reaches the precision the candidates (kept `min_distance` from every known
-//! point) cannot.
+//! point) cannot. And a late phase ([`super::late`]): from 0.3 of the budget, the steps the
+//! local phase does not take maximise the global model's log expected improvement.
 
 use super::distance::min_distances;
+use super::late::{LateSettings, LateSteps};
 use super::local::{LocalSettings, TrustRegion};
 use super::surrogate::{Surrogate, SurrogateSettings, ThetaMemory};
 use super::{feasibility, Evaluated, ProposalContext};
@@ -92,6 +94,11 @@ pub struct CandidateSettings {
     /// `StrategyConfig::Candidate` much larger than the other variants.)
     #[serde(default)]
     pub local: Option<Box<LocalSettings>>,
+    /// The late phase ([`super::late`]): in the last part of the budget, the maximiser of the
+    /// global model's log expected improvement replaces the steps it names. None (the paper
+    /// preset): no late phase.
+    #[serde(default)]
+    pub late: Option<LateSettings>,
     /// Candidates closer than this (unit cube) to a known point are excluded.
     pub min_distance: f64,
     pub surrogate: SurrogateSettings,
@@ -148,6 +155,11 @@ impl Default for CandidateSettings {
     ///   0.259 → 0.270, its smooth group 0.372 → 0.391; branin unchanged, the other four
     ///   (d ≥ 5) take the same path as before. The variants tried are in
     ///   `LocalSettings::default`'s comment.
+    /// - **The late phase** ([`LateSettings`], issue 19): from 0.3 of the budget, every step
+    ///   the local phase does not take is the maximiser of the global model's LogEI, and the
+    ///   cycle is not restarted: COCO/BBOB egobox subset 0.270 → 0.277, its smooth group 0.391
+    ///   → 0.446 (egobox 0.424); unseen instances 8–12 0.261 → 0.281. The variants tried are
+    ///   in `LateSettings::default`'s comment.
     fn default() -> Self {
         CandidateSettings {
             perturbed_per_dim: 100,
@@ -165,6 +177,7 @@ impl Default for CandidateSettings {
             restarts: true,
             polish_steps: 20,
             local: Some(Box::default()),
+            late: Some(LateSettings::default()),
             min_distance: 1e-3,
             surrogate: SurrogateSettings::default(),
         }
@@ -187,6 +200,7 @@ impl CandidateSettings {
             shrinks_to_restart: 5,
             polish_steps: 0,
             local: None,
+            late: None,
             surrogate: SurrogateSettings {
                 nugget: crate::kriging::Nugget::Dace,
                 // DACE's search, whatever the default preset's is (the reproduction relies on
@@ -255,6 +269,9 @@ pub struct CandidateDiagnostics {
     /// The trust region's radius when the point is a local-phase step (None: a candidate).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub local_radius: Option<f64>,
+    /// ln EI of the point when it is a late-phase step (None: not one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub late_log_ei: Option<f64>,
 }
 
 impl Candidate {
@@ -324,7 +341,19 @@ impl Candidate {
 
     /// Whether the step has collapsed and a fresh design would serve better.
     pub fn wants_restart(&self) -> bool {
-        self.settings.restarts && self.shrinks_without_success >= self.settings.shrinks_to_restart
+        self.settings.restarts
+            && self.shrinks_without_success >= self.settings.shrinks_to_restart
+            && !self.late_holds_restarts()
+    }
+
+    /// Whether the late phase has begun and forbids restarts (see `LateSettings::restarts`).
+    fn late_holds_restarts(&self) -> bool {
+        let budget = self.adaptive_budget.map(|a| a + self.design_size);
+        let next = self.proposed.last().map_or(0, |t| t + 1);
+        self.settings
+            .late
+            .as_ref()
+            .is_some_and(|l| !l.restarts && l.active(next, budget))
     }
 
     /// Starts a new cycle whose trials begin at `first_trial` (the fresh design's).
@@ -421,6 +450,9 @@ impl Candidate {
             best,
         } = cycle_data(ctx.evaluated, self.cycle_start, ctx.constraints);
         let best_value = ys.iter().copied().reduce(f64::min);
+        // The incumbent in the model's scale (the transforms keep the minimum's rank).
+        let fmin_model = (self.settings.surrogate.y_transform.apply(&ys).into_iter())
+            .fold(f64::INFINITY, f64::min);
         let discrete = ctx.space.is_some_and(|s| s.is_discrete());
         // Every known point repels candidates: evaluated (any cycle, failed too) and pending.
         let mut avoid: Vec<Vec<f64>> = ctx.evaluated.iter().map(|e| e.x.clone()).collect();
@@ -533,6 +565,14 @@ impl Candidate {
                     (x, predicted) = (px, pv);
                 }
             }
+            let trial = ctx.next_trial + i as u64;
+            // Like the local model, LogEI sees only the objective, on a continuous space.
+            let late = (self.settings.late.as_ref()).filter(|l| {
+                l.active(trial, ctx.budget)
+                    && !discrete
+                    && ctx.constraints.is_empty()
+                    && fmin_model.is_finite()
+            });
             let mut local_step = None;
             let local_settings = (self.settings.local.as_ref())
                 // The local model knows only the objective: a constrained problem keeps the
@@ -542,6 +582,7 @@ impl Candidate {
                         && !discrete
                         && ctx.constraints.is_empty()
                         && self.scale <= ls.max_step_scale
+                        && !late.is_some_and(|l| l.steps == LateSteps::Every)
                 });
             if let (Some(ls), Some(b)) = (local_settings, &best) {
                 let best_y = best_value.unwrap_or(f64::INFINITY);
@@ -560,6 +601,13 @@ impl Candidate {
                     (x, predicted) = (p.x.clone(), p.predicted);
                 }
             }
+            let mut late_step = None;
+            if let (Some(l), Some(m), None) = (late, &model, &local_step) {
+                late_step = super::late::propose(l, m, fmin_model, &cands, &center, &avoid, rng);
+                if let Some(p) = &late_step {
+                    (x, predicted) = (p.x.clone(), p.predicted);
+                }
+            }
             let diag = CandidateDiagnostics {
                 correlation: model.as_ref().map(|m| m.model.correlation),
                 theta: model.as_ref().map(|m| m.theta.clone()).unwrap_or_default(),
@@ -571,6 +619,7 @@ impl Candidate {
                 predicted,
                 cycle: self.restarts_done,
                 local_radius: local_step.as_ref().and(self.trust_region.radius()),
+                late_log_ei: late_step.as_ref().map(|p| p.log_ei),
                 theta_searched: i == 0 && model.as_ref().is_some_and(|m| m.searched),
             };
             self.weight_index += 1;
@@ -891,6 +940,14 @@ mod tests {
     /// Runs the strategy on a 2-d quadratic (minimum 5 at (0.3, 0.7), an offset like
     /// COCO/BBOB's) for `budget` evaluations after a 6-point design; returns the best gap.
     fn gap_on_quadratic(settings: CandidateSettings, budget: usize) -> f64 {
+        run_on_quadratic(settings, budget).0
+    }
+
+    /// [`gap_on_quadratic`] and each adaptive step's diagnostics, by trial.
+    fn run_on_quadratic(
+        settings: CandidateSettings,
+        budget: usize,
+    ) -> (f64, Vec<(u64, CandidateDiagnostics)>) {
         let f = |x: &[f64]| 5.0 + (x[0] - 0.3).powi(2) + 3.0 * (x[1] - 0.7).powi(2);
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let mut evaluated: Vec<Evaluated> = (0..6)
@@ -909,6 +966,7 @@ mod tests {
         for e in &evaluated {
             c.observe(e.trial, e.y);
         }
+        let mut diags = Vec::new();
         while evaluated.len() < budget {
             let ctx = ProposalContext {
                 dim: 2,
@@ -920,8 +978,9 @@ mod tests {
                 space: None,
                 constraints: &[],
             };
-            let (x, _) = c.propose(&ctx, 1, &mut rng).remove(0);
+            let (x, diag) = c.propose(&ctx, 1, &mut rng).remove(0);
             let trial = evaluated.len() as u64;
+            diags.push((trial, serde_json::from_value(diag).unwrap()));
             let y = Some(f(&x));
             c.observe(trial, y);
             evaluated.push(Evaluated {
@@ -932,25 +991,84 @@ mod tests {
                 y_var: None,
             });
         }
-        evaluated
+        let gap = evaluated
             .iter()
             .filter_map(|e| e.y)
             .fold(f64::INFINITY, f64::min)
-            - 5.0
+            - 5.0;
+        (gap, diags)
+    }
+
+    /// From 0.3 of the budget on, every step is either a local-phase step or a LogEI step
+    /// (never a candidate step), before it none is a LogEI step; and the run still reaches the
+    /// local phase's precision.
+    #[test]
+    fn the_late_phase_takes_every_step_the_local_phase_leaves() {
+        let budget = 60;
+        let (gap, diags) = run_on_quadratic(CandidateSettings::default(), budget);
+        let start = (0.3 * budget as f64).ceil() as u64;
+        let mut late = 0;
+        for (trial, d) in &diags {
+            if *trial < start {
+                assert_eq!(d.late_log_ei, None, "trial {trial}");
+            } else {
+                assert!(
+                    d.late_log_ei.is_some() != d.local_radius.is_some(),
+                    "trial {trial}: {d:?}"
+                );
+                late += d.late_log_ei.is_some() as usize;
+            }
+        }
+        assert!(late > 10, "{late} LogEI steps");
+        assert!(gap < 1e-8, "{gap:e}");
+        let (_, diags) = run_on_quadratic(
+            CandidateSettings {
+                late: None,
+                ..CandidateSettings::default()
+            },
+            budget,
+        );
+        assert!(diags.iter().all(|(_, d)| d.late_log_ei.is_none()));
+        assert_eq!(CandidateSettings::paper().late, None);
+    }
+
+    /// A collapsed step schedule asks for a restart before the late phase, not in it.
+    #[test]
+    fn the_late_phase_holds_restarts() {
+        let mut c = Candidate::new(CandidateSettings::default(), 2, 6);
+        c.adaptive_budget = Some(94);
+        c.shrinks_without_success = c.settings.shrinks_to_restart;
+        c.proposed = (6..29).collect();
+        assert!(
+            c.wants_restart(),
+            "trial 29 of 100 is before 0.3 of the budget"
+        );
+        c.proposed.push(29);
+        assert!(!c.wants_restart(), "trial 30 of 100 is in the late phase");
+        c.settings.late = None;
+        assert!(c.wants_restart());
     }
 
     /// The candidate steps keep 1e-3 from known points, which bounds their precision on a
     /// smooth basin (a gap of order 1e-6 at best); the local phase goes far below it.
     #[test]
     fn the_local_phase_reaches_precision_the_candidate_steps_cannot() {
+        // Both without the late phase, whose LogEI steps reach that precision too.
         let without = gap_on_quadratic(
             CandidateSettings {
                 local: None,
+                late: None,
                 ..CandidateSettings::default()
             },
             60,
         );
-        let with = gap_on_quadratic(CandidateSettings::default(), 60);
+        let with = gap_on_quadratic(
+            CandidateSettings {
+                late: None,
+                ..CandidateSettings::default()
+            },
+            60,
+        );
         assert!(with < 1e-8, "with the local phase: {with:e}");
         assert!(with < 1e-2 * without, "{with:e} vs {without:e}");
         assert_eq!(CandidateSettings::paper().local, None);

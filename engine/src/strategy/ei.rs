@@ -90,7 +90,7 @@ fn erfc(x: f64) -> f64 {
 
 impl Acquisition {
     /// The value to *minimise* at a site with prediction `y`, MSE `mse`, best value `fmin`.
-    fn loss(&self, y: f64, mse: f64, fmin: f64) -> f64 {
+    pub(crate) fn loss(&self, y: f64, mse: f64, fmin: f64) -> f64 {
         let s = mse.max(0.0).sqrt();
         match self {
             Acquisition::Ei => {
