@@ -1007,7 +1007,7 @@ mod tests {
         let budget = 60;
         let (gap, diags) = run_on_quadratic(CandidateSettings::default(), budget);
         let start = (0.3 * budget as f64).ceil() as u64;
-        let mut late = 0;
+        let (mut late, mut local) = (0, 0);
         for (trial, d) in &diags {
             if *trial < start {
                 assert_eq!(d.late_log_ei, None, "trial {trial}");
@@ -1017,9 +1017,10 @@ mod tests {
                     "trial {trial}: {d:?}"
                 );
                 late += d.late_log_ei.is_some() as usize;
+                local += d.local_radius.is_some() as usize;
             }
         }
-        assert!(late > 10, "{late} LogEI steps");
+        assert!(late > 10 && local > 0, "{late} LogEI steps, {local} local steps");
         assert!(gap < 1e-8, "{gap:e}");
         let (_, diags) = run_on_quadratic(
             CandidateSettings {

@@ -74,7 +74,7 @@ impl Default for LateSettings {
     fn default() -> Self {
         LateSettings {
             start: 0.3,
-            steps: LateSteps::Every,
+            steps: LateSteps::BesideLocal,
             restarts: false,
             uniform_per_dim: 100,
             starts: 4,
