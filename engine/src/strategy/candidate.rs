@@ -19,7 +19,7 @@
 //! The default preset adds a local phase ([`super::local`]): once the step scale is at most
 //! 1/4, the w = 1 step is the minimiser of a local kriging mean in a trust region around the
 //! incumbent, which reaches the precision the candidates (kept `min_distance` from every known
-//! point) cannot. And a late phase ([`super::late`]): from 0.3 of the budget, the steps the
+//! point) cannot. And a late phase ([`super::late`]): from 0.85 of the budget, the steps the
 //! local phase does not take maximise the global model's log expected improvement.
 
 use super::distance::min_distances;
@@ -155,11 +155,13 @@ impl Default for CandidateSettings {
     ///   0.259 → 0.270, its smooth group 0.372 → 0.391; branin unchanged, the other four
     ///   (d ≥ 5) take the same path as before. The variants tried are in
     ///   `LocalSettings::default`'s comment.
-    /// - **The late phase** ([`LateSettings`], issue 19): from 0.3 of the budget, every step
+    /// - **The late phase** ([`LateSettings`], issue 19): from 0.85 of the budget, every step
     ///   the local phase does not take is the maximiser of the global model's LogEI, and the
-    ///   cycle is not restarted: COCO/BBOB egobox subset 0.270 → 0.277, its smooth group 0.391
-    ///   → 0.446 (egobox 0.424); unseen instances 8–12 0.261 → 0.281. The variants tried are
-    ///   in `LateSettings::default`'s comment.
+    ///   cycle is not restarted: COCO/BBOB egobox subset 0.270 → 0.274, its smooth group 0.391
+    ///   → 0.400; unseen instances 8–12 0.261 → 0.263; `bench strategies` rosenbrock5 2.97 →
+    ///   2.42, the others unchanged. An earlier start gains more on BBOB (from 0.3: 0.277,
+    ///   smooth 0.446) but doubles rastrigin5. The variants tried are in
+    ///   `LateSettings::default`'s comment.
     fn default() -> Self {
         CandidateSettings {
             perturbed_per_dim: 100,
@@ -999,14 +1001,14 @@ mod tests {
         (gap, diags)
     }
 
-    /// From 0.3 of the budget on, every step is either a local-phase step or a LogEI step
+    /// From the phase's start on, every step is either a local-phase step or a LogEI step
     /// (never a candidate step), before it none is a LogEI step; and the run still reaches the
     /// local phase's precision.
     #[test]
     fn the_late_phase_takes_every_step_the_local_phase_leaves() {
         let budget = 60;
         let (gap, diags) = run_on_quadratic(CandidateSettings::default(), budget);
-        let start = (0.3 * budget as f64).ceil() as u64;
+        let start = (LateSettings::default().start * budget as f64).ceil() as u64;
         let (mut late, mut local) = (0, 0);
         for (trial, d) in &diags {
             if *trial < start {
@@ -1020,7 +1022,7 @@ mod tests {
                 local += d.local_radius.is_some() as usize;
             }
         }
-        assert!(late > 10 && local > 0, "{late} LogEI steps, {local} local steps");
+        assert!(late > 3, "{late} LogEI steps, {local} local steps");
         assert!(gap < 1e-8, "{gap:e}");
         let (_, diags) = run_on_quadratic(
             CandidateSettings {
@@ -1039,13 +1041,19 @@ mod tests {
         let mut c = Candidate::new(CandidateSettings::default(), 2, 6);
         c.adaptive_budget = Some(94);
         c.shrinks_without_success = c.settings.shrinks_to_restart;
-        c.proposed = (6..29).collect();
+        // The phase starts at trial `start·100` of this 100-evaluation run.
+        let first = (LateSettings::default().start * 100.0).ceil() as u64;
+        c.proposed = (6..first - 1).collect();
         assert!(
             c.wants_restart(),
-            "trial 29 of 100 is before 0.3 of the budget"
+            "the next trial {} is before the phase",
+            first - 1
         );
-        c.proposed.push(29);
-        assert!(!c.wants_restart(), "trial 30 of 100 is in the late phase");
+        c.proposed.push(first - 1);
+        assert!(
+            !c.wants_restart(),
+            "the next trial {first} is in the late phase"
+        );
         c.settings.late = None;
         assert!(c.wants_restart());
     }

@@ -61,19 +61,24 @@ impl Default for LateSettings {
     ///   (f2 +0.17), d = 2 loses f7 (step ellipsoid: EI has nothing to go by on its
     ///   plateaus) and f12, whose quadratic-trend local steps it replaced;
     /// - beside the local phase (`LateSteps::BesideLocal`) from 0.85: 0.274 / 0.400 / 0.322 /
-    ///   0.226; 0.7: 0.273 / 0.400 / 0.312 / 0.234 (restarts allowed in the phase: 0.272 /
+    ///   0.226 (the default); 0.7: 0.273 / 0.400 / 0.312 / 0.234 (restarts allowed in the phase: 0.272 /
     ///   0.397, so they are held, which also saves the design of a cycle that cannot be
     ///   refined); 0.5: 0.279 / 0.426 / 0.316 / 0.241; 0.4: 0.274 / 0.418 / 0.308 / 0.240;
-    ///   **0.3: 0.277 / 0.446 / 0.314 / 0.241** (f1 0.98 → 1.00, f2 0.28 → 0.46, f8 0.25 →
+    ///   0.3: 0.277 / 0.446 / 0.314 / 0.241 (f1 0.98 → 1.00, f2 0.28 → 0.46, f8 0.25 →
     ///   0.30, f9 0.26 → 0.36, f12 0.22 → 0.30; f10 0.069 → 0.073, f11 0.076 → 0.076; lost f7
     ///   at d = 2, 0.64 → 0.44, and 0.04–0.09 on f4, f6, f17, f19–f21 at d = 2); 0 (every adaptive
     ///   step): 0.275 / 0.431 / 0.323 / 0.226.
     ///
     /// On unseen instances 8–12 (d = 2, 5, krigopt alone): without 0.261 / smooth 0.389, 0.5:
-    /// 0.273 / 0.423, 0.3: 0.281 / 0.447 (d = 2 0.309 → 0.331, d = 5 0.214 → 0.232), so 0.3.
+    /// 0.273 / 0.423, 0.3: 0.281 / 0.447, 0.85: 0.263 / 0.401. But `krigopt bench strategies
+    /// --seeds 100` (without: ackley5 0.0137, rastrigin5 5.97, rosenbrock5 2.97): from 0.3
+    /// rastrigin5 12.9 and ackley5's q75 2.3 (LogEI settles in a local basin that the
+    /// candidate steps' wide hops would leave; allowing restarts: ackley5 q75 1.9); from 0.7
+    /// rastrigin5 5.97; from 0.85 ackley5 0.0124, rastrigin5 5.97, rosenbrock5 2.42, branin and
+    /// hartmann6 unchanged. So 0.85, the latest start measured, which keeps every median.
     fn default() -> Self {
         LateSettings {
-            start: 0.3,
+            start: 0.85,
             steps: LateSteps::BesideLocal,
             restarts: false,
             uniform_per_dim: 100,

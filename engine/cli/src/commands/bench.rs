@@ -297,7 +297,8 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
         roles: Default::default(),
         reference: None,
     };
-    let mut opt = Optimizer::new(space.clone(), config).map_err(|e| Failure::Run(e.to_string()))?;
+    let mut opt =
+        Optimizer::new(space.clone(), config.clone()).map_err(|e| Failure::Run(e.to_string()))?;
     // Skip the design: tell n points directly (warm start), so the step sees n observations.
     for i in 0..n {
         let x = &data.x[i * 5..(i + 1) * 5];
@@ -365,6 +366,41 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
              {first_searched}, {second_searched}"
         )));
     }
+    // The same step in the late phase (`CandidateSettings::late`): in a run with a budget
+    // of 2n the trial n + 1 is past 0.3 of it, so the step maximises LogEI.
+    let late_step_ms = if settings.late.is_some() {
+        let mut late = Optimizer::new(
+            space.clone(),
+            OptimizerConfig {
+                budget: Some(2 * n),
+                ..config.clone()
+            },
+        )
+        .map_err(|e| Failure::Run(e.to_string()))?;
+        for i in 0..n {
+            late.tell_new(&data.x[i * 5..(i + 1) * 5], Outcome::Value(data.y[i]))
+                .map_err(|e| Failure::Run(e.to_string()))?;
+        }
+        for t in late.ask(1) {
+            let v = krigopt::testdata::sinquad5(&t.x);
+            late.tell(t.trial, Outcome::Value(v))
+                .map_err(|e| Failure::Run(e.to_string()))?;
+        }
+        let mut check = late.clone();
+        check.ask(1);
+        let is_late = check.trials().last().is_some_and(|t| {
+            t.diagnostics.contains("\"late_log_ei\"")
+                && !t.diagnostics.contains("\"theta_searched\":true")
+        });
+        if !is_late {
+            return Err(Failure::Run(
+                "bench step: expected a late-phase step at the remembered theta".into(),
+            ));
+        }
+        Some(ask_ms(&late))
+    } else {
+        None
+    };
     let chol_ms = cholesky_baseline_ms(told, args.repeats);
     let n_cands = settings.perturbed_per_dim * 5 + settings.uniform_per_dim * 5;
 
@@ -421,6 +457,12 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
     );
     row("whole ask(1), step that searches theta", search_step_ms);
     row("whole ask(1), typical step (theta reused)", fixed_step_ms);
+    if let Some(ms) = late_step_ms {
+        row(
+            "whole ask(1), late-phase LogEI step (theta reused, budget 2n)",
+            ms,
+        );
+    }
     row(
         &format!(
             "mean ask(1) over whole 150-evaluation runs ({}, seeds 1–3; {searches} of {steps} steps searched)",
