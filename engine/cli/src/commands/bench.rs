@@ -367,12 +367,12 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
         )));
     }
     // The same step in the late phase (`CandidateSettings::late`): in a run with a budget
-    // of 2n the trial n + 1 is past 0.3 of it, so the step maximises LogEI.
+    // of n + 10 the trial n + 1 is past 0.85 of it, so the step maximises LogEI.
     let late_step_ms = if settings.late.is_some() {
         let mut late = Optimizer::new(
             space.clone(),
             OptimizerConfig {
-                budget: Some(2 * n),
+                budget: Some(n + 10),
                 ..config.clone()
             },
         )
@@ -459,7 +459,7 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
     row("whole ask(1), typical step (theta reused)", fixed_step_ms);
     if let Some(ms) = late_step_ms {
         row(
-            "whole ask(1), late-phase LogEI step (theta reused, budget 2n)",
+            "whole ask(1), late-phase LogEI step (theta reused, budget n + 10)",
             ms,
         );
     }
