@@ -35,10 +35,12 @@ pub const MAGIC: [u8; 8] = *b"KRIGOPTC";
 /// (`LocalSettings::trend`).
 /// 8: the strategy `ei-candidate` (EI and candidate steps in turn, with its turn counter),
 /// appended as the last variant of the strategy's state and configuration, so a version-7
-/// payload decodes unchanged: version 7 is still read ([`OLDEST_READABLE`]).
-pub const FORMAT_VERSION: u32 = 8;
+/// payload decoded unchanged.
+/// 9: the candidate strategy's late phase (`CandidateSettings::late`, LogEI in the last part
+/// of the budget): a field inside the candidate settings, so older payloads no longer decode.
+pub const FORMAT_VERSION: u32 = 9;
 /// The oldest format version whose payload decodes as the current one.
-pub const OLDEST_READABLE: u32 = 7;
+pub const OLDEST_READABLE: u32 = 9;
 const HEADER: usize = 8 + 4 + 8 + 8;
 /// Refuse absurd payload sizes before allocating (a corrupt length field).
 const MAX_PAYLOAD: u64 = 1 << 32;

@@ -199,7 +199,7 @@ enum StrategyState {
     /// candidate steps' multi-scale perturbations of the scalarisation's incumbent follow a
     /// long valley to the optimum, where EI, whose candidates are one Gaussian cloud of σ = 0.1
     /// around the incumbent, crept (the microgrid's FOPID: docs/microgrid.md, "The ISE–ISDCO
-    /// front"). Appended last, so checkpoints of format 7 decode unchanged.
+    /// front").
     EiCandidate {
         ei: ExpectedImprovement,
         candidate: Box<Candidate>,
@@ -417,6 +417,8 @@ impl Optimizer {
                     // ParEGO draws new weights every step, so the best scalarised point moves
                     // from step to step: a trust region around it would chase a moving target.
                     s.local = None;
+                    // The late phase's LogEI was measured on one objective only.
+                    s.late = None;
                 }
                 StrategyState::Candidate(Box::new(Candidate::new(s, dim, initial)))
             }
@@ -429,6 +431,9 @@ impl Optimizer {
                     // As for the candidate strategy: no trust region on a moving target.
                     c.local = None;
                 }
+                // Every other step is EI's already: the candidate half keeps no late phase of
+                // LogEI steps (ei-candidate was measured without one).
+                c.late = None;
                 StrategyState::EiCandidate {
                     ei: ExpectedImprovement::new(ei.clone(), dim),
                     candidate: Box::new(Candidate::new(c, dim, initial)),

@@ -131,29 +131,6 @@ fn ei_candidate_alternates_its_two_strategies_ei_first() {
     }
 }
 
-/// A version-7 checkpoint (written before `ei-candidate` existed) still decodes, and the run
-/// resumed from it continues as the uninterrupted run.
-#[test]
-fn a_format_7_checkpoint_still_resumes() {
-    let ei = StrategyConfig::Ei(Default::default());
-    let mut full = optimizer(ei.clone(), 20);
-    drive(&mut full, 20);
-    let mut first = optimizer(ei, 20);
-    drive(&mut first, 10);
-    let mut bytes = crate::checkpoint::encode(&first).unwrap();
-    // The header's version field (bytes 8..12); the checksum covers the payload only.
-    bytes[8..12].copy_from_slice(&7u32.to_le_bytes());
-    let mut resumed: Optimizer = crate::checkpoint::decode(&bytes, Path::new("c.bin")).unwrap();
-    drive(&mut resumed, 20);
-    let xs = |o: &Optimizer| -> Vec<Vec<u64>> {
-        o.trials()
-            .iter()
-            .map(|t| t.x.iter().map(|v| v.to_bits()).collect())
-            .collect()
-    };
-    assert_eq!(xs(&resumed), xs(&full));
-}
-
 #[test]
 fn bad_configurations_and_single_values_are_refused_by_name() {
     let space = || Space::from_bounds(&[(0.0, 1.0); 2]).unwrap();
