@@ -42,6 +42,14 @@ pub const FORMAT_VERSION: u32 = 9;
 /// The oldest format version whose payload decodes as the current one.
 pub const OLDEST_READABLE: u32 = 9;
 const HEADER: usize = 8 + 4 + 8 + 8;
+
+/// The versions a krigopt reads, for the version error: "version 9" or "versions 7 to 8".
+fn readable(oldest: u32, newest: u32) -> String {
+    match oldest == newest {
+        true => format!("version {newest}"),
+        false => format!("versions {oldest} to {newest}"),
+    }
+}
 /// Refuse absurd payload sizes before allocating (a corrupt length field).
 const MAX_PAYLOAD: u64 = 1 << 32;
 
@@ -54,7 +62,7 @@ pub enum CheckpointError {
     },
     #[error("{}: not a krigopt checkpoint (bad magic bytes)", path.display())]
     BadMagic { path: PathBuf },
-    #[error("{}: checkpoint format version {found}, this krigopt reads versions {oldest} to {expected}", path.display())]
+    #[error("{}: checkpoint format version {found}, this krigopt reads {}", path.display(), readable(*oldest, *expected))]
     Version {
         path: PathBuf,
         found: u32,
@@ -253,13 +261,18 @@ mod tests {
             .to_string();
         assert!(e.contains("truncated"), "{e}");
         let mut v = bytes.clone();
-        v[8] = 9;
+        v[8] = (FORMAT_VERSION + 1) as u8;
         let e = decode::<S>(&v, p).unwrap_err().to_string();
         assert!(
-            e.contains("version 9")
-                && e.contains(&format!("versions {OLDEST_READABLE} to {FORMAT_VERSION}")),
+            e.contains(&format!("format version {}", FORMAT_VERSION + 1))
+                && e.contains(&format!(
+                    "reads {}",
+                    readable(OLDEST_READABLE, FORMAT_VERSION)
+                )),
             "{e}"
         );
+        assert_eq!(readable(9, 9), "version 9");
+        assert_eq!(readable(7, 8), "versions 7 to 8");
         v[8] = (OLDEST_READABLE - 1) as u8;
         let e = decode::<S>(&v, p).unwrap_err().to_string();
         assert!(

@@ -21,45 +21,72 @@ fn run_timed(args: &[&str], limit: Duration) -> Output {
 
 const LIMIT: Duration = Duration::from_secs(60);
 
+/// The Python worker's branin (examples/python_exec) run through the exec path makes the run
+/// the in-process built-in makes with the same flags: the same trials and the same best, to
+/// 1e-6 (the two branin implementations differ in the last bits). (This test used to bound seed 1's
+/// best by 0.45; the search's default changed since, and one seed's quality is a benchmark's
+/// business: over seeds 1–20 at this budget the built-in's best is above 0.45 on 3.)
 #[test]
-fn python_worker_finds_the_branin_minimum() {
+fn python_worker_runs_the_search_the_builtin_runs() {
     if !have("python3") {
         return;
     }
     let dir = scratch_dir("exec-python");
-    let out_dir = dir.join("run");
-    let out = run_timed(
-        &[
-            "run",
-            "--exec",
-            "python3 examples/python_exec/evaluator.py",
+    let run = |evaluator: &[&str], out_dir: &std::path::Path| {
+        let mut args = vec!["run"];
+        args.extend_from_slice(evaluator);
+        // One point per adaptive step, so that the two runs ask the same points in the same
+        // order whatever the workers' timing.
+        args.extend_from_slice(&[
             "--budget",
             "30",
             "--workers",
             "2",
-            // One point per adaptive step, as when this test was written (the default batch
-            // now follows --workers): what is checked is that the exec path reaches what the
-            // sequential method reaches on branin in 30 evaluations; the quality of batches is
-            // a benchmark's business, not one seed's.
             "--batch",
             "1",
             "--quiet",
-            "--out",
-            path_str(&out_dir),
-        ],
-        LIMIT,
+        ]);
+        args.extend_from_slice(&["--out", path_str(out_dir)]);
+        let out = run_timed(&args, LIMIT);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{evaluator:?}: {}",
+            describe(&out)
+        );
+        stdout_json(&out)
+    };
+    let exec_dir = dir.join("exec");
+    let exec = run(
+        &["--exec", "python3 examples/python_exec/evaluator.py"],
+        &exec_dir,
     );
-    assert_eq!(out.status.code(), Some(0), "{}", describe(&out));
-    let summary = stdout_json(&out);
-    let best = summary["best"]["y"].as_f64().expect("best y");
-    assert!(
-        (0.397887 - 1e-6..0.45).contains(&best),
-        "best {best}, branin's minimum is 0.397887:\n{summary:#}"
-    );
-    assert_eq!(summary["evaluations"], 30);
-    let records = journal_results(&out_dir);
+    let builtin = run(&["--builtin", "branin"], &dir.join("builtin"));
+    assert_eq!(exec["evaluations"], 30);
+    let records = journal_results(&exec_dir);
     assert_eq!(records.len(), 30);
     assert!(records.iter().all(|r| r["status"] == "ok"), "{records:#?}");
+    let builtin_records = journal_results(&dir.join("builtin"));
+    // The two branins differ in the last bits; the late phase's ascent, which stops at a
+    // tolerance, turns that into differences of about 1e-8 in the points it proposes.
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-6 * (1.0 + b.abs());
+    for (k, (e, b)) in records.iter().zip(&builtin_records).enumerate() {
+        let (ex, bx) = (e["x"].as_array().unwrap(), b["x"].as_array().unwrap());
+        assert!(
+            ex.iter()
+                .zip(bx)
+                .all(|(p, q)| close(p.as_f64().unwrap(), q.as_f64().unwrap())),
+            "trial {k}: exec x {ex:?}, builtin x {bx:?}"
+        );
+    }
+    let (e, b) = (
+        exec["best"]["y"].as_f64().expect("best y"),
+        builtin["best"]["y"].as_f64().expect("best y"),
+    );
+    assert!(close(e, b), "exec best {e}, builtin best {b}");
+    // Branin's minimum is 0.397887: no best can be below it.
+    assert!(e >= 0.397887 - 1e-6, "best {e}");
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// The faulty worker's fault bands moved to x0 ≥ 5 so the minimum of sum(x²) at the origin is
