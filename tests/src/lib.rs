@@ -341,10 +341,9 @@ pub fn result_lines(journal: &Path) -> usize {
         .unwrap_or(0)
 }
 
-/// Starts `cmd` (its stdout and stderr discarded), waits until `journal` holds `cut` results
-/// (or the process ended, or `limit` passed), then kills it with SIGKILL: no chance to clean
-/// up. Returns the results the journal holds after the kill.
-pub fn kill_after_results(cmd: &mut Command, journal: &Path, cut: usize, limit: Duration) -> usize {
+/// Starts `cmd` (its stdout and stderr discarded), waits until `done()` holds (or the process
+/// ended, or `limit` passed), then kills it with SIGKILL: no chance to clean up.
+pub fn kill_when(cmd: &mut Command, limit: Duration, mut done: impl FnMut() -> bool) {
     let mut child = cmd
         .stdin(Stdio::null())
         .stdout(Stdio::null())
@@ -352,7 +351,7 @@ pub fn kill_after_results(cmd: &mut Command, journal: &Path, cut: usize, limit: 
         .spawn()
         .expect("start krigopt");
     let t0 = Instant::now();
-    while result_lines(journal) < cut && t0.elapsed() < limit {
+    while !done() && t0.elapsed() < limit {
         if child.try_wait().ok().flatten().is_some() {
             break;
         }
@@ -360,5 +359,11 @@ pub fn kill_after_results(cmd: &mut Command, journal: &Path, cut: usize, limit: 
     }
     let _ = child.kill();
     let _ = child.wait();
+}
+
+/// [`kill_when`] `journal` holds `cut` results. Returns the results the journal holds after
+/// the kill.
+pub fn kill_after_results(cmd: &mut Command, journal: &Path, cut: usize, limit: Duration) -> usize {
+    kill_when(cmd, limit, || result_lines(journal) >= cut);
     result_lines(journal)
 }

@@ -2,12 +2,12 @@
 //! with K fresh seeds at the end, the summary records their mean, std and seeds, and a run
 //! killed (SIGKILL) during the re-evaluation resumes without evaluating finished ones again.
 
-use krigopt_tests::{describe, krigopt, krigopt_bin, scratch_dir, workspace_root};
+use krigopt_tests::{describe, kill_when, krigopt, krigopt_bin, scratch_dir, workspace_root};
 use serde_json::Value;
 use std::collections::HashSet;
 use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
 const K: usize = 30;
 
@@ -128,22 +128,11 @@ fn the_recommendation_is_reevaluated_with_fresh_seeds_and_a_kill_resumes() {
 
     // Killed during the re-evaluation, resumed: the same K evaluations, none done twice.
     let cut = base.join("cut");
-    let mut child = Command::new(krigopt_bin())
-        .args(args(&cut))
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("start krigopt");
-    let t0 = Instant::now();
-    while reevaluations(&cut).len() < 8 && t0.elapsed() < Duration::from_secs(120) {
-        if child.try_wait().ok().flatten().is_some() {
-            break;
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
+    kill_when(
+        Command::new(krigopt_bin()).args(args(&cut)),
+        Duration::from_secs(120),
+        || reevaluations(&cut).len() >= 8,
+    );
     let before = reevaluations(&cut);
     assert!(
         !before.is_empty() && before.len() < K,
