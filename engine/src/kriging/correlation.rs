@@ -438,6 +438,124 @@ impl Correlation {
             }
         }
     }
+
+    /// The correlations `r[i]` of one normalised site `xn` to the n training sites
+    /// (`sites_t`, input-major: `sites_t[k·n + i]`) and their gradients
+    /// `dr[k·n + i] = ∂r_i/∂xn_k`, for gradient ascents that evaluate the predictor hundreds
+    /// of times per step ([`super::KrigingModel::predict_with_gradients_in`]).
+    ///
+    /// `r` is [`Correlation::fill_columns`]'s, so the same bits as batch prediction. Where no
+    /// factor of the correlation can vanish (gauss, exp, expg, the Matérns), the gradient is
+    /// `r_i` times the closed-form ∂ln r/∂d_k ([`Correlation::log_gradient`]): no second
+    /// exponential and no product rule over the inputs, and the loops over i vectorise. The
+    /// compact families (lin, spherical, cubic, spline), whose factors reach 0 so that ln r
+    /// does not exist, take [`Correlation::value_and_gradient`] pair by pair.
+    pub fn fill_with_gradient(
+        self,
+        th: &[f64],
+        xn: &[f64],
+        sites_t: &[f64],
+        r: &mut [f64],
+        dr: &mut [f64],
+    ) {
+        let (n, dim) = (r.len(), xn.len());
+        debug_assert_eq!(sites_t.len(), n * dim);
+        debug_assert_eq!(dr.len(), n * dim);
+        let column = |k: usize| (xn[k], &sites_t[k * n..(k + 1) * n]);
+        if matches!(
+            self,
+            Correlation::Lin | Correlation::Spherical | Correlation::Cubic | Correlation::Spline
+        ) {
+            let (mut diff, mut grad) = (vec![0.0; dim], vec![0.0; dim]);
+            for i in 0..n {
+                for k in 0..dim {
+                    diff[k] = xn[k] - sites_t[k * n + i];
+                }
+                r[i] = self.value_and_gradient(th, &diff, &mut grad);
+                for k in 0..dim {
+                    dr[k * n + i] = grad[k];
+                }
+            }
+            return;
+        }
+        self.fill_columns(th, dim, r, column);
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports the feature the copy is compiled for.
+                unsafe { self.scale_by_log_gradient_avx2(th, xn, sites_t, r, dr) };
+                return;
+            }
+        }
+        self.scale_by_log_gradient(th, xn, sites_t, r, dr)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn scale_by_log_gradient_avx2(
+        self,
+        th: &[f64],
+        xn: &[f64],
+        sites_t: &[f64],
+        r: &[f64],
+        dr: &mut [f64],
+    ) {
+        self.scale_by_log_gradient(th, xn, sites_t, r, dr)
+    }
+
+    /// `dr[k·n + i] = r[i]·∂ln r_i/∂d_k` (see [`Correlation::fill_with_gradient`]).
+    #[inline(always)]
+    fn scale_by_log_gradient(
+        self,
+        th: &[f64],
+        xn: &[f64],
+        sites_t: &[f64],
+        r: &[f64],
+        dr: &mut [f64],
+    ) {
+        let n = r.len();
+        let p = th.get(xn.len()).copied().unwrap_or(f64::NAN);
+        for (k, &x) in xn.iter().enumerate() {
+            let (col, out) = (&sites_t[k * n..(k + 1) * n], &mut dr[k * n..(k + 1) * n]);
+            // The family is fixed for the loop: the compiler unswitches the match out of it.
+            for ((o, &c), &ri) in out.iter_mut().zip(col).zip(r) {
+                *o = ri * self.log_gradient(th[k], p, x - c);
+            }
+        }
+    }
+
+    /// ∂ln r/∂d_k of the families whose factors never vanish, for input k's parameter `t`
+    /// (and expg's exponent `p`) at the normalised difference `d`; NaN for the compact
+    /// families. Gauss: r = exp(−Σθd²), so −2θd. Exp: −θ·sign(d) (DACE's sign(0) = 0). Expg:
+    /// −θp|d|^(p−1)·sign(d), 0 at d = 0 as in [`Correlation::value_and_gradient`]. Matérn
+    /// (a = c·θ|d|, φ = poly(a)·e^(−a)): ν = 3/2, −3θ²d/(1 + a); ν = 5/2,
+    /// −5θ²d(1 + a)/(3 + 3a + a²) (Rasmussen & Williams 2006, eq. 4.17, differentiated).
+    #[inline(always)]
+    pub fn log_gradient(self, t: f64, p: f64, d: f64) -> f64 {
+        match self {
+            Correlation::Gauss => -2.0 * t * d,
+            Correlation::Exp => -t * sign(d),
+            Correlation::ExpG => {
+                if d == 0.0 {
+                    0.0
+                } else {
+                    -t * p * d.abs().powf(p - 1.0) * sign(d)
+                }
+            }
+            Correlation::Matern32 => {
+                let a = SQRT3 * (t * d.abs());
+                -3.0 * t * t * d / (1.0 + a)
+            }
+            Correlation::Matern52 => {
+                let a = SQRT5 * (t * d.abs());
+                -5.0 * t * t * d * (1.0 + a) / (3.0 + 3.0 * a + a * a)
+            }
+            Correlation::Lin
+            | Correlation::Spherical
+            | Correlation::Cubic
+            | Correlation::Spline => f64::NAN,
+        }
+    }
 }
 
 /// Inputs up to which [`fused_exp_of_sum`] keeps the column slices on the stack.
@@ -727,6 +845,60 @@ mod tests {
                 dm[k] -= h;
                 let fd = (c.value(&th, &dp) - c.value(&th, &dm)) / (2.0 * h);
                 assert!((fd - g[k]).abs() < 1e-7, "{c} dim {k}: fd {fd} vs {}", g[k]);
+            }
+        }
+    }
+
+    /// The vectorised correlations-with-gradients of one site against 13 training sites (the
+    /// r·∂ln r form, or the product rule for the compact families) equal the product rule of
+    /// `value_and_gradient`, pair by pair, for every family; some sites sit on the site's
+    /// coordinate in one input (d = 0) and some beyond the compact families' support.
+    #[test]
+    fn gradient_fill_equals_the_product_rule() {
+        let xn = [0.3, -0.2, 0.45];
+        let n = 13;
+        let sites: Vec<[f64; 3]> = (0..n)
+            .map(|i| {
+                let t = i as f64;
+                [
+                    if i % 4 == 0 {
+                        xn[0]
+                    } else {
+                        (t * 0.618_034).fract() * 3.0 - 1.5
+                    },
+                    (t * 0.414_214).fract() * 2.0 - 1.0,
+                    if i == 5 {
+                        xn[2]
+                    } else {
+                        (t * 0.732_051).fract() * 1.5 - 0.5
+                    },
+                ]
+            })
+            .collect();
+        let sites_t: Vec<f64> = (0..3)
+            .flat_map(|k| sites.iter().map(move |s| s[k]))
+            .collect();
+        for c in Correlation::ALL {
+            let th: Vec<f64> = if c == Correlation::ExpG {
+                vec![0.8, 1.9, 0.4, 1.6]
+            } else {
+                vec![0.8, 1.9, 0.4]
+            };
+            let (mut r, mut dr) = (vec![0.0; n], vec![0.0; 3 * n]);
+            c.fill_with_gradient(&th, &xn, &sites_t, &mut r, &mut dr);
+            for (i, s) in sites.iter().enumerate() {
+                let d: Vec<f64> = (0..3).map(|k| xn[k] - s[k]).collect();
+                let mut g = [0.0; 3];
+                let v = c.value_and_gradient(&th, &d, &mut g);
+                assert!((r[i] - v).abs() <= 1e-15, "{c} site {i}: r {} vs {v}", r[i]);
+                for k in 0..3 {
+                    let got = dr[k * n + i];
+                    assert!(
+                        (got - g[k]).abs() <= 1e-14 * g[k].abs().max(1.0),
+                        "{c} site {i}, input {k}: {got} vs {}",
+                        g[k]
+                    );
+                }
             }
         }
     }

@@ -1,6 +1,9 @@
 //! Small dense linear algebra of the GLS step that faer's in-place Cholesky does not cover:
 //! the economy QR of `F̃` (p columns, p ≤ a few dozen), its reciprocal condition number (DACE's
-//! `rcond` test) and `det(R)^(1/m)` from the Cholesky factor without under- or overflow.
+//! `rcond` test) and `det(R)^(1/m)` from the Cholesky factor without under- or overflow; and
+//! the two triangular solves with one right-hand side of a gradient ascent on the predictor
+//! ([`solve_lower`], [`solve_lower_transposed`]), which faer's general solver, built for many
+//! right-hand sides, does at half the speed for n ≈ 150.
 
 /// In-place Householder QR of the column-major n×p matrix `a` (n ≥ p). On return the upper
 /// triangle holds G (up to the signs of its rows, which no quantity of the model depends on);
@@ -91,9 +94,129 @@ pub(super) fn det_root(c: &[f64], n: usize) -> f64 {
     mantissa.powf(e) * (exponent as f64 * e).exp2()
 }
 
+/// Solves `Cx = b` in place (`x` holds b on entry) for the lower-triangular n×n `c`
+/// (column-major), column by column: after x_j is known, column j below the diagonal is
+/// subtracted, an axpy over contiguous memory that vectorises.
+pub(crate) fn solve_lower(c: &[f64], n: usize, x: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports the feature the copy is compiled for.
+            unsafe { solve_lower_avx2(c, n, x) };
+            return;
+        }
+    }
+    solve_lower_generic(c, n, x)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn solve_lower_avx2(c: &[f64], n: usize, x: &mut [f64]) {
+    solve_lower_generic(c, n, x)
+}
+
+/// Without FMA (Rust does not contract `a − b·c`), so every copy gives the same bits.
+#[inline(always)]
+fn solve_lower_generic(c: &[f64], n: usize, x: &mut [f64]) {
+    assert!(c.len() >= n * n && x.len() >= n, "a {n}×{n} system");
+    for j in 0..n {
+        let col = &c[j * n..(j + 1) * n];
+        let xj = x[j] / col[j];
+        x[j] = xj;
+        for (xi, &cij) in x[j + 1..n].iter_mut().zip(&col[j + 1..]) {
+            *xi -= xj * cij;
+        }
+    }
+}
+
+/// Solves `Ux = b` in place for the upper-triangular n×n `u` (column-major), column by
+/// column from the last, as [`solve_lower`]: for `U = Cᵀ` pass C's transpose, so that the
+/// columns of U, C's rows, are contiguous.
+pub(crate) fn solve_upper(u: &[f64], n: usize, x: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: as above.
+            unsafe { solve_upper_avx2(u, n, x) };
+            return;
+        }
+    }
+    solve_upper_generic(u, n, x)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn solve_upper_avx2(u: &[f64], n: usize, x: &mut [f64]) {
+    solve_upper_generic(u, n, x)
+}
+
+#[inline(always)]
+fn solve_upper_generic(u: &[f64], n: usize, x: &mut [f64]) {
+    assert!(u.len() >= n * n && x.len() >= n, "a {n}×{n} system");
+    for j in (0..n).rev() {
+        let col = &u[j * n..j * n + j + 1];
+        let xj = x[j] / col[j];
+        x[j] = xj;
+        for (xi, &uij) in x[..j].iter_mut().zip(&col[..j]) {
+            *xi -= xj * uij;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Both solves recover a known x from b = Cx and b = Cᵀx (products computed here, entry by
+    /// entry), for sizes around the chain width and the optimizer's n.
+    #[test]
+    fn the_triangular_solves_recover_a_known_solution() {
+        for n in [1, 2, 3, 4, 5, 7, 150] {
+            let mut c = vec![0.0f64; n * n];
+            for j in 0..n {
+                for i in j..n {
+                    let t = ((i * 31 + j * 17) as f64 * 0.618_034).fract();
+                    c[j * n + i] = if i == j {
+                        1.0 + t
+                    } else {
+                        (t - 0.5) / n as f64
+                    };
+                }
+            }
+            let x: Vec<f64> = (0..n)
+                .map(|i| (i as f64 * 0.414_214).fract() - 0.3)
+                .collect();
+            let mut b: Vec<f64> = (0..n)
+                .map(|i| (0..=i).map(|j| c[j * n + i] * x[j]).sum())
+                .collect();
+            solve_lower(&c, n, &mut b);
+            // U = Cᵀ: U's column j (column-major) is C's row j.
+            let mut u = vec![0.0f64; n * n];
+            for j in 0..n {
+                for i in 0..=j {
+                    u[j * n + i] = c[i * n + j];
+                }
+            }
+            let mut bt: Vec<f64> = (0..n)
+                .map(|i| (i..n).map(|j| c[i * n + j] * x[j]).sum())
+                .collect();
+            solve_upper(&u, n, &mut bt);
+            for i in 0..n {
+                assert!(
+                    (b[i] - x[i]).abs() < 1e-13,
+                    "n {n}, C: x[{i}] {} vs {}",
+                    b[i],
+                    x[i]
+                );
+                assert!(
+                    (bt[i] - x[i]).abs() < 1e-13,
+                    "n {n}, U: x[{i}] {} vs {}",
+                    bt[i],
+                    x[i]
+                );
+            }
+        }
+    }
 
     #[test]
     fn det_root_equals_the_product_of_powers() {

@@ -27,7 +27,7 @@ pub mod fastexp;
 pub mod fit;
 pub mod gradient_search;
 pub mod likelihood;
-mod linalg;
+pub(crate) mod linalg;
 pub mod model;
 pub mod quasi_newton;
 pub mod regression;
@@ -38,7 +38,7 @@ pub use correlation::Correlation;
 pub use data::TrainingSet;
 pub use fit::{fit, fit_with, FitOptions, FitReport, Optimizer, ThetaChoice, ThetaSearch};
 pub use gradient_search::GradientSearch;
-pub use model::{KrigingModel, PointPrediction, PredictWorkspace};
+pub use model::{GradientWorkspace, KrigingModel, PointPrediction, PredictWorkspace};
 pub use regression::Regression;
 pub use spec::{KrigingSpec, Nugget, EXPG_MAX_POWER};
 

@@ -11,12 +11,14 @@
 use super::correlation::Correlation;
 use super::data::TrainingSet;
 use super::likelihood::GlsFit;
+use super::linalg::{solve_lower, solve_upper};
 use super::regression::Regression;
 use super::spec::KrigingSpec;
 use super::sums::slice_sums;
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{MatMut, MatRef, Par};
 use serde::{Deserialize, Serialize};
+use std::sync::OnceLock;
 
 /// Sites per block in batch prediction: large enough for a level-3 triangular solve, small
 /// enough that the block stays in cache at m = a few hundred.
@@ -49,6 +51,11 @@ pub struct KrigingModel {
     /// [`TrainingSet::noise`].
     #[serde(default)]
     pub noise: Vec<f64>,
+    /// C's transpose (column-major), made on the first call of
+    /// [`KrigingModel::predict_with_gradients_in`]: its back substitution with Cᵀ then runs
+    /// down contiguous columns. Not serialised (rebuilt when needed).
+    #[serde(skip)]
+    c_transposed: OnceLock<Vec<f64>>,
 }
 
 /// Reusable buffers for [`KrigingModel::predict_batch`].
@@ -89,6 +96,7 @@ impl KrigingModel {
             gls,
             y: data.y.clone(),
             noise: data.noise.clone(),
+            c_transposed: OnceLock::new(),
         }
     }
 
@@ -298,62 +306,71 @@ impl KrigingModel {
     /// Prediction, its gradient, the MSE and its gradient at one site, all with respect to the
     /// original (user-unit) coordinates — DACE's four-output `predictor` for a single site.
     pub fn predict_with_gradients(&self, x: &[f64]) -> PointPrediction {
+        let mut out = PointPrediction::default();
+        self.predict_with_gradients_in(x, &mut GradientWorkspace::default(), &mut out);
+        out
+    }
+
+    /// [`KrigingModel::predict_with_gradients`] into `out`, with reusable buffers: the
+    /// gradient ascents of the strategies (LogEI, the polish, the local phase) call it
+    /// hundreds of times per step.
+    ///
+    /// The MSE's gradient costs one more triangular solve, not d: with `r̃ = C⁻¹r`,
+    /// `u = G⁻ᵀ(F̃ᵀr̃ − f)` and `w = F̃G⁻¹u − r̃`, DACE's `∂mse/∂x_k = 2σ²((C⁻¹∂r_k)ᵀw −
+    /// ∂f_kᵀG⁻¹u)/σ_x,k` (DACE report, eq. 3.16 differentiated) is `2σ²(∂r_kᵀ(C⁻ᵀw) −
+    /// ∂f_kᵀG⁻¹u)/σ_x,k`, so one back substitution for `C⁻ᵀw` replaces the solve of `C⁻¹∂r`
+    /// with d right-hand sides. The correlations and their gradients come vectorised from
+    /// [`Correlation::fill_with_gradient`].
+    pub fn predict_with_gradients_in(
+        &self,
+        x: &[f64],
+        ws: &mut GradientWorkspace,
+        out: &mut PointPrediction,
+    ) {
         let (n, d, p) = (self.n, self.dim, self.n_terms());
         assert_eq!(x.len(), d);
-        let xn: Vec<f64> = (0..d)
-            .map(|k| (x[k] - self.mean_x[k]) / self.std_x[k])
-            .collect();
-        let mut r = vec![0.0; n];
-        // dr: n×d, row-major (∂r_i/∂xn_k).
-        let mut dr = vec![0.0; n * d];
-        let mut diff = vec![0.0; d];
-        for i in 0..n {
-            let s = &self.sites[i * d..(i + 1) * d];
-            for k in 0..d {
-                diff[k] = xn[k] - s[k];
-            }
-            r[i] = self.correlation.value_and_gradient(
-                &self.theta,
-                &diff,
-                &mut dr[i * d..(i + 1) * d],
-            );
-        }
-        let mut f = vec![0.0; p];
-        self.regression.eval(&xn, &mut f);
-        let mut df = vec![0.0; p * d];
-        self.regression.jacobian(&xn, &mut df);
-        let beta = &self.gls.beta;
-        let gamma = &self.gls.gamma;
-
-        let sy = (0..p).map(|q| f[q] * beta[q]).sum::<f64>()
-            + r.iter().zip(gamma).map(|(a, b)| a * b).sum::<f64>();
-        let y = self.mean_y + self.std_y * sy;
-        // Scaled gradient (dfᵀβ + drᵀγ), then unscaled by σ_Y / σ_x.
-        let dy: Vec<f64> = (0..d)
-            .map(|k| {
-                let t: f64 = (0..p).map(|q| df[q * d + k] * beta[q]).sum();
-                let c: f64 = (0..n).map(|i| dr[i * d + k] * gamma[i]).sum();
-                (t + c) * self.std_y / self.std_x[k]
-            })
-            .collect();
-
-        // MSE.
-        let c = MatRef::from_column_major_slice(&self.gls.c, n, n);
-        let mut rt = r.clone();
-        solve_lower_triangular_in_place(
-            c,
-            MatMut::from_column_major_slice_mut(&mut rt, n, 1),
-            Par::Seq,
+        ws.xn.clear();
+        ws.xn
+            .extend((0..d).map(|k| (x[k] - self.mean_x[k]) / self.std_x[k]));
+        ws.r.resize(n, 0.0);
+        ws.dr.resize(n * d, 0.0);
+        self.correlation.fill_with_gradient(
+            &self.theta,
+            &ws.xn,
+            &self.sites_t,
+            &mut ws.r,
+            &mut ws.dr,
         );
-        let mut v = f.clone();
-        self.solve_u(&rt, &mut v);
+        ws.f.resize(p, 0.0);
+        self.regression.eval(&ws.xn, &mut ws.f);
+        ws.df.resize(p * d, 0.0);
+        self.regression.jacobian(&ws.xn, &mut ws.df);
+        let (beta, gamma) = (&self.gls.beta, &self.gls.gamma);
+        let (r, dr, f, df) = (&mut ws.r, &ws.dr, &ws.f, &ws.df);
+
+        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(u, v)| u * v).sum::<f64>();
+        let sy = dot(f, beta) + dot(r, gamma);
+        out.y = self.mean_y + self.std_y * sy;
+        // Scaled gradient (dfᵀβ + drᵀγ), then unscaled by σ_Y / σ_x.
+        // The d sums over the sites side by side ([`slice_sums`]: each a sequential sum).
+        out.dy.resize(d, 0.0);
+        slice_sums(dr, n, &mut out.dy, |_, i, v| v * gamma[i]);
+        for (k, dyk) in out.dy.iter_mut().enumerate() {
+            let t: f64 = (0..p).map(|q| df[q * d + k] * beta[q]).sum();
+            *dyk = (t + *dyk) * self.std_y / self.std_x[k];
+        }
+
+        // MSE: r̃ = C⁻¹r in place of r.
+        solve_lower(&self.gls.c, n, r);
+        let rt = &*r;
+        ws.u.clear();
+        ws.u.extend_from_slice(f);
+        self.solve_u(rt, &mut ws.u);
         let sigma2 = self.sigma2();
-        let mse = sigma2
-            * (1.0 + v.iter().map(|a| a * a).sum::<f64>() - rt.iter().map(|a| a * a).sum::<f64>());
-        // Gradient of the MSE: with Gv = G⁻¹v,
-        // g = (F̃·Gv − r̃)ᵀ(C⁻¹ dr) − (df·Gv)ᵀ, dmse = 2σ² g / σ_x.
+        out.mse = sigma2 * (1.0 + dot(&ws.u, &ws.u) - dot(rt, rt));
+        // G⁻¹u (back substitution with the upper triangular G), in place of u.
         let g = &self.gls.g;
-        let mut gv = v.clone();
+        let gv = &mut ws.u;
         for q in (0..p).rev() {
             let mut s = gv[q];
             for j in q + 1..p {
@@ -362,37 +379,118 @@ impl KrigingModel {
             gv[q] = s / g[q * p + q];
         }
         let ft = &self.gls.ft;
-        let w: Vec<f64> = (0..n)
-            .map(|i| (0..p).map(|q| ft[q * n + i] * gv[q]).sum::<f64>() - rt[i])
-            .collect();
-        // C⁻¹ dr (dr as a column-major n×d matrix).
-        let mut cdr = vec![0.0; n * d];
-        for i in 0..n {
-            for k in 0..d {
-                cdr[k * n + i] = dr[i * d + k];
+        ws.w.clear();
+        ws.w.extend((0..n).map(|i| (0..p).map(|q| ft[q * n + i] * gv[q]).sum::<f64>() - rt[i]));
+        let ct = self.c_transposed.get_or_init(|| {
+            let c = &self.gls.c;
+            let mut t = vec![0.0; n * n];
+            for j in 0..n {
+                for i in 0..=j {
+                    t[j * n + i] = c[i * n + j];
+                }
             }
+            t
+        });
+        solve_upper(ct, n, &mut ws.w);
+        out.dmse.resize(d, 0.0);
+        let w = &ws.w;
+        slice_sums(dr, n, &mut out.dmse, |_, i, v| v * w[i]);
+        for (k, dk) in out.dmse.iter_mut().enumerate() {
+            let b: f64 = (0..p).map(|q| df[q * d + k] * gv[q]).sum();
+            *dk = 2.0 * sigma2 * (*dk - b) / self.std_x[k];
         }
-        solve_lower_triangular_in_place(
-            c,
-            MatMut::from_column_major_slice_mut(&mut cdr, n, d),
-            Par::Seq,
-        );
-        let dmse: Vec<f64> = (0..d)
-            .map(|k| {
-                let a: f64 = (0..n).map(|i| w[i] * cdr[k * n + i]).sum();
-                let b: f64 = (0..p).map(|q| df[q * d + k] * gv[q]).sum();
-                2.0 * sigma2 * (a - b) / self.std_x[k]
-            })
-            .collect();
-        PointPrediction { y, dy, mse, dmse }
     }
 }
 
+/// Reusable buffers for [`KrigingModel::predict_with_gradients_in`].
+#[derive(Default)]
+pub struct GradientWorkspace {
+    xn: Vec<f64>,
+    /// The correlations to the training sites, then r̃ = C⁻¹r.
+    r: Vec<f64>,
+    /// ∂r_i/∂xn_k, input-major (`dr[k·n + i]`).
+    dr: Vec<f64>,
+    f: Vec<f64>,
+    df: Vec<f64>,
+    /// u = G⁻ᵀ(F̃ᵀr̃ − f), then G⁻¹u.
+    u: Vec<f64>,
+    /// w = F̃G⁻¹u − r̃, then C⁻ᵀw.
+    w: Vec<f64>,
+}
+
 /// Everything DACE's `predictor` returns for one site.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct PointPrediction {
     pub y: f64,
     pub dy: Vec<f64>,
     pub mse: f64,
     pub dmse: Vec<f64>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kriging::{fit_with, FitOptions, Nugget, ThetaChoice};
+
+    /// A model of a smooth function of 3 inputs on `n` pseudo-random sites.
+    fn model(n: usize, correlation: Correlation, regression: Regression) -> KrigingModel {
+        let mut rng = crate::testdata::Lcg::new(11);
+        let x: Vec<f64> = (0..n * 3).map(|_| rng.uniform() * 4.0 - 2.0).collect();
+        let y: Vec<f64> = x
+            .chunks(3)
+            .map(|p| (p[0] * 1.3).sin() + p[1] * p[1] - 0.5 * p[0] * p[2])
+            .collect();
+        let data = TrainingSet::new(&x, &y, 3).unwrap();
+        let spec = KrigingSpec {
+            regression,
+            correlation,
+            nugget: Nugget::Fixed { value: 1e-8 },
+        };
+        let theta = ThetaChoice::Fixed(vec![0.9, 0.5, 1.4]);
+        fit_with(&data, &spec, &theta, FitOptions::default())
+            .unwrap()
+            .0
+    }
+
+    /// One workspace reused over two models of different sizes and several sites: y and mse
+    /// equal batch prediction's, dy and dmse central differences of batch prediction, for
+    /// the families and trends the strategies fit (DACE's own families are checked against
+    /// DACE's reference vectors in tests/dace_reference.rs).
+    #[test]
+    fn gradients_match_finite_differences_of_batch_prediction() {
+        let mut ws = GradientWorkspace::default();
+        let mut out = PointPrediction::default();
+        for (n, c, reg) in [
+            (40, Correlation::Matern52, Regression::Constant),
+            (17, Correlation::Matern32, Regression::Quadratic),
+            (40, Correlation::Gauss, Regression::Linear),
+        ] {
+            let m = model(n, c, reg);
+            for site in [[0.3, -0.7, 1.1], [-1.6, 0.2, 0.05], [1.9, 1.9, -1.9]] {
+                m.predict_with_gradients_in(&site, &mut ws, &mut out);
+                let (y, mse) = m.predict_with_mse(&site);
+                assert!((out.y - y).abs() <= 1e-12 * y.abs().max(1.0), "{c}: y");
+                assert!((out.mse - mse).abs() <= 1e-12 * m.sigma2(), "{c}: mse");
+                for k in 0..3 {
+                    let h = 1e-5;
+                    let (mut a, mut b) = (site, site);
+                    a[k] += h;
+                    b[k] -= h;
+                    let (ya, ma) = m.predict_with_mse(&a);
+                    let (yb, mb) = m.predict_with_mse(&b);
+                    let (fy, fm) = ((ya - yb) / (2.0 * h), (ma - mb) / (2.0 * h));
+                    assert!(
+                        (out.dy[k] - fy).abs() <= 1e-6 * fy.abs().max(1.0),
+                        "{c} n {n} at {site:?}: dy[{k}] {} vs {fy}",
+                        out.dy[k]
+                    );
+                    assert!(
+                        (out.dmse[k] - fm).abs() <= 1e-6 * m.sigma2().max(fm.abs()),
+                        "{c} n {n} at {site:?}: dmse[{k}] {} vs {fm}",
+                        out.dmse[k]
+                    );
+                }
+            }
+        }
+    }
 }

@@ -516,57 +516,7 @@ impl Candidate {
             // On a discrete space the candidates are valid points, so the model and the
             // distance criterion judge what would be evaluated.
             let cands = ctx.snap_all(self.candidates(&center, p, rng));
-            let predicted_feasibility = constraint_models.as_mut().map(|c| c.predict(&cands));
-            let (choice, predicted) = match &model {
-                Some(m) => score_and_pick(
-                    &cands,
-                    m,
-                    &avoid,
-                    w,
-                    self.settings.min_distance,
-                    predicted_feasibility.as_deref(),
-                    &mut ws,
-                ),
-                None => (pick_farthest(&cands, &avoid, rng), f64::NAN),
-            };
-            let mut x = cands[choice].clone();
-            let mut predicted = predicted;
-            if let (Some(m), true) = (&model, w >= 1.0 && self.settings.polish_steps > 0) {
-                let first = self.scale * self.settings.sigmas.iter().copied().fold(0.0, f64::max);
-                // With constraints the descent stays where every model predicts feasibility
-                // (a step that leaves it fails and halves), so it stops at the predicted
-                // boundary, where constrained optima lie.
-                let (px, pv) = polish(
-                    m,
-                    x.clone(),
-                    predicted,
-                    first,
-                    self.settings.polish_steps,
-                    &avoid,
-                    self.settings.min_distance,
-                    constraint_models.as_ref(),
-                );
-                let feasible_at = |p: &[f64]| {
-                    constraint_models
-                        .as_ref()
-                        .is_none_or(|c| c.violation_at(p) == 0.0)
-                };
-                if !feasible_at(&px) {
-                    // The start was not predicted feasible (no candidate was): kept as drawn.
-                } else if discrete {
-                    // Snapped again, the polished point is kept only if it still stays clear
-                    // of every known point.
-                    let px = ctx.snap(px);
-                    let clear = min_distances(std::slice::from_ref(&px), &avoid)[0]
-                        >= self.settings.min_distance;
-                    if px != x && clear {
-                        predicted = m.model.predict(&px);
-                        x = px;
-                    }
-                } else {
-                    (x, predicted) = (px, pv);
-                }
-            }
+            let farthest = model.is_none().then(|| pick_farthest(&cands, &avoid, rng));
             let trial = ctx.next_trial + i as u64;
             // Like the local model, LogEI sees only the objective, on a continuous space.
             let late = (self.settings.late.as_ref()).filter(|l| {
@@ -600,16 +550,79 @@ impl Candidate {
                 if let Some(p) = &local_step {
                     self.trust_region
                         .record(ctx.next_trial + i as u64, best_y, p);
-                    (x, predicted) = (p.x.clone(), p.predicted);
                 }
             }
             let mut late_step = None;
             if let (Some(l), Some(m), None) = (late, &model, &local_step) {
                 late_step = super::late::propose(l, m, fmin_model, &cands, &center, &avoid, rng);
-                if let Some(p) = &late_step {
-                    (x, predicted) = (p.x.clone(), p.predicted);
-                }
             }
+            let taken = match (&local_step, &late_step) {
+                (Some(p), _) => Some((p.x.clone(), p.predicted)),
+                (None, Some(p)) => Some((p.x.clone(), p.predicted)),
+                (None, None) => None,
+            };
+            // The candidate step is scored and polished only when neither phase took the step.
+            // Scoring and polishing draw nothing from rng, and the one draw without a model
+            // (the farthest candidate) was made above, so every run keeps its sequence.
+            let (x, predicted) = match taken {
+                Some(step) => step,
+                None => {
+                    let predicted_feasibility =
+                        constraint_models.as_mut().map(|c| c.predict(&cands));
+                    let (choice, predicted) = match &model {
+                        Some(m) => score_and_pick(
+                            &cands,
+                            m,
+                            &avoid,
+                            w,
+                            self.settings.min_distance,
+                            predicted_feasibility.as_deref(),
+                            &mut ws,
+                        ),
+                        None => (farthest.unwrap_or(0), f64::NAN),
+                    };
+                    let mut x = cands[choice].clone();
+                    let mut predicted = predicted;
+                    if let (Some(m), true) = (&model, w >= 1.0 && self.settings.polish_steps > 0) {
+                        let first =
+                            self.scale * self.settings.sigmas.iter().copied().fold(0.0, f64::max);
+                        // With constraints the descent stays where every model predicts feasibility
+                        // (a step that leaves it fails and halves), so it stops at the predicted
+                        // boundary, where constrained optima lie.
+                        let (px, pv) = polish(
+                            m,
+                            x.clone(),
+                            predicted,
+                            first,
+                            self.settings.polish_steps,
+                            &avoid,
+                            self.settings.min_distance,
+                            constraint_models.as_ref(),
+                        );
+                        let feasible_at = |p: &[f64]| {
+                            constraint_models
+                                .as_ref()
+                                .is_none_or(|c| c.violation_at(p) == 0.0)
+                        };
+                        if !feasible_at(&px) {
+                            // The start was not predicted feasible (no candidate was): kept as drawn.
+                        } else if discrete {
+                            // Snapped again, the polished point is kept only if it still stays clear
+                            // of every known point.
+                            let px = ctx.snap(px);
+                            let clear = min_distances(std::slice::from_ref(&px), &avoid)[0]
+                                >= self.settings.min_distance;
+                            if px != x && clear {
+                                predicted = m.model.predict(&px);
+                                x = px;
+                            }
+                        } else {
+                            (x, predicted) = (px, pv);
+                        }
+                    }
+                    (x, predicted)
+                }
+            };
             let diag = CandidateDiagnostics {
                 correlation: model.as_ref().map(|m| m.model.correlation),
                 theta: model.as_ref().map(|m| m.theta.clone()).unwrap_or_default(),

@@ -15,7 +15,7 @@ use super::distance::{min_distance, min_distances};
 use super::log_ei::log_ei_with_gradient;
 use super::surrogate::Surrogate;
 use crate::kriging::quasi_newton::{minimize_in_box, Stopping};
-use crate::kriging::PredictWorkspace;
+use crate::kriging::{GradientWorkspace, PointPrediction, PredictWorkspace};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -40,6 +40,10 @@ pub struct LateSettings {
     /// Whether the candidate steps may still restart from a fresh design during the phase
     /// (a fresh design at the end of the budget cannot be refined any more).
     pub restarts: bool,
+    /// The strategy's perturbed candidates scored, per input: the first ones drawn, a random
+    /// subset since the draws are independent. Scoring costs one triangular solve per point,
+    /// the bulk of a late step beside the ascent.
+    pub candidates_per_dim: usize,
     /// Uniform candidates per input scored beside the strategy's perturbed candidates.
     pub uniform_per_dim: usize,
     /// The best candidates by LogEI from which the ascent starts (the incumbent is one more).
@@ -76,14 +80,29 @@ impl Default for LateSettings {
     /// candidate steps' wide hops would leave; allowing restarts: ackley5 q75 1.9); from 0.7
     /// rastrigin5 5.97; from 0.85 ackley5 0.0124, rastrigin5 5.97, rosenbrock5 2.42, branin and
     /// hartmann6 unchanged. So 0.85, the latest start measured, which keeps every median.
+    ///
+    /// The search's size keeps a late step under the 2 ms of an adaptive step at n = 150,
+    /// d = 5 (`krigopt bench step`): scoring a point by LogEI costs one triangular solve
+    /// (about 1.8 µs), an ascent evaluation with both gradients about 8 µs. The first
+    /// settings (100·d of the strategy's candidates and 100·d uniform ones, 4 starts, 40
+    /// evaluations each) took 4.9 ms per late step on the same code (21 ms before the
+    /// gradient's single back substitution, [`crate::kriging::KrigingModel::
+    /// predict_with_gradients_in`]); 20·d + 20·d, 2 starts, 25 evaluations take 1.7 ms, and
+    /// measure the same: BBOB egobox subset 0.274 / smooth 0.397 / d = 2 0.324 / d = 5 0.225
+    /// against 0.274 / 0.398 / 0.321 / 0.226 with the first settings; `bench strategies`
+    /// ackley5 0.0138 against 0.0124 on seeds 1–100 but 0.0113 against 0.0114 on seeds
+    /// 101–200 (each of 4 starts, 100·d candidates or 100·d uniform points alone gives
+    /// 0.0126–0.0128 on seeds 1–100: the medians' noise), rosenbrock5 2.29 against 2.42,
+    /// the other three unchanged.
     fn default() -> Self {
         LateSettings {
             start: 0.85,
             steps: LateSteps::BesideLocal,
             restarts: false,
-            uniform_per_dim: 100,
-            starts: 4,
-            max_evaluations: 40,
+            candidates_per_dim: 20,
+            uniform_per_dim: 20,
+            starts: 2,
+            max_evaluations: 25,
             min_distance: 1e-7,
         }
     }
@@ -110,17 +129,28 @@ fn s_floor(model: &Surrogate) -> f64 {
     1e-10 * model.model.std_y.max(f64::MIN_POSITIVE)
 }
 
-/// ln EI and its gradient at `x` (unit cube) for incumbent `fmin` (in the model's scale).
-pub fn log_ei_at(model: &Surrogate, x: &[f64], fmin: f64) -> (f64, Vec<f64>) {
-    let p = model.model.predict_with_gradients(x);
+/// ln EI at `x` (unit cube) for incumbent `fmin` (in the model's scale), its gradient into
+/// `grad`. `ws` and `p` are buffers reused over an ascent.
+pub fn log_ei_at(
+    model: &Surrogate,
+    x: &[f64],
+    fmin: f64,
+    ws: &mut GradientWorkspace,
+    p: &mut PointPrediction,
+    grad: &mut [f64],
+) -> f64 {
+    model.model.predict_with_gradients_in(x, ws, p);
     let raw = p.mse.max(0.0).sqrt();
     let floor = s_floor(model);
-    let (s, ds): (f64, Vec<f64>) = if raw > floor {
-        (raw, p.dmse.iter().map(|v| v / (2.0 * raw)).collect())
+    // ds = dmse/(2s), in place of dmse; 0 at the floor, which does not depend on x.
+    let s = if raw > floor {
+        p.dmse.iter_mut().for_each(|v| *v /= 2.0 * raw);
+        raw
     } else {
-        (floor, vec![0.0; x.len()])
+        p.dmse.iter_mut().for_each(|v| *v = 0.0);
+        floor
     };
-    log_ei_with_gradient(p.y, s, fmin, &p.dy, &ds)
+    log_ei_with_gradient(p.y, s, fmin, &p.dy, &p.dmse, grad)
 }
 
 /// The maximiser of ln EI over the unit cube (see the module documentation), or None when no
@@ -136,7 +166,11 @@ pub fn propose(
     rng: &mut ChaCha8Rng,
 ) -> Option<LateProposal> {
     let d = center.len();
-    let mut pool: Vec<Vec<f64>> = candidates.to_vec();
+    let mut pool: Vec<Vec<f64>> = candidates
+        .iter()
+        .take(s.candidates_per_dim * d)
+        .cloned()
+        .collect();
     for _ in 0..s.uniform_per_dim * d {
         pool.push((0..d).map(|_| rng.random::<f64>()).collect());
     }
@@ -155,8 +189,7 @@ pub fn propose(
         .filter(|&i| dist[i] >= s.min_distance)
         .map(|i| {
             let se = mse[i].max(0.0).sqrt().max(floor);
-            let (v, _) = log_ei_with_gradient(y[i], se, fmin, &[], &[]);
-            (v, i)
+            (log_ei_with_gradient(y[i], se, fmin, &[], &[], &mut []), i)
         })
         .filter(|(v, _)| v.is_finite())
         .collect();
@@ -170,12 +203,11 @@ pub fn propose(
         predicted: y[i],
         log_ei: v,
     });
+    let (mut ws, mut prediction) = (GradientWorkspace::default(), PointPrediction::default());
     for x0 in starts {
         let mut objective = |x: &[f64], g: &mut [f64]| -> f64 {
-            let (v, grad) = log_ei_at(model, x, fmin);
-            for (gi, gk) in g.iter_mut().zip(&grad) {
-                *gi = -gk;
-            }
+            let v = log_ei_at(model, x, fmin, &mut ws, &mut prediction, g);
+            g.iter_mut().for_each(|gi| *gi = -*gi);
             -v
         };
         let m = minimize_in_box(

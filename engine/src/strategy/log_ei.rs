@@ -47,17 +47,23 @@ pub fn log_h(z: f64) -> (f64, f64) {
 
 /// ln EI at a site with prediction `y`, standard error `s` (> 0) and incumbent `fmin`, with
 /// its gradient from the gradients of the prediction (`dy`) and of the standard error (`ds`).
-/// Finite wherever `s > 0` and z is finite (the caller floors `s`).
-pub fn log_ei_with_gradient(y: f64, s: f64, fmin: f64, dy: &[f64], ds: &[f64]) -> (f64, Vec<f64>) {
+/// Finite wherever `s > 0` and z is finite (the caller floors `s`). The gradient goes into
+/// `grad` (as many entries as `dy` and `ds`; empty slices for the value alone).
+pub fn log_ei_with_gradient(
+    y: f64,
+    s: f64,
+    fmin: f64,
+    dy: &[f64],
+    ds: &[f64],
+    grad: &mut [f64],
+) -> f64 {
     let z = (fmin - y) / s;
     let (lh, ratio) = log_h(z);
     // d ln EI = ds/s + (Φ/h)·dz, dz = (−dy − z·ds)/s.
-    let g = dy
-        .iter()
-        .zip(ds)
-        .map(|(dyk, dsk)| dsk / s + ratio * (-dyk - z * dsk) / s)
-        .collect();
-    (s.ln() + lh, g)
+    for ((g, dyk), dsk) in grad.iter_mut().zip(dy).zip(ds) {
+        *g = dsk / s + ratio * (-dyk - z * dsk) / s;
+    }
+    s.ln() + lh
 }
 
 #[cfg(test)]
@@ -115,15 +121,17 @@ mod tests {
         let ln_ei = |x: [f64; 2]| {
             let y = x[0] * x[0] + x[1];
             let s = 0.1 + x[0] * x[1];
-            log_ei_with_gradient(y, s, -0.5, &[0.0; 2], &[0.0; 2]).0
+            log_ei_with_gradient(y, s, -0.5, &[], &[], &mut [])
         };
         let x = [0.3, 0.7];
-        let (_, g) = log_ei_with_gradient(
+        let mut g = [0.0; 2];
+        log_ei_with_gradient(
             x[0] * x[0] + x[1],
             0.1 + x[0] * x[1],
             -0.5,
             &[2.0 * x[0], 1.0],
             &[x[1], x[0]],
+            &mut g,
         );
         for k in 0..2 {
             let mut a = x;
