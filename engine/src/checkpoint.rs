@@ -38,9 +38,11 @@ pub const MAGIC: [u8; 8] = *b"KRIGOPTC";
 /// payload decoded unchanged.
 /// 9: the candidate strategy's late phase (`CandidateSettings::late`, LogEI in the last part
 /// of the budget): a field inside the candidate settings, so older payloads no longer decode.
-pub const FORMAT_VERSION: u32 = 9;
+/// 10: the late phase's early start (`LateSettings::early`), a field inside the late settings,
+/// so version 9 no longer decodes.
+pub const FORMAT_VERSION: u32 = 10;
 /// The oldest format version whose payload decodes as the current one.
-pub const OLDEST_READABLE: u32 = 9;
+pub const OLDEST_READABLE: u32 = 10;
 const HEADER: usize = 8 + 4 + 8 + 8;
 
 /// The versions a krigopt reads, for the version error: "version 9" or "versions 7 to 8".

@@ -28,6 +28,7 @@ pub mod fit;
 pub mod gradient_search;
 pub mod likelihood;
 mod linalg;
+mod loo;
 pub mod model;
 pub mod quasi_newton;
 pub mod regression;

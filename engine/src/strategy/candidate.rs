@@ -507,6 +507,15 @@ impl Candidate {
             None => None,
         };
 
+        // Whether the model has shown it predicts the objective, for an early late phase
+        // (judged once per call, on the model before any believer points).
+        let confident = match (&self.settings.late, &model) {
+            (Some(l), Some(m)) if l.early_possible(ctx.next_trial, ctx.budget) => l
+                .early
+                .as_ref()
+                .is_some_and(|e| super::late::confident(e, m)),
+            _ => false,
+        };
         let mut out = Vec::with_capacity(n);
         let mut ws = PredictWorkspace::default();
         for i in 0..n {
@@ -570,7 +579,10 @@ impl Candidate {
             let trial = ctx.next_trial + i as u64;
             // Like the local model, LogEI sees only the objective, on a continuous space.
             let late = (self.settings.late.as_ref()).filter(|l| {
-                l.active(trial, ctx.budget)
+                let early = confident
+                    && l.early_possible(trial, ctx.budget)
+                    && (l.early.as_ref()).is_some_and(|e| e.wide_weight.is_none_or(|ww| w > ww));
+                (l.active(trial, ctx.budget) || early)
                     && !discrete
                     && ctx.constraints.is_empty()
                     && fmin_model.is_finite()
@@ -1002,17 +1014,23 @@ mod tests {
     }
 
     /// From the phase's start on, every step is either a local-phase step or a LogEI step
-    /// (never a candidate step), before it none is a LogEI step; and the run still reaches the
-    /// local phase's precision.
+    /// (never a candidate step), before the early start's floor none is a LogEI step, and
+    /// between the two the model of this quadratic predicts its points, so LogEI starts early;
+    /// and the run still reaches the local phase's precision. Without the early start, no LogEI
+    /// step comes before `start`.
     #[test]
     fn the_late_phase_takes_every_step_the_local_phase_leaves() {
         let budget = 60;
         let (gap, diags) = run_on_quadratic(CandidateSettings::default(), budget);
-        let start = (LateSettings::default().start * budget as f64).ceil() as u64;
-        let (mut late, mut local) = (0, 0);
+        let late_settings = LateSettings::default();
+        let start = (late_settings.start * budget as f64).ceil() as u64;
+        let floor = (late_settings.early.as_ref().unwrap().floor * budget as f64).ceil() as u64;
+        let (mut late, mut local, mut early) = (0, 0, 0);
         for (trial, d) in &diags {
-            if *trial < start {
+            if *trial < floor {
                 assert_eq!(d.late_log_ei, None, "trial {trial}");
+            } else if *trial < start {
+                early += d.late_log_ei.is_some() as usize;
             } else {
                 assert!(
                     d.late_log_ei.is_some() != d.local_radius.is_some(),
@@ -1023,6 +1041,19 @@ mod tests {
             }
         }
         assert!(late > 3, "{late} LogEI steps, {local} local steps");
+        assert!(early > 3, "{early} early LogEI steps");
+        assert!(gap < 1e-8, "{gap:e}");
+        let fixed = CandidateSettings {
+            late: Some(LateSettings {
+                early: None,
+                ..LateSettings::default()
+            }),
+            ..CandidateSettings::default()
+        };
+        let (gap, diags) = run_on_quadratic(fixed, budget);
+        assert!(diags
+            .iter()
+            .all(|(t, d)| *t >= start || d.late_log_ei.is_none()));
         assert!(gap < 1e-8, "{gap:e}");
         let (_, diags) = run_on_quadratic(
             CandidateSettings {

@@ -30,12 +30,39 @@ pub enum LateSteps {
     BesideLocal,
 }
 
+/// An earlier start of the late phase for a model that has shown it predicts the objective:
+/// from `floor` of the budget on, a step is a late-phase step when the global model's
+/// leave-one-out residuals at its `last` most recent sites ([`KrigingModel::last_loo_residuals`],
+/// in units of the modelled values' standard deviation) are all within `tolerance`. On a smooth
+/// function the model predicts the points the search adds, and LogEI refines; on a multimodal
+/// one the candidate steps' hops land where the model did not expect them, and they go on.
+/// A deterministic function of the history (the model is), so it needs no state of its own.
+///
+/// [`KrigingModel::last_loo_residuals`]: crate::kriging::model::KrigingModel::last_loo_residuals
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EarlyStart {
+    /// The fraction of the budget before which the phase never starts.
+    pub floor: f64,
+    /// The most recent training sites of the model that are checked.
+    pub last: usize,
+    /// The largest |leave-one-out residual| that counts as predicted, in units of the modelled
+    /// values' standard deviation.
+    pub tolerance: f64,
+    /// Whether the early phase leaves the candidate steps of weight ≤ `wide_weight` (the
+    /// exploring ones) as they are; from `start` on, the phase's `steps` apply.
+    pub wide_weight: Option<f64>,
+}
+
 /// Settings of the late phase (see the module documentation).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LateSettings {
     /// The phase starts at this fraction of the budget (trial number ≥ start·budget); a run
     /// without a budget has no late phase.
     pub start: f64,
+    /// An earlier, model-dependent start (None: `start` only). Restarts are held from `start`
+    /// only: an early phase whose steps stop improving collapses the step schedule, and the
+    /// cycle restarts as before.
+    pub early: Option<EarlyStart>,
     pub steps: LateSteps,
     /// Whether the candidate steps may still restart from a fresh design during the phase
     /// (a fresh design at the end of the budget cannot be refined any more).
@@ -79,6 +106,12 @@ impl Default for LateSettings {
     fn default() -> Self {
         LateSettings {
             start: 0.85,
+            early: Some(EarlyStart {
+                floor: 0.3,
+                last: 5,
+                tolerance: 0.2,
+                wide_weight: None,
+            }),
             steps: LateSteps::BesideLocal,
             restarts: false,
             uniform_per_dim: 100,
@@ -90,10 +123,29 @@ impl Default for LateSettings {
 }
 
 impl LateSettings {
-    /// Whether trial number `trial` of a run with `budget` evaluations is in the late phase.
+    /// Whether trial number `trial` of a run with `budget` evaluations is in the late phase
+    /// by its fixed start.
     pub fn active(&self, trial: u64, budget: Option<usize>) -> bool {
         budget.is_some_and(|b| trial as f64 >= self.start * b as f64)
     }
+
+    /// Whether trial number `trial` may start the phase early ([`EarlyStart`]) by its place in
+    /// the budget (whether it does depends on the model: [`confident`]).
+    pub fn early_possible(&self, trial: u64, budget: Option<usize>) -> bool {
+        self.early
+            .as_ref()
+            .zip(budget)
+            .is_some_and(|(e, b)| trial as f64 >= e.floor * b as f64)
+    }
+}
+
+/// Whether the model predicted its most recent sites (see [`EarlyStart`]).
+pub fn confident(early: &EarlyStart, model: &Surrogate) -> bool {
+    if model.model.n < early.last + 2 {
+        return false;
+    }
+    let r = model.model.last_loo_residuals(early.last);
+    r.iter().all(|v| v.abs() <= early.tolerance)
 }
 
 /// A late-phase proposal: the point, the model's mean there and ln EI.
@@ -323,6 +375,62 @@ mod tests {
         let dist = ((p.x[0] - truth[0]).powi(2) + (p.x[1] - truth[1]).powi(2)).sqrt();
         assert!(dist < 5e-4, "{:?} vs {truth:?}", p.x);
         assert!(p.log_ei >= ei.ln() - 1e-6, "{} vs {}", p.log_ei, ei.ln());
+    }
+
+    /// The model of a smooth function predicts its most recent sites; the model of a rugged
+    /// one (a cosine of period 0.1 on a sphere: Rastrigin's shape, 30 points in 2-d sample it
+    /// far below its ripples) does not.
+    #[test]
+    fn a_model_is_confident_on_a_smooth_function_only() {
+        let xs: Vec<Vec<f64>> = (0..30)
+            .map(|i| {
+                let t = i as f64;
+                vec![(t * 0.618_034 + 0.11) % 1.0, (t * 0.414_214 + 0.23) % 1.0]
+            })
+            .collect();
+        let smooth = |x: &[f64]| (x[0] - 0.3).powi(2) + 3.0 * (x[1] - 0.6).powi(2);
+        let rugged = |x: &[f64]| {
+            smooth(x) + 0.2 * (2.0 - (20.0 * PI * x[0]).cos() - (20.0 * PI * x[1]).cos())
+        };
+        use std::f64::consts::PI;
+        let early = EarlyStart {
+            floor: 0.3,
+            last: 5,
+            tolerance: 0.3,
+            wide_weight: None,
+        };
+        let fit_on =
+            |f: &dyn Fn(&[f64]) -> f64| fit(&xs, &xs.iter().map(|x| f(x)).collect::<Vec<_>>());
+        let m = fit_on(&smooth);
+        assert!(confident(&early, &m), "{:?}", m.model.last_loo_residuals(5));
+        let m = fit_on(&rugged);
+        assert!(
+            !confident(&early, &m),
+            "{:?}",
+            m.model.last_loo_residuals(5)
+        );
+        // Too few sites to judge: never confident.
+        let m = fit(
+            &xs[..6],
+            &xs[..6].iter().map(|x| smooth(x)).collect::<Vec<_>>(),
+        );
+        assert!(!confident(&early, &m));
+    }
+
+    #[test]
+    fn the_early_start_is_possible_from_its_floor_only() {
+        let s = LateSettings {
+            early: Some(EarlyStart {
+                floor: 0.3,
+                last: 5,
+                tolerance: 0.3,
+                wide_weight: None,
+            }),
+            ..LateSettings::default()
+        };
+        assert!(!s.early_possible(17, Some(60)));
+        assert!(s.early_possible(18, Some(60)));
+        assert!(!s.early_possible(1000, None));
     }
 
     #[test]
