@@ -9,6 +9,7 @@
 //! - [`sums`]: several sequential sums in one pass, each bit-identical to a plain sum;
 //! - [`likelihood`]: generalised least squares and the likelihood objective ψ(θ);
 //! - [`model`]: the fitted predictor, its MSE and their gradients;
+//! - `loo`: the model's leave-one-out residuals at its most recent sites;
 //! - [`boxmin`]: DACE's pattern search for θ;
 //! - [`concurrent`]: the search's paired evaluations on two threads;
 //! - [`quasi_newton`]: projected BFGS in a box;

@@ -19,8 +19,9 @@
 //! The default preset adds a local phase ([`super::local`]): once the step scale is at most
 //! 1/4, the w = 1 step is the minimiser of a local kriging mean in a trust region around the
 //! incumbent, which reaches the precision the candidates (kept `min_distance` from every known
-//! point) cannot. And a late phase ([`super::late`]): from 0.85 of the budget, the steps the
-//! local phase does not take maximise the global model's log expected improvement.
+//! point) cannot. And a late phase ([`super::late`]): from 0.85 of the budget, or from 0.3 of it
+//! while the global model predicts its most recent points (leave-one-out), the steps the local
+//! phase does not take maximise the global model's log expected improvement.
 
 use super::distance::min_distances;
 use super::late::{LateSettings, LateSteps};
@@ -162,6 +163,11 @@ impl Default for CandidateSettings {
     ///   2.42, the others unchanged. An earlier start gains more on BBOB (from 0.3: 0.277,
     ///   smooth 0.446) but doubles rastrigin5. The variants tried are in
     ///   `LateSettings::default`'s comment.
+    /// - **The late phase's early start** ([`super::late::EarlyStart`]): from 0.3 of the
+    ///   budget while the leave-one-out residuals of the model's last 5 sites are within 0.2
+    ///   of the modelled values' spread: egobox subset 0.274 → 0.284, smooth 0.400 → 0.432;
+    ///   unseen instances 8–12 0.263 → 0.273, smooth 0.401 → 0.417; `bench strategies`
+    ///   ackley5 0.0124 → 0.0114, rosenbrock5 2.42 → 1.61, the others unchanged.
     fn default() -> Self {
         CandidateSettings {
             perturbed_per_dim: 100,

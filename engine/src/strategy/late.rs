@@ -102,7 +102,32 @@ impl Default for LateSettings {
     /// rastrigin5 12.9 and ackley5's q75 2.3 (LogEI settles in a local basin that the
     /// candidate steps' wide hops would leave; allowing restarts: ackley5 q75 1.9); from 0.7
     /// rastrigin5 5.97; from 0.85 ackley5 0.0124, rastrigin5 5.97, rosenbrock5 2.42, branin and
-    /// hartmann6 unchanged. So 0.85, the latest start measured, which keeps every median.
+    /// hartmann6 unchanged. So the fixed start is 0.85, the latest start measured, which keeps
+    /// every median.
+    ///
+    /// The early start ([`EarlyStart`]) takes the smooth group's gain of a start at 0.3 where
+    /// the model shows it has earned it: from 0.3 of the budget, a step is a late-phase step
+    /// when the leave-one-out residuals of the model's last 5 sites are within `tolerance`
+    /// (units of the modelled values' spread). Measured the same way (egobox subset all /
+    /// smooth / d = 2 / d = 5 / f7 at d = 2; `bench strategies --seeds 100` medians of
+    /// ackley5 / rastrigin5 / rosenbrock5, against the fixed 0.85's 0.0124 / 5.97 / 2.42):
+    ///
+    /// - tolerance 0.1: 0.277 / 0.407 / 0.324 / 0.231 / 0.643;
+    /// - **0.2 (the default): 0.284 / 0.432 / 0.324 / 0.243 / 0.533**; 0.0114 / 5.97 (q75
+    ///   10.2 against 9.95) / 1.61; branin 0.3979, hartmann6 −3.3224 with its q75 −3.322
+    ///   (against −3.203: fewer runs left in the local basin);
+    /// - 0.3: 0.287 / 0.436 / 0.332 / 0.243 / 0.533; 0.0101 / 6.47 (quartiles 3.73, 10.6
+    ///   against 2.99, 9.95) / 1.54: rastrigin5 worse, so not taken;
+    /// - 1.0 (about always from 0.3, but restarts not held before 0.85): 0.280 / 0.433 /
+    ///   0.318 / 0.242 / 0.455;
+    /// - 0.3 checked on the last 10 sites: 0.281 / 0.422; leaving the candidate steps of
+    ///   weight ≤ 0.25 (`wide_weight: Some(0.25)`): 0.282 / 0.421, of weight 0 only: 0.284 /
+    ///   0.427; only while the likelihood chose the gauss family: 0.278 / 0.409.
+    ///
+    /// On unseen instances 8–12 (chosen on 3–7 before it was run there), the default: 0.273 /
+    /// smooth 0.417 / d = 2 0.319 / d = 5 0.227 (the fixed 0.85: 0.263 / 0.401 / 0.307 /
+    /// 0.220; from 0.3: 0.281 / 0.447); f7 at d = 2 0.302 → 0.420, f2 at d = 5 0.380 → 0.482,
+    /// f1 at d = 5 0.961 → 0.894.
     fn default() -> Self {
         LateSettings {
             start: 0.85,
