@@ -38,8 +38,9 @@ pub const MAGIC: [u8; 8] = *b"KRIGOPTC";
 /// payload decoded unchanged.
 /// 9: the candidate strategy's late phase (`CandidateSettings::late`, LogEI in the last part
 /// of the budget): a field inside the candidate settings, so older payloads no longer decode.
-/// 10: the late phase's early start (`LateSettings::early`), a field inside the late settings,
-/// so version 9 no longer decodes.
+/// 10: the late phase's early start (`LateSettings::early`, a field inside the late settings)
+/// and the candidate strategy's last verdict on it (`late_confident`), so version 9 no longer
+/// decodes.
 pub const FORMAT_VERSION: u32 = 10;
 /// The oldest format version whose payload decodes as the current one.
 pub const OLDEST_READABLE: u32 = 10;

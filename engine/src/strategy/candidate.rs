@@ -165,9 +165,10 @@ impl Default for CandidateSettings {
     ///   `LateSettings::default`'s comment.
     /// - **The late phase's early start** ([`super::late::EarlyStart`]): from 0.3 of the
     ///   budget while the leave-one-out residuals of the model's last 5 sites are within 0.2
-    ///   of the modelled values' spread: egobox subset 0.274 → 0.284, smooth 0.400 → 0.432;
-    ///   unseen instances 8–12 0.263 → 0.273, smooth 0.401 → 0.417; `bench strategies`
-    ///   ackley5 0.0124 → 0.0114, rosenbrock5 2.42 → 1.61, the others unchanged.
+    ///   of the modelled values' spread (restarts held while it is): egobox subset 0.274 →
+    ///   0.284, smooth 0.400 → 0.434; unseen instances 8–12 0.263 → 0.275, smooth 0.401 →
+    ///   0.423; `bench strategies` ackley5 0.0124 → 0.0114, rosenbrock5 2.42 → 1.61, the
+    ///   others unchanged.
     fn default() -> Self {
         CandidateSettings {
             perturbed_per_dim: 100,
@@ -256,6 +257,10 @@ pub struct Candidate {
     /// Each constraint model's theta memory (empty when unconstrained).
     #[serde(default)]
     constraint_memory: feasibility::Memories,
+    /// Whether the last proposal's model predicted its latest sites (the late phase's early
+    /// start, [`super::late::confident`]): while it does, restarts are held as in the phase.
+    #[serde(default)]
+    late_confident: bool,
 }
 
 /// What one proposal did, for the journal.
@@ -302,6 +307,7 @@ impl Candidate {
             adaptive_budget: None,
             trust_region: TrustRegion::default(),
             constraint_memory: Vec::new(),
+            late_confident: false,
         }
     }
 
@@ -358,10 +364,11 @@ impl Candidate {
     fn late_holds_restarts(&self) -> bool {
         let budget = self.adaptive_budget.map(|a| a + self.design_size);
         let next = self.proposed.last().map_or(0, |t| t + 1);
-        self.settings
-            .late
-            .as_ref()
-            .is_some_and(|l| !l.restarts && l.active(next, budget))
+        self.settings.late.as_ref().is_some_and(|l| {
+            !l.restarts
+                && (l.active(next, budget)
+                    || (self.late_confident && l.early_possible(next, budget)))
+        })
     }
 
     /// Starts a new cycle whose trials begin at `first_trial` (the fresh design's).
@@ -522,6 +529,7 @@ impl Candidate {
                 .is_some_and(|e| super::late::confident(e, m)),
             _ => false,
         };
+        self.late_confident = confident;
         let mut out = Vec::with_capacity(n);
         let mut ws = PredictWorkspace::default();
         for i in 0..n {
@@ -1072,7 +1080,8 @@ mod tests {
         assert_eq!(CandidateSettings::paper().late, None);
     }
 
-    /// A collapsed step schedule asks for a restart before the late phase, not in it.
+    /// A collapsed step schedule asks for a restart before the late phase, not in it (nor in
+    /// its early start while the model is confident).
     #[test]
     fn the_late_phase_holds_restarts() {
         let mut c = Candidate::new(CandidateSettings::default(), 2, 6);
@@ -1090,6 +1099,20 @@ mod tests {
         assert!(
             !c.wants_restart(),
             "the next trial {first} is in the late phase"
+        );
+        // Before the phase, a model that predicted its latest sites (the early start) holds
+        // them too, from the early start's floor on only.
+        c.proposed = (6..40).collect();
+        assert!(c.wants_restart(), "not confident");
+        c.late_confident = true;
+        assert!(
+            !c.wants_restart(),
+            "confident, trial 40 is past the floor 30"
+        );
+        c.proposed = (6..20).collect();
+        assert!(
+            c.wants_restart(),
+            "confident, but trial 20 is before the floor"
         );
         c.settings.late = None;
         assert!(c.wants_restart());

@@ -36,7 +36,8 @@ pub enum LateSteps {
 /// in units of the modelled values' standard deviation) are all within `tolerance`. On a smooth
 /// function the model predicts the points the search adds, and LogEI refines; on a multimodal
 /// one the candidate steps' hops land where the model did not expect them, and they go on.
-/// A deterministic function of the history (the model is), so it needs no state of its own.
+/// A deterministic function of the history (the model is); the strategy keeps only the last
+/// step's verdict, which holds restarts (see [`LateSettings::early`]).
 ///
 /// [`KrigingModel::last_loo_residuals`]: crate::kriging::model::KrigingModel::last_loo_residuals
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -60,8 +61,9 @@ pub struct LateSettings {
     /// without a budget has no late phase.
     pub start: f64,
     /// An earlier, model-dependent start (None: `start` only). Restarts are held from `start`
-    /// only: an early phase whose steps stop improving collapses the step schedule, and the
-    /// cycle restarts as before.
+    /// on, and before it while the last step's model was confident: a cycle converged on a
+    /// smooth basin would otherwise restart when its fine LogEI steps stop counting as
+    /// successes (BBOB f1 at d = 5 lost 3 of 5 runs' last targets that way).
     pub early: Option<EarlyStart>,
     pub steps: LateSteps,
     /// Whether the candidate steps may still restart from a fresh design during the phase
@@ -113,9 +115,14 @@ impl Default for LateSettings {
     /// ackley5 / rastrigin5 / rosenbrock5, against the fixed 0.85's 0.0124 / 5.97 / 2.42):
     ///
     /// - tolerance 0.1: 0.277 / 0.407 / 0.324 / 0.231 / 0.643;
-    /// - **0.2 (the default): 0.284 / 0.432 / 0.324 / 0.243 / 0.533**; 0.0114 / 5.97 (q75
-    ///   10.2 against 9.95) / 1.61; branin 0.3979, hartmann6 −3.3224 with its q75 −3.322
-    ///   (against −3.203: fewer runs left in the local basin);
+    /// - 0.2: 0.284 / 0.432 / 0.324 / 0.243 / 0.533; 0.0114 / 5.97 (q75 10.2 against 9.95) /
+    ///   1.61; branin 0.3979, hartmann6 −3.3224 with its q75 −3.322 (against −3.203: fewer
+    ///   runs left in the local basin); seeds 101–200 (the fixed 0.85 in brackets): ackley5
+    ///   0.0119 (0.0114), rastrigin5 5.9701 (5.9698), rosenbrock5 1.84 (2.64);
+    /// - **0.2 with restarts held while the model is confident (the default): 0.284 / 0.434 /
+    ///   0.324 / 0.245 / 0.533** (f1 at d = 5 0.965 → 0.988, f10 0.004 → 0.016); ackley5,
+    ///   rastrigin5, rosenbrock5 as without (0.0114 / 5.97 / 1.61), hartmann6 −3.3224 with
+    ///   its q75 −3.288;
     /// - 0.3: 0.287 / 0.436 / 0.332 / 0.243 / 0.533; 0.0101 / 6.47 (quartiles 3.73, 10.6
     ///   against 2.99, 9.95) / 1.54: rastrigin5 worse, so not taken;
     /// - 1.0 (about always from 0.3, but restarts not held before 0.85): 0.280 / 0.433 /
@@ -124,10 +131,11 @@ impl Default for LateSettings {
     ///   weight ≤ 0.25 (`wide_weight: Some(0.25)`): 0.282 / 0.421, of weight 0 only: 0.284 /
     ///   0.427; only while the likelihood chose the gauss family: 0.278 / 0.409.
     ///
-    /// On unseen instances 8–12 (chosen on 3–7 before it was run there), the default: 0.273 /
-    /// smooth 0.417 / d = 2 0.319 / d = 5 0.227 (the fixed 0.85: 0.263 / 0.401 / 0.307 /
-    /// 0.220; from 0.3: 0.281 / 0.447); f7 at d = 2 0.302 → 0.420, f2 at d = 5 0.380 → 0.482,
-    /// f1 at d = 5 0.961 → 0.894.
+    /// On unseen instances 8–12 (each rule chosen on 3–7 before it was run there), the
+    /// default: 0.275 / smooth 0.423 / d = 2 0.319 / d = 5 0.231 (the fixed 0.85: 0.263 /
+    /// 0.401 / 0.307 / 0.220; from 0.3: 0.281 / 0.447; tolerance 0.2 without holding
+    /// restarts: 0.273 / 0.417, its f1 at d = 5 0.894); f7 at d = 2 0.302 → 0.420, f2 at
+    /// d = 5 0.380 → 0.482, f1 at d = 5 0.961 → 0.996.
     fn default() -> Self {
         LateSettings {
             start: 0.85,
