@@ -19,8 +19,9 @@
 //! The default preset adds a local phase ([`super::local`]): once the step scale is at most
 //! 1/4, the w = 1 step is the minimiser of a local kriging mean in a trust region around the
 //! incumbent, which reaches the precision the candidates (kept `min_distance` from every known
-//! point) cannot. And a late phase ([`super::late`]): from 0.85 of the budget, the steps the
-//! local phase does not take maximise the global model's log expected improvement.
+//! point) cannot. And a late phase ([`super::late`]): from 0.85 of the budget, or from 0.3 of it
+//! while the global model predicts its most recent points (leave-one-out), the steps the local
+//! phase does not take maximise the global model's log expected improvement.
 
 use super::distance::min_distances;
 use super::late::{LateSettings, LateSteps};
@@ -162,6 +163,12 @@ impl Default for CandidateSettings {
     ///   2.42, the others unchanged. An earlier start gains more on BBOB (from 0.3: 0.277,
     ///   smooth 0.446) but doubles rastrigin5. The variants tried are in
     ///   `LateSettings::default`'s comment.
+    /// - **The late phase's early start** ([`super::late::EarlyStart`]): from 0.3 of the
+    ///   budget while the leave-one-out residuals of the model's last 5 sites are within 0.2
+    ///   of the modelled values' spread (restarts held while it is): egobox subset 0.274 →
+    ///   0.284, smooth 0.400 → 0.434; unseen instances 8–12 0.263 → 0.275, smooth 0.401 →
+    ///   0.423; `bench strategies` ackley5 0.0124 → 0.0114, rosenbrock5 2.42 → 1.61, the
+    ///   others unchanged.
     fn default() -> Self {
         CandidateSettings {
             perturbed_per_dim: 100,
@@ -250,6 +257,10 @@ pub struct Candidate {
     /// Each constraint model's theta memory (empty when unconstrained).
     #[serde(default)]
     constraint_memory: feasibility::Memories,
+    /// Whether the last proposal's model predicted its latest sites (the late phase's early
+    /// start, [`super::late::confident`]): while it does, restarts are held as in the phase.
+    #[serde(default)]
+    late_confident: bool,
 }
 
 /// What one proposal did, for the journal.
@@ -296,6 +307,7 @@ impl Candidate {
             adaptive_budget: None,
             trust_region: TrustRegion::default(),
             constraint_memory: Vec::new(),
+            late_confident: false,
         }
     }
 
@@ -352,10 +364,11 @@ impl Candidate {
     fn late_holds_restarts(&self) -> bool {
         let budget = self.adaptive_budget.map(|a| a + self.design_size);
         let next = self.proposed.last().map_or(0, |t| t + 1);
-        self.settings
-            .late
-            .as_ref()
-            .is_some_and(|l| !l.restarts && l.active(next, budget))
+        self.settings.late.as_ref().is_some_and(|l| {
+            !l.restarts
+                && (l.active(next, budget)
+                    || (self.late_confident && l.early_possible(next, budget)))
+        })
     }
 
     /// Starts a new cycle whose trials begin at `first_trial` (the fresh design's).
@@ -507,6 +520,16 @@ impl Candidate {
             None => None,
         };
 
+        // Whether the model has shown it predicts the objective, for an early late phase
+        // (judged once per call, on the model before any believer points).
+        let confident = match (&self.settings.late, &model) {
+            (Some(l), Some(m)) if l.early_possible(ctx.next_trial, ctx.budget) => l
+                .early
+                .as_ref()
+                .is_some_and(|e| super::late::confident(e, m)),
+            _ => false,
+        };
+        self.late_confident = confident;
         let mut out = Vec::with_capacity(n);
         let mut ws = PredictWorkspace::default();
         for i in 0..n {
@@ -520,7 +543,10 @@ impl Candidate {
             let trial = ctx.next_trial + i as u64;
             // Like the local model, LogEI sees only the objective, on a continuous space.
             let late = (self.settings.late.as_ref()).filter(|l| {
-                l.active(trial, ctx.budget)
+                let early = confident
+                    && l.early_possible(trial, ctx.budget)
+                    && (l.early.as_ref()).is_some_and(|e| e.wide_weight.is_none_or(|ww| w > ww));
+                (l.active(trial, ctx.budget) || early)
                     && !discrete
                     && ctx.constraints.is_empty()
                     && fmin_model.is_finite()
@@ -1015,17 +1041,23 @@ mod tests {
     }
 
     /// From the phase's start on, every step is either a local-phase step or a LogEI step
-    /// (never a candidate step), before it none is a LogEI step; and the run still reaches the
-    /// local phase's precision.
+    /// (never a candidate step), before the early start's floor none is a LogEI step, and
+    /// between the two the model of this quadratic predicts its points, so LogEI starts early;
+    /// and the run still reaches the local phase's precision. Without the early start, no LogEI
+    /// step comes before `start`.
     #[test]
     fn the_late_phase_takes_every_step_the_local_phase_leaves() {
         let budget = 60;
         let (gap, diags) = run_on_quadratic(CandidateSettings::default(), budget);
-        let start = (LateSettings::default().start * budget as f64).ceil() as u64;
-        let (mut late, mut local) = (0, 0);
+        let late_settings = LateSettings::default();
+        let start = (late_settings.start * budget as f64).ceil() as u64;
+        let floor = (late_settings.early.as_ref().unwrap().floor * budget as f64).ceil() as u64;
+        let (mut late, mut local, mut early) = (0, 0, 0);
         for (trial, d) in &diags {
-            if *trial < start {
+            if *trial < floor {
                 assert_eq!(d.late_log_ei, None, "trial {trial}");
+            } else if *trial < start {
+                early += d.late_log_ei.is_some() as usize;
             } else {
                 assert!(
                     d.late_log_ei.is_some() != d.local_radius.is_some(),
@@ -1036,6 +1068,19 @@ mod tests {
             }
         }
         assert!(late > 3, "{late} LogEI steps, {local} local steps");
+        assert!(early > 3, "{early} early LogEI steps");
+        assert!(gap < 1e-8, "{gap:e}");
+        let fixed = CandidateSettings {
+            late: Some(LateSettings {
+                early: None,
+                ..LateSettings::default()
+            }),
+            ..CandidateSettings::default()
+        };
+        let (gap, diags) = run_on_quadratic(fixed, budget);
+        assert!(diags
+            .iter()
+            .all(|(t, d)| *t >= start || d.late_log_ei.is_none()));
         assert!(gap < 1e-8, "{gap:e}");
         let (_, diags) = run_on_quadratic(
             CandidateSettings {
@@ -1048,7 +1093,8 @@ mod tests {
         assert_eq!(CandidateSettings::paper().late, None);
     }
 
-    /// A collapsed step schedule asks for a restart before the late phase, not in it.
+    /// A collapsed step schedule asks for a restart before the late phase, not in it (nor in
+    /// its early start while the model is confident).
     #[test]
     fn the_late_phase_holds_restarts() {
         let mut c = Candidate::new(CandidateSettings::default(), 2, 6);
@@ -1066,6 +1112,20 @@ mod tests {
         assert!(
             !c.wants_restart(),
             "the next trial {first} is in the late phase"
+        );
+        // Before the phase, a model that predicted its latest sites (the early start) holds
+        // them too, from the early start's floor on only.
+        c.proposed = (6..40).collect();
+        assert!(c.wants_restart(), "not confident");
+        c.late_confident = true;
+        assert!(
+            !c.wants_restart(),
+            "confident, trial 40 is past the floor 30"
+        );
+        c.proposed = (6..20).collect();
+        assert!(
+            c.wants_restart(),
+            "confident, but trial 20 is before the floor"
         );
         c.settings.late = None;
         assert!(c.wants_restart());

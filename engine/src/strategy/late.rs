@@ -30,12 +30,41 @@ pub enum LateSteps {
     BesideLocal,
 }
 
+/// An earlier start of the late phase for a model that has shown it predicts the objective:
+/// from `floor` of the budget on, a step is a late-phase step when the global model's
+/// leave-one-out residuals at its `last` most recent sites ([`KrigingModel::last_loo_residuals`],
+/// in units of the modelled values' standard deviation) are all within `tolerance`. On a smooth
+/// function the model predicts the points the search adds, and LogEI refines; on a multimodal
+/// one the candidate steps' hops land where the model did not expect them, and they go on.
+/// A deterministic function of the history (the model is); the strategy keeps only the last
+/// step's verdict, which holds restarts (see [`LateSettings::early`]).
+///
+/// [`KrigingModel::last_loo_residuals`]: crate::kriging::model::KrigingModel::last_loo_residuals
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EarlyStart {
+    /// The fraction of the budget before which the phase never starts.
+    pub floor: f64,
+    /// The most recent training sites of the model that are checked.
+    pub last: usize,
+    /// The largest |leave-one-out residual| that counts as predicted, in units of the modelled
+    /// values' standard deviation.
+    pub tolerance: f64,
+    /// Whether the early phase leaves the candidate steps of weight ≤ `wide_weight` (the
+    /// exploring ones) as they are; from `start` on, the phase's `steps` apply.
+    pub wide_weight: Option<f64>,
+}
+
 /// Settings of the late phase (see the module documentation).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LateSettings {
     /// The phase starts at this fraction of the budget (trial number ≥ start·budget); a run
     /// without a budget has no late phase.
     pub start: f64,
+    /// An earlier, model-dependent start (None: `start` only). Restarts are held from `start`
+    /// on, and before it while the last step's model was confident: a cycle converged on a
+    /// smooth basin would otherwise restart when its fine LogEI steps stop counting as
+    /// successes (BBOB f1 at d = 5 lost 3 of 5 runs' last targets that way).
+    pub early: Option<EarlyStart>,
     pub steps: LateSteps,
     /// Whether the candidate steps may still restart from a fresh design during the phase
     /// (a fresh design at the end of the budget cannot be refined any more).
@@ -79,7 +108,38 @@ impl Default for LateSettings {
     /// rastrigin5 12.9 and ackley5's q75 2.3 (LogEI settles in a local basin that the
     /// candidate steps' wide hops would leave; allowing restarts: ackley5 q75 1.9); from 0.7
     /// rastrigin5 5.97; from 0.85 ackley5 0.0124, rastrigin5 5.97, rosenbrock5 2.42, branin and
-    /// hartmann6 unchanged. So 0.85, the latest start measured, which keeps every median.
+    /// hartmann6 unchanged. So the fixed start is 0.85, the latest start measured, which keeps
+    /// every median.
+    ///
+    /// The early start ([`EarlyStart`]) takes the smooth group's gain of a start at 0.3 where
+    /// the model shows it has earned it: from 0.3 of the budget, a step is a late-phase step
+    /// when the leave-one-out residuals of the model's last 5 sites are within `tolerance`
+    /// (units of the modelled values' spread). Measured the same way (egobox subset all /
+    /// smooth / d = 2 / d = 5 / f7 at d = 2; `bench strategies --seeds 100` medians of
+    /// ackley5 / rastrigin5 / rosenbrock5, against the fixed 0.85's 0.0124 / 5.97 / 2.42):
+    ///
+    /// - tolerance 0.1: 0.277 / 0.407 / 0.324 / 0.231 / 0.643;
+    /// - 0.2: 0.284 / 0.432 / 0.324 / 0.243 / 0.533; 0.0114 / 5.97 (q75 10.2 against 9.95) /
+    ///   1.61; branin 0.3979, hartmann6 −3.3224 with its q75 −3.322 (against −3.203: fewer
+    ///   runs left in the local basin); seeds 101–200 (the fixed 0.85 in brackets): ackley5
+    ///   0.0119 (0.0114), rastrigin5 5.9701 (5.9698), rosenbrock5 1.84 (2.64);
+    /// - **0.2 with restarts held while the model is confident (the default): 0.284 / 0.434 /
+    ///   0.324 / 0.245 / 0.533** (f1 at d = 5 0.965 → 0.988, f10 0.004 → 0.016); ackley5,
+    ///   rastrigin5, rosenbrock5 as without (0.0114 / 5.97 / 1.61), hartmann6 −3.3224 with
+    ///   its q75 −3.288;
+    /// - 0.3: 0.287 / 0.436 / 0.332 / 0.243 / 0.533; 0.0101 / 6.47 (quartiles 3.73, 10.6
+    ///   against 2.99, 9.95) / 1.54: rastrigin5 worse, so not taken;
+    /// - 1.0 (about always from 0.3, but restarts not held before 0.85): 0.280 / 0.433 /
+    ///   0.318 / 0.242 / 0.455;
+    /// - 0.3 checked on the last 10 sites: 0.281 / 0.422; leaving the candidate steps of
+    ///   weight ≤ 0.25 (`wide_weight: Some(0.25)`): 0.282 / 0.421, of weight 0 only: 0.284 /
+    ///   0.427; only while the likelihood chose the gauss family: 0.278 / 0.409.
+    ///
+    /// On unseen instances 8–12 (each rule chosen on 3–7 before it was run there), the
+    /// default: 0.275 / smooth 0.423 / d = 2 0.319 / d = 5 0.231 (the fixed 0.85: 0.263 /
+    /// 0.401 / 0.307 / 0.220; from 0.3: 0.281 / 0.447; tolerance 0.2 without holding
+    /// restarts: 0.273 / 0.417, its f1 at d = 5 0.894); f7 at d = 2 0.302 → 0.420, f2 at
+    /// d = 5 0.380 → 0.482, f1 at d = 5 0.961 → 0.996.
     ///
     /// The search's size keeps a late step under the 2 ms of an adaptive step at n = 150,
     /// d = 5 (`krigopt bench step`): scoring a point by LogEI costs one triangular solve
@@ -88,7 +148,7 @@ impl Default for LateSettings {
     /// evaluations each) took 4.9 ms per late step on the same code (21 ms before the
     /// gradient's single back substitution, [`crate::kriging::KrigingModel::
     /// predict_with_gradients_in`]); 20·d + 20·d, 2 starts, 25 evaluations take 1.7 ms, and
-    /// measure the same: BBOB egobox subset 0.274 / smooth 0.397 / d = 2 0.324 / d = 5 0.225
+    /// measure the same (with the fixed 0.85 start, before the early one): BBOB egobox subset 0.274 / smooth 0.397 / d = 2 0.324 / d = 5 0.225
     /// against 0.274 / 0.398 / 0.321 / 0.226 with the first settings; `bench strategies`
     /// ackley5 0.0138 against 0.0124 on seeds 1–100 but 0.0113 against 0.0114 on seeds
     /// 101–200 (each of 4 starts, 100·d candidates or 100·d uniform points alone gives
@@ -97,6 +157,12 @@ impl Default for LateSettings {
     fn default() -> Self {
         LateSettings {
             start: 0.85,
+            early: Some(EarlyStart {
+                floor: 0.3,
+                last: 5,
+                tolerance: 0.2,
+                wide_weight: None,
+            }),
             steps: LateSteps::BesideLocal,
             restarts: false,
             candidates_per_dim: 20,
@@ -109,10 +175,29 @@ impl Default for LateSettings {
 }
 
 impl LateSettings {
-    /// Whether trial number `trial` of a run with `budget` evaluations is in the late phase.
+    /// Whether trial number `trial` of a run with `budget` evaluations is in the late phase
+    /// by its fixed start.
     pub fn active(&self, trial: u64, budget: Option<usize>) -> bool {
         budget.is_some_and(|b| trial as f64 >= self.start * b as f64)
     }
+
+    /// Whether trial number `trial` may start the phase early ([`EarlyStart`]) by its place in
+    /// the budget (whether it does depends on the model: [`confident`]).
+    pub fn early_possible(&self, trial: u64, budget: Option<usize>) -> bool {
+        self.early
+            .as_ref()
+            .zip(budget)
+            .is_some_and(|(e, b)| trial as f64 >= e.floor * b as f64)
+    }
+}
+
+/// Whether the model predicted its most recent sites (see [`EarlyStart`]).
+pub fn confident(early: &EarlyStart, model: &Surrogate) -> bool {
+    if model.model.n < early.last + 2 {
+        return false;
+    }
+    let r = model.model.last_loo_residuals(early.last);
+    r.iter().all(|v| v.abs() <= early.tolerance)
 }
 
 /// A late-phase proposal: the point, the model's mean there and ln EI.
@@ -355,6 +440,62 @@ mod tests {
         let dist = ((p.x[0] - truth[0]).powi(2) + (p.x[1] - truth[1]).powi(2)).sqrt();
         assert!(dist < 5e-4, "{:?} vs {truth:?}", p.x);
         assert!(p.log_ei >= ei.ln() - 1e-6, "{} vs {}", p.log_ei, ei.ln());
+    }
+
+    /// The model of a smooth function predicts its most recent sites; the model of a rugged
+    /// one (a cosine of period 0.1 on a sphere: Rastrigin's shape, 30 points in 2-d sample it
+    /// far below its ripples) does not.
+    #[test]
+    fn a_model_is_confident_on_a_smooth_function_only() {
+        let xs: Vec<Vec<f64>> = (0..30)
+            .map(|i| {
+                let t = i as f64;
+                vec![(t * 0.618_034 + 0.11) % 1.0, (t * 0.414_214 + 0.23) % 1.0]
+            })
+            .collect();
+        let smooth = |x: &[f64]| (x[0] - 0.3).powi(2) + 3.0 * (x[1] - 0.6).powi(2);
+        let rugged = |x: &[f64]| {
+            smooth(x) + 0.2 * (2.0 - (20.0 * PI * x[0]).cos() - (20.0 * PI * x[1]).cos())
+        };
+        use std::f64::consts::PI;
+        let early = EarlyStart {
+            floor: 0.3,
+            last: 5,
+            tolerance: 0.3,
+            wide_weight: None,
+        };
+        let fit_on =
+            |f: &dyn Fn(&[f64]) -> f64| fit(&xs, &xs.iter().map(|x| f(x)).collect::<Vec<_>>());
+        let m = fit_on(&smooth);
+        assert!(confident(&early, &m), "{:?}", m.model.last_loo_residuals(5));
+        let m = fit_on(&rugged);
+        assert!(
+            !confident(&early, &m),
+            "{:?}",
+            m.model.last_loo_residuals(5)
+        );
+        // Too few sites to judge: never confident.
+        let m = fit(
+            &xs[..6],
+            &xs[..6].iter().map(|x| smooth(x)).collect::<Vec<_>>(),
+        );
+        assert!(!confident(&early, &m));
+    }
+
+    #[test]
+    fn the_early_start_is_possible_from_its_floor_only() {
+        let s = LateSettings {
+            early: Some(EarlyStart {
+                floor: 0.3,
+                last: 5,
+                tolerance: 0.3,
+                wide_weight: None,
+            }),
+            ..LateSettings::default()
+        };
+        assert!(!s.early_possible(17, Some(60)));
+        assert!(s.early_possible(18, Some(60)));
+        assert!(!s.early_possible(1000, None));
     }
 
     #[test]
