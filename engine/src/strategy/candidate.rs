@@ -168,7 +168,10 @@ impl Default for CandidateSettings {
     ///   of the modelled values' spread (restarts held while it is): egobox subset 0.274 →
     ///   0.284, smooth 0.400 → 0.434; unseen instances 8–12 0.263 → 0.275, smooth 0.401 →
     ///   0.423; `bench strategies` ackley5 0.0124 → 0.0114, rosenbrock5 2.42 → 1.61, the
-    ///   others unchanged.
+    ///   others unchanged. With the late phase's cheaper search (20·d + 20·d points, 2 + 1
+    ///   ascents of 25 evaluations; `LateSettings::default`): 0.283, smooth 0.428; unseen
+    ///   0.273 / 0.420; all 360 problems 0.251; ackley5 0.0114, rastrigin5 5.9700,
+    ///   rosenbrock5 1.91.
     fn default() -> Self {
         CandidateSettings {
             perturbed_per_dim: 100,
