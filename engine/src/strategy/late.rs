@@ -153,7 +153,9 @@ impl Default for LateSettings {
     /// ackley5 0.0138 against 0.0124 on seeds 1–100 but 0.0113 against 0.0114 on seeds
     /// 101–200 (each of 4 starts, 100·d candidates or 100·d uniform points alone gives
     /// 0.0126–0.0128 on seeds 1–100: the medians' noise), rosenbrock5 2.29 against 2.42,
-    /// the other three unchanged.
+    /// the other three unchanged. With this search and the early start, the early start's
+    /// floor at 0.2 of the budget gives 0.283 / smooth 0.432 / d = 2 0.326 / d = 5 0.240, at
+    /// 0.1 0.280 / 0.426 / 0.322 / 0.238, against 0.283 / 0.428 / 0.322 / 0.245 at 0.3 (kept).
     fn default() -> Self {
         LateSettings {
             start: 0.85,
