@@ -100,7 +100,7 @@ def krigopt_version(binary: str) -> str:
     """`krigopt --version`, and, when the binary lies inside a git checkout, the last commit
     that changed the engine's sources there (a `-dirty` mark when they have uncommitted
     changes): the version number alone does not change between engine commits. The binary is
-    assumed to be built from those sources (`cargo build --release -p krigopt`)."""
+    assumed to be built from those sources (`cargo build --release -p krigopt-cli`)."""
     out = subprocess.run([binary, "--version"], capture_output=True, text=True, check=True)
     text = out.stdout.strip()
     here = os.path.dirname(os.path.realpath(binary))
@@ -275,7 +275,7 @@ def version(method: str, opts: Dict[str, str]) -> str:
         binary = opts.get("krigopt", DEFAULT_KRIGOPT)
         if not os.path.exists(binary):
             raise FileNotFoundError(
-                f"krigopt binary {binary} not found: `cargo build --release -p krigopt`, "
+                f"krigopt binary {binary} not found: `cargo build --release -p krigopt-cli`, "
                 "or pass --krigopt PATH")
         return krigopt_version(binary)
     dist = {"egobox": "egobox", "pysot": "pySOT", "optuna": "optuna", "random": "numpy"}[method]
