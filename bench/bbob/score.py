@@ -126,7 +126,10 @@ def function_dim_table(runs: Dict[str, Dict[Key, Record]], methods: Sequence[str
 
 def gap_table(runs: Dict[str, Dict[Key, Record]], peer: str, keys: Sequence[Key],
               base: str = BASE) -> str:
-    """The (function, dimension) cells where `base` is below `peer`, largest gap first."""
+    """The (function, dimension) cells where `base` is below `peer`, largest gap first, and
+    the score of the better of the two on each problem: the ceiling of what matching the
+    better method everywhere would give, so the ratio over `peer` a target asks for can be
+    read against it (a target above it needs gains where `base` already leads)."""
     rows = []
     for f in sorted({k.fid for k in keys}):
         for d in sorted({k.dim for k in keys}):
@@ -141,9 +144,14 @@ def gap_table(runs: Dict[str, Dict[Key, Record]], peer: str, keys: Sequence[Key]
     body = [[f"f{f} {NAMES[f]}", str(d), _fmt(a), _fmt(b), f"{gap:.3f}"]
             for gap, f, d, a, b in rows]
     total = sum(r[0] for r in rows) / max(1, len({(k.fid, k.dim) for k in keys}))
+    better = float(np.mean([max(run_score(runs[base][k]), run_score(runs[peer][k]))
+                            for k in keys])) if keys else float("nan")
+    peer_mean = mean_score([runs[peer][k] for k in keys])
     return (_table(["function", "d", base, peer, "gap"], body)
             + f"\n\n{len(rows)} of {len({(k.fid, k.dim) for k in keys})} (function, d) cells below"
-            f" {peer}; over all cells, these gaps cost {base} {total:.3f} of its mean ECDF.")
+            f" {peer}; over all cells, these gaps cost {base} {total:.3f} of its mean ECDF."
+            f" The better of {base} and {peer} on each problem would score {_fmt(better)},"
+            f" {_ratio(better, peer_mean)} {peer}.")
 
 
 def time_table(runs: Dict[str, Dict[Key, Record]], methods: Sequence[str],

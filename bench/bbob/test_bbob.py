@@ -104,6 +104,13 @@ class Tables(unittest.TestCase):
         self.assertIn("2 of 2 (function, d) cells below egobox", t)
         self.assertIn(f"cost krigopt {((25 / 51) + (50 / 51)) / 2:.3f}", t)
 
+    def test_gap_table_scores_the_better_of_the_two_on_each_problem(self):
+        # f1: krigopt 26/51 beats pysot's 11/51; f8: pysot's 11/51 beats krigopt's 1/51.
+        t = score.gap_table(self.runs, "pysot", self.keys)
+        better = (26 / 51 + 11 / 51) / 2
+        self.assertIn(f"The better of krigopt and pysot on each problem would score "
+                      f"{better:.3f}, {better / (11 / 51):.2f}× pysot.", t)
+
     def test_function_dim_table_dashes_where_a_method_did_not_run(self):
         t = score.function_dim_table(self.runs, ["krigopt", "egobox"], self.keys)
         header = t.splitlines()[0]

@@ -225,8 +225,12 @@ fn serve_answers_done_with_the_rule_that_stopped_it() {
     let (reason, told) = serve_until_done("serve-failures", &["--max-failures", "3"], &|_| None);
     assert_eq!((reason, told), (json!("max_failures"), 3));
     // A flat objective: no adaptive evaluation improves on the design, so the session stalls
-    // once 4 adaptive ones are told after the first (the design has 6 points).
-    let (reason, told) = serve_until_done("serve-stall", &["--stall", "4,1e-3"], &|_| Some(1.0));
+    // once 4 adaptive ones are told after the first (the design is given: 6 points).
+    let (reason, told) = serve_until_done(
+        "serve-stall",
+        &["--stall", "4,1e-3", "--initial", "6"],
+        &|_| Some(1.0),
+    );
     assert_eq!(reason, "stall");
     assert_eq!(told, 6 + 5);
     // A time limit already spent: the first ask is done.

@@ -126,8 +126,9 @@ impl SearchOverrides {
     ) -> Result<SearchSettings, SettingsError> {
         let preset = self.preset.unwrap_or_default();
         let budget = self.budget.or(defaults.budget).unwrap_or(DEFAULT_BUDGET);
+        let strategy = self.strategy.unwrap_or(StrategyKind::Candidate);
         let settings = SearchSettings {
-            strategy: self.strategy.unwrap_or(StrategyKind::Candidate),
+            strategy,
             preset,
             correlation: self.correlation.unwrap_or(Correlation::Gauss),
             regression: self.regression.unwrap_or(Regression::Constant),
@@ -147,7 +148,7 @@ impl SearchOverrides {
             initial: self
                 .initial
                 .or(defaults.initial.map(|d| fitted_initial(d, budget, dim)))
-                .unwrap_or(2 * (dim + 1)),
+                .unwrap_or_else(|| default_initial(strategy, preset, dim, budget)),
             budget,
             design: self.design.unwrap_or_default(),
             seed: self.seed.unwrap_or(1),
@@ -303,6 +304,34 @@ impl SearchSettings {
     }
 }
 
+/// The least initial design of the default preset's candidate strategy (see [`default_initial`]).
+pub const CANDIDATE_MIN_INITIAL: usize = 10;
+
+/// The initial design when neither the user nor the evaluator gives one: the design card's
+/// 2(d+1) points (Regis & Shoemaker 2007's SLHD size), raised to [`CANDIDATE_MIN_INITIAL`] for
+/// the default preset's candidate strategy while that is at most a third of the budget (so
+/// d ≤ 3 at budgets of 30 and more). Six points in two dimensions leave the first models, and
+/// so the basin the candidate steps start refining, to chance: on COCO/BBOB (f1–f24, budget
+/// 30·d, docs/benchmarks.md) every larger design beat 6 at d = 2 on every block of instances
+/// (7 to 12 points, instances 3–7 and 8–12), and 10 points gave 0.330 / 0.335 / 0.319 on
+/// instances 3–7 / 8–12 / 13–15 against 0.322 / 0.321 / 0.310; at d = 3, 10 against 8 gave
+/// 0.299 / 0.283 against 0.285 / 0.280; at d = 5, 10, 12, 18 and 24 points were level
+/// (0.233–0.245 on 3–7, 0.226–0.238 on 8–12). Odd sizes, whose symmetric design holds the
+/// box's centre, scored higher still at d = 2 (9 points: 0.361 / 0.348), but the centre is
+/// a property of the benchmark's optima, not of the method, so the size is even. EI, the
+/// multi-objective default and the paper preset keep 2(d+1), as measured with them.
+pub fn default_initial(strategy: StrategyKind, preset: Preset, dim: usize, budget: usize) -> usize {
+    let card = 2 * (dim + 1);
+    let raised = strategy == StrategyKind::Candidate
+        && preset == Preset::Default
+        && 3 * CANDIDATE_MIN_INITIAL <= budget;
+    if raised {
+        card.max(CANDIDATE_MIN_INITIAL)
+    } else {
+        card
+    }
+}
+
 /// The initial design an evaluator's default (`run_defaults.initial`) shrinks to when the budget
 /// cannot afford it: kept while it is at most half the budget, else the larger of 2(d+1) (the
 /// engine's own default) and a third of the budget (the paper's ratio, 50 of 150), never more
@@ -320,6 +349,36 @@ mod tests {
     use crate::settings::file::KrigingTable;
 
     #[test]
+    fn the_candidate_strategy_starts_from_at_least_ten_points_where_the_budget_allows() {
+        let c = StrategyKind::Candidate;
+        // 2(d+1) from d = 4 on (10 at d = 4, 12 at d = 5); 10 below it.
+        for (d, n) in [(1, 10), (2, 10), (3, 10), (4, 10), (5, 12), (10, 22)] {
+            assert_eq!(default_initial(c, Preset::Default, d, 150), n, "d = {d}");
+        }
+        // The 10 points must be at most a third of the budget.
+        assert_eq!(default_initial(c, Preset::Default, 2, 30), 10);
+        assert_eq!(default_initial(c, Preset::Default, 2, 29), 6);
+        // The paper preset and the other strategies keep the design card's 2(d+1).
+        assert_eq!(default_initial(c, Preset::RegisShoemaker, 2, 150), 6);
+        for s in [
+            StrategyKind::Ei,
+            StrategyKind::EiCandidate,
+            StrategyKind::Random,
+        ] {
+            assert_eq!(default_initial(s, Preset::Default, 2, 150), 6);
+        }
+        // Through the resolution: no evaluator default, nothing given.
+        let none = RunDefaults::default();
+        let resolved = SearchOverrides::default().resolve(2, &none).unwrap();
+        assert_eq!((resolved.initial, resolved.budget), (10, 150));
+        let given = SearchOverrides {
+            initial: Some(6),
+            ..SearchOverrides::default()
+        };
+        assert_eq!(given.resolve(2, &none).unwrap().initial, 6);
+    }
+
+    #[test]
     fn a_default_design_shrinks_only_when_the_budget_cannot_afford_it() {
         // The microgrid: 50 initial points of 150.
         assert_eq!(fitted_initial(50, 150, 5), 50);
@@ -332,7 +391,8 @@ mod tests {
     }
 
     /// Constraints make EI the default, several objectives `ei-candidate`; a named strategy or preset is
-    /// kept, and a plain problem keeps the candidate method. The design is not changed.
+    /// kept, and a plain problem keeps the candidate method. The design follows the strategy
+    /// and preset ([`default_initial`]): 10 points for the candidate strategy at d = 2, else 2(d+1).
     #[test]
     fn the_default_strategy_follows_the_output_roles() {
         use krigopt_evaluators::roles::ConstraintSpec;
@@ -356,13 +416,13 @@ mod tests {
         assert_eq!(pick(none(), &constrained), (Ei, 6));
         assert_eq!(pick(none(), &two), (EiCandidate, 6));
         assert_eq!(pick(none(), &two_c), (EiCandidate, 6));
-        assert_eq!(pick(none(), &plain), (Candidate, 6));
+        assert_eq!(pick(none(), &plain), (Candidate, 10));
         let named = SearchOverrides {
             strategy: Some(Candidate),
             ..none()
         };
-        assert_eq!(pick(named.clone(), &constrained), (Candidate, 6));
-        assert_eq!(pick(named, &two), (Candidate, 6));
+        assert_eq!(pick(named.clone(), &constrained), (Candidate, 10));
+        assert_eq!(pick(named, &two), (Candidate, 10));
         let preset = SearchOverrides {
             preset: Some(Preset::RegisShoemaker),
             ..none()
