@@ -24,6 +24,10 @@ FUNCTIONS = tuple(range(1, 25))
 INSTANCES = (3, 4, 5, 6, 7)
 DIMENSIONS = (2, 5, 10)
 
+# What the suite below holds (a problem outside it fails inside cocoex, mid-benchmark).
+SUITE_INSTANCES = tuple(range(1, 16))
+SUITE_DIMENSIONS = (2, 3, 5, 10, 20, 40)
+
 # The function groups of the BBOB documentation (Hansen et al., "Real-parameter black-box
 # optimization benchmarking 2009: noiseless functions definitions", INRIA RR-6829), and the
 # "smooth group" issue 19 names: the functions where a kriging model can reach high precision.
@@ -111,7 +115,10 @@ def _suite() -> "cocoex.Suite":
     global _SUITE
     if _SUITE is None:
         # All instances and dimensions the benchmark may ask for; problems are built lazily.
-        _SUITE = cocoex.Suite("bbob", "instances: 1-15", "dimensions: 2,3,5,10,20,40")
+        _SUITE = cocoex.Suite(
+            "bbob",
+            f"instances: {SUITE_INSTANCES[0]}-{SUITE_INSTANCES[-1]}",
+            "dimensions: " + ",".join(str(d) for d in SUITE_DIMENSIONS))
     return _SUITE
 
 

@@ -74,6 +74,20 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     for m in args.methods + ([args.only] if args.only else []):
         if m not in methods.METHODS:
             ap.error(f"unknown method {m!r}; known: {', '.join(methods.METHODS)}")
+    # Checked before any run: a problem the suite lacks would fail inside cocoex, mid-way.
+    ranges = f"{problems.FUNCTIONS[0]}-{problems.FUNCTIONS[-1]}"
+    spans = f"{problems.SUITE_INSTANCES[0]}-{problems.SUITE_INSTANCES[-1]}"
+    dims = "d = " + ", ".join(map(str, problems.SUITE_DIMENSIONS))
+    for flag, given, known, holds in (
+            ("--functions", args.functions, problems.FUNCTIONS, ranges),
+            ("--instances", args.instances, problems.SUITE_INSTANCES, spans),
+            ("--egobox-instances", args.egobox_instances, problems.SUITE_INSTANCES, spans),
+            ("--dims", args.dims, problems.SUITE_DIMENSIONS, dims),
+            ("--egobox-dims", args.egobox_dims, problems.SUITE_DIMENSIONS, dims)):
+        outside = [v for v in given if v not in known]
+        if outside:
+            ap.error(f"{flag}: {', '.join(map(str, outside))} not in the bbob suite, which "
+                     f"holds {holds}")
     return args
 
 

@@ -151,6 +151,34 @@ class Cache(unittest.TestCase):
             results.decode_trace("1:3.0;2:4.0", "here")
 
 
+class Arguments(unittest.TestCase):
+    """Problems the suite lacks are refused before any run, naming the flag and the values."""
+
+    def refused(self, argv):
+        import contextlib
+        import io
+        import run
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), self.assertRaises(SystemExit) as stop:
+            run.parse_args(argv)
+        self.assertEqual(stop.exception.code, 2)
+        return err.getvalue()
+
+    def test_instances_dimensions_and_functions_outside_the_suite(self):
+        self.assertIn("--instances: 16, 17 not in the bbob suite, which holds 1-15",
+                      self.refused(["--instances", "14-17"]))
+        self.assertIn("--egobox-dims: 4 not in the bbob suite, which holds d = 2, 3, 5, 10",
+                      self.refused(["--egobox-dims", "2,4"]))
+        self.assertIn("--functions: 0, 25 not in the bbob suite, which holds 1-24",
+                      self.refused(["--functions", "0,25"]))
+
+    def test_the_defaults_and_the_suite_limits_are_accepted(self):
+        import run
+        args = run.parse_args(["--instances", "1-15", "--dims", "2,3,5,10,20,40"])
+        self.assertEqual(args.instances, list(range(1, 16)))
+        self.assertEqual(run.parse_args([]).instances, [3, 4, 5, 6, 7])
+
+
 class Problems(unittest.TestCase):
     def test_f_opt_is_the_minimum_bbob_value(self):
         # The BBOB generator rounds f_opt to 2 decimals (Hansen et al. 2009, RR-6829); the
