@@ -2,7 +2,7 @@
 //! the economy QR of `F̃` (p columns, p ≤ a few dozen), its reciprocal condition number (DACE's
 //! `rcond` test) and `det(R)^(1/m)` from the Cholesky factor without under- or overflow; and
 //! the two triangular solves with one right-hand side of a gradient ascent on the predictor
-//! ([`solve_lower`], [`solve_lower_transposed`]), which faer's general solver, built for many
+//! ([`solve_lower`], [`solve_upper`]), which faer's general solver, built for many
 //! right-hand sides, does at half the speed for n ≈ 150.
 
 /// In-place Householder QR of the column-major n×p matrix `a` (n ≥ p). On return the upper

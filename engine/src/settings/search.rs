@@ -390,9 +390,10 @@ mod tests {
         assert_eq!(fitted_initial(50, 6, 5), 6);
     }
 
-    /// Constraints make EI the default, several objectives `ei-candidate`; a named strategy or preset is
-    /// kept, and a plain problem keeps the candidate method. The design follows the strategy
-    /// and preset ([`default_initial`]): 10 points for the candidate strategy at d = 2, else 2(d+1).
+    /// Constraints make EI the default, several objectives `ei-candidate`; a named strategy or
+    /// preset is kept, and a plain problem keeps the candidate method. The design follows the
+    /// strategy and preset ([`default_initial`]): 10 points for the candidate strategy at
+    /// d = 2, else 2(d+1).
     #[test]
     fn the_default_strategy_follows_the_output_roles() {
         use krigopt_evaluators::roles::ConstraintSpec;

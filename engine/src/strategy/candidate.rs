@@ -595,62 +595,16 @@ impl Candidate {
             // (the farthest candidate) was made above, so every run keeps its sequence.
             let (x, predicted) = match taken {
                 Some(step) => step,
-                None => {
-                    let predicted_feasibility =
-                        constraint_models.as_mut().map(|c| c.predict(&cands));
-                    let (choice, predicted) = match &model {
-                        Some(m) => score_and_pick(
-                            &cands,
-                            m,
-                            &avoid,
-                            w,
-                            self.settings.min_distance,
-                            predicted_feasibility.as_deref(),
-                            &mut ws,
-                        ),
-                        None => (farthest.unwrap_or(0), f64::NAN),
-                    };
-                    let mut x = cands[choice].clone();
-                    let mut predicted = predicted;
-                    if let (Some(m), true) = (&model, w >= 1.0 && self.settings.polish_steps > 0) {
-                        let first =
-                            self.scale * self.settings.sigmas.iter().copied().fold(0.0, f64::max);
-                        // With constraints the descent stays where every model predicts feasibility
-                        // (a step that leaves it fails and halves), so it stops at the predicted
-                        // boundary, where constrained optima lie.
-                        let (px, pv) = polish(
-                            m,
-                            x.clone(),
-                            predicted,
-                            first,
-                            self.settings.polish_steps,
-                            &avoid,
-                            self.settings.min_distance,
-                            constraint_models.as_ref(),
-                        );
-                        let feasible_at = |p: &[f64]| {
-                            constraint_models
-                                .as_ref()
-                                .is_none_or(|c| c.violation_at(p) == 0.0)
-                        };
-                        if !feasible_at(&px) {
-                            // The start was not predicted feasible (no candidate was): kept as drawn.
-                        } else if discrete {
-                            // Snapped again, the polished point is kept only if it still stays clear
-                            // of every known point.
-                            let px = ctx.snap(px);
-                            let clear = min_distances(std::slice::from_ref(&px), &avoid)[0]
-                                >= self.settings.min_distance;
-                            if px != x && clear {
-                                predicted = m.model.predict(&px);
-                                x = px;
-                            }
-                        } else {
-                            (x, predicted) = (px, pv);
-                        }
-                    }
-                    (x, predicted)
-                }
+                None => self.candidate_step(
+                    ctx,
+                    &cands,
+                    model.as_ref(),
+                    farthest,
+                    w,
+                    &avoid,
+                    constraint_models.as_mut(),
+                    &mut ws,
+                ),
             };
             let diag = CandidateDiagnostics {
                 correlation: model.as_ref().map(|m| m.model.correlation),
@@ -688,6 +642,70 @@ impl Candidate {
             ));
         }
         out
+    }
+
+    /// The candidate step of weight `w`: the candidate with the best score (the farthest one,
+    /// `farthest`, without a model), polished on the prediction at w = 1, and its prediction.
+    #[allow(clippy::too_many_arguments)]
+    fn candidate_step(
+        &self,
+        ctx: &ProposalContext<'_>,
+        cands: &[Vec<f64>],
+        model: Option<&Surrogate>,
+        farthest: Option<usize>,
+        w: f64,
+        avoid: &[Vec<f64>],
+        mut constraint_models: Option<&mut feasibility::ConstraintModels<'_>>,
+        ws: &mut PredictWorkspace,
+    ) -> (Vec<f64>, f64) {
+        let predicted_feasibility = constraint_models.as_mut().map(|c| c.predict(cands));
+        let (choice, mut predicted) = match model {
+            Some(m) => score_and_pick(
+                cands,
+                m,
+                avoid,
+                w,
+                self.settings.min_distance,
+                predicted_feasibility.as_deref(),
+                ws,
+            ),
+            None => (farthest.unwrap_or(0), f64::NAN),
+        };
+        let mut x = cands[choice].clone();
+        let Some(m) = model.filter(|_| w >= 1.0 && self.settings.polish_steps > 0) else {
+            return (x, predicted);
+        };
+        let constraint_models = constraint_models.as_deref();
+        let first = self.scale * self.settings.sigmas.iter().copied().fold(0.0, f64::max);
+        // With constraints the descent stays where every model predicts feasibility (a step
+        // that leaves it fails and halves), so it stops at the predicted boundary, where
+        // constrained optima lie.
+        let (px, pv) = polish(
+            m,
+            x.clone(),
+            predicted,
+            first,
+            self.settings.polish_steps,
+            avoid,
+            self.settings.min_distance,
+            constraint_models,
+        );
+        if !constraint_models.is_none_or(|c| c.violation_at(&px) == 0.0) {
+            // The start was not predicted feasible (no candidate was): kept as drawn.
+        } else if ctx.space.is_some_and(|s| s.is_discrete()) {
+            // Snapped again, the polished point is kept only if it still stays clear of every
+            // known point.
+            let px = ctx.snap(px);
+            let clear =
+                min_distances(std::slice::from_ref(&px), avoid)[0] >= self.settings.min_distance;
+            if px != x && clear {
+                predicted = m.model.predict(&px);
+                x = px;
+            }
+        } else {
+            (x, predicted) = (px, pv);
+        }
+        (x, predicted)
     }
 
     fn candidates(&self, center: &[f64], p: f64, rng: &mut ChaCha8Rng) -> Vec<Vec<f64>> {

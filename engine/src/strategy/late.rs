@@ -94,9 +94,9 @@ impl Default for LateSettings {
     ///   (f2 +0.17), d = 2 loses f7 (step ellipsoid: EI has nothing to go by on its
     ///   plateaus) and f12, whose quadratic-trend local steps it replaced;
     /// - beside the local phase (`LateSteps::BesideLocal`) from 0.85: 0.274 / 0.400 / 0.322 /
-    ///   0.226 (the default); 0.7: 0.273 / 0.400 / 0.312 / 0.234 (restarts allowed in the phase: 0.272 /
-    ///   0.397, so they are held, which also saves the design of a cycle that cannot be
-    ///   refined); 0.5: 0.279 / 0.426 / 0.316 / 0.241; 0.4: 0.274 / 0.418 / 0.308 / 0.240;
+    ///   0.226 (the default); 0.7: 0.273 / 0.400 / 0.312 / 0.234 (restarts allowed in the
+    ///   phase: 0.272 / 0.397, so they are held, which also saves the design of a cycle that
+    ///   cannot be refined); 0.5: 0.279 / 0.426 / 0.316 / 0.241; 0.4: 0.274 / 0.418 / 0.308 / 0.240;
     ///   0.3: 0.277 / 0.446 / 0.314 / 0.241 (f1 0.98 → 1.00, f2 0.28 → 0.46, f8 0.25 →
     ///   0.30, f9 0.26 → 0.36, f12 0.22 → 0.30; f10 0.069 → 0.073, f11 0.076 → 0.076; lost f7
     ///   at d = 2, 0.64 → 0.44, and 0.04–0.09 on f4, f6, f17, f19–f21 at d = 2); 0 (every adaptive
@@ -148,8 +148,9 @@ impl Default for LateSettings {
     /// evaluations each) took 4.9 ms per late step on the same code (21 ms before the
     /// gradient's single back substitution, [`crate::kriging::KrigingModel::
     /// predict_with_gradients_in`]); 20·d + 20·d, 2 starts, 25 evaluations take 1.7 ms, and
-    /// measure the same (with the fixed 0.85 start, before the early one): BBOB egobox subset 0.274 / smooth 0.397 / d = 2 0.324 / d = 5 0.225
-    /// against 0.274 / 0.398 / 0.321 / 0.226 with the first settings; `bench strategies`
+    /// measure the same (with the fixed 0.85 start, before the early one): BBOB egobox subset
+    /// 0.274 / smooth 0.397 / d = 2 0.324 / d = 5 0.225 against 0.274 / 0.398 / 0.321 / 0.226
+    /// with the first settings; `bench strategies`
     /// ackley5 0.0138 against 0.0124 on seeds 1–100 but 0.0113 against 0.0114 on seeds
     /// 101–200 (each of 4 starts, 100·d candidates or 100·d uniform points alone gives
     /// 0.0126–0.0128 on seeds 1–100: the medians' noise), rosenbrock5 2.29 against 2.42,
@@ -455,11 +456,11 @@ mod tests {
                 vec![(t * 0.618_034 + 0.11) % 1.0, (t * 0.414_214 + 0.23) % 1.0]
             })
             .collect();
+        use std::f64::consts::PI;
         let smooth = |x: &[f64]| (x[0] - 0.3).powi(2) + 3.0 * (x[1] - 0.6).powi(2);
         let rugged = |x: &[f64]| {
             smooth(x) + 0.2 * (2.0 - (20.0 * PI * x[0]).cos() - (20.0 * PI * x[1]).cos())
         };
-        use std::f64::consts::PI;
         let early = EarlyStart {
             floor: 0.3,
             last: 5,
