@@ -59,7 +59,16 @@ pub struct CandidateSettings {
     pub sigmas: Vec<f64>,
     /// The weight cycle of the score `w·V + (1−w)·D`.
     pub weights: Vec<f64>,
-    /// Relative improvement that counts as a success.
+    /// The improvement on the cycle's best that counts as a success, relative to `|best|`:
+    /// a result `v` is a success when `v < best − success_tolerance·|best|` (Regis &
+    /// Shoemaker's 1e-3 in both presets). A relative tolerance depends on where the
+    /// objective's zero lies: told the objective plus 1e4, every improvement below about 10
+    /// is a failure (`bench strategies --shift 1e4`: rastrigin5 5.97 → 11.9, ackley5 0.0114
+    /// → 0.0057). 0 (any new best is a success) makes the schedule independent of the
+    /// offset, but the default keeps 1e-3: ignoring improvements below 1e-3·|best| is what
+    /// restarts hartmann6 runs stuck in its local basin (76 and 77 of 100 runs end in the
+    /// global basin on seeds 1–100 and 101–200, against 64 and 66 with 0). docs/benchmarks.md
+    /// "Offset objectives".
     pub success_tolerance: f64,
     pub successes_to_expand: usize,
     /// Failures before the step shrinks; None means max(min_failures_to_shrink, d).
@@ -901,6 +910,58 @@ mod tests {
         assert_eq!(c.probability(None), 1.0);
         let c = Candidate::new(CandidateSettings::paper(), 10, 50);
         assert_eq!(c.probability(Some(100)), 0.5);
+    }
+
+    /// The step schedule's state after each result of `values` (plus `shift`), every one of
+    /// them the strategy's own proposal.
+    fn schedule_trace(
+        settings: CandidateSettings,
+        values: &[Option<f64>],
+        shift: f64,
+    ) -> Vec<(f64, usize, usize, usize)> {
+        let mut c = Candidate::new(settings, 2, 6);
+        c.proposed = (0..values.len() as u64).collect();
+        (values.iter().enumerate())
+            .map(|(t, v)| {
+                c.observe(t as u64, v.map(|v| v + shift));
+                (c.scale, c.successes, c.failures, c.shrinks_without_success)
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_zero_success_tolerance_makes_the_step_schedule_independent_of_the_offset() {
+        // A run that improves by 1/64 at every third result and fails in between. The values
+        // and 1e4 plus them are exact in binary, so a shifted run sees the same differences.
+        let values: Vec<Option<f64>> = (0..60)
+            .map(|k| match k % 3 {
+                0 => Some(1.0 - (k / 3) as f64 / 64.0),
+                1 => Some(2.0),
+                _ => None,
+            })
+            .collect();
+        let zero = || CandidateSettings {
+            success_tolerance: 0.0,
+            ..CandidateSettings::default()
+        };
+        let plain = schedule_trace(zero(), &values, 0.0);
+        for shift in [1e4, -1e4, 1024.0] {
+            assert_eq!(
+                schedule_trace(zero(), &values, shift),
+                plain,
+                "offset {shift}"
+            );
+        }
+        // Every new best is a success: the scale never halves, however small the step.
+        assert!(plain.iter().all(|s| s.0 == 1.0 && s.3 == 0));
+        // Regis & Shoemaker's relative rule (both presets) counts the same improvements as
+        // successes near zero, and as failures once 1e4 is added (1e-3·|best| ≈ 10 > 1/64).
+        for settings in [CandidateSettings::default(), CandidateSettings::paper()] {
+            let near_zero = schedule_trace(settings.clone(), &values, 0.0);
+            assert!(near_zero.iter().all(|s| s.3 == 0));
+            let shifted = schedule_trace(settings, &values, 1e4);
+            assert!(shifted.last().is_some_and(|s| s.0 < 1.0 && s.3 > 0));
+        }
     }
 
     #[test]

@@ -60,6 +60,12 @@ pub struct BenchArgs {
     /// `strategies`: also print each run's best value on stderr.
     #[arg(long)]
     pub per_seed: bool,
+    /// `strategies`: add this constant to every objective value the strategies are told (the
+    /// table still gives the objective's own values), e.g. `--shift 1e4`: a strategy that does
+    /// not depend on where the objective's zero lies gives the rows it gives without it, up
+    /// to the seed noise that rounding starts.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub shift: f64,
 }
 
 pub fn run(args: &BenchArgs) -> Result<(), Failure> {
@@ -76,6 +82,7 @@ pub fn run(args: &BenchArgs) -> Result<(), Failure> {
                 problems: args.problems.as_deref(),
                 tweaks: &args.tweak,
                 per_seed: args.per_seed,
+                shift: args.shift,
             })
         }
     }
@@ -401,7 +408,8 @@ fn step(args: &BenchArgs) -> Result<(), Failure> {
     let (mut secs, mut steps, mut searches) = (0.0, 0, 0);
     for p in problems {
         for seed in run_seeds.clone() {
-            let r = super::bench_strategies::one_run(p, &strategy, 150, seed).map_err(run_err)?;
+            let r =
+                super::bench_strategies::one_run(p, &strategy, 150, seed, 0.0).map_err(run_err)?;
             secs += r.ask_seconds;
             steps += r.steps;
             searches += r.searches;

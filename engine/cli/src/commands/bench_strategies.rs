@@ -38,12 +38,16 @@ pub struct RunStats {
     pub searches: usize,
 }
 
-/// One run of `budget` evaluations, one point per step.
+/// One run of `budget` evaluations, one point per step. The strategy is told the objective
+/// plus `shift`; `best` is the true objective's (the told best minus `shift`), so runs with
+/// different shifts compare directly: for a strategy that does not depend on where the
+/// objective's zero lies, they differ only by the seed noise that rounding starts.
 pub fn one_run(
     problem: &str,
     strategy: &StrategyConfig,
     budget: usize,
     seed: u64,
+    shift: f64,
 ) -> Result<RunStats, String> {
     let factory = builtin(problem, None).map_err(|e| e.to_string())?;
     let mut eval = factory.create().map_err(|e| e.to_string())?;
@@ -73,14 +77,14 @@ pub fn one_run(
         }
         for a in asked {
             let y = eval.evaluate(&a.x, a.seed).map_err(|e| e.to_string())?[0];
-            opt.tell(a.trial, Outcome::Value(y))
+            opt.tell(a.trial, Outcome::Value(y + shift))
                 .map_err(|e| e.to_string())?;
         }
     }
     let best = opt
         .best()
         .and_then(|t| match t.status {
-            krigopt::optimizer::Status::Ok { y } => Some(y),
+            krigopt::optimizer::Status::Ok { y } => Some(y - shift),
             _ => None,
         })
         .unwrap_or(f64::NAN);
@@ -138,10 +142,19 @@ pub struct StrategiesArgs<'a> {
     pub tweaks: &'a [String],
     /// Also print every run's best value (and searches/steps) on stderr.
     pub per_seed: bool,
+    /// A constant added to every objective value the strategies are told (the table shows the
+    /// objective's own values): what an offset in the objective does to each strategy.
+    pub shift: f64,
 }
 
 pub fn run(args: &StrategiesArgs<'_>) -> Result<(), Failure> {
     let (seeds, budget, filter, problems) = (args.seeds, args.budget, args.filter, args.problems);
+    if !args.shift.is_finite() {
+        return Err(Failure::Usage(format!(
+            "--shift {}: expected a finite number",
+            args.shift
+        )));
+    }
     // A named family is fitted alone (no likelihood choice between families).
     let with_corr = |c: Correlation| {
         let mut s = CandidateSettings::default();
@@ -262,7 +275,15 @@ pub fn run(args: &StrategiesArgs<'_>) -> Result<(), Failure> {
         "best value after {budget} evaluations, median [q25, q75] over seeds {}–{last_seed}",
         args.first_seed
     );
-    println!("(SLHD of 2(d+1) points; pySOT column: pySOT 0.3 best median at 150 evaluations)\n");
+    println!("(SLHD of 2(d+1) points; pySOT column: pySOT 0.3 best median at 150 evaluations)");
+    if args.shift != 0.0 {
+        println!(
+            "(the strategies were told every objective value plus {}; the table gives the \
+             objective's own)",
+            args.shift
+        );
+    }
+    println!();
     print!("| strategy |");
     for (p, _) in PYSOT {
         print!(" {p} |");
@@ -292,7 +313,8 @@ pub fn run(args: &StrategiesArgs<'_>) -> Result<(), Failure> {
             }
             let mut bests = Vec::with_capacity(seeds);
             for seed in args.first_seed..=last_seed {
-                let r = one_run(problem, strategy, budget, seed).map_err(Failure::Run)?;
+                let r =
+                    one_run(problem, strategy, budget, seed, args.shift).map_err(Failure::Run)?;
                 if args.per_seed {
                     eprintln!(
                         "{name} | {problem} | seed {seed} | best {} | theta searched at {} of {} steps",
@@ -316,4 +338,49 @@ pub fn run(args: &StrategiesArgs<'_>) -> Result<(), Failure> {
         println!(" {:.2} |", time * 1e3 / steps.max(1) as f64);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_shift_is_told_to_the_strategy_and_taken_off_the_reported_best() {
+        // Random search never looks at the values, so its points are the same whatever the
+        // shift; the best it reports must be the objective's own (branin's optimum 0.397887
+        // bounds it from below), not the told value.
+        let plain = one_run("branin", &StrategyConfig::Random, 40, 7, 0.0).unwrap();
+        let shifted = one_run("branin", &StrategyConfig::Random, 40, 7, 1e4).unwrap();
+        assert!(
+            plain.best >= 0.397887 && plain.best < 50.0,
+            "{}",
+            plain.best
+        );
+        assert!(
+            (shifted.best - plain.best).abs() < 1e-9,
+            "{} against {}",
+            shifted.best,
+            plain.best
+        );
+    }
+
+    #[test]
+    fn a_shift_that_is_not_a_finite_number_is_refused() {
+        for shift in [f64::NAN, f64::INFINITY] {
+            let args = StrategiesArgs {
+                seeds: 1,
+                first_seed: 1,
+                budget: 10,
+                filter: None,
+                problems: None,
+                tweaks: &[],
+                per_seed: false,
+                shift,
+            };
+            match run(&args) {
+                Err(Failure::Usage(m)) => assert!(m.contains("--shift"), "{m}"),
+                other => panic!("{shift}: expected a usage error, got {other:?}"),
+            }
+        }
+    }
 }
