@@ -95,12 +95,41 @@ pub fn plugin_cdylib(package: &str) -> PathBuf {
     cargo_artifact(package, &["--lib"], "cdylib")
 }
 
-/// A fresh, empty scratch folder unique to this process and `tag`.
-pub fn scratch_dir(tag: &str) -> PathBuf {
+/// A fresh, empty scratch folder unique to this process and `tag`, removed when the value is
+/// dropped, unless the test is failing (a panicking test keeps its folder to be looked at,
+/// and says where it is).
+pub fn scratch_dir(tag: &str) -> Scratch {
     let dir = std::env::temp_dir().join(format!("krigopt-test-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("create scratch dir");
-    dir
+    Scratch(dir)
+}
+
+/// A test's scratch folder (see [`scratch_dir`]); it reads as the folder's path.
+#[derive(Debug)]
+pub struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("the failing test's files are kept in {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
 }
 
 /// Runs `krigopt ARGS` with no stdin and returns its output.

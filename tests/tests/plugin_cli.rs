@@ -447,9 +447,10 @@ fn run_with_fault(
     tag: &str,
     fault: &str,
     extra: &[&str],
-) -> (Vec<Value>, String, std::path::PathBuf) {
+) -> (Vec<Value>, String, krigopt_tests::Scratch) {
     let so = plugin_cdylib("krigopt-testfns");
-    let out_dir = scratch_dir(tag).join("run");
+    let scratch = scratch_dir(tag);
+    let out_dir = scratch.join("run");
     let budget = 20;
     let fault = format!("fault={fault}");
     let budget_text = budget.to_string();
@@ -507,7 +508,7 @@ fn run_with_fault(
     (
         failed,
         String::from_utf8_lossy(&out.stderr).into_owned(),
-        out_dir,
+        scratch,
     )
 }
 
@@ -528,9 +529,10 @@ fn panicking_plugin_fails_trials_and_the_run_completes() {
 /// trials fail, every other result is kept and the run spends its budget.
 #[test]
 fn an_isolated_plugin_that_aborts_fails_trials_and_the_run_completes() {
-    let (_, err, out_dir) = run_with_fault("plugin-abort", "abort", &["--isolate"]);
+    let (_, err, scratch) = run_with_fault("plugin-abort", "abort", &["--isolate"]);
     assert!(!err.contains("panicked"), "{err}");
-    let config = std::fs::read_to_string(out_dir.join("config.toml")).expect("config.toml");
+    let config =
+        std::fs::read_to_string(scratch.join("run").join("config.toml")).expect("config.toml");
     assert!(config.contains("isolate = true"), "{config}");
 }
 
@@ -613,7 +615,8 @@ fn worker_serves_a_plugin_over_the_exec_protocol() {
 #[test]
 fn sigint_with_an_in_process_plugin_stops_after_the_evaluation_in_progress() {
     let so = plugin_cdylib("krigopt-testfns");
-    let out_dir = scratch_dir("plugin-sigint").join("run");
+    let scratch = scratch_dir("plugin-sigint");
+    let out_dir = scratch.join("run");
     let mut child = std::process::Command::new(krigopt_bin())
         .args([
             "run",

@@ -197,7 +197,7 @@ fn xs(v: &Value) -> Vec<f64> {
 }
 
 /// Starts `serve --space` on branin's box with extra args.
-fn serve_branin(tag: &str, extra: &[&str]) -> (Serve, PathBuf) {
+fn serve_branin(tag: &str, extra: &[&str]) -> (Serve, krigopt_tests::Scratch) {
     let dir = scratch_dir(tag);
     let space = branin_space(&dir);
     let mut args = vec!["--space", space.to_str().unwrap()];
