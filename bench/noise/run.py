@@ -4,14 +4,15 @@
 1. branin: the built-in branin with Gaussian noise of sd SIGMA per evaluation
    (`--builtin branin --set noise_sd=SIGMA`, seeded by the evaluation's seed; the built-in
    returns the noise-free value as the output `y_true`), `--repeats 3`, a budget of BUDGET
-   trials, seeds 1..N, with the strategies' noise model `default` (the preset's fitted jitter),
-   `dace` and `replicates`. For each run: the true (noise-free) branin value at `best_observed`
+   trials, seeds 1..N, with the strategies' noise model `jitter` (the default preset's for
+   single draws), `dace` and `replicates` (the default for these means of 3 draws). For each
+   run: the true (noise-free) branin value at `best_observed`
    (summary.best) and at `best_predicted` (the evaluated point with the lowest kriging mean),
    their medians, and in how many runs best_predicted is truly better / equal / worse.
    branin's minimum is 0.397887.
 
 2. microgrid: `--repeats 3 --budget 500 --nugget replicates` against `--repeats 10 --budget 150`
-   (the paper's protocol, the default noise model): 1500 simulations each, `--workers 2`, both
+   (the paper's protocol, with the jitter and with the replicate noise model): 1500 simulations each, `--workers 2`, both
    recommendations re-evaluated with 100 fresh seeds (`--reevaluate-best 100`); the mean J of
    the 100 re-evaluations per run, and the wall time. Runs are alternated seed by seed, so a
    cut-short benchmark has both sides on the same seeds; finished run folders are reused, so
@@ -70,7 +71,9 @@ def true_value(out, trial):
 
 
 def branin(a):
-    modes = ["default", "dace", "replicates"]
+    # Every model named: with --repeats 3 of a stochastic evaluator the run's default is
+    # `replicates`; `jitter` is the default preset's model for single draws.
+    modes = ["jitter", "dace", "replicates"]
     rows = {m: [] for m in modes}
     t0 = time.time()
     for seed in range(1, a.seeds + 1):
@@ -78,8 +81,7 @@ def branin(a):
             out = os.path.join(RUNS, f"branin-s{a.sigma:g}-b{a.budget}-{m}-seed{seed}")
             args = ["--builtin", "branin", "--set", f"noise_sd={a.sigma}", "--repeats", "3",
                     "--budget", str(a.budget), "--seed", str(seed), "--workers", "1"]
-            if m != "default":
-                args += ["--nugget", m]
+            args += ["--nugget", m]
             s, _ = run(args, out)
             observed = s["best"]["outputs"]["y_true"]
             predicted = true_value(out, s["best_predicted"]["trial"])
@@ -96,7 +98,7 @@ def branin(a):
         equal = sum(p == o for o, p in rows[m])
         print(f"| {m} | {fmt(obs)} | {fmt(pre)} | {better} / {equal} / "
               f"{len(obs) - better - equal} |")
-    for m in ["default", "dace"]:
+    for m in ["jitter", "dace"]:
         pairs = list(zip(rows["replicates"], rows[m]))
         wins = sum(r[1] < o[1] for r, o in pairs)
         ties = sum(r[1] == o[1] for r, o in pairs)
@@ -113,7 +115,8 @@ def microgrid(a):
     sides = {
         "repeats 3, budget 500, --nugget replicates":
             ["--repeats", "3", "--budget", "500", "--nugget", "replicates"],
-        "repeats 10, budget 150 (default noise model)": ["--repeats", "10", "--budget", "150"],
+        "repeats 10, budget 150, --nugget jitter":
+            ["--repeats", "10", "--budget", "150", "--nugget", "jitter"],
         "repeats 10, budget 150, --nugget replicates":
             ["--repeats", "10", "--budget", "150", "--nugget", "replicates"],
     }

@@ -214,15 +214,22 @@ fn prepare_in(
         (true, _) | (false, Some(true)) => Dispatch::Async,
         _ => Dispatch::Batch,
     };
+    let repeats = request
+        .repeats
+        .filter(|_| !resuming)
+        .or(file.run.repeats)
+        .or(problem.run_defaults.repeats)
+        .unwrap_or(1)
+        .max(1);
+    // A resumed run's noise model is what its folder recorded (config.toml names it when it
+    // was chosen this way).
+    let search = match resuming {
+        true => search,
+        false => search.with_replicate_noise(repeats, problem.stochastic),
+    };
     let settings = RunSettings {
         choice,
-        repeats: request
-            .repeats
-            .filter(|_| !resuming)
-            .or(file.run.repeats)
-            .or(problem.run_defaults.repeats)
-            .unwrap_or(1)
-            .max(1),
+        repeats,
         // As many points per step as evaluations run at once, so every worker has one; recorded,
         // so the run does not depend on the machine it resumes on.
         batch: request

@@ -1,8 +1,9 @@
 //! The strategies' noise model as the user names it (`--nugget` on run and serve, `[kriging]
-//! nugget` in a file; docs/cli.md): `dace`, a number, `fit` or `replicates`, and what each
-//! becomes in the surrogate ([`SurrogateSettings::nugget`] and
+//! nugget` in a file; docs/cli.md): `dace`, a number, `jitter`, `fit` or `replicates`, and
+//! what each becomes in the surrogate ([`SurrogateSettings::nugget`] and
 //! [`SurrogateSettings::replicate_noise`]). Unset, the preset decides (the default preset's
-//! small fitted jitter, the paper's DACE nugget).
+//! small fitted jitter, or `replicates` for means of noisy replicates,
+//! [`super::search::SearchSettings::with_replicate_noise`]; the paper's DACE nugget).
 
 use crate::kriging::Nugget;
 use crate::strategy::surrogate::SurrogateSettings;
@@ -17,6 +18,10 @@ pub enum NuggetMode {
     Dace,
     /// A fixed nugget, in units of the normalised process variance (≥ 0).
     Value(f64),
+    /// The default preset's: a small nugget (1e-6 of the process variance) that the likelihood
+    /// refines with theta, without a scan (it only regularises the correlation matrix). Named
+    /// so that a run with `--repeats` > 1, whose default is `replicates`, can choose it.
+    Jitter,
     /// A nugget fitted with theta by the likelihood, scanned over [1e-10, 1] first (the noise
     /// may be anywhere in that range): one noise level for every point.
     Fit,
@@ -33,6 +38,7 @@ impl NuggetMode {
         match self {
             NuggetMode::Dace => "dace".into(),
             NuggetMode::Value(v) => v.to_string(),
+            NuggetMode::Jitter => "jitter".into(),
             NuggetMode::Fit => "fit".into(),
             NuggetMode::Replicates => "replicates".into(),
         }
@@ -50,6 +56,7 @@ impl NuggetMode {
             NuggetMode::Dace => (Nugget::Dace, false),
             NuggetMode::Value(0.0) => (Nugget::Dace, false),
             NuggetMode::Value(value) => (Nugget::Fixed { value }, false),
+            NuggetMode::Jitter => (SurrogateSettings::default().nugget, false),
             NuggetMode::Fit => (fitted, false),
             NuggetMode::Replicates => (fitted, true),
         };
@@ -73,11 +80,12 @@ impl FromStr for NuggetMode {
         match s.trim().to_ascii_lowercase().as_str() {
             "dace" => Ok(NuggetMode::Dace),
             "fit" => Ok(NuggetMode::Fit),
+            "jitter" => Ok(NuggetMode::Jitter),
             "replicates" => Ok(NuggetMode::Replicates),
             t => match t.parse::<f64>() {
                 Ok(v) if v.is_finite() && v >= 0.0 => Ok(NuggetMode::Value(v)),
                 _ => Err(format!(
-                    "unknown nugget '{s}', expected dace, a number >= 0, fit or replicates"
+                    "unknown nugget '{s}', expected dace, a number >= 0, jitter, fit or replicates"
                 )),
             },
         }
@@ -112,6 +120,7 @@ mod tests {
         for m in [
             NuggetMode::Dace,
             NuggetMode::Fit,
+            NuggetMode::Jitter,
             NuggetMode::Replicates,
             NuggetMode::Value(1e-6),
             NuggetMode::Value(0.25),
@@ -122,7 +131,7 @@ mod tests {
         for bad in ["-1", "nan", "inf", "replicate", ""] {
             let e = bad.parse::<NuggetMode>().unwrap_err();
             assert!(
-                e.contains("expected dace, a number >= 0, fit or replicates"),
+                e.contains("expected dace, a number >= 0, jitter, fit or replicates"),
                 "{e}"
             );
         }
@@ -138,6 +147,19 @@ mod tests {
         assert!(!s.replicate_noise);
         assert!(matches!(s.nugget, Nugget::Fitted { scan: true, .. }));
         assert_eq!(NuggetMode::Dace.apply(base.clone()).nugget, Nugget::Dace);
+        // The jitter is the default preset's model, whatever the surrogate had before.
+        let paper = crate::strategy::candidate::CandidateSettings::paper().surrogate;
+        let s = NuggetMode::Jitter.apply(paper);
+        assert!(!s.replicate_noise);
+        assert!(matches!(
+            s.nugget,
+            Nugget::Fitted {
+                initial: 1e-6,
+                scan: false,
+                ..
+            }
+        ));
+        assert_eq!(s.nugget, base.nugget);
         assert_eq!(
             NuggetMode::Value(0.0).apply(base.clone()).nugget,
             Nugget::Dace

@@ -39,9 +39,11 @@ pub struct StrategyArgs {
     #[arg(long)]
     pub theta_refit_growth: Option<f64>,
     /// The surrogate's noise model (`[kriging] nugget`): dace (interpolation), a number (a
-    /// fixed nugget), fit (one noise level fitted with theta) or replicates (each trial's
-    /// replicate variance over its count on the diagonal, the fitted nugget its floor)
-    /// [default: the preset's: a small fitted jitter; regis-shoemaker: dace].
+    /// fixed nugget), jitter (the default preset's small fitted nugget), fit (one noise level
+    /// fitted with theta) or replicates (each trial's replicate variance over its count on the
+    /// diagonal, the fitted nugget its floor) [default: the preset's: jitter, or replicates
+    /// when `run` averages --repeats > 1 draws of a stochastic evaluator; regis-shoemaker:
+    /// dace].
     #[arg(long)]
     pub nugget: Option<NuggetMode>,
     /// Points of the initial design [default: the evaluator's run_defaults, else 2(d+1), at least 10 for the default candidate strategy when the budget is at least 30].
