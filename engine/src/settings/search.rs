@@ -159,27 +159,6 @@ impl SearchOverrides {
     }
 }
 
-impl SearchSettings {
-    /// The default preset's noise model for a run whose trials are means of `repeats`
-    /// evaluations of a stochastic simulator, when the user named none: `replicates` (each
-    /// trial's replicate variance over its count on the diagonal, the fitted nugget its floor).
-    /// The replicates measure the noise, so the model need not guess it. Measured with
-    /// `bench/noise/run.py` (docs/benchmarks.md "Noise"; branin with N(0, σ²) noise, 3 repeats,
-    /// 60 trials, 30 seeds): the true value at `best_predicted` fell from 0.747 to 0.553
-    /// (σ = 3) and from 0.458 to 0.427 (σ = 1) against the jitter, at the best observed
-    /// point from 1.12 to 0.856 and from 0.575 to 0.456. On the microgrid's default run (10 ×
-    /// 150, 40 seeds) the two are level (re-evaluated J 0.000882 against 0.000875 in median,
-    /// 0.000941 against 0.000940 in mean). Deterministic simulators and single draws
-    /// (`repeats` 1) keep the preset's model; so does the paper preset (DACE's, as the paper
-    /// used it), and a resumed run keeps what its folder recorded.
-    pub fn with_replicate_noise(mut self, repeats: usize, stochastic: bool) -> Self {
-        if self.nugget.is_none() && self.preset == Preset::Default && stochastic && repeats > 1 {
-            self.nugget = Some(NuggetMode::Replicates);
-        }
-        self
-    }
-}
-
 /// The budget when neither the user nor the evaluator gives one (docs/cli.md).
 const DEFAULT_BUDGET: usize = 150;
 
@@ -244,6 +223,25 @@ impl SearchSettings {
             }),
             kriging,
         )
+    }
+
+    /// The default preset's noise model for a run whose trials are means of `repeats`
+    /// evaluations of a stochastic simulator, when the user named none: `replicates` (each
+    /// trial's replicate variance over its count on the diagonal, the fitted nugget its floor).
+    /// The replicates measure the noise, so the model need not guess it. Measured with
+    /// `bench/noise/run.py` (docs/benchmarks.md "Noise"; branin with N(0, σ²) noise, 3 repeats,
+    /// 60 trials, 30 seeds): the true value at `best_predicted` fell from 0.747 to 0.553
+    /// (σ = 3) and from 0.458 to 0.427 (σ = 1) against the jitter, at the best observed
+    /// point from 1.12 to 0.856 and from 0.575 to 0.456. On the microgrid's default run (10 ×
+    /// 150, 40 seeds) the two are level (re-evaluated J 0.000882 against 0.000875 in median,
+    /// 0.000941 against 0.000940 in mean). Deterministic simulators and single draws
+    /// (`repeats` 1) keep the preset's model; so does the paper preset (DACE's, as the paper
+    /// used it), and a resumed run keeps what its folder recorded.
+    pub fn with_replicate_noise(mut self, repeats: usize, stochastic: bool) -> Self {
+        if self.nugget.is_none() && self.preset == Preset::Default && stochastic && repeats > 1 {
+            self.nugget = Some(NuggetMode::Replicates);
+        }
+        self
     }
 
     /// The candidate-point settings of the preset.
@@ -381,7 +379,10 @@ mod tests {
             .apply(SurrogateSettings::default())
             .nugget;
         match noisy.optimizer_config().unwrap().strategy {
-            StrategyConfig::Candidate(c) => assert_eq!(c.surrogate.nugget, expected),
+            StrategyConfig::Candidate(c) => {
+                assert_eq!(c.surrogate.nugget, expected);
+                assert!(c.surrogate.replicate_noise);
+            }
             other => panic!("{other:?}"),
         }
         // Single draws, a deterministic simulator, a named model, the paper preset: unchanged.
