@@ -25,6 +25,20 @@ pub const PYSOT: [(&str, f64); 5] = [
     ("rosenbrock", 10.3),
 ];
 
+/// hartmann6's global minimum is −3.32237 and its best local one −3.20316 (Hartmann 1973's
+/// six-dimensional function; the values of Dixon & Szegő's test set). A run that ends below
+/// this lies in the global basin. The median hides how many runs end in the local basin
+/// (its upper quartile sits on −3.203 once a quarter of them do), so the table counts them.
+const HARTMANN6_GLOBAL_BASIN: f64 = -3.3;
+
+/// How many of `bests` (hartmann6's best values of the runs) lie in its global basin.
+fn global_basin_runs(bests: &[f64]) -> usize {
+    bests
+        .iter()
+        .filter(|&&b| b < HARTMANN6_GLOBAL_BASIN)
+        .count()
+}
+
 /// What one run measured.
 #[derive(Clone, Copy, Debug)]
 pub struct RunStats {
@@ -327,11 +341,15 @@ pub fn run(args: &StrategiesArgs<'_>) -> Result<(), Failure> {
             }
             bests.sort_by(f64::total_cmp);
             print!(
-                " {:.4} [{:.3}, {:.3}] |",
+                " {:.4} [{:.3}, {:.3}]",
                 quantile(&bests, 0.5),
                 quantile(&bests, 0.25),
                 quantile(&bests, 0.75)
             );
+            if problem == "hartmann6" {
+                print!(" {}/{} global", global_basin_runs(&bests), bests.len());
+            }
+            print!(" |");
             use std::io::Write;
             let _ = std::io::stdout().flush();
         }
@@ -361,6 +379,24 @@ mod tests {
             "{} against {}",
             shifted.best,
             plain.best
+        );
+    }
+
+    #[test]
+    fn hartmann6_runs_are_counted_in_its_global_basin_below_its_local_minimum() {
+        // The built-in's values at the published global minimiser and at the minimiser of the
+        // best local basin (−3.20316).
+        let f = builtin("hartmann6", None).unwrap();
+        let mut e = f.create().unwrap();
+        let global = [0.20169, 0.150011, 0.476874, 0.275332, 0.311652, 0.6573];
+        let at_global = e.evaluate(&global, 0).unwrap()[0];
+        assert!((at_global + 3.32237).abs() < 1e-4, "{at_global}");
+        let local = [0.40465, 0.88244, 0.84610, 0.57399, 0.13893, 0.03850];
+        let at_local = e.evaluate(&local, 0).unwrap()[0];
+        assert!((at_local + 3.20316).abs() < 1e-3, "{at_local}");
+        assert_eq!(
+            global_basin_runs(&[at_global, at_local, -3.30001, -3.29999]),
+            2
         );
     }
 
