@@ -96,7 +96,8 @@ impl Default for LateSettings {
     /// - beside the local phase (`LateSteps::BesideLocal`) from 0.85: 0.274 / 0.400 / 0.322 /
     ///   0.226 (the default); 0.7: 0.273 / 0.400 / 0.312 / 0.234 (restarts allowed in the
     ///   phase: 0.272 / 0.397, so they are held, which also saves the design of a cycle that
-    ///   cannot be refined); 0.5: 0.279 / 0.426 / 0.316 / 0.241; 0.4: 0.274 / 0.418 / 0.308 / 0.240;
+    ///   cannot be refined); 0.5: 0.279 / 0.426 / 0.316 / 0.241; 0.4: 0.274 / 0.418 / 0.308 /
+    ///   0.240;
     ///   0.3: 0.277 / 0.446 / 0.314 / 0.241 (f1 0.98 → 1.00, f2 0.28 → 0.46, f8 0.25 →
     ///   0.30, f9 0.26 → 0.36, f12 0.22 → 0.30; f10 0.069 → 0.073, f11 0.076 → 0.076; lost f7
     ///   at d = 2, 0.64 → 0.44, and 0.04–0.09 on f4, f6, f17, f19–f21 at d = 2); 0 (every adaptive

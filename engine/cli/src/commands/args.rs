@@ -46,7 +46,8 @@ pub struct StrategyArgs {
     /// dace].
     #[arg(long)]
     pub nugget: Option<NuggetMode>,
-    /// Points of the initial design [default: the evaluator's run_defaults, else 2(d+1), at least 10 for the default candidate strategy when the budget is at least 30].
+    /// Points of the initial design [default: the evaluator's run_defaults, else 2(d+1), at
+    /// least 10 for the default candidate strategy when the budget is at least 30].
     #[arg(long)]
     pub initial: Option<usize>,
     /// Total evaluations, initial design included [default: run_defaults, else 150].
