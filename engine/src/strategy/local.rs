@@ -6,8 +6,8 @@
 //! fixed fractions of the box, so on a smooth basin the incumbent stalls at about that
 //! resolution. At the pure-exploitation weight the strategy instead fits a kriging model to
 //! the evaluated points nearest the incumbent (DACE normalises their coordinates and values,
-//! so the model has the resolution of the neighbourhood, whatever its size; in low dimension
-//! with a quadratic trend, see [`LocalTrend`]) and
+//! so the model has the resolution of the neighbourhood, whatever its size; with a quadratic
+//! trend, see [`LocalTrend`]) and
 //! proposes the minimiser of its mean within a box of half-width `radius` around the
 //! incumbent, found by projected BFGS. The radius follows the classical trust-region rule
 //! (Conn, Gould & Toint 2000, *Trust-Region Methods*, alg. 6.1.1; Powell's UOBYQA and
@@ -51,9 +51,9 @@ pub struct LocalSettings {
     /// while the steps are wide the run is still choosing its basin, and the polished
     /// candidate, which may move far along a valley, serves the w = 1 step better.
     pub max_step_scale: f64,
-    /// A trend of the local model's own, on a neighbourhood of its own size, where that
-    /// neighbourhood can determine it (None: always the global model's trend on
-    /// `neighbors_per_input·(d + 1)` points). Absent from checkpoints written before it: None.
+    /// A trend of the local model's own, on a neighbourhood of its own size, large enough to
+    /// determine it (None: the global model's trend on `neighbors_per_input·(d + 1)` points).
+    /// Absent from checkpoints written before it: None.
     #[serde(default)]
     pub trend: Option<LocalTrend>,
 }
@@ -66,26 +66,37 @@ pub struct LocalSettings {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LocalTrend {
     pub regression: Regression,
-    /// Points of the local model with this trend: `neighbors_per_input·(d + 1)`.
+    /// Points of the local model with this trend: at least `neighbors_per_input·(d + 1)`.
     pub neighbors_per_input: usize,
-    /// The trend is used only when those points are at least `redundancy` times its terms
-    /// ([`Regression::n_terms`]); otherwise the global model's trend on the plain
-    /// neighbourhood. A quadratic has (d + 1)(d + 2)/2 terms, so with 8·(d + 1) points and a
-    /// redundancy of 3 it is used for d ≤ 3.
-    pub redundancy: f64,
+    /// ... and at least this many per term of the trend ([`Regression::n_terms`]): where
+    /// `neighbors_per_input·(d + 1)` points cannot determine the trend, the neighbourhood
+    /// grows until it can. A quadratic has (d + 1)(d + 2)/2 terms, so with 8·(d + 1) points
+    /// and 1.5 points per term the neighbourhood is 8·(d + 1) up to d = 8 and grows from
+    /// d = 9 (at d = 10: 99 points for the 66 terms instead of 88). Until the run has that many
+    /// points the local phase waits. (Checkpoint formats 7–10 stored a `redundancy` here, the
+    /// points per term below which the trend was not used; a resumed payload reads it as this
+    /// field.)
+    pub min_points_per_term: f64,
 }
 
 impl LocalSettings {
     /// The local model's points and trend in dimension `d`, given the global model's trend.
     pub fn model_shape(&self, d: usize, global: Regression) -> (usize, Regression) {
         match &self.trend {
-            Some(t)
-                if (t.neighbors_per_input * (d + 1)) as f64
-                    >= t.redundancy * t.regression.n_terms(d) as f64 =>
-            {
-                (t.neighbors_per_input * (d + 1), t.regression)
+            Some(t) => {
+                let per_term = (t.min_points_per_term * t.regression.n_terms(d) as f64).ceil();
+                // A non-finite or negative setting asks for no minimum.
+                let per_term = if per_term.is_finite() && per_term > 0.0 {
+                    per_term as usize
+                } else {
+                    0
+                };
+                (
+                    (t.neighbors_per_input * (d + 1)).max(per_term),
+                    t.regression,
+                )
             }
-            _ => (self.neighbors_per_input * (d + 1), global),
+            None => (self.neighbors_per_input * (d + 1), global),
         }
     }
 }
@@ -123,9 +134,9 @@ impl Default for LocalSettings {
     /// 7: 0.264 / 0.394; 8: 0.271 / 0.399 (d = 2 0.319, d = 5 0.224); 10: 0.261 / 0.381; 12:
     /// 0.255 / 0.372. The gain is at d = 2 (and 3); at d = 5 every k stays within 0.221–0.229,
     /// and `bench strategies --seeds 100` is worse on rosenbrock5 (k = 8: 4.00, k = 4: 4.02,
-    /// against 2.97; k = 4 also ackley5 0.0226 against 0.0137), so the trend is used only where
-    /// its neighbourhood has ≥ 3 points per term (d ≤ 3) and d ≥ 4 keep the previous local
-    /// model exactly. On fresh instances 8–15 at d = 2 (192 problems, krigopt alone): constant
+    /// against 2.97; k = 4 also ackley5 0.0226 against 0.0137), so the trend was used only where
+    /// its neighbourhood had ≥ 3 points per term (d ≤ 3) and d ≥ 4 kept the constant-trend
+    /// model. On fresh instances 8–15 at d = 2 (192 problems, krigopt alone): constant
     /// trend on 4(d + 1) 0.293 / smooth 0.434; quadratic on 7(d + 1) 0.300 / 0.457, 8(d + 1)
     /// 0.306 / 0.474, 10(d + 1) 0.305 / 0.458. At d = 3 (instances 3–7, 120 problems): 0.269 /
     /// 0.375 → 0.276 / 0.386. The default: BBOB 0.270, smooth 0.391, d = 2 0.319 (f7 0.29 →
@@ -135,6 +146,24 @@ impl Default for LocalSettings {
     /// f10 0.059; with the quadratic on 8(d + 1) 0.271 / 0.403, f10 0.053); with the quadratic
     /// on 8(d + 1), `max_step_scale` 1/2 (0.274 / 0.398; 1/2 had cost rosenbrock5 before) or
     /// `min_radius` 1e-4 (0.271 / 0.398).
+    ///
+    /// The quadratic trend at every d (`min_points_per_term`; third round, engine 582bc3e,
+    /// when the late phase, its early start and the 10-point design at d = 2 had changed the
+    /// runs around the local steps). At d = 10 the constant-trend model of 44 points failed
+    /// every local step of a sphere run (f1, instance 3: seven steps, each worse than the
+    /// incumbent, each halving the radius) and f1 reached 0.77 of its targets; the quadratic
+    /// on 99 points hit the optimum to the last bit at its first step. BBOB ECDF at the budget,
+    /// d = 5 / d = 10, instances 3–7 and unseen 8–12 (`bench/bbob/run.py --methods krigopt
+    /// --dims 5 --instances 8-12`): constant trend (before) 0.245 / 0.187 and 0.226 / 0.187;
+    /// quadratic with ≥ 1.5 points per term (48 points at d = 5, 99 at d = 10) 0.251 / 0.194
+    /// and 0.235 / 0.198; ≥ 2 per term (d = 10: 132 points) – / 0.194; ≥ 3 per term (63, 198
+    /// points) 0.248 / 0.196 and 0.239 / 0.194 at 1.4 times the CPU of 1.5 at d = 10. The gain
+    /// is f1 (d = 10 0.77 → 1.00 on both blocks), f2 at d = 5 (0.455 → 0.529, 0.396 → 0.463)
+    /// and f8, f9 at d = 5 8–12; f14 at d = 10 loses 0.02–0.03. d ≤ 3 are unchanged (their
+    /// 8·(d + 1) points already exceed 3 per term). `bench strategies --seeds 100` (medians)
+    /// at 1.5: ackley5 0.0101, rastrigin5 5.9700, rosenbrock5 1.87 against 0.0114, 5.9700,
+    /// 1.91; hartmann6 (d = 6, 56 points of 28 terms) in its global basin in 75 and 74 of
+    /// seeds 1–100 and 101–200 against 76 and 77 (at 3 per term: 73 and 77).
     fn default() -> Self {
         LocalSettings {
             neighbors_per_input: 4,
@@ -150,7 +179,7 @@ impl Default for LocalSettings {
             trend: Some(LocalTrend {
                 regression: Regression::Quadratic,
                 neighbors_per_input: 8,
-                redundancy: 3.0,
+                min_points_per_term: 1.5,
             }),
         }
     }
@@ -449,7 +478,7 @@ mod tests {
             )
             .expect("a local step");
         // The 24 nearest of 30 points (8·(d + 1) with the quadratic trend at d = 2, see
-        // `the_local_trend_is_used_where_the_neighbourhood_determines_it`): the radius is half
+        // `the_local_neighbourhood_grows_until_it_determines_the_quadratic`): the radius is half
         // their spread, capped at 0.2.
         let k = 24;
         let mut dist: Vec<f64> = avoid
@@ -552,28 +581,125 @@ mod tests {
         assert!(p.predicted < best);
     }
 
-    /// The quadratic trend is used where 8·(d + 1) points are at least 3 times its
-    /// (d + 1)(d + 2)/2 terms: d = 1 (16 ≥ 9), 2 (24 ≥ 18), 3 (32 ≥ 30); not d = 4 (40 < 45)
-    /// or beyond, where the local model is the previous one: 4·(d + 1) points with the global
-    /// model's trend. Without a trend, every dimension gets the latter.
+    /// The quadratic trend is used at every d, on 8·(d + 1) points or 1.5 per term of its
+    /// (d + 1)(d + 2)/2 terms, whichever is more: 8·(d + 1) up to d = 8, more from d = 9.
+    /// Without a trend the local model has 4·(d + 1) points and the global model's trend.
     #[test]
-    fn the_local_trend_is_used_where_the_neighbourhood_determines_it() {
+    fn the_local_neighbourhood_grows_until_it_determines_the_quadratic() {
         let s = LocalSettings::default();
         let c = Regression::Constant;
-        assert_eq!(s.model_shape(1, c), (16, Regression::Quadratic));
-        assert_eq!(s.model_shape(2, c), (24, Regression::Quadratic));
-        assert_eq!(s.model_shape(3, c), (32, Regression::Quadratic));
-        assert_eq!(s.model_shape(4, c), (20, c));
-        assert_eq!(s.model_shape(5, c), (24, c));
-        assert_eq!(
-            s.model_shape(10, Regression::Linear),
-            (44, Regression::Linear)
-        );
+        let q = Regression::Quadratic;
+        assert_eq!(s.model_shape(1, c), (16, q));
+        assert_eq!(s.model_shape(2, c), (24, q));
+        assert_eq!(s.model_shape(3, c), (32, q));
+        assert_eq!(s.model_shape(4, c), (40, q));
+        assert_eq!(s.model_shape(5, c), (48, q));
+        // 28 terms: 8·7 = 56 ≥ 42.
+        assert_eq!(s.model_shape(6, c), (56, q));
+        // 45 terms: 8·9 = 72 ≥ 67.5.
+        assert_eq!(s.model_shape(8, c), (72, q));
+        // 55 terms: 1.5·55 = 82.5 → 83 > 80.
+        assert_eq!(s.model_shape(9, c), (83, q));
+        // 66 terms: 99 > 88.
+        assert_eq!(s.model_shape(10, Regression::Linear), (99, q));
+        // 231 terms at d = 20: 347.
+        assert_eq!(s.model_shape(20, c), (347, q));
         let plain = LocalSettings {
             trend: None,
             ..LocalSettings::default()
         };
         assert_eq!(plain.model_shape(2, c), (12, c));
+        assert_eq!(
+            plain.model_shape(10, Regression::Linear),
+            (44, Regression::Linear)
+        );
+    }
+
+    /// At d = 10 the default local model is the quadratic on 99 points: on a rotated quadratic
+    /// of condition 100 (axes turned by a Householder reflection), sampled at 120 scattered
+    /// points none of which is within 0.03 of its minimiser, one local step from the best point
+    /// lands on the analytic minimiser (the BBOB sphere at d = 10 did so to the last bit; the
+    /// constant-trend model of 44 points it replaced failed every step there).
+    #[test]
+    fn a_ten_dimensional_quadratic_is_solved_in_one_local_step() {
+        let d = 10;
+        let truth: Vec<f64> = (0..d).map(|j| 0.45 + 0.01 * j as f64).collect();
+        let v: Vec<f64> = (0..d).map(|j| 1.0 + j as f64).collect();
+        let vv: f64 = v.iter().map(|a| a * a).sum();
+        let f = |x: &[f64]| {
+            let u: Vec<f64> = x.iter().zip(&truth).map(|(a, b)| a - b).collect();
+            let vu: f64 = v.iter().zip(&u).map(|(a, b)| a * b).sum();
+            (0..d)
+                .map(|j| {
+                    let hu = u[j] - 2.0 * v[j] * vu / vv;
+                    10f64.powf(2.0 * j as f64 / 9.0) * hu * hu
+                })
+                .sum::<f64>()
+                + 3.0
+        };
+        // Weyl sequences with the square roots of the first ten primes.
+        let primes = [2.0, 3.0, 5.0, 7.0, 11.0, 13.0, 17.0, 19.0, 23.0, 29.0f64];
+        let data: Vec<Evaluated> = (1..=120)
+            .map(|i| {
+                (0..d)
+                    .map(|j| truth[j] - 0.3 + 0.6 * ((i as f64 * primes[j].sqrt()) % 1.0))
+                    .collect::<Vec<f64>>()
+            })
+            .filter(|x| x.iter().zip(&truth).any(|(a, b)| (a - b).abs() > 0.03))
+            .enumerate()
+            .map(|(i, x)| Evaluated {
+                trial: i as u64,
+                y: Some(f(&x)),
+                x,
+                g: Vec::new(),
+                y_var: None,
+            })
+            .collect();
+        assert!(data.len() >= 99);
+        let avoid: Vec<Vec<f64>> = data.iter().map(|e| e.x.clone()).collect();
+        let (best, center) = data
+            .iter()
+            .filter_map(|e| e.y.map(|y| (y, e.x.clone())))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap();
+        let s = LocalSettings::default();
+        let mut tr = TrustRegion::default();
+        let p = tr
+            .propose(
+                &s,
+                &SurrogateSettings::default(),
+                &center,
+                best,
+                &data,
+                &avoid,
+                1,
+            )
+            .expect("a local step");
+        let radius = tr.radius().unwrap();
+        let reach = center
+            .iter()
+            .zip(&truth)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            reach < radius,
+            "the minimiser {reach} outside the radius {radius}"
+        );
+        let err =
+            p.x.iter()
+                .zip(&truth)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+        assert!(
+            err < 1e-4,
+            "error {err:e}, best {best}, step's value {}",
+            f(&p.x)
+        );
+        assert!(
+            f(&p.x) - 3.0 < 1e-6 * (best - 3.0),
+            "{} from {best}",
+            f(&p.x)
+        );
     }
 
     /// With the quadratic trend, the local mean of a rotated, ill-conditioned quadratic
