@@ -73,9 +73,11 @@ pub struct LocalTrend {
     /// grows until it can. A quadratic has (d + 1)(d + 2)/2 terms, so with 8·(d + 1) points
     /// and 1.5 points per term the neighbourhood is 8·(d + 1) up to d = 8 and grows from
     /// d = 9 (at d = 10: 99 points for the 66 terms instead of 88). Until the run has that many
-    /// points the local phase waits. (Checkpoint formats 7–10 stored a `redundancy` here, the
-    /// points per term below which the trend was not used; a resumed payload reads it as this
-    /// field.)
+    /// points the local phase waits. The price is a theta search on that model at every local
+    /// step: at d = 20 (347 points, 231 terms) a BBOB run of 600 evaluations took about 3 times
+    /// the CPU of the constant-trend model's (docs/benchmarks.md). (Checkpoint formats 7–10
+    /// stored a `redundancy` here, the points per term below which the trend was not used; a
+    /// resumed payload reads it as this field.)
     pub min_points_per_term: f64,
 }
 
