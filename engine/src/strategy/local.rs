@@ -621,7 +621,8 @@ mod tests {
     /// of condition 100 (axes turned by a Householder reflection), sampled at 120 scattered
     /// points none of which is within 0.03 of its minimiser, one local step from the best point
     /// lands on the analytic minimiser (the BBOB sphere at d = 10 did so to the last bit; the
-    /// constant-trend model of 44 points it replaced failed every step there).
+    /// constant-trend model of 44 points it replaced failed every step there). With 98 points
+    /// the phase waits.
     #[test]
     fn a_ten_dimensional_quadratic_is_solved_in_one_local_step() {
         let d = 10;
@@ -666,16 +667,15 @@ mod tests {
             .unwrap();
         let s = LocalSettings::default();
         let mut tr = TrustRegion::default();
+        // With one point fewer than the 99 the quadratic needs, the phase waits: no proposal,
+        // and no radius is set, so the first real step starts from the full radius.
+        let sur = SurrogateSettings::default();
+        assert!(tr
+            .propose(&s, &sur, &center, best, &data[..98], &avoid, 1)
+            .is_none());
+        assert_eq!(tr.radius(), None);
         let p = tr
-            .propose(
-                &s,
-                &SurrogateSettings::default(),
-                &center,
-                best,
-                &data,
-                &avoid,
-                1,
-            )
+            .propose(&s, &sur, &center, best, &data, &avoid, 1)
             .expect("a local step");
         let radius = tr.radius().unwrap();
         let reach = center
