@@ -414,6 +414,25 @@ mod tests {
             .collect()
     }
 
+    /// Every known point (what a proposal must keep clear of), and the best value and point.
+    fn known_and_best(data: &[Evaluated]) -> (Vec<Vec<f64>>, f64, Vec<f64>) {
+        let avoid = data.iter().map(|e| e.x.clone()).collect();
+        let (best, center) = data
+            .iter()
+            .filter_map(|e| e.y.map(|y| (y, e.x.clone())))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap();
+        (avoid, best, center)
+    }
+
+    /// The largest coordinate distance (the trust region's norm).
+    fn max_norm_distance(a: &[f64], b: &[f64]) -> f64 {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    }
+
     /// On a quadratic whose minimiser lies inside the box, the minimisation lands on the
     /// analytic minimiser of the model's mean: the mean's gradient vanishes there, and the
     /// point is where the true quadratic's minimum is (the gauss model of a quadratic from 30
@@ -551,12 +570,7 @@ mod tests {
             ..LocalSettings::default()
         };
         let data = quadratic_data(&[0.37, 0.61], 30);
-        let avoid: Vec<Vec<f64>> = data.iter().map(|e| e.x.clone()).collect();
-        let (best, center) = data
-            .iter()
-            .filter_map(|e| e.y.map(|y| (y, e.x.clone())))
-            .min_by(|a, b| a.0.total_cmp(&b.0))
-            .unwrap();
+        let (avoid, best, center) = known_and_best(&data);
         let mut tr = TrustRegion::default();
         let sur = SurrogateSettings::default();
         assert!(tr
@@ -659,12 +673,7 @@ mod tests {
             })
             .collect();
         assert!(data.len() >= 99);
-        let avoid: Vec<Vec<f64>> = data.iter().map(|e| e.x.clone()).collect();
-        let (best, center) = data
-            .iter()
-            .filter_map(|e| e.y.map(|y| (y, e.x.clone())))
-            .min_by(|a, b| a.0.total_cmp(&b.0))
-            .unwrap();
+        let (avoid, best, center) = known_and_best(&data);
         let s = LocalSettings::default();
         let mut tr = TrustRegion::default();
         // With one point fewer than the 99 the quadratic needs, the phase waits: no proposal,
@@ -678,20 +687,12 @@ mod tests {
             .propose(&s, &sur, &center, best, &data, &avoid, 1)
             .expect("a local step");
         let radius = tr.radius().unwrap();
-        let reach = center
-            .iter()
-            .zip(&truth)
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+        let reach = max_norm_distance(&center, &truth);
         assert!(
             reach < radius,
             "the minimiser {reach} outside the radius {radius}"
         );
-        let err =
-            p.x.iter()
-                .zip(&truth)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
+        let err = max_norm_distance(&p.x, &truth);
         assert!(
             err < 1e-4,
             "error {err:e}, best {best}, step's value {}",
