@@ -12,10 +12,11 @@
    branin's minimum is 0.397887.
 
 2. microgrid: `--repeats 3 --budget 500 --nugget replicates` against `--repeats 10 --budget 150`
-   (the paper's protocol, with the jitter and with the replicate noise model): 1500 simulations each, `--workers 2`, both
-   recommendations re-evaluated with 100 fresh seeds (`--reevaluate-best 100`); the mean J of
-   the 100 re-evaluations per run, and the wall time. Runs are alternated seed by seed, so a
-   cut-short benchmark has both sides on the same seeds; finished run folders are reused, so
+   (the paper's protocol), once with `--nugget jitter` and once with `--nugget replicates`:
+   1500 simulations each, `--workers 2`, every recommendation re-evaluated with 100 fresh seeds
+   (`--reevaluate-best 100`); the mean J of the 100 re-evaluations per run, and the wall time.
+   Runs are alternated seed by seed, so a cut-short benchmark has all three sides on the same
+   seeds; finished run folders are reused, so
    the command can be run again to complete it.
 
 Usage:
