@@ -1,4 +1,4 @@
-"""Tests of the benchmark's scoring, cache and problem set (no optimizer runs).
+"""Tests of the benchmark's scoring, cache, problem set and trace reader (no optimizer runs).
 
     /work/venv-peers/bin/python -m unittest -v bench/bbob/test_bbob.py
 """
@@ -18,6 +18,7 @@ import numpy as np  # noqa: E402
 import problems  # noqa: E402
 import results  # noqa: E402
 import score  # noqa: E402
+import trace_run as run_trace  # noqa: E402
 from problems import Key  # noqa: E402
 
 
@@ -200,6 +201,43 @@ class Problems(unittest.TestCase):
         self.assertEqual(Key(7, 3, 2).seed, Key(7, 3, 10).seed)
         seeds = {Key(f, i, 2).seed for f in problems.FUNCTIONS for i in problems.INSTANCES}
         self.assertEqual(len(seeds), 24 * 5)
+
+
+class Trace(unittest.TestCase):
+    # A journal as `serve --out` writes it: a header line, design and strategy trials told out
+    # of order, a failure, and the closing recommendation.
+    JOURNAL = [
+        '{"kind":"header","version":3}',
+        '{"trial":1,"origin":"design","status":"ok","y":-7.5,"best_y":-8.0}',
+        '{"trial":0,"origin":"design","status":"ok","y":-8.0,"best_y":-8.0}',
+        '',
+        '{"trial":2,"origin":"strategy","status":"failed","y":null,"best_y":-8.0,'
+        '"diagnostics":{"weight":0.75,"sigma_scale":0.5,"cycle":0,"correlation":"gauss",'
+        '"theta":[2.0,3.5]}}',
+        '{"trial":3,"origin":"strategy","status":"ok","y":-9.75,"best_y":-9.75,'
+        '"diagnostics":{"weight":1.0,"sigma_scale":0.25,"local_radius":0.1,"cycle":0,'
+        '"correlation":"matern52","theta":[4.0,1.0]}}',
+        '{"kind":"recommendation","evaluations":4,"best_observed":3}',
+    ]
+
+    def test_rows_are_the_told_trials_in_order_with_gaps_to_f_opt(self):
+        rows = run_trace.rows_from_journal(self.JOURNAL, f_opt=-10.0)
+        self.assertEqual([r["trial"] for r in rows], [0, 1, 2, 3])
+        self.assertEqual([r["gap"] for r in rows], [2.0, 2.5, None, 0.25])
+        self.assertEqual([r["best_gap"] for r in rows], [2.0, 2.0, 2.0, 0.25])
+        self.assertIsNone(rows[0]["weight"])
+        self.assertEqual((rows[2]["weight"], rows[2]["step_scale"], rows[2]["local_radius"]),
+                         (0.75, 0.5, None))
+        self.assertEqual((rows[3]["local_radius"], rows[3]["correlation"], rows[3]["theta"]),
+                         (0.1, "matern52", [4.0, 1.0]))
+
+    def test_a_row_without_diagnostics_prints_blank_cells(self):
+        rows = run_trace.rows_from_journal(self.JOURNAL, f_opt=-10.0)
+        design = run_trace.format_row(rows[0]).split()
+        self.assertEqual(design, ["0", "design", "2.000e+00", "2.00e+00"])
+        local = run_trace.format_row(rows[3]).split()
+        self.assertEqual(local, ["3", "strategy", "2.500e-01", "2.50e-01", "1.00", "0.25000",
+                                 "1.00e-01", "0", "matern52", "4", "1"])
 
 
 if __name__ == "__main__":
