@@ -119,6 +119,17 @@ def krigopt_version(binary: str) -> str:
     return text
 
 
+def write_space(key: Key, directory: str) -> str:
+    """The `--space` file of a problem (its d inputs on the benchmark's box) in `directory`;
+    returns its path."""
+    space = os.path.join(directory, "space.toml")
+    with open(space, "w") as fh:
+        fh.write("[problem]\n")
+        for i in range(key.dim):
+            fh.write(f'[[problem.inputs]]\nname = "x{i}"\nlower = {LOWER}\nupper = {UPPER}\n')
+    return space
+
+
 def run_krigopt(key: Key, opts: Dict[str, str]) -> Run:
     """One `krigopt serve --space FILE --budget B --seed S` session, asked one point at a time.
 
@@ -128,11 +139,7 @@ def run_krigopt(key: Key, opts: Dict[str, str]) -> Run:
 
     binary = opts.get("krigopt", DEFAULT_KRIGOPT)
     with tempfile.TemporaryDirectory(prefix="bbob-krigopt-") as tmp:
-        space = os.path.join(tmp, "space.toml")
-        with open(space, "w") as fh:
-            fh.write("[problem]\n")
-            for i in range(key.dim):
-                fh.write(f'[[problem.inputs]]\nname = "x{i}"\nlower = {LOWER}\nupper = {UPPER}\n')
+        space = write_space(key, tmp)
         args = ["--space", space, "--budget", str(key.budget), "--seed", str(key.seed)]
         args += shlex.split(opts.get("krigopt_args", ""))
 

@@ -25,8 +25,9 @@ from typing import Dict, Iterable, List, Optional
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 
+import methods  # noqa: E402
 import problems  # noqa: E402
-from problems import LOWER, UPPER, Key  # noqa: E402
+from problems import Key  # noqa: E402
 
 COLUMNS = ["trial", "origin", "gap", "best_gap", "weight", "step_scale", "local_radius",
            "late_log_ei", "cycle", "correlation", "theta"]
@@ -88,11 +89,7 @@ def run(key: Key, binary: str, extra: List[str]) -> List[Dict[str, object]]:
     from krigopt_client import Client
 
     with tempfile.TemporaryDirectory(prefix="bbob-trace-") as tmp:
-        space = os.path.join(tmp, "space.toml")
-        with open(space, "w") as fh:
-            fh.write("[problem]\n")
-            for i in range(key.dim):
-                fh.write(f'[[problem.inputs]]\nname = "x{i}"\nlower = {LOWER}\nupper = {UPPER}\n')
+        space = methods.write_space(key, tmp)
         out = os.path.join(tmp, "out")
         args = ["--space", space, "--budget", str(key.budget), "--seed", str(key.seed),
                 "--out", out] + extra
