@@ -205,7 +205,7 @@ class Problems(unittest.TestCase):
 
 class Trace(unittest.TestCase):
     # A journal as `serve --out` writes it: a header line, design and strategy trials told out
-    # of order, a failure, and the closing recommendation.
+    # of order, a failure, the closing recommendation and a re-evaluation of the best point.
     JOURNAL = [
         '{"kind":"header","version":3}',
         '{"trial":1,"origin":"design","status":"ok","y":-7.5,"best_y":-8.0}',
@@ -218,6 +218,7 @@ class Trace(unittest.TestCase):
         '"diagnostics":{"weight":1.0,"sigma_scale":0.25,"local_radius":0.1,"cycle":0,'
         '"correlation":"matern52","theta":[4.0,1.0]}}',
         '{"kind":"recommendation","evaluations":4,"best_observed":3}',
+        '{"kind":"reevaluation","trial":3,"index":0,"seed":7,"status":"ok","y":-9.5}',
     ]
 
     def test_rows_are_the_told_trials_in_order_with_gaps_to_f_opt(self):

@@ -36,8 +36,9 @@ COLUMNS = ["trial", "origin", "gap", "best_gap", "weight", "step_scale", "local_
 def rows_from_journal(lines: Iterable[str], f_opt: float) -> List[Dict[str, object]]:
     """The trace rows of a `serve` journal (JSON lines): one per told trial, in trial order.
 
-    Lines without a trial (the header, the recommendation) are skipped; a trial without
-    diagnostics (the initial design) or without a value (a failure) leaves those cells None.
+    Lines that are not a told trial (the header, the recommendation, re-evaluations: no
+    `origin`) are skipped; a trial without diagnostics (the initial design) or without a value
+    (a failure) leaves those cells None.
     """
     rows = []
     for line in lines:
@@ -84,8 +85,9 @@ HEADER = (f"{'trial':>4} {'origin':<9} {'f-f_opt':>10} {'best':>9} {'w':>4} {'sc
           f"{'radius':>8} {'ln EI':>7} {'cyc':>3} {'corr':<9} theta")
 
 
-def run(key: Key, binary: str, extra: List[str]) -> List[Dict[str, object]]:
-    """The benchmark's run of krigopt on `key`, with its journal read back."""
+def run(key: Key, f_opt: float, binary: str, extra: List[str]) -> List[Dict[str, object]]:
+    """The benchmark's run of krigopt on `key` (optimum `f_opt`), with its journal read
+    back."""
     from krigopt_client import Client
 
     with tempfile.TemporaryDirectory(prefix="bbob-trace-") as tmp:
@@ -106,7 +108,7 @@ def run(key: Key, binary: str, extra: List[str]) -> List[Dict[str, object]]:
         if status != 0:
             raise RuntimeError(f"{key}: krigopt serve exited with status {status}")
         with open(os.path.join(out, "journal.jsonl")) as fh:
-            return rows_from_journal(fh, problems.f_opt(key))
+            return rows_from_journal(fh, f_opt)
 
 
 def main(argv: Optional[List[str]] = None) -> int:
@@ -132,8 +134,10 @@ def main(argv: Optional[List[str]] = None) -> int:
             parser.error(f"{name} {value} is not in the bbob suite, which holds "
                          f"{', '.join(map(str, known))}")
     key = Key(a.fid, a.iid, a.dim)
-    rows = run(key, a.krigopt, extra)
-    print(f"{key}: f_opt {problems.f_opt(key)!r}, budget {key.budget}, seed {key.seed}")
+    # cocoex gives f_opt only through a file written in a scratch directory: asked once.
+    f_opt = problems.f_opt(key)
+    rows = run(key, f_opt, a.krigopt, extra)
+    print(f"{key}: f_opt {f_opt!r}, budget {key.budget}, seed {key.seed}")
     print(HEADER)
     for r in rows:
         print(format_row(r))

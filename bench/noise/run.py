@@ -16,8 +16,7 @@
    1500 simulations each, `--workers 2`, every recommendation re-evaluated with 100 fresh seeds
    (`--reevaluate-best 100`); the mean J of the 100 re-evaluations per run, and the wall time.
    Runs are alternated seed by seed, so a cut-short benchmark has all three sides on the same
-   seeds; finished run folders are reused, so
-   the command can be run again to complete it.
+   seeds; finished run folders are reused, so the command can be run again to complete it.
 
 Usage:
   python3 bench/noise/run.py branin [--seeds 30] [--sigma 3] [--budget 60]
